@@ -1,0 +1,48 @@
+cmake_minimum_required(VERSION 3.25)
+project(trocar VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "" FORCE)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+option(TROCAR_WERROR "Treat warnings in trocar's own code as errors" ON)
+option(TROCAR_SANITIZE "Build with -fsanitize=<value> (address,undefined | thread)" "")
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+# Dependencies: Debian 12 packages, listed in tools/install-deps.sh.
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs video features2d calib3d)
+find_package(Ceres 2.1 REQUIRED)
+find_package(spdlog 1.10 REQUIRED)
+find_package(yaml-cpp 0.7 REQUIRED)
+find_package(sdbus-c++ 1.2 REQUIRED)
+find_package(GTest 1.12 REQUIRED)
+find_package(benchmark 1.7 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBUSB REQUIRED IMPORTED_TARGET libusb-1.0>=1.0.26)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd>=252)
+
+# Warnings for our code only (an interface target every trocar target links).
+add_library(trocar_warnings INTERFACE)
+target_compile_options(trocar_warnings INTERFACE -Wall -Wextra -Wpedantic)
+if(TROCAR_WERROR)
+  target_compile_options(trocar_warnings INTERFACE -Werror)
+endif()
+if(TROCAR_SANITIZE)
+  add_compile_options(-fsanitize=${TROCAR_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${TROCAR_SANITIZE})
+endif()
+
+enable_testing()
+add_subdirectory(core)
+add_subdirectory(tools)
+add_subdirectory(tests)

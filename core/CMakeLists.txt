@@ -1,0 +1,26 @@
+# trocar_core: the method (geometry, models, simulator, I/O) without devices or threads.
+# One folder per role; sources are picked up per folder.
+file(GLOB TROCAR_CORE_SOURCES CONFIGURE_DEPENDS
+  ${CMAKE_CURRENT_SOURCE_DIR}/*/*.cpp)
+add_library(trocar_core STATIC ${TROCAR_CORE_SOURCES})
+target_include_directories(trocar_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(trocar_core
+  PUBLIC Eigen3::Eigen
+  PRIVATE trocar_warnings ${OpenCV_LIBS} yaml-cpp spdlog::spdlog)
+target_include_directories(trocar_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+# Built-in scenarios: config/scenarios/*.yaml compiled into the library, so `trocar simulate
+# --scenario NAME` works wherever the binary is.
+file(GLOB TROCAR_SCENARIO_FILES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/config/scenarios/*.yaml)
+set(TROCAR_SCENARIOS_CPP ${CMAKE_CURRENT_BINARY_DIR}/builtin_scenarios.cpp)
+add_custom_command(
+  OUTPUT ${TROCAR_SCENARIOS_CPP}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${TROCAR_SCENARIOS_CPP} "-DFILES=${TROCAR_SCENARIO_FILES}"
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/sim/embed_scenarios.cmake
+  DEPENDS ${TROCAR_SCENARIO_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/sim/embed_scenarios.cmake
+  VERBATIM)
+target_sources(trocar_core PRIVATE ${TROCAR_SCENARIOS_CPP})
+
+# The renderer is the simulator's hot loop (a 1080p stereo pair per frame).
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/sim/renderer.cpp PROPERTIES
+  COMPILE_OPTIONS "-O3;-fno-math-errno;-fno-trapping-math")

@@ -1,0 +1,42 @@
+#pragma once
+// Calibration of a sequence: stereo rig, shaft line (trocar constraint), IMU extrinsics,
+// sensor errors and time offsets, and the world's references (gravity, magnetic field).
+// Stored as mav0/trocar.yaml beside the EuRoC files; read strictly (InputError names
+// file, line and key).
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/geometry/se3.h"
+#include "core/models/camera.h"
+#include "core/models/imu_model.h"
+#include "core/models/trocar_constraint.h"
+
+namespace trocar {
+
+struct ImuCalibration {
+  SE3d T_c_i;                 ///< IMU board in camera c0
+  int64_t time_offset_ns = 0; ///< stamp = true time + offset
+  double rate_hz = 220.0;
+  double mag_rate_hz = 25.0;
+  ImuIntrinsics intrinsics;
+  ImuNoise noise;
+};
+
+struct SequenceCalibration {
+  StereoRig rig;
+  double camera_rate_hz = 60.0;
+  TrocarConstraint constraint;
+  Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();  ///< the world origin by construction
+  Eigen::Vector3d g_w = Eigen::Vector3d(0, 0, -9.81);
+  Eigen::Vector3d m_w = Eigen::Vector3d(48.6, 0, 0);     ///< µT
+  std::vector<ImuCalibration> imus;
+  int64_t ir_time_offset_ns = 0;
+};
+
+/// Writes / reads mav0/trocar.yaml.
+void writeCalibration(const std::string& path, const SequenceCalibration& calib);
+SequenceCalibration readCalibration(const std::string& path);
+
+}  // namespace trocar

@@ -1,0 +1,10 @@
+# Writes OUT: a C++ map from scenario name to YAML text, for every file in FILES.
+set(body "#include <map>\n#include <string>\nnamespace trocar {\nconst std::map<std::string, std::string>& builtinScenarioTexts() {\n  static const std::map<std::string, std::string> texts{\n")
+foreach(f ${FILES})
+  get_filename_component(name ${f} NAME_WE)
+  file(READ ${f} text)
+  string(APPEND body "    {\"${name}\", R\"trocar_yaml(${text})trocar_yaml\"},\n")
+endforeach()
+string(APPEND body "  };\n  return texts;\n}\n}  // namespace trocar\n")
+file(WRITE ${OUT}.tmp "${body}")
+file(COPY_FILE ${OUT}.tmp ${OUT} ONLY_IF_DIFFERENT)

@@ -1,0 +1,441 @@
+#include "core/sim/renderer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace trocar {
+
+namespace {
+
+constexpr int kTile = 16;
+constexpr float kRefDistance = 0.08f;  // m: distance at which tissue is exposed at `brightness`
+
+/// Bilinear sample of a tileable n×n texture (n a power of two) at texel coords (x, y).
+inline float sampleWrap(const uint8_t* t, int n, float x, float y) {
+  const float fx = std::floor(x), fy = std::floor(y);
+  const int ix = static_cast<int>(fx) & (n - 1), iy = static_cast<int>(fy) & (n - 1);
+  const int jx = (ix + 1) & (n - 1), jy = (iy + 1) & (n - 1);
+  const float wx = x - fx, wy = y - fy;
+  const float top = t[iy * n + ix] + wx * (t[iy * n + jx] - t[iy * n + ix]);
+  const float bot = t[jy * n + ix] + wx * (t[jy * n + jx] - t[jy * n + ix]);
+  return (top + wy * (bot - top)) * (1.0f / 255.0f);
+}
+
+inline uint32_t hash32(uint32_t x) {
+  x ^= x >> 16;
+  x *= 0x7feb352dU;
+  x ^= x >> 15;
+  x *= 0x846ca68bU;
+  x ^= x >> 16;
+  return x;
+}
+
+/// One object per frame, in world coordinates (float), with its bounding cone from the eye.
+struct FrameObject {
+  int kind;  // 0 sphere, 1 instrument
+  const CubeTexture* tex;
+  float cx, cy, cz, r;             // sphere centre/radius, or instrument entry/radius
+  float ax, ay, az, len;           // instrument axis and length
+  float ocx, ocy, ocz, cterm;      // sphere: o - c and |o-c|² - r²
+  float dir_x, dir_y, dir_z;       // bounding-sphere direction in camera frame
+  float cos_a, sin_a;
+  bool always;
+};
+
+
+}  // namespace
+
+StereoRenderer::StereoRenderer(const AbdomenScene& scene, const StereoRig& rig,
+                               const RenderOptions& options)
+    : scene_(scene), opt_(options) {
+  // 2^21 Gaussian deviates (σ = noise_sigma grey levels), drawn once from a fixed seed.
+  noise_.resize(size_t{1} << 21);
+  uint32_t h = 0x1234567u;
+  for (float& n : noise_) {
+    // Irwin–Hall sum of 4 uniform bytes: mean 510, σ = 255·sqrt(4/12) ≈ 147.2.
+    h = hash32(h + 0x9E3779B9u);
+    const float u = static_cast<float>((h & 0xFF) + ((h >> 8) & 0xFF) + ((h >> 16) & 0xFF) + (h >> 24));
+    n = (u - 510.0f) * static_cast<float>(options.noise_sigma / 147.22);
+  }
+  setupEye(eyes_[0], rig.cam0, SE3d());
+  setupEye(eyes_[1], rig.cam1, rig.T_c0_c1);
+}
+
+void StereoRenderer::setupEye(Eye& eye, const PinholeRadtan& cam, const SE3d& T_c0_c) {
+  eye.width = cam.width;
+  eye.height = cam.height;
+  eye.T_c0_c = T_c0_c;
+  const size_t n = static_cast<size_t>(cam.width) * cam.height;
+  eye.rx.resize(n), eye.ry.resize(n), eye.rz.resize(n), eye.gain.resize(n);
+  const double corner = std::hypot(cam.width * 0.5, cam.height * 0.5);
+  for (int y = 0; y < cam.height; ++y) {
+    for (int x = 0; x < cam.width; ++x) {
+      Eigen::Vector3d b;
+      if (!cam.unproject(Eigen::Vector2d(x, y), &b)) b = Eigen::Vector3d(0, 0, 1);
+      const size_t i = static_cast<size_t>(y) * cam.width + x;
+      eye.rx[i] = static_cast<float>(b.x());
+      eye.ry[i] = static_cast<float>(b.y());
+      eye.rz[i] = static_cast<float>(b.z());
+      // Vignetting: smooth radial loss reaching `vignetting` at the corners.
+      const double rr = std::hypot(x - cam.cx, y - cam.cy) / corner;
+      const double vig = 1.0 - opt_.vignetting * rr * rr * (1.5 - 0.5 * rr * rr) / 1.0;
+      eye.gain[i] = static_cast<float>(255.0 * opt_.brightness * vig * kRefDistance * kRefDistance);
+    }
+  }
+  for (int y0 = 0; y0 < cam.height; y0 += kTile) {
+    for (int x0 = 0; x0 < cam.width; x0 += kTile) {
+      Tile t{x0, y0, std::min(x0 + kTile, cam.width), std::min(y0 + kTile, cam.height), 0, 0, 0, 1, 0};
+      Eigen::Vector3d c = Eigen::Vector3d::Zero();
+      for (int y = t.y0; y < t.y1; ++y)
+        for (int x = t.x0; x < t.x1; ++x) {
+          const size_t i = static_cast<size_t>(y) * cam.width + x;
+          c += Eigen::Vector3d(eye.rx[i], eye.ry[i], eye.rz[i]);
+        }
+      c.normalize();
+      double min_cos = 1.0;
+      for (int y = t.y0; y < t.y1; ++y)
+        for (int x = t.x0; x < t.x1; ++x) {
+          const size_t i = static_cast<size_t>(y) * cam.width + x;
+          min_cos = std::min(min_cos, c.dot(Eigen::Vector3d(eye.rx[i], eye.ry[i], eye.rz[i])));
+        }
+      const double beta = std::acos(std::clamp(min_cos, -1.0, 1.0)) + 1e-3;
+      t.cx = static_cast<float>(c.x()), t.cy = static_cast<float>(c.y()), t.cz = static_cast<float>(c.z());
+      t.cos_b = static_cast<float>(std::cos(beta)), t.sin_b = static_cast<float>(std::sin(beta));
+      eye.tiles.push_back(t);
+    }
+  }
+}
+
+void StereoRenderer::render(const SceneState& state, const std::vector<SE3d>& T_w_c0,
+                            uint64_t noise_seed, ImageU8& left, ImageU8& right) {
+  ImageU8* out[2] = {&left, &right};
+  for (int e = 0; e < 2; ++e) {
+    const Eye& eye = eyes_[e];
+    accum_.resize(static_cast<size_t>(eye.width) * eye.height);
+    for (size_t k = 0; k < T_w_c0.size(); ++k) {
+      renderEye(eye, state, T_w_c0[k] * eye.T_c0_c, k > 0, accum_.data());
+    }
+    finish(eye, state, accum_.data(), 1.0f / static_cast<float>(T_w_c0.size()),
+           noise_seed * 2 + static_cast<uint64_t>(e), *out[e]);
+  }
+}
+
+namespace {
+
+/// What a ray sees, before texturing: enough to shade it, and linear enough across a few
+/// pixels to be interpolated (texel and detail coordinates, cos θ, 1/d²).
+struct RaySample {
+  int obj;    // -1 cavity wall, else index into the frame's objects
+  int face;   // cube face (surfaces), -1 for instruments
+  float fx, fy, du, dv, c, inv_t2, axial;
+};
+
+inline void cubeCoords(float x, float y, float z, int n, float detail_scale, RaySample& r) {
+  const float ax = std::fabs(x), ay = std::fabs(y), az = std::fabs(z);
+  float u, v, m;
+  if (ax >= ay && ax >= az) {
+    r.face = x > 0 ? 0 : 1, m = ax, u = z, v = y;
+  } else if (ay >= az) {
+    r.face = y > 0 ? 2 : 3, m = ay, u = x, v = z;
+  } else {
+    r.face = z > 0 ? 4 : 5, m = az, u = x, v = y;
+  }
+  const float im = 1.0f / m;
+  u *= im, v *= im;
+  r.fx = std::clamp((u + 1.0f) * (0.5f * n) - 0.5f, 0.0f, n - 1.001f);
+  r.fy = std::clamp((v + 1.0f) * (0.5f * n) - 0.5f, 0.0f, n - 1.001f);
+  r.du = u * detail_scale;
+  r.dv = v * detail_scale;
+}
+
+/// Bilinear texel read; fx, fy already clamped to [0, n - 1) (done where they are computed).
+inline float texel(const uint8_t* face_texels, int n, float fx, float fy) {
+  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
+  const float wx = fx - ix, wy = fy - iy;
+  const uint8_t* p = face_texels + iy * n + ix;
+  const float top = p[0] + wx * (p[1] - p[0]);
+  const float bot = p[n] + wx * (p[n + 1] - p[n]);
+  return (top + wy * (bot - top)) * (1.0f / 255.0f);
+}
+
+}  // namespace
+
+void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE3d& T_w_c,
+                               bool add, float* accum) const {
+  const Eigen::Matrix3f R = T_w_c.so3().matrix().cast<float>();
+  const Eigen::Vector3d o_w = T_w_c.translation();
+  // Cavity ellipsoid in its unit-sphere space: p' = (p - c) / axes.
+  const Eigen::Vector3d inv_ax = state.cavity_axes.cwiseInverse();
+  const Eigen::Vector3d op = (o_w - state.cavity_c_w).cwiseProduct(inv_ax);
+  const float iax = static_cast<float>(inv_ax.x()), iay = static_cast<float>(inv_ax.y()),
+              iaz = static_cast<float>(inv_ax.z());
+  const float opx = static_cast<float>(op.x()), opy = static_cast<float>(op.y()),
+              opz = static_cast<float>(op.z());
+  const float cc = static_cast<float>(op.squaredNorm() - 1.0);
+  const CubeTexture& wall = scene_.textures()[0];
+  // Detail texels of ~0.12 mm on every surface: repetitions of the detail tile per unit face
+  // coordinate = (face arc length) / (detail size · 0.12 mm).
+  const float kDetailTexel = 0.00012f;
+  const int dn = scene_.detailSize();
+  const float wall_detail = static_cast<float>(state.cavity_axes.mean()) * 0.785f / kDetailTexel;
+
+  std::vector<FrameObject> objs;
+  std::vector<float> obj_detail;
+  objs.reserve(state.organs.size() + state.instruments.size());
+  auto cone = [&](FrameObject& f, const Eigen::Vector3d& centre, double radius) {
+    const Eigen::Vector3d d_c = T_w_c.so3().inverse() * (centre - o_w);
+    const double dist = d_c.norm();
+    f.always = dist <= radius * 1.001;
+    const Eigen::Vector3d u = d_c / std::max(dist, 1e-9);
+    f.dir_x = static_cast<float>(u.x()), f.dir_y = static_cast<float>(u.y()), f.dir_z = static_cast<float>(u.z());
+    const double a = f.always ? M_PI : std::asin(radius / dist);
+    f.cos_a = static_cast<float>(std::cos(a)), f.sin_a = static_cast<float>(std::sin(a));
+  };
+  for (const Sphere& s : state.organs) {
+    FrameObject f{};
+    f.kind = 0;
+    f.tex = &scene_.textures()[s.texture];
+    f.cx = static_cast<float>(s.c_w.x()), f.cy = static_cast<float>(s.c_w.y()), f.cz = static_cast<float>(s.c_w.z());
+    f.r = static_cast<float>(s.r);
+    const Eigen::Vector3d oc = o_w - s.c_w;
+    f.ocx = static_cast<float>(oc.x()), f.ocy = static_cast<float>(oc.y()), f.ocz = static_cast<float>(oc.z());
+    f.cterm = static_cast<float>(oc.squaredNorm() - s.r * s.r);
+    cone(f, s.c_w, s.r);
+    objs.push_back(f);
+    obj_detail.push_back(static_cast<float>(s.r) * 0.785f / kDetailTexel);
+  }
+  for (const Instrument& ins : state.instruments) {
+    FrameObject f{};
+    f.kind = 1;
+    const Eigen::Vector3d w = o_w - ins.entry_w;  // ray origin relative to the port
+    f.cx = static_cast<float>(w.x()), f.cy = static_cast<float>(w.y()), f.cz = static_cast<float>(w.z());
+    f.ax = static_cast<float>(ins.axis_w.x()), f.ay = static_cast<float>(ins.axis_w.y()), f.az = static_cast<float>(ins.axis_w.z());
+    f.len = static_cast<float>(ins.length);
+    f.r = static_cast<float>(ins.r);
+    cone(f, ins.entry_w + 0.5 * ins.length * ins.axis_w, 0.5 * ins.length + ins.r);
+    objs.push_back(f);
+    obj_detail.push_back(0.0f);
+  }
+
+  // Candidates per tile (objects whose bounding cone meets the tile's cone).
+  const int tiles_x = (eye.width + kTile - 1) / kTile;
+  std::vector<uint8_t> cand_n(eye.tiles.size());
+  std::vector<uint8_t> cand(eye.tiles.size() * 32);
+  for (size_t ti = 0; ti < eye.tiles.size(); ++ti) {
+    const Tile& tile = eye.tiles[ti];
+    int nc = 0;
+    for (size_t k = 0; k < objs.size() && nc < 32; ++k) {
+      const FrameObject& f = objs[k];
+      const float cos_t = tile.cx * f.dir_x + tile.cy * f.dir_y + tile.cz * f.dir_z;
+      const float cos_ab = f.cos_a * tile.cos_b - f.sin_a * tile.sin_b;
+      if (f.always || f.sin_a * tile.cos_b + f.cos_a * tile.sin_b < 0 || cos_t >= cos_ab) {
+        cand[ti * 32 + nc++] = static_cast<uint8_t>(k);
+      }
+    }
+    cand_n[ti] = static_cast<uint8_t>(nc);
+  }
+
+  // Exact trace of the ray of pixel i.
+  auto trace = [&](size_t i, int x, int y) {
+    const size_t ti = static_cast<size_t>(y / kTile) * tiles_x + x / kTile;
+    const float cx = eye.rx[i], cy = eye.ry[i], cz = eye.rz[i];
+    const float dx = R(0, 0) * cx + R(0, 1) * cy + R(0, 2) * cz;
+    const float dy = R(1, 0) * cx + R(1, 1) * cy + R(1, 2) * cz;
+    const float dz = R(2, 0) * cx + R(2, 1) * cy + R(2, 2) * cz;
+    // Cavity: inside the ellipsoid, the far root of |op + t dp|² = 1.
+    const float dpx = dx * iax, dpy = dy * iay, dpz = dz * iaz;
+    const float a = dpx * dpx + dpy * dpy + dpz * dpz;
+    const float b = opx * dpx + opy * dpy + opz * dpz;
+    float t = (-b + std::sqrt(std::max(0.0f, b * b - a * cc))) / a;
+    RaySample r{-1, 0, 0, 0, 0, 0, 0, 0, 0};
+    for (int k = 0; k < cand_n[ti]; ++k) {
+      const int o = cand[ti * 32 + k];
+      const FrameObject& f = objs[o];
+      if (f.kind == 0) {
+        const float bb = f.ocx * dx + f.ocy * dy + f.ocz * dz;
+        const float disc = bb * bb - f.cterm;
+        if (disc <= 0) continue;
+        const float th = -bb - std::sqrt(disc);
+        if (th > 1e-4f && th < t) t = th, r.obj = o;
+      } else {
+        const float da = dx * f.ax + dy * f.ay + dz * f.az;
+        const float wa = f.cx * f.ax + f.cy * f.ay + f.cz * f.az;
+        const float px = dx - da * f.ax, py = dy - da * f.ay, pz = dz - da * f.az;
+        const float qx = f.cx - wa * f.ax, qy = f.cy - wa * f.ay, qz = f.cz - wa * f.az;
+        const float A = px * px + py * py + pz * pz;
+        const float B = qx * px + qy * py + qz * pz;
+        const float C = qx * qx + qy * qy + qz * qz - f.r * f.r;
+        const float disc = B * B - A * C;
+        if (disc <= 0 || A < 1e-12f) continue;
+        const float th = (-B - std::sqrt(disc)) / A;
+        const float s = wa + th * da;
+        if (th > 1e-4f && th < t && s >= 0 && s <= f.len) t = th, r.obj = o, r.axial = s;
+      }
+    }
+    float nx, ny, nz;
+    if (r.obj < 0) {
+      const float qx = opx + t * dpx, qy = opy + t * dpy, qz = opz + t * dpz;
+      nx = qx * iax, ny = qy * iay, nz = qz * iaz;
+      cubeCoords(qx, qy, qz, wall.n, wall_detail, r);
+    } else if (objs[r.obj].kind == 0) {
+      const FrameObject& f = objs[r.obj];
+      nx = f.ocx + t * dx, ny = f.ocy + t * dy, nz = f.ocz + t * dz;
+      cubeCoords(nx, ny, nz, f.tex->n, obj_detail[r.obj], r);
+    } else {
+      const FrameObject& f = objs[r.obj];
+      nx = f.cx + t * dx - r.axial * f.ax, ny = f.cy + t * dy - r.axial * f.ay,
+      nz = f.cz + t * dz - r.axial * f.az;
+      r.face = -1;
+    }
+    // The ray is a unit vector from the light (at the lens): cos θ = |n·d| / |n|.
+    r.c = std::fabs(nx * dx + ny * dy + nz * dz) / std::sqrt(nx * nx + ny * ny + nz * nz);
+    r.inv_t2 = 1.0f / (t * t);
+    return r;
+  };
+
+  const float spec = static_cast<float>(opt_.specular);
+  const uint8_t* detail = scene_.detail().data();
+  const int dmask = dn - 1;
+  // Detail coordinates are biased positive so truncation floors them.
+  constexpr float kBias = 1 << 20;
+  auto shade = [&](const uint8_t* face_texels, int n, float fx, float fy, float du, float dv,
+                   float c) {
+    const float c2 = c * c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
+    // The detail tile is finer than a texel of the cube map: nearest sampling suffices.
+    const int ix = static_cast<int>(du + kBias) & dmask, iy = static_cast<int>(dv + kBias) & dmask;
+    const float fine = detail[iy * dn + ix] * (1.0f / 255.0f);
+    const float albedo = texel(face_texels, n, fx, fy) * (0.78f + 0.44f * fine);
+    return albedo * c + spec * c32 * (0.4f + fine);
+  };
+  auto faceOf = [&](int obj, int face, int* n) {
+    const CubeTexture& tex = obj < 0 ? wall : *objs[obj].tex;
+    *n = tex.n;
+    return tex.texels.data() + static_cast<size_t>(face) * tex.n * tex.n;
+  };
+  auto shadeInstrument = [&](const RaySample& r) {
+    const float band = std::fmod(r.axial * 150.0f, 1.0f) < 0.12f ? 0.55f : 0.0f;
+    const float c2 = r.c * r.c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
+    return (0.22f + band) * r.c + 2.5f * spec * c32;
+  };
+  auto exact = [&](int x, int y) {
+    const size_t i = static_cast<size_t>(y) * eye.width + x;
+    const RaySample r = trace(i, x, y);
+    float rad;
+    if (r.face < 0) {
+      rad = shadeInstrument(r);
+    } else {
+      int n;
+      const uint8_t* ft = faceOf(r.obj, r.face, &n);
+      rad = shade(ft, n, r.fx, r.fy, r.du, r.dv, r.c);
+    }
+    const float v = eye.gain[i] * rad * r.inv_t2;
+    accum[i] = add ? accum[i] + v : v;
+  };
+
+  // Trace a grid every kStep pixels; shade blocks whose corners see one face of one surface by
+  // interpolating the ray samples (the per-pixel cost is then two texture reads), the rest
+  // pixel by pixel.
+  constexpr int kStep = 8;
+  std::vector<int> gx, gy;
+  for (int x = 0; x < eye.width - 1; x += kStep) gx.push_back(x);
+  gx.push_back(eye.width - 1);
+  for (int y = 0; y < eye.height - 1; y += kStep) gy.push_back(y);
+  gy.push_back(eye.height - 1);
+  const size_t gw = gx.size();
+  std::vector<RaySample> grid(gw * gy.size());
+  for (size_t j = 0; j < gy.size(); ++j)
+    for (size_t k = 0; k < gw; ++k)
+      grid[j * gw + k] = trace(static_cast<size_t>(gy[j]) * eye.width + gx[k], gx[k], gy[j]);
+
+  for (size_t j = 0; j + 1 < gy.size(); ++j) {
+    const int y0 = gy[j], y1 = gy[j + 1];
+    const int y_end = j + 2 == gy.size() ? y1 + 1 : y1;  // the last block includes its bottom row
+    for (size_t k = 0; k + 1 < gw; ++k) {
+      const int x0 = gx[k], x1 = gx[k + 1];
+      const int x_end = k + 2 == gw ? x1 + 1 : x1;
+      const RaySample& a = grid[j * gw + k];
+      const RaySample& b = grid[j * gw + k + 1];
+      const RaySample& c = grid[(j + 1) * gw + k];
+      const RaySample& d = grid[(j + 1) * gw + k + 1];
+      const bool uniform = a.face >= 0 && a.obj == b.obj && a.obj == c.obj && a.obj == d.obj &&
+                           a.face == b.face && a.face == c.face && a.face == d.face;
+      if (!uniform) {
+        for (int y = y0; y < y_end; ++y)
+          for (int x = x0; x < x_end; ++x) exact(x, y);
+        continue;
+      }
+      int tn;
+      const uint8_t* ft = faceOf(a.obj, a.face, &tn);
+      const float inv_w = 1.0f / static_cast<float>(x1 - x0), inv_h = 1.0f / static_cast<float>(y1 - y0);
+      for (int y = y0; y < y_end; ++y) {
+        const float wy = (y - y0) * inv_h;
+        // Left and right edges of this row, then step along it.
+        auto lerp = [wy](float p, float q) { return p + wy * (q - p); };
+        float fx = lerp(a.fx, c.fx), fy = lerp(a.fy, c.fy), du = lerp(a.du, c.du),
+              dv = lerp(a.dv, c.dv), cs = lerp(a.c, c.c), it = lerp(a.inv_t2, c.inv_t2);
+        const float sfx = (lerp(b.fx, d.fx) - fx) * inv_w, sfy = (lerp(b.fy, d.fy) - fy) * inv_w,
+                    sdu = (lerp(b.du, d.du) - du) * inv_w, sdv = (lerp(b.dv, d.dv) - dv) * inv_w,
+                    scs = (lerp(b.c, d.c) - cs) * inv_w, sit = (lerp(b.inv_t2, d.inv_t2) - it) * inv_w;
+        const size_t row = static_cast<size_t>(y) * eye.width;
+        for (int x = x0; x < x_end; ++x) {
+          const float v = eye.gain[row + x] * shade(ft, tn, fx, fy, du, dv, cs) * it;
+          accum[row + x] = add ? accum[row + x] + v : v;
+          fx += sfx, fy += sfy, du += sdu, dv += sdv, cs += scs, it += sit;
+        }
+      }
+    }
+  }
+}
+
+void StereoRenderer::finish(const Eye& eye, const SceneState& state, const float* accum,
+                            float scale, uint64_t noise_seed, ImageU8& out) const {
+  out.allocate(eye.width, eye.height);
+  const uint32_t seed = hash32(static_cast<uint32_t>(noise_seed) ^
+                               hash32(static_cast<uint32_t>(noise_seed >> 32) + 0x9e3779b9U));
+  const float smoke = static_cast<float>(state.smoke), fog = static_cast<float>(state.fog);
+  const uint8_t* st = scene_.smokeTexture().data();
+  const int sn = scene_.smokeSize();
+  const float drift = static_cast<float>(state.t_s) * 12.0f;
+  const size_t mask = noise_.size() - 1;
+  for (int y = 0; y < eye.height; ++y) {
+    uint8_t* dst = out.row(y);
+    const float* src = accum + static_cast<size_t>(y) * eye.width;
+    // Sensor noise: a window of the pre-drawn Gaussian table at a random place per row and frame.
+    const size_t start = hash32(seed + static_cast<uint32_t>(y) * 0x9E3779B1U) & mask;
+    const float* noise = noise_.data() + std::min(start, noise_.size() - eye.width);
+    if (smoke > 0 || fog > 0) {
+      for (int x = 0; x < eye.width; ++x) {
+        float v = std::min(src[x] * scale, 255.0f);
+        const float s = sampleWrap(st, sn, x * 0.12f + drift, y * 0.12f - 0.5f * drift);
+        const float beta = smoke * (0.55f + 0.45f * s);
+        v = (1 - beta) * v + beta * (150.0f + 40.0f * s);
+        v = (1 - fog) * v + fog * (185.0f + 15.0f * s);
+        dst[x] = static_cast<uint8_t>(std::clamp(v + noise[x] + 0.5f, 0.0f, 255.0f));
+      }
+    } else {
+      for (int x = 0; x < eye.width; ++x) {
+        const float v = std::min(src[x] * scale, 255.0f) + noise[x] + 0.5f;
+        dst[x] = static_cast<uint8_t>(std::clamp(v, 0.0f, 255.0f));
+      }
+    }
+  }
+}
+
+double StereoRenderer::rayDistance(const SceneState& state, const SE3d& T_w_c,
+                                   const Eigen::Vector3d& ray_c) const {
+  const Eigen::Vector3d d = T_w_c.so3() * ray_c.normalized();
+  const Eigen::Vector3d o = T_w_c.translation();
+  const Eigen::Vector3d ia = state.cavity_axes.cwiseInverse();
+  const Eigen::Vector3d op = (o - state.cavity_c_w).cwiseProduct(ia), dp = d.cwiseProduct(ia);
+  const double a = dp.squaredNorm(), b = op.dot(dp), c = op.squaredNorm() - 1;
+  double t = (-b + std::sqrt(std::max(0.0, b * b - a * c))) / a;
+  for (const Sphere& s : state.organs) {
+    const Eigen::Vector3d oc = o - s.c_w;
+    const double bb = oc.dot(d), disc = bb * bb - (oc.squaredNorm() - s.r * s.r);
+    if (disc > 0 && -bb - std::sqrt(disc) > 1e-6) t = std::min(t, -bb - std::sqrt(disc));
+  }
+  return t;
+}
+
+}  // namespace trocar

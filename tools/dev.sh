@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The README's two commands, and what CI runs:
+#   tools/dev.sh demo   install, build, run the main job on the built-in default
+#   tools/dev.sh test   install, build, run the whole test suite
+# Works as root on a fresh Debian 12 machine (tools/install-deps.sh installs what is missing).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+what="${1:-}"
+case "$what" in demo|test) ;; *) echo "usage: tools/dev.sh demo|test" >&2; exit 2 ;; esac
+
+bash tools/install-deps.sh
+build="${TROCAR_BUILD_DIR:-build}"
+cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
+cmake --build "$build" -j"$(nproc)"
+
+case "$what" in
+  demo)
+    # Until the odometry lands: simulate a short sequence and read it back.
+    "$build"/bin/trocar simulate --scenario occlusion --seconds 3 --resolution 960x540 \
+      --out "$build"/demo-sequence --force
+    "$build"/bin/trocar info "$build"/demo-sequence
+    ;;
+  test)
+    ctest --test-dir "$build" --output-on-failure -j"$(nproc)" --timeout 900
+    ;;
+esac

@@ -1,0 +1,41 @@
+// trocar: the command-line tool (simulate, info; replay, eval and studies come with the
+// odometry). Exit codes: 0 success, 2 bad input or usage, 1 anything else.
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <string>
+
+#include "core/util/error.h"
+#include "tools/trocar/commands.h"
+
+namespace {
+void usage(FILE* f) {
+  std::fprintf(f,
+               "usage: trocar <command> [options]\n\n"
+               "commands:\n"
+               "  simulate  write a synthetic laparoscopy sequence (EuRoC layout)\n"
+               "  info      read a sequence back and print its summary\n\n"
+               "`trocar <command> --help` shows a command's options.\n");
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h")) {
+    usage(argc < 2 ? stderr : stdout);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  try {
+    if (cmd == "simulate") return trocar::cli::simulate(argc, argv);
+    if (cmd == "info") return trocar::cli::info(argc, argv);
+    std::fprintf(stderr, "trocar: unknown command '%s'\n", cmd.c_str());
+    usage(stderr);
+    return 2;
+  } catch (const trocar::InputError& e) {
+    std::fprintf(stderr, "trocar %s: error: %s\n", cmd.c_str(), e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "trocar %s: failed: %s\n", cmd.c_str(), e.what());
+    return 1;
+  }
+}
