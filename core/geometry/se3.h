@@ -9,14 +9,16 @@ namespace trocar {
 namespace detail {
 
 // Taylor coefficients (of th^0, ..., th^12) for Barfoot's Q; same threshold as in so3.h.
+// clang-format off
 // (th^2 + 2 cos th - 2) / (2 th^4)
-inline constexpr double kQ2Series[] = {1.0 / 24.0,          -1.0 / 720.0,        1.0 / 40320.0,
-                                       -1.0 / 3628800.0,    1.0 / 479001600.0,   -1.0 / 87178291200.0,
-                                       1.0 / 20922789888000.0};
+inline constexpr double kQ2Series[] = {
+    1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0, 1.0 / 479001600.0,
+    -1.0 / 87178291200.0, 1.0 / 20922789888000.0};
 // (2 th - 3 sin th + th cos th) / (2 th^5)
-inline constexpr double kQ3Series[] = {1.0 / 120.0,         -1.0 / 2520.0,         1.0 / 120960.0,
-                                       -1.0 / 9979200.0,    1.0 / 1245404160.0,    -1.0 / 217945728000.0,
-                                       1.0 / 50812489728000.0};
+inline constexpr double kQ3Series[] = {
+    1.0 / 120.0, -1.0 / 2520.0, 1.0 / 120960.0, -1.0 / 9979200.0, 1.0 / 1245404160.0,
+    -1.0 / 217945728000.0, 1.0 / 50812489728000.0};
+// clang-format on
 
 }  // namespace detail
 
@@ -28,7 +30,7 @@ inline constexpr double kQ3Series[] = {1.0 / 120.0,         -1.0 / 2520.0,      
 ///   J_l(xi)     = [[J_l(w), 0], [Q(w, v), J_l(w)]]          (Exp(xi+d) ~ Exp(J_l d) Exp(xi))
 ///   J_l^-1(xi)  = [[J_l^-1(w), 0], [-J_l^-1(w) Q J_l^-1(w), J_l^-1(w)]]
 ///   Q(w, v)     = V/2 + c1 (WV + VW + WVW) + c2 (WWV + VWW - 3 WVW) + c3 (WVWW + WWVW)
-///   c1, c2, c3  = (th - sin th)/th^3, (th^2 + 2 cos th - 2)/(2 th^4), (2th - 3 sin th + th cos th)/(2 th^5)
+///   c1..c3      = (th-sin th)/th^3, (th^2+2cos th-2)/(2th^4), (2th-3sin th+th cos th)/(2th^5)
 ///   J_r(xi)     = J_l(-xi),  J_r^-1(xi) = J_l^-1(-xi)          (Exp(xi+d) ~ Exp(xi) Exp(J_r d))
 ///   interpolate = a Exp(t Log(a^-1 b))
 template <typename S>

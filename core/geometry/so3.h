@@ -14,26 +14,29 @@ namespace detail {
 // exact to double precision up to th = 0.5, where the closed forms are already accurate.
 inline constexpr double kSeriesThetaSq = 0.25;
 
-// Taylor coefficients (of th^0, th^2, ..., th^12) of the functions named after them.
-inline constexpr double kCosHalfSeries[] = {1.0,           -1.0 / 8.0,           1.0 / 384.0,
-                                            -1.0 / 46080.0, 1.0 / 10321920.0,   -1.0 / 3715891200.0,
-                                            1.0 / 1961990553600.0};
+// Taylor coefficients (of th^0, th^2, ..., th^12) of the function in the comment above each.
+// clang-format off
+// cos(th/2)
+inline constexpr double kCosHalfSeries[] = {
+    1.0, -1.0 / 8.0, 1.0 / 384.0, -1.0 / 46080.0, 1.0 / 10321920.0, -1.0 / 3715891200.0,
+    1.0 / 1961990553600.0};
 // sin(th/2) / th
 inline constexpr double kSinHalfOverThetaSeries[] = {
-    1.0 / 2.0,         -1.0 / 48.0,          1.0 / 3840.0,          -1.0 / 645120.0,
-    1.0 / 185794560.0, -1.0 / 81749606400.0, 1.0 / 51011754393600.0};
+    1.0 / 2.0, -1.0 / 48.0, 1.0 / 3840.0, -1.0 / 645120.0, 1.0 / 185794560.0,
+    -1.0 / 81749606400.0, 1.0 / 51011754393600.0};
 // (1 - cos th) / th^2
 inline constexpr double kOneMinusCosSeries[] = {
-    1.0 / 2.0,          -1.0 / 24.0,          1.0 / 720.0,          -1.0 / 40320.0,
-    1.0 / 3628800.0,    -1.0 / 479001600.0,   1.0 / 87178291200.0};
+    1.0 / 2.0, -1.0 / 24.0, 1.0 / 720.0, -1.0 / 40320.0, 1.0 / 3628800.0, -1.0 / 479001600.0,
+    1.0 / 87178291200.0};
 // (th - sin th) / th^3
 inline constexpr double kThetaMinusSinSeries[] = {
-    1.0 / 6.0,          -1.0 / 120.0,          1.0 / 5040.0,           -1.0 / 362880.0,
-    1.0 / 39916800.0,   -1.0 / 6227020800.0,   1.0 / 1307674368000.0};
+    1.0 / 6.0, -1.0 / 120.0, 1.0 / 5040.0, -1.0 / 362880.0, 1.0 / 39916800.0,
+    -1.0 / 6227020800.0, 1.0 / 1307674368000.0};
 // 1/th^2 - cot(th/2) / (2 th)
 inline constexpr double kInverseJacobianSeries[] = {
-    1.0 / 12.0,         1.0 / 720.0,               1.0 / 30240.0,        1.0 / 1209600.0,
-    1.0 / 47900160.0,   691.0 / 1307674368000.0,   1.0 / 74724249600.0};
+    1.0 / 12.0, 1.0 / 720.0, 1.0 / 30240.0, 1.0 / 1209600.0, 1.0 / 47900160.0,
+    691.0 / 1307674368000.0, 1.0 / 74724249600.0};
+// clang-format on
 
 // log() divides by |v| = sin(th/2) of the quaternion; 2 atan2(n, w) / n is accurate in floating
 // point for any n > 0, the series only avoids 0/0 and the cancelling Jet derivative near n = 0.
@@ -94,9 +97,9 @@ class SO3 {
       imag_factor = sin(half) / theta;
     }
     // Unit to rounding by construction; skipping normalization keeps Jet derivatives exact.
-    return SO3(Quat(real, imag_factor * omega.x(), imag_factor * omega.y(),
-                    imag_factor * omega.z()),
-               Unit{});
+    return SO3(
+        Quat(real, imag_factor * omega.x(), imag_factor * omega.y(), imag_factor * omega.z()),
+        Unit{});
   }
 
   Vec3 log() const {

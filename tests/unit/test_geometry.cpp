@@ -73,10 +73,9 @@ std::string str(const Eigen::MatrixBase<V>& v) {
 template <typename S, typename Pred>
 std::vector<Eigen::Vector3d> rotationVectors(Pred keep) {
   const double near_pi = kPi - Tol<S>::kNearPi;
-  const std::vector<double> angles = {0.0,       1e-9,        1e-5,        1e-3,       0.3,
-                                      0.5 - 1e-7, 0.5 + 1e-7, 1.0,         2.0,        3.0,
-                                      kPi - 1e-3, near_pi,    kPi,         kPi + 0.5,  1.5 * kPi,
-                                      2.0 * kPi,  2.0 * kPi + 0.3, 10.0};
+  const std::vector<double> angles = {
+      0.0,        1e-9,    1e-5, 1e-3,      0.3,       0.5 - 1e-7, 0.5 + 1e-7,      1.0, 2.0, 3.0,
+      kPi - 1e-3, near_pi, kPi,  kPi + 0.5, 1.5 * kPi, 2.0 * kPi,  2.0 * kPi + 0.3, 10.0};
   const std::vector<Eigen::Vector3d> axes = {
       Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), Eigen::Vector3d::UnitZ(),
       Eigen::Vector3d(1.0, -2.0, 3.0).normalized(), Eigen::Vector3d(-0.3, 0.2, 0.9).normalized()};
@@ -89,7 +88,8 @@ std::vector<Eigen::Vector3d> rotationVectors(Pred keep) {
   std::normal_distribution<double> normal;
   std::uniform_real_distribution<double> uniform(0.0, kPi);
   for (int i = 0; i < 30; ++i) {
-    const Eigen::Vector3d axis = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d axis =
+        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
     const double angle = uniform(rng);
     if (keep(angle)) out.push_back(angle * axis);
   }
@@ -253,9 +253,11 @@ TYPED_TEST(LieGroupTest, Inverse) {
 
 TYPED_TEST(LieGroupTest, Associativity) {
   using G = TypeParam;
-  const auto a = randomElements<G>(20, 1), b = randomElements<G>(20, 2), c = randomElements<G>(20, 3);
+  const auto a = randomElements<G>(20, 1), b = randomElements<G>(20, 2),
+             c = randomElements<G>(20, 3);
   for (std::size_t i = 0; i < a.size(); ++i) {
-    EXPECT_TRUE(isNear(((a[i] * b[i]) * c[i]).matrix(), (a[i] * (b[i] * c[i])).matrix(), this->kEq));
+    EXPECT_TRUE(
+        isNear(((a[i] * b[i]) * c[i]).matrix(), (a[i] * (b[i] * c[i])).matrix(), this->kEq));
   }
 }
 
@@ -278,11 +280,11 @@ TYPED_TEST(LieGroupTest, AdjointConjugatesExp) {
     const G& g = gs[i];
     const auto& x = xs[(7 * i) % xs.size()];
     // Defining relation, in the group and in the Lie algebra.
-    EXPECT_TRUE(isNear((g * G::exp(x) * g.inverse()).matrix(), G::exp(g.adjoint() * x).matrix(),
-                       this->kEq))
+    EXPECT_TRUE(
+        isNear((g * G::exp(x) * g.inverse()).matrix(), G::exp(g.adjoint() * x).matrix(), this->kEq))
         << str(x);
-    EXPECT_TRUE(isNear(G::hat(g.adjoint() * x), g.matrix() * G::hat(x) * g.inverse().matrix(),
-                       this->kEq));
+    EXPECT_TRUE(
+        isNear(G::hat(g.adjoint() * x), g.matrix() * G::hat(x) * g.inverse().matrix(), this->kEq));
     // Ad is a homomorphism.
     EXPECT_TRUE(isNear((g * hs[i]).adjoint(), g.adjoint() * hs[i].adjoint(), this->kEq));
     EXPECT_TRUE(isNear(g.inverse().adjoint(), g.adjoint().inverse(), this->kEq));
@@ -304,8 +306,8 @@ TYPED_TEST(LieGroupTest, LeftJacobianMatchesNumeric) {
   using G = TypeParam;
   for (const auto& x : allTangents<G>()) {
     const G inv = G::exp(x).inverse();
-    const auto numeric =
-        numericJacobian<G>([&](const typename G::Tangent& d) { return (G::exp(x + d) * inv).log(); });
+    const auto numeric = numericJacobian<G>(
+        [&](const typename G::Tangent& d) { return (G::exp(x + d) * inv).log(); });
     EXPECT_TRUE(isNear(G::leftJacobian(x), numeric, this->kNumDiff)) << str(x);
   }
 }
@@ -315,8 +317,8 @@ TYPED_TEST(LieGroupTest, RightJacobianMatchesNumeric) {
   using G = TypeParam;
   for (const auto& x : allTangents<G>()) {
     const G inv = G::exp(x).inverse();
-    const auto numeric =
-        numericJacobian<G>([&](const typename G::Tangent& d) { return (inv * G::exp(x + d)).log(); });
+    const auto numeric = numericJacobian<G>(
+        [&](const typename G::Tangent& d) { return (inv * G::exp(x + d)).log(); });
     EXPECT_TRUE(isNear(G::rightJacobian(x), numeric, this->kNumDiff)) << str(x);
   }
 }
@@ -353,7 +355,8 @@ TYPED_TEST(LieGroupTest, JacobianTimesInverseIsIdentity) {
   for (const auto& x : tangentsAwayFrom2Pi<G>()) {
     EXPECT_TRUE(isNear(G::leftJacobian(x) * G::leftJacobianInverse(x), Jac::Identity(), this->kEq))
         << str(x);
-    EXPECT_TRUE(isNear(G::rightJacobianInverse(x) * G::rightJacobian(x), Jac::Identity(), this->kEq))
+    EXPECT_TRUE(
+        isNear(G::rightJacobianInverse(x) * G::rightJacobian(x), Jac::Identity(), this->kEq))
         << str(x);
   }
 }
@@ -447,8 +450,8 @@ Eigen::Vector3d rodriguesLog(const Eigen::Matrix3d& R) {
 TYPED_TEST(SO3Test, ExpMatchesRodrigues) {
   using S = TypeParam;
   for (const auto& w : tangents<SO3<S>>([](double) { return true; })) {
-    EXPECT_TRUE(isNear(SO3<S>::exp(w).matrix(), rodriguesExp(w.template cast<double>()),
-                       Tol<S>::kOracle))
+    EXPECT_TRUE(
+        isNear(SO3<S>::exp(w).matrix(), rodriguesExp(w.template cast<double>()), Tol<S>::kOracle))
         << str(w);
   }
 }
@@ -485,8 +488,8 @@ TYPED_TEST(SO3Test, LogAtAndBeyondPi) {
   EXPECT_TRUE(isNear(half_turn.cwiseAbs(), Vec3(S(kPi), S(0), S(0)), Tol<S>::kEq));
   // Just past pi (quaternion w < 0) the log flips to the short way round.
   const S beyond = S(0.01);
-  EXPECT_TRUE(isNear(SO3<S>::exp((S(kPi) + beyond) * axis).log(), -(S(kPi) - beyond) * axis,
-                     Tol<S>::kEq));
+  EXPECT_TRUE(
+      isNear(SO3<S>::exp((S(kPi) + beyond) * axis).log(), -(S(kPi) - beyond) * axis, Tol<S>::kEq));
   // A full turn is the identity (q = -1).
   EXPECT_TRUE(isNear(SO3<S>::exp(S(2 * kPi) * axis).log(), Vec3::Zero(), Tol<S>::kEq));
 }
@@ -551,8 +554,8 @@ TEST(SO3Series, ContinuousAtSwitch) {
   EXPECT_TRUE(isNear(SO3d::leftJacobianInverse(below), SO3d::leftJacobianInverse(above), 5e-14));
   // log switches on |v|^2 = sin^2(th/2) = 1e-4.
   const double th = 2.0 * std::asin(1e-2);
-  EXPECT_TRUE(isNear(SO3d::exp((th - 1e-14) * axis).log(), SO3d::exp((th + 1e-14) * axis).log(),
-                     5e-14));
+  EXPECT_TRUE(
+      isNear(SO3d::exp((th - 1e-14) * axis).log(), SO3d::exp((th + 1e-14) * axis).log(), 5e-14));
 }
 
 // ---------------------------------------------------------------------------------------------
