@@ -159,6 +159,43 @@ inline float texel(const uint8_t* face_texels, int n, float fx, float fy) {
   return (top + wy * (bot - top)) * (1.0f / 255.0f);
 }
 
+// Eight pixels of a uniform block row at once (GCC vector extensions: SSE2 or NEON, whatever
+// the target has). The texture reads are gathers done lane by lane; the rest is vector math.
+// Same arithmetic as the scalar shade() path, so both agree to float rounding.
+typedef float v8f __attribute__((vector_size(32)));
+typedef int v8i __attribute__((vector_size(32)));
+
+inline void shadeSpan8(const uint8_t* ft, int n, const uint8_t* detail, int dn, float spec,
+                       float fx, float fy, float du, float dv, float cs, float it, float sfx,
+                       float sfy, float sdu, float sdv, float scs, float sit, const float* gain,
+                       float* out) {
+  const v8f lane = {0, 1, 2, 3, 4, 5, 6, 7};
+  const v8f vfx = fx + lane * sfx, vfy = fy + lane * sfy;
+  const v8f vdu = du + lane * sdu + static_cast<float>(1 << 20);
+  const v8f vdv = dv + lane * sdv + static_cast<float>(1 << 20);
+  const v8f c = cs + lane * scs, inv_t2 = it + lane * sit;
+  const v8i ix = __builtin_convertvector(vfx, v8i), iy = __builtin_convertvector(vfy, v8i);
+  const v8f wx = vfx - __builtin_convertvector(ix, v8f), wy = vfy - __builtin_convertvector(iy, v8f);
+  const v8i jx = __builtin_convertvector(vdu, v8i) & (dn - 1);
+  const v8i jy = __builtin_convertvector(vdv, v8i) & (dn - 1);
+  v8i a, b, cc, d, f;
+  for (int l = 0; l < 8; ++l) {
+    const uint8_t* p = ft + iy[l] * n + ix[l];
+    a[l] = p[0], b[l] = p[1], cc[l] = p[n], d[l] = p[n + 1];
+    f[l] = detail[jy[l] * dn + jx[l]];
+  }
+  const v8f pa = __builtin_convertvector(a, v8f), pb = __builtin_convertvector(b, v8f);
+  const v8f pc = __builtin_convertvector(cc, v8f), pd = __builtin_convertvector(d, v8f);
+  const v8f fine = __builtin_convertvector(f, v8f) * (1.0f / 255.0f);
+  const v8f top = pa + wx * (pb - pa), bot = pc + wx * (pd - pc);
+  const v8f albedo = (top + wy * (bot - top)) * (1.0f / 255.0f) * (0.78f + 0.44f * fine);
+  const v8f c2 = c * c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
+  v8f g;
+  __builtin_memcpy(&g, gain, sizeof g);
+  const v8f v = g * (albedo * c + spec * c32 * (0.4f + fine)) * inv_t2;
+  __builtin_memcpy(out, &v, sizeof v);
+}
+
 }  // namespace
 
 void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE3d& T_w_c,
@@ -358,15 +395,15 @@ void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE
       const RaySample& b = grid[j * gw + k + 1];
       const RaySample& c = grid[(j + 1) * gw + k];
       const RaySample& d = grid[(j + 1) * gw + k + 1];
-      const bool uniform = a.face >= 0 && a.obj == b.obj && a.obj == c.obj && a.obj == d.obj &&
+      const bool uniform = a.obj == b.obj && a.obj == c.obj && a.obj == d.obj &&
                            a.face == b.face && a.face == c.face && a.face == d.face;
       if (!uniform) {
         for (int y = y0; y < y_end; ++y)
           for (int x = x0; x < x_end; ++x) exact(x, y);
         continue;
       }
-      int tn;
-      const uint8_t* ft = faceOf(a.obj, a.face, &tn);
+      int tn = 0;
+      const uint8_t* ft = a.face >= 0 ? faceOf(a.obj, a.face, &tn) : nullptr;
       const float inv_w = 1.0f / static_cast<float>(x1 - x0), inv_h = 1.0f / static_cast<float>(y1 - y0);
       for (int y = y0; y < y_end; ++y) {
         const float wy = (y - y0) * inv_h;
@@ -378,6 +415,23 @@ void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE
                     sdu = (lerp(b.du, d.du) - du) * inv_w, sdv = (lerp(b.dv, d.dv) - dv) * inv_w,
                     scs = (lerp(b.c, d.c) - cs) * inv_w, sit = (lerp(b.inv_t2, d.inv_t2) - it) * inv_w;
         const size_t row = static_cast<size_t>(y) * eye.width;
+        if (a.face < 0) {  // one instrument: interpolate its axial coordinate too
+          RaySample r = a;
+          r.axial = lerp(a.axial, c.axial);
+          const float sax = (lerp(b.axial, d.axial) - r.axial) * inv_w;
+          for (int x = x0; x < x_end; ++x) {
+            r.c = cs, r.inv_t2 = it;
+            const float v = eye.gain[row + x] * shadeInstrument(r) * it;
+            accum[row + x] = add ? accum[row + x] + v : v;
+            cs += scs, it += sit, r.axial += sax;
+          }
+          continue;
+        }
+        if (x_end - x0 == kStep && !add) {
+          shadeSpan8(ft, tn, detail, dn, spec, fx, fy, du, dv, cs, it, sfx, sfy, sdu, sdv, scs, sit,
+                     &eye.gain[row + x0], &accum[row + x0]);
+          continue;
+        }
         for (int x = x0; x < x_end; ++x) {
           const float v = eye.gain[row + x] * shade(ft, tn, fx, fy, du, dv, cs) * it;
           accum[row + x] = add ? accum[row + x] + v : v;
@@ -405,9 +459,16 @@ void StereoRenderer::finish(const Eye& eye, const SceneState& state, const float
     const size_t start = hash32(seed + static_cast<uint32_t>(y) * 0x9E3779B1U) & mask;
     const float* noise = noise_.data() + std::min(start, noise_.size() - eye.width);
     if (smoke > 0 || fog > 0) {
+      // The haze varies over ~8 px (one smoke texel): sample it every 8 px, interpolate between.
+      float s0 = sampleWrap(st, sn, drift, y * 0.12f - 0.5f * drift), s1 = s0, ds = 0;
       for (int x = 0; x < eye.width; ++x) {
+        if ((x & 7) == 0) {
+          s0 = s1;
+          s1 = sampleWrap(st, sn, (x + 8) * 0.12f + drift, y * 0.12f - 0.5f * drift);
+          ds = (s1 - s0) * 0.125f;
+        }
         float v = std::min(src[x] * scale, 255.0f);
-        const float s = sampleWrap(st, sn, x * 0.12f + drift, y * 0.12f - 0.5f * drift);
+        const float s = s0 + ds * static_cast<float>(x & 7);
         const float beta = smoke * (0.55f + 0.45f * s);
         v = (1 - beta) * v + beta * (150.0f + 40.0f * s);
         v = (1 - fog) * v + fog * (185.0f + 15.0f * s);

@@ -161,6 +161,10 @@ AbdomenScene::AbdomenScene(const SceneOptions& scene, const DisturbanceOptions& 
     organs_.push_back(s);
     textures_.push_back(makeTissue(std::max(64, scene.texture_size / 2), 0.5 + 0.25 * u01(rng), rng));
   }
+  detail_n_ = 512;
+  detail_ = toBytes(tileableNoise(detail_n_, 1.2, rng), 0.5, 0.5);
+  smoke_n_ = 256;
+  smoke_ = toBytes(tileableNoise(smoke_n_, 18.0, rng), 0.5, 0.5);
   // Ports of other instruments on the abdominal wall, around the camera's trocar.
   for (int i = 0; i < dist.instruments; ++i) {
     const double ang = M_PI * 0.5 + M_PI * i + 0.4 * u01(rng);
@@ -170,10 +174,6 @@ AbdomenScene::AbdomenScene(const SceneOptions& scene, const DisturbanceOptions& 
     ports_.emplace_back(p.x(), p.y(), -H + H * std::sqrt(std::max(0.0, q)));
     port_phase_.push_back(u01(rng) * 2 * M_PI);
   }
-  detail_n_ = 512;
-  detail_ = toBytes(tileableNoise(detail_n_, 1.2, rng), 0.5, 0.5);
-  smoke_n_ = 256;
-  smoke_ = toBytes(tileableNoise(smoke_n_, 18.0, rng), 0.5, 0.5);
 }
 
 SceneState AbdomenScene::state(double t) const {

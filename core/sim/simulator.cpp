@@ -111,8 +111,8 @@ ImuIntrinsics Simulator::imuIntrinsicsAt(int b, int64_t t) const {
 
 Eigen::Vector3d Simulator::omega_c(int64_t t) const { return traj_->omega_c(seconds(t)); }
 
-double Simulator::centreDepth(int64_t t) const {
-  return renderer_->rayDistance(scene_->state(seconds(t)), T_w_c(t), Eigen::Vector3d::UnitZ());
+double Simulator::rayDistance(int64_t t, const Eigen::Vector3d& ray_c0) const {
+  return renderer_->rayDistance(scene_->state(seconds(t)), T_w_c(t), ray_c0);
 }
 
 bool Simulator::next(SimEvent& e) {

@@ -66,7 +66,9 @@ class Simulator {
   /// True angular velocity of c0 in c0 (rad/s).
   Eigen::Vector3d omega_c(int64_t t_true_ns) const;
   /// Distance from c0 along its optical axis to the first surface (m).
-  double centreDepth(int64_t t_true_ns) const;
+  double centreDepth(int64_t t_true_ns) const { return rayDistance(t_true_ns, Eigen::Vector3d::UnitZ()); }
+  /// Distance from c0 along the ray ray_c0 to the cavity wall or an organ (m).
+  double rayDistance(int64_t t_true_ns, const Eigen::Vector3d& ray_c0) const;
 
   /// Next event in stamp order; false when the sequence is over.
   bool next(SimEvent& e);

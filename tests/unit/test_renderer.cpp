@@ -1,0 +1,109 @@
+// The rendered images: textured enough to track, consistent with the stereo geometry, and
+// degraded where the scenario says so.
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+#include <random>
+
+#include "core/sim/scenario.h"
+#include "core/sim/simulator.h"
+
+using namespace trocar;
+
+namespace {
+cv::Mat mat(const ImageU8& im) { return cv::Mat(im.height, im.width, CV_8UC1, im.data, im.stride); }
+
+double contrast(const ImageU8& im) {
+  cv::Mat lap;
+  cv::Laplacian(mat(im), lap, CV_32F, 3);
+  cv::Scalar mean, sd;
+  cv::meanStdDev(lap, mean, sd);
+  return sd[0];
+}
+
+double ncc(const cv::Mat& a, const cv::Mat& b) {
+  cv::Mat r;
+  cv::matchTemplate(a, b, r, cv::TM_CCOEFF_NORMED);
+  return r.at<float>(0, 0);
+}
+}  // namespace
+
+TEST(Renderer, StereoPairAgreesWithTheGeometry) {
+  const Scenario sc = loadScenario("sweep", {"camera.width=640", "camera.height=360",
+                                             "render.noise_sigma=1", "duration_s=2"});
+  Simulator sim(sc);
+  StereoFrame f;
+  sim.renderFrame(30, f);
+  const int64_t t = sim.frameTime(30);
+  const cv::Mat L = mat(f.left), R = mat(f.right);
+  const cv::Scalar m = cv::mean(L);
+  EXPECT_GT(m[0], 40);
+  EXPECT_LT(m[0], 220);
+  EXPECT_GT(contrast(f.left), 4.0);
+  // A point seen at u0 in c0 at its rendered depth must look the same at its projection in c1.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> ux(60, 580), uy(50, 310);
+  const SE3d T_c1_c0 = sim.rig().T_c0_c1.inverse();
+  double good = 0, shifted = 0;
+  int n = 0;
+  for (int k = 0; k < 60; ++k) {
+    const Eigen::Vector2d u0(std::round(ux(rng)), std::round(uy(rng)));
+    Eigen::Vector3d ray;
+    ASSERT_TRUE(sim.rig().cam0.unproject(u0, &ray));
+    const Eigen::Vector3d p_c0 = sim.rayDistance(t, ray) * ray;
+    Eigen::Vector2d u1;
+    ASSERT_TRUE(sim.rig().cam1.project(T_c1_c0 * p_c0, &u1, nullptr));
+    const int r = 7;
+    const cv::Rect a(static_cast<int>(u0.x()) - r, static_cast<int>(u0.y()) - r, 2 * r + 1, 2 * r + 1);
+    const cv::Rect b(static_cast<int>(std::round(u1.x())) - r, static_cast<int>(std::round(u1.y())) - r,
+                     2 * r + 1, 2 * r + 1);
+    const cv::Rect c = b + cv::Point(5, 0);
+    const cv::Rect img(0, 0, R.cols, R.rows);
+    if ((b & img) != b || (c & img) != c) continue;
+    good += ncc(L(a), R(b));
+    shifted += ncc(L(a), R(c));
+    ++n;
+  }
+  ASSERT_GT(n, 40);
+  EXPECT_GT(good / n, 0.8) << "shifted " << shifted / n;
+  EXPECT_LT(shifted / n, good / n - 0.2);
+  // The disparity is that of tissue at 3–20 cm with a 4.5 mm baseline: a few pixels to tens.
+}
+
+TEST(Renderer, OcclusionAndSmokeDegradeTheImage) {
+  const Scenario occ = loadScenario("occlusion", {"camera.width=320", "camera.height=180"});
+  Simulator so(occ);
+  StereoFrame clear, fogged;
+  so.renderFrame(60, clear);                                  // t = 1 s
+  so.renderFrame(static_cast<int64_t>(3.5 * 60), fogged);     // inside the 1 s occlusion at 3 s
+  EXPECT_GT(contrast(clear.left), 3 * contrast(fogged.left));
+  const Scenario sm = loadScenario("smoke", {"camera.width=320", "camera.height=180"});
+  Simulator ss(sm);
+  StereoFrame before, smoky;
+  ss.renderFrame(60, before);
+  ss.renderFrame(7 * 60, smoky);
+  cv::Scalar m0, s0, m1, s1;
+  cv::meanStdDev(mat(before.left), m0, s0);
+  cv::meanStdDev(mat(smoky.left), m1, s1);
+  EXPECT_LT(s1[0], 0.7 * s0[0]);  // contrast loss
+}
+
+TEST(Renderer, InstrumentsAppearInTheirScenarios) {
+  // Same motion and seed with and without instruments: the images differ only where one is.
+  const std::vector<std::string> o = {"camera.width=320", "camera.height=180", "render.noise_sigma=0"};
+  Scenario with = loadScenario("occlusion", o), without = with;
+  without.disturbances.instruments = 0;
+  Simulator a(with), b(without);
+  int frames_with_instrument = 0;
+  for (int64_t k = 0; k < a.frameCount(); k += 30) {
+    StereoFrame fa, fb;
+    a.renderFrame(k, fa);
+    b.renderFrame(k, fb);
+    cv::Mat diff;
+    cv::absdiff(mat(fa.left), mat(fb.left), diff);
+    const double changed = cv::countNonZero(diff > 10) / static_cast<double>(diff.total());
+    EXPECT_LT(changed, 0.5);  // an instrument near the lens can fill a third of the view
+    if (changed > 0.005) ++frames_with_instrument;
+  }
+  EXPECT_GT(frames_with_instrument, 3);
+}
