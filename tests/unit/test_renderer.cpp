@@ -107,3 +107,18 @@ TEST(Renderer, InstrumentsAppearInTheirScenarios) {
   }
   EXPECT_GT(frames_with_instrument, 3);
 }
+
+TEST(Renderer, MotionBlurSmearsFastMotion) {
+  // During the fast swing of fast-lateral, averaging the exposure blurs the image.
+  const std::vector<std::string> o = {"camera.width=320", "camera.height=180", "render.noise_sigma=0",
+                                      "camera.exposure_s=0.016"};
+  Scenario sharp = loadScenario("fast-lateral", o), blurred = sharp;
+  blurred.render.motion_blur_samples = 8;
+  Simulator a(sharp), b(blurred);
+  StereoFrame fa, fb;
+  const int64_t k = static_cast<int64_t>(3.2 * 60);  // mid-swing, ~60 deg/s
+  ASSERT_GT(a.omega_c(a.frameTime(k)).norm(), 0.5);
+  a.renderFrame(k, fa);
+  b.renderFrame(k, fb);
+  EXPECT_LT(contrast(fb.left), 0.8 * contrast(fa.left));
+}
