@@ -20,4 +20,4 @@ RUN apt-get update -qq \
 COPY --from=build /build/bin/ /usr/local/bin/
 USER trocar
 WORKDIR /var/lib/trocar
-CMD ["sh", "-c", "trocar simulate --scenario occlusion --seconds 3 --resolution 960x540 --out demo --force --quiet && trocar info demo"]
+CMD ["sh", "-c", "trocar simulate --scenario occlusion --seconds 5 --resolution 960x540 --out demo --force --quiet && trocar info demo"]

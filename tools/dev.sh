@@ -16,7 +16,7 @@ cmake --build "$build" -j"$(nproc)"
 case "$what" in
   demo)
     # Until the odometry lands: simulate a short sequence and read it back.
-    "$build"/bin/trocar simulate --scenario occlusion --seconds 3 --resolution 960x540 \
+    "$build"/bin/trocar simulate --scenario occlusion --seconds 5 --resolution 960x540 \
       --out "$build"/demo-sequence --force
     "$build"/bin/trocar info "$build"/demo-sequence
     ;;
