@@ -35,14 +35,13 @@ inline uint32_t hash32(uint32_t x) {
 struct FrameObject {
   int kind;  // 0 sphere, 1 instrument
   const CubeTexture* tex;
-  float cx, cy, cz, r;             // sphere centre/radius, or instrument entry/radius
-  float ax, ay, az, len;           // instrument axis and length
-  float ocx, ocy, ocz, cterm;      // sphere: o - c and |o-c|² - r²
-  float dir_x, dir_y, dir_z;       // bounding-sphere direction in camera frame
+  float cx, cy, cz, r;         // sphere centre/radius, or instrument entry/radius
+  float ax, ay, az, len;       // instrument axis and length
+  float ocx, ocy, ocz, cterm;  // sphere: o - c and |o-c|² - r²
+  float dir_x, dir_y, dir_z;   // bounding-sphere direction in camera frame
   float cos_a, sin_a;
   bool always;
 };
-
 
 }  // namespace
 
@@ -55,7 +54,8 @@ StereoRenderer::StereoRenderer(const AbdomenScene& scene, const StereoRig& rig,
   for (float& n : noise_) {
     // Irwin–Hall sum of 4 uniform bytes: mean 510, σ = 255·sqrt(4/12) ≈ 147.2.
     h = hash32(h + 0x9E3779B9u);
-    const float u = static_cast<float>((h & 0xFF) + ((h >> 8) & 0xFF) + ((h >> 16) & 0xFF) + (h >> 24));
+    const float u =
+        static_cast<float>((h & 0xFF) + ((h >> 8) & 0xFF) + ((h >> 16) & 0xFF) + (h >> 24));
     n = (u - 510.0f) * static_cast<float>(options.noise_sigma / 147.22);
   }
   setupEye(eyes_[0], rig.cam0, SE3d());
@@ -85,7 +85,8 @@ void StereoRenderer::setupEye(Eye& eye, const PinholeRadtan& cam, const SE3d& T_
   }
   for (int y0 = 0; y0 < cam.height; y0 += kTile) {
     for (int x0 = 0; x0 < cam.width; x0 += kTile) {
-      Tile t{x0, y0, std::min(x0 + kTile, cam.width), std::min(y0 + kTile, cam.height), 0, 0, 0, 1, 0};
+      Tile t{x0, y0, std::min(x0 + kTile, cam.width), std::min(y0 + kTile, cam.height), 0, 0, 0,
+             1,  0};
       Eigen::Vector3d c = Eigen::Vector3d::Zero();
       for (int y = t.y0; y < t.y1; ++y)
         for (int x = t.x0; x < t.x1; ++x) {
@@ -100,7 +101,8 @@ void StereoRenderer::setupEye(Eye& eye, const PinholeRadtan& cam, const SE3d& T_
           min_cos = std::min(min_cos, c.dot(Eigen::Vector3d(eye.rx[i], eye.ry[i], eye.rz[i])));
         }
       const double beta = std::acos(std::clamp(min_cos, -1.0, 1.0)) + 1e-3;
-      t.cx = static_cast<float>(c.x()), t.cy = static_cast<float>(c.y()), t.cz = static_cast<float>(c.z());
+      t.cx = static_cast<float>(c.x()), t.cy = static_cast<float>(c.y()),
+      t.cz = static_cast<float>(c.z());
       t.cos_b = static_cast<float>(std::cos(beta)), t.sin_b = static_cast<float>(std::sin(beta));
       eye.tiles.push_back(t);
     }
@@ -126,8 +128,8 @@ namespace {
 /// What a ray sees, before texturing: enough to shade it, and linear enough across a few
 /// pixels to be interpolated (texel and detail coordinates, cos θ, 1/d²).
 struct RaySample {
-  int obj;    // -1 cavity wall, else index into the frame's objects
-  int face;   // cube face (surfaces), -1 for instruments
+  int obj;   // -1 cavity wall, else index into the frame's objects
+  int face;  // cube face (surfaces), -1 for instruments
   float fx, fy, du, dv, c, inv_t2, axial;
 };
 
@@ -175,15 +177,21 @@ inline void shadeSpan8(const uint8_t* ft, int n, const uint8_t* detail, int dn, 
   const v8f vdv = dv + lane * sdv + static_cast<float>(1 << 20);
   const v8f c = cs + lane * scs, inv_t2 = it + lane * sit;
   const v8i ix = __builtin_convertvector(vfx, v8i), iy = __builtin_convertvector(vfy, v8i);
-  const v8f wx = vfx - __builtin_convertvector(ix, v8f), wy = vfy - __builtin_convertvector(iy, v8f);
+  const v8f wx = vfx - __builtin_convertvector(ix, v8f),
+            wy = vfy - __builtin_convertvector(iy, v8f);
   const v8i jx = __builtin_convertvector(vdu, v8i) & (dn - 1);
   const v8i jy = __builtin_convertvector(vdv, v8i) & (dn - 1);
-  v8i a, b, cc, d, f;
-  for (int l = 0; l < 8; ++l) {
-    const uint8_t* p = ft + iy[l] * n + ix[l];
-    a[l] = p[0], b[l] = p[1], cc[l] = p[n], d[l] = p[n + 1];
-    f[l] = detail[jy[l] * dn + jx[l]];
-  }
+  // Gathers built from scalars in registers (lane-wise stores into a vector, then a vector
+  // load, would stall on store forwarding).
+  const uint8_t* p[8];
+  const uint8_t* q[8];
+  for (int l = 0; l < 8; ++l) p[l] = ft + iy[l] * n + ix[l], q[l] = detail + jy[l] * dn + jx[l];
+  const v8i a = {p[0][0], p[1][0], p[2][0], p[3][0], p[4][0], p[5][0], p[6][0], p[7][0]};
+  const v8i b = {p[0][1], p[1][1], p[2][1], p[3][1], p[4][1], p[5][1], p[6][1], p[7][1]};
+  const v8i cc = {p[0][n], p[1][n], p[2][n], p[3][n], p[4][n], p[5][n], p[6][n], p[7][n]};
+  const v8i d = {p[0][n + 1], p[1][n + 1], p[2][n + 1], p[3][n + 1],
+                 p[4][n + 1], p[5][n + 1], p[6][n + 1], p[7][n + 1]};
+  const v8i f = {q[0][0], q[1][0], q[2][0], q[3][0], q[4][0], q[5][0], q[6][0], q[7][0]};
   const v8f pa = __builtin_convertvector(a, v8f), pb = __builtin_convertvector(b, v8f);
   const v8f pc = __builtin_convertvector(cc, v8f), pd = __builtin_convertvector(d, v8f);
   const v8f fine = __builtin_convertvector(f, v8f) * (1.0f / 255.0f);
@@ -198,8 +206,8 @@ inline void shadeSpan8(const uint8_t* ft, int n, const uint8_t* detail, int dn, 
 
 }  // namespace
 
-void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE3d& T_w_c,
-                               bool add, float* accum) const {
+void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE3d& T_w_c, bool add,
+                               float* accum) const {
   const Eigen::Matrix3f R = T_w_c.so3().matrix().cast<float>();
   const Eigen::Vector3d o_w = T_w_c.translation();
   // Cavity ellipsoid in its unit-sphere space: p' = (p - c) / axes.
@@ -225,7 +233,8 @@ void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE
     const double dist = d_c.norm();
     f.always = dist <= radius * 1.001;
     const Eigen::Vector3d u = d_c / std::max(dist, 1e-9);
-    f.dir_x = static_cast<float>(u.x()), f.dir_y = static_cast<float>(u.y()), f.dir_z = static_cast<float>(u.z());
+    f.dir_x = static_cast<float>(u.x()), f.dir_y = static_cast<float>(u.y()),
+    f.dir_z = static_cast<float>(u.z());
     const double a = f.always ? M_PI : std::asin(radius / dist);
     f.cos_a = static_cast<float>(std::cos(a)), f.sin_a = static_cast<float>(std::sin(a));
   };
@@ -233,10 +242,12 @@ void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE
     FrameObject f{};
     f.kind = 0;
     f.tex = &scene_.textures()[s.texture];
-    f.cx = static_cast<float>(s.c_w.x()), f.cy = static_cast<float>(s.c_w.y()), f.cz = static_cast<float>(s.c_w.z());
+    f.cx = static_cast<float>(s.c_w.x()), f.cy = static_cast<float>(s.c_w.y()),
+    f.cz = static_cast<float>(s.c_w.z());
     f.r = static_cast<float>(s.r);
     const Eigen::Vector3d oc = o_w - s.c_w;
-    f.ocx = static_cast<float>(oc.x()), f.ocy = static_cast<float>(oc.y()), f.ocz = static_cast<float>(oc.z());
+    f.ocx = static_cast<float>(oc.x()), f.ocy = static_cast<float>(oc.y()),
+    f.ocz = static_cast<float>(oc.z());
     f.cterm = static_cast<float>(oc.squaredNorm() - s.r * s.r);
     cone(f, s.c_w, s.r);
     objs.push_back(f);
@@ -246,8 +257,10 @@ void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE
     FrameObject f{};
     f.kind = 1;
     const Eigen::Vector3d w = o_w - ins.entry_w;  // ray origin relative to the port
-    f.cx = static_cast<float>(w.x()), f.cy = static_cast<float>(w.y()), f.cz = static_cast<float>(w.z());
-    f.ax = static_cast<float>(ins.axis_w.x()), f.ay = static_cast<float>(ins.axis_w.y()), f.az = static_cast<float>(ins.axis_w.z());
+    f.cx = static_cast<float>(w.x()), f.cy = static_cast<float>(w.y()),
+    f.cz = static_cast<float>(w.z());
+    f.ax = static_cast<float>(ins.axis_w.x()), f.ay = static_cast<float>(ins.axis_w.y()),
+    f.az = static_cast<float>(ins.axis_w.z());
     f.len = static_cast<float>(ins.length);
     f.r = static_cast<float>(ins.r);
     cone(f, ins.entry_w + 0.5 * ins.length * ins.axis_w, 0.5 * ins.length + ins.r);
@@ -395,8 +408,8 @@ void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE
       const RaySample& b = grid[j * gw + k + 1];
       const RaySample& c = grid[(j + 1) * gw + k];
       const RaySample& d = grid[(j + 1) * gw + k + 1];
-      const bool uniform = a.obj == b.obj && a.obj == c.obj && a.obj == d.obj &&
-                           a.face == b.face && a.face == c.face && a.face == d.face;
+      const bool uniform = a.obj == b.obj && a.obj == c.obj && a.obj == d.obj && a.face == b.face &&
+                           a.face == c.face && a.face == d.face;
       if (!uniform) {
         for (int y = y0; y < y_end; ++y)
           for (int x = x0; x < x_end; ++x) exact(x, y);
@@ -404,7 +417,8 @@ void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE
       }
       int tn = 0;
       const uint8_t* ft = a.face >= 0 ? faceOf(a.obj, a.face, &tn) : nullptr;
-      const float inv_w = 1.0f / static_cast<float>(x1 - x0), inv_h = 1.0f / static_cast<float>(y1 - y0);
+      const float inv_w = 1.0f / static_cast<float>(x1 - x0),
+                  inv_h = 1.0f / static_cast<float>(y1 - y0);
       for (int y = y0; y < y_end; ++y) {
         const float wy = (y - y0) * inv_h;
         // Left and right edges of this row, then step along it.
@@ -413,7 +427,8 @@ void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE
               dv = lerp(a.dv, c.dv), cs = lerp(a.c, c.c), it = lerp(a.inv_t2, c.inv_t2);
         const float sfx = (lerp(b.fx, d.fx) - fx) * inv_w, sfy = (lerp(b.fy, d.fy) - fy) * inv_w,
                     sdu = (lerp(b.du, d.du) - du) * inv_w, sdv = (lerp(b.dv, d.dv) - dv) * inv_w,
-                    scs = (lerp(b.c, d.c) - cs) * inv_w, sit = (lerp(b.inv_t2, d.inv_t2) - it) * inv_w;
+                    scs = (lerp(b.c, d.c) - cs) * inv_w,
+                    sit = (lerp(b.inv_t2, d.inv_t2) - it) * inv_w;
         const size_t row = static_cast<size_t>(y) * eye.width;
         if (a.face < 0) {  // one instrument: interpolate its axial coordinate too
           RaySample r = a;
@@ -452,33 +467,41 @@ void StereoRenderer::finish(const Eye& eye, const SceneState& state, const float
   const int sn = scene_.smokeSize();
   const float drift = static_cast<float>(state.t_s) * 12.0f;
   const size_t mask = noise_.size() - 1;
+  const int w = eye.width;
+  const bool hazy = smoke > 0 || fog > 0;
+  std::vector<float> haze(hazy ? static_cast<size_t>(w) : 0);
+  // Branch-free clamps and restrict pointers, so these loops vectorise (a uint8_t store may
+  // alias anything otherwise).
+  auto clamp255 = [](float v) { return std::min(std::max(v, 0.0f), 255.0f); };
   for (int y = 0; y < eye.height; ++y) {
-    uint8_t* dst = out.row(y);
-    const float* src = accum + static_cast<size_t>(y) * eye.width;
+    uint8_t* __restrict dst = out.row(y);
+    const float* __restrict src = accum + static_cast<size_t>(y) * w;
     // Sensor noise: a window of the pre-drawn Gaussian table at a random place per row and frame.
     const size_t start = hash32(seed + static_cast<uint32_t>(y) * 0x9E3779B1U) & mask;
-    const float* noise = noise_.data() + std::min(start, noise_.size() - eye.width);
-    if (smoke > 0 || fog > 0) {
-      // The haze varies over ~8 px (one smoke texel): sample it every 8 px, interpolate between.
-      float s0 = sampleWrap(st, sn, drift, y * 0.12f - 0.5f * drift), s1 = s0, ds = 0;
-      for (int x = 0; x < eye.width; ++x) {
-        if ((x & 7) == 0) {
-          s0 = s1;
-          s1 = sampleWrap(st, sn, (x + 8) * 0.12f + drift, y * 0.12f - 0.5f * drift);
-          ds = (s1 - s0) * 0.125f;
-        }
-        float v = std::min(src[x] * scale, 255.0f);
-        const float s = s0 + ds * static_cast<float>(x & 7);
-        const float beta = smoke * (0.55f + 0.45f * s);
-        v = (1 - beta) * v + beta * (150.0f + 40.0f * s);
-        v = (1 - fog) * v + fog * (185.0f + 15.0f * s);
-        dst[x] = static_cast<uint8_t>(std::clamp(v + noise[x] + 0.5f, 0.0f, 255.0f));
+    const float* __restrict noise = noise_.data() + std::min(start, noise_.size() - w);
+    if (!hazy) {
+      for (int x = 0; x < w; ++x) {
+        dst[x] = static_cast<uint8_t>(clamp255(std::min(src[x] * scale, 255.0f) + noise[x] + 0.5f));
       }
-    } else {
-      for (int x = 0; x < eye.width; ++x) {
-        const float v = std::min(src[x] * scale, 255.0f) + noise[x] + 0.5f;
-        dst[x] = static_cast<uint8_t>(std::clamp(v, 0.0f, 255.0f));
-      }
+      continue;
+    }
+    // The haze varies over ~8 px (one smoke texel): sample it every 8 px, interpolate between.
+    const float yy = y * 0.12f - 0.5f * drift;
+    float* __restrict hs = haze.data();
+    float s0 = sampleWrap(st, sn, drift, yy);
+    for (int x0 = 0; x0 < w; x0 += 8) {
+      const float s1 = sampleWrap(st, sn, (x0 + 8) * 0.12f + drift, yy);
+      const float ds = (s1 - s0) * 0.125f;
+      for (int l = 0; l < 8 && x0 + l < w; ++l) hs[x0 + l] = s0 + ds * static_cast<float>(l);
+      s0 = s1;
+    }
+    for (int x = 0; x < w; ++x) {
+      const float h = hs[x];
+      float v = std::min(src[x] * scale, 255.0f);
+      const float beta = smoke * (0.55f + 0.45f * h);
+      v = (1 - beta) * v + beta * (150.0f + 40.0f * h);
+      v = (1 - fog) * v + fog * (185.0f + 15.0f * h);
+      dst[x] = static_cast<uint8_t>(clamp255(v + noise[x] + 0.5f));
     }
   }
 }
