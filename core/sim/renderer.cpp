@@ -112,13 +112,24 @@ void StereoRenderer::setupEye(Eye& eye, const PinholeRadtan& cam, const SE3d& T_
 void StereoRenderer::render(const SceneState& state, const std::vector<SE3d>& T_w_c0,
                             uint64_t noise_seed, ImageU8& left, ImageU8& right) {
   ImageU8* out[2] = {&left, &right};
+  // Auto-exposure, shared by both eyes as on a real stereo head: expose for the nearest of
+  // five rays around the centre (what saturates first), like a scope's highlight metering.
+  const SE3d& T = T_w_c0[T_w_c0.size() / 2];
+  double d = 1.0;
+  for (const Eigen::Vector3d& ray : {Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(0.3, 0.2, 1),
+                                     Eigen::Vector3d(-0.3, 0.2, 1), Eigen::Vector3d(0.3, -0.2, 1),
+                                     Eigen::Vector3d(-0.3, -0.2, 1)}) {
+    d = std::min(d, rayDistance(state, T, ray));
+  }
+  const float exposure =
+      0.6f * static_cast<float>(std::clamp(d * d / (kRefDistance * kRefDistance), 0.1, 10.0));
   for (int e = 0; e < 2; ++e) {
     const Eye& eye = eyes_[e];
     accum_.resize(static_cast<size_t>(eye.width) * eye.height);
     for (size_t k = 0; k < T_w_c0.size(); ++k) {
       renderEye(eye, state, T_w_c0[k] * eye.T_c0_c, k > 0, accum_.data());
     }
-    finish(eye, state, accum_.data(), 1.0f / static_cast<float>(T_w_c0.size()),
+    finish(eye, state, accum_.data(), exposure / static_cast<float>(T_w_c0.size()),
            noise_seed * 2 + static_cast<uint64_t>(e), *out[e]);
   }
 }
@@ -473,6 +484,8 @@ void StereoRenderer::finish(const Eye& eye, const SceneState& state, const float
   // Branch-free clamps and restrict pointers, so these loops vectorise (a uint8_t store may
   // alias anything otherwise).
   auto clamp255 = [](float v) { return std::min(std::max(v, 0.0f), 255.0f); };
+  // Gamma-2 encoding, as cameras output: compresses the 1/d² range of the scope's light.
+  auto tone = [](float linear) { return std::sqrt(255.0f * std::min(linear, 255.0f)); };
   for (int y = 0; y < eye.height; ++y) {
     uint8_t* __restrict dst = out.row(y);
     const float* __restrict src = accum + static_cast<size_t>(y) * w;
@@ -481,7 +494,7 @@ void StereoRenderer::finish(const Eye& eye, const SceneState& state, const float
     const float* __restrict noise = noise_.data() + std::min(start, noise_.size() - w);
     if (!hazy) {
       for (int x = 0; x < w; ++x) {
-        dst[x] = static_cast<uint8_t>(clamp255(std::min(src[x] * scale, 255.0f) + noise[x] + 0.5f));
+        dst[x] = static_cast<uint8_t>(clamp255(tone(src[x] * scale) + noise[x] + 0.5f));
       }
       continue;
     }
@@ -497,7 +510,7 @@ void StereoRenderer::finish(const Eye& eye, const SceneState& state, const float
     }
     for (int x = 0; x < w; ++x) {
       const float h = hs[x];
-      float v = std::min(src[x] * scale, 255.0f);
+      float v = tone(src[x] * scale);
       const float beta = smoke * (0.55f + 0.45f * h);
       v = (1 - beta) * v + beta * (150.0f + 40.0f * h);
       v = (1 - fog) * v + fog * (185.0f + 15.0f * h);

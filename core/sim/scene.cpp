@@ -60,7 +60,7 @@ void drawVessels(cv::Mat& mask, int trees, std::mt19937_64& rng) {
   };
   for (int k = 0; k < trees; ++k) {
     std::vector<Branch> stack{{{u01(rng) * n, u01(rng) * n}, u01(rng) * 2 * M_PI,
-                               (0.6 + 1.8 * u01(rng)) * n / 512.0, 60 + static_cast<int>(u01(rng) * 120)}};
+                               (0.5 + 1.4 * u01(rng)) * n / 512.0, 60 + static_cast<int>(u01(rng) * 120)}};
     int budget = 600;
     while (!stack.empty() && budget-- > 0) {
       Branch b = stack.back();
@@ -122,8 +122,8 @@ CubeTexture makeTissue(int n, double hue, std::mt19937_64& rng) {
     uint8_t* out = tex.texels.data() + static_cast<size_t>(f) * n * n;
     for (int y = 0; y < n; ++y) {
       for (int x = 0; x < n; ++x) {
-        double a = hue + 0.06 * large.at<float>(y, x) + 0.10 * mid.at<float>(y, x) +
-                   0.07 * fine.at<float>(y, x);
+        double a = hue + 0.06 * large.at<float>(y, x) + 0.14 * mid.at<float>(y, x) +
+                   0.10 * fine.at<float>(y, x);
         a *= 1.0 - vessel_dark * std::min(1.0f, vessels.at<float>(y, x)) - 0.12 * halo.at<float>(y, x);
         out[y * n + x] = static_cast<uint8_t>(std::clamp(a, 0.03, 1.0) * 255.0 + 0.5);
       }

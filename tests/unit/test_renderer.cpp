@@ -71,7 +71,8 @@ TEST(Renderer, StereoPairAgreesWithTheGeometry) {
 }
 
 TEST(Renderer, OcclusionAndSmokeDegradeTheImage) {
-  const Scenario occ = loadScenario("occlusion", {"camera.width=320", "camera.height=180"});
+  const Scenario occ =
+      loadScenario("occlusion", {"camera.width=320", "camera.height=180", "render.noise_sigma=0"});
   Simulator so(occ);
   StereoFrame clear, fogged;
   so.renderFrame(60, clear);                                  // t = 1 s
