@@ -1,0 +1,90 @@
+#include "core/odometry/gyro_integrator.h"
+
+#include <algorithm>
+#include <limits>
+
+namespace trocar {
+
+GyroIntegrator::GyroIntegrator(const std::vector<ImuCalibration>& imus)
+    : imus_(imus), q_(imus.size()) {}
+
+void GyroIntegrator::add(const ImuSample& s) {
+  if (s.imu < 0 || s.imu >= static_cast<int>(imus_.size()) || !s.gyro_i.allFinite() ||
+      !s.accel_i.allFinite()) {
+    ++dropped_;
+    return;
+  }
+  const ImuCalibration& c = imus_[s.imu];
+  const int64_t t = s.t_ns - c.time_offset_ns;
+  auto& q = q_[s.imu];
+  if (!q.empty() && t <= q.back().t) {
+    ++dropped_;
+    return;
+  }
+  const SO3d& R_c_i = c.T_c_i.so3();
+  q.push_back({t, R_c_i * c.intrinsics.correctGyro(s.gyro_i), R_c_i * c.intrinsics.correctAccel(s.accel_i)});
+}
+
+int64_t GyroIntegrator::coveredUntil() const {
+  int64_t t = std::numeric_limits<int64_t>::max();
+  for (const auto& q : q_) t = std::min(t, q.empty() ? std::numeric_limits<int64_t>::min() : q.back().t);
+  return q_.empty() ? std::numeric_limits<int64_t>::min() : t;
+}
+
+bool GyroIntegrator::integrateBoard(const std::deque<Sample>& q, int64_t t1, int64_t t2,
+                                    SO3d* dR) const {
+  if (q.empty() || q.front().t > t1 || q.back().t < t2) return false;
+  // Sample k holds over [t_k, t_{k+1}); find the one holding at t1.
+  auto it = std::upper_bound(q.begin(), q.end(), t1, [](int64_t t, const Sample& s) { return t < s.t; });
+  --it;
+  SO3d R;
+  int64_t t = t1;
+  while (t < t2) {
+    const auto next = std::next(it);
+    const int64_t end = next == q.end() ? t2 : std::min(t2, next->t);
+    // Gaps longer than 50 ms are not integrated through: the data is missing.
+    if (next != q.end() && next->t - it->t > 50'000'000) return false;
+    R = R * SO3d::exp(it->w_c * ((end - t) * 1e-9));
+    t = end;
+    if (next == q.end()) break;
+    it = next;
+  }
+  *dR = R;
+  return true;
+}
+
+bool GyroIntegrator::integrate(int64_t t1, int64_t t2, SO3d* dR_c) const {
+  if (q_.empty() || t2 < t1) return false;
+  SO3d mean;
+  int n = 0;
+  for (const auto& q : q_) {
+    SO3d R;
+    if (!integrateBoard(q, t1, t2, &R)) continue;
+    // Running mean on SO(3): geodesic step of 1/(n+1) towards the new board's result.
+    mean = n == 0 ? R : SO3d::interpolate(mean, R, 1.0 / (n + 1));
+    ++n;
+  }
+  if (n == 0) return false;
+  *dR_c = mean;
+  return true;
+}
+
+bool GyroIntegrator::meanSpecificForce(int64_t t, int64_t window_ns, Eigen::Vector3d* f_c) const {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  int n = 0;
+  for (const auto& q : q_)
+    for (const Sample& s : q)
+      if (s.t <= t && s.t >= t - window_ns) sum += s.f_c, ++n;
+  if (n == 0) return false;
+  *f_c = sum / n;
+  return true;
+}
+
+void GyroIntegrator::prune(int64_t t) {
+  for (auto& q : q_) {
+    // Keep one sample before t - 1 s so integration from the previous frame still works.
+    while (q.size() > 2 && q[1].t < t - 1'000'000'000) q.pop_front();
+  }
+}
+
+}  // namespace trocar

@@ -1,0 +1,46 @@
+#pragma once
+// Gyroscope integration between two frame times (paper eq_g):
+//   ΔR_c(t1,t2) = Π Exp(ω_c(t') Δt),  ω_c = R_c_i (ω̃_i - b_g),
+// over the samples of every IMU board, each re-timed by its calibrated offset
+// (true time = stamp - time_offset_ns) and integrated piecewise-constant over exactly
+// [t1, t2]; the boards' results are averaged on SO(3).
+#include <cstdint>
+#include <deque>
+#include <vector>
+
+#include "core/geometry/so3.h"
+#include "core/io/calibration.h"
+#include "core/types/messages.h"
+
+namespace trocar {
+
+class GyroIntegrator {
+ public:
+  explicit GyroIntegrator(const std::vector<ImuCalibration>& imus);
+
+  /// Adds a raw sample (stamp as reported). Non-finite samples are dropped and counted.
+  void add(const ImuSample& s);
+  /// True time up to which every board has data (INT64_MIN if a board has none yet).
+  int64_t coveredUntil() const;
+  /// ΔR_c over [t1, t2] (true times); false if a board lacks data over the interval.
+  bool integrate(int64_t t1, int64_t t2, SO3d* dR_c) const;
+  /// Mean corrected specific force in c (m/s²) over [t - window, t]; false without samples.
+  bool meanSpecificForce(int64_t t, int64_t window_ns, Eigen::Vector3d* f_c) const;
+  /// Forgets samples older than t (true time) minus a margin.
+  void prune(int64_t t);
+  int64_t dropped() const { return dropped_; }
+  bool empty() const { return imus_.empty(); }
+
+ private:
+  struct Sample {
+    int64_t t;  ///< true time
+    Eigen::Vector3d w_c, f_c;
+  };
+  bool integrateBoard(const std::deque<Sample>& q, int64_t t1, int64_t t2, SO3d* dR) const;
+
+  std::vector<ImuCalibration> imus_;
+  std::vector<std::deque<Sample>> q_;
+  int64_t dropped_ = 0;
+};
+
+}  // namespace trocar

@@ -1,0 +1,146 @@
+// The odometry's stages on their own: gyro integration against the exact trajectory, the
+// trocar from shaft lines, and the pose refinement with its priors.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "core/odometry/gyro_integrator.h"
+#include "core/odometry/pose_refiner.h"
+#include "core/odometry/trocar_estimator.h"
+#include "core/sim/export.h"
+#include "core/sim/simulator.h"
+
+using namespace trocar;
+
+namespace {
+std::vector<ImuCalibration> imusOf(const Simulator& sim) { return calibrationOf(sim).imus; }
+}  // namespace
+
+TEST(GyroIntegrator, MatchesTheExactRelativeRotationBetweenFrames) {
+  for (const char* name : {"sweep", "fast-lateral"}) {
+    Simulator sim(loadScenario(name, {"duration_s=6", "camera.width=64", "camera.height=48",
+                                      "scene.texture_size=64"}));
+    GyroIntegrator g(imusOf(sim));
+    std::vector<ImuCalibration> no_offset = imusOf(sim);
+    for (auto& c : no_offset) c.time_offset_ns = 0;
+    GyroIntegrator wrong(no_offset);
+    SimEvent e;
+    while (sim.next(e))
+      if (e.kind == SimEvent::Kind::kImu) g.add(e.imu), wrong.add(e.imu);
+    double se = 0, se_wrong = 0, sig = 0;
+    int n = 0;
+    for (int64_t k = 10; k + 1 < sim.frameCount() - 20; ++k) {
+      const int64_t t1 = sim.frameTime(k), t2 = sim.frameTime(k + 1);
+      SO3d dR, dRw;
+      ASSERT_TRUE(g.integrate(t1, t2, &dR));
+      const SO3d truth = sim.T_w_c(t1).so3().inverse() * sim.T_w_c(t2).so3();
+      se += ominus(truth, dR).squaredNorm();
+      sig += truth.log().squaredNorm();
+      if (wrong.integrate(t1, t2, &dRw)) se_wrong += ominus(truth, dRw).squaredNorm();
+      ++n;
+    }
+    const double rms = std::sqrt(se / n), rms_wrong = std::sqrt(se_wrong / n);
+    // Gyro noise over 1/60 s: 1.2e-4 · sqrt(1/60) / sqrt(2 boards) ≈ 1e-5 rad per axis.
+    EXPECT_LT(rms, 4e-5) << name << " signal " << std::sqrt(sig / n);
+    EXPECT_GT(rms_wrong, 2 * rms) << name;  // the 166 ms offset matters
+  }
+  GyroIntegrator empty({});
+  SO3d R;
+  EXPECT_FALSE(empty.integrate(0, 10, &R));
+}
+
+TEST(GyroIntegrator, RejectsGapsAndBadSamples) {
+  ImuCalibration c;
+  GyroIntegrator g({c});
+  for (int k = 0; k < 100; ++k) {
+    ImuSample s;
+    s.t_ns = k * 5'000'000 + (k >= 50 ? 200'000'000 : 0);  // a 200 ms gap after sample 49
+    s.gyro_i = Eigen::Vector3d(0, 0, 1);
+    g.add(s);
+  }
+  ImuSample bad;
+  bad.t_ns = 900'000'000;
+  bad.gyro_i = Eigen::Vector3d(NAN, 0, 0);
+  g.add(bad);
+  EXPECT_EQ(g.dropped(), 1);
+  SO3d R;
+  ASSERT_TRUE(g.integrate(10'000'000, 110'000'000, &R));
+  EXPECT_NEAR(R.log().z(), 0.1, 1e-12);  // 1 rad/s for 100 ms
+  EXPECT_FALSE(g.integrate(200'000'000, 500'000'000, &R));  // across the gap
+}
+
+TEST(TrocarEstimator, IntersectsShaftLinesAndNoticesAMove) {
+  const TrocarConstraint shaft = TrocarConstraint::zeroDegree(Eigen::Vector3d(0.00225, 0, 0));
+  TrocarEstimator est(shaft);
+  std::mt19937_64 rng(4);
+  std::normal_distribution<double> n(0, 1);
+  const Eigen::Vector3d p_true(0.01, -0.02, 0.005);
+  auto pose = [&](double spread, double noise) {
+    const SO3d R = SO3d::exp(Eigen::Vector3d(n(rng) * spread, n(rng) * spread, n(rng)));
+    SE3d T_c_t = shaft.pose(R, 0.06 + 0.02 * std::abs(n(rng)));
+    SE3d T_w_c = SE3d(SO3d(), p_true) * T_c_t.inverse();
+    T_w_c.translation() += noise * Eigen::Vector3d(n(rng), n(rng), n(rng));
+    return T_w_c;
+  };
+  // Nearly parallel lines: not trusted however many.
+  for (int k = 0; k < 30; ++k) est.add(pose(0.01, 0.0));
+  EXPECT_FALSE(est.trusted());
+  for (int k = 0; k < 40; ++k) est.add(pose(0.3, 0.0005));
+  ASSERT_TRUE(est.trusted());
+  EXPECT_LT((est.p_w_trocar() - p_true).norm(), 0.001);
+  // The covariance describes the error (within a factor).
+  EXPECT_LT(std::sqrt(est.covariance().trace()), 0.003);
+  EXPECT_GT(std::sqrt(est.covariance().trace()), 1e-5);
+  // The scope goes through another port 3 cm away: the estimator starts over and converges.
+  const Eigen::Vector3d moved = p_true + Eigen::Vector3d(0.03, 0, 0);
+  for (int k = 0; k < 40; ++k) {
+    const SO3d R = SO3d::exp(Eigen::Vector3d(n(rng) * 0.3, n(rng) * 0.3, n(rng)));
+    est.add(SE3d(SO3d(), moved) * shaft.pose(R, 0.07).inverse());
+  }
+  EXPECT_EQ(est.restarts(), 1) << est.lines() << " rms " << est.rms();
+  EXPECT_TRUE(est.trusted()) << est.lines() << " rms " << est.rms();
+  EXPECT_LT((est.p_w_trocar() - moved).norm(), 0.001);
+}
+
+TEST(PoseRefiner, ConvergesRejectsOutliersAndHonoursTheConstraint) {
+  StereoRig rig;
+  rig.cam0 = PinholeRadtan::fromHorizontalFov(640, 360, 75 * M_PI / 180);
+  rig.cam0.k1 = -0.28, rig.cam0.k2 = 0.09;
+  rig.cam0.finalize();
+  rig.cam1 = rig.cam0;
+  rig.T_c0_c1 = SE3d(SO3d(), Eigen::Vector3d(0.0045, 0, 0));
+  const TrocarConstraint cs = TrocarConstraint::zeroDegree(Eigen::Vector3d(0.00225, 0, 0));
+  std::mt19937_64 rng(2);
+  std::normal_distribution<double> n(0, 1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const SE3d T_true = cs.pose(SO3d::exp(Eigen::Vector3d(2.5, 0.3, -0.2)), 0.08);
+  std::vector<Observation> obs;
+  for (int k = 0; k < 150; ++k) {
+    const Eigen::Vector3d p_c(u(rng) * 0.06, u(rng) * 0.04, 0.06 + 0.08 * (u(rng) + 1) / 2);
+    const Eigen::Vector3d p_w = T_true.inverse() * p_c;
+    for (int cam = 0; cam < 2; ++cam) {
+      Eigen::Vector2d px;
+      const Eigen::Vector3d pk = cam == 0 ? p_c : rig.T_c0_c1.inverse() * p_c;
+      if (!(cam == 0 ? rig.cam0 : rig.cam1).project(pk, &px, nullptr)) continue;
+      px += 0.3 * Eigen::Vector2d(n(rng), n(rng));
+      if (k % 10 == 0) px += Eigen::Vector2d(25, -14);  // 10% outliers (an instrument)
+      obs.push_back({p_w, px, cam});
+    }
+  }
+  PoseRefiner refiner(rig);
+  SE3d T = SE3d::exp((Eigen::Matrix<double, 6, 1>() << 0.02, -0.01, 0.015, 0.003, -0.002, 0.004).finished()) * T_true;
+  std::vector<uint8_t> inl;
+  const double rms_free = refiner.refine(obs, nullptr, Eigen::Vector3d::Zero(), nullptr, &T, &inl);
+  EXPECT_LT(ominus(T, T_true).tail<3>().norm(), 0.0005);
+  EXPECT_LT(ominus(T, T_true).head<3>().norm(), 0.002);
+  int outliers_flagged = 0;
+  for (size_t j = 0; j < obs.size(); ++j) outliers_flagged += !inl[j];
+  EXPECT_GE(outliers_flagged, 20);
+  EXPECT_GT(rms_free, 1.0);  // the outliers are in the RMS
+  // With the constraint as a prior the pose lies on the shaft line.
+  SE3d Tc = T;
+  Tc.translation() += Eigen::Vector3d(0.002, 0, 0);
+  refiner.refine(obs, &cs, Eigen::Vector3d::Zero(), nullptr, &Tc, &inl);
+  EXPECT_LT(cs.pivotResidual(Tc).norm(), 0.0002);
+  EXPECT_LT((Tc.translation() - T_true.translation()).norm(), 0.0005);
+}
