@@ -1,5 +1,5 @@
-// trocar: the command-line tool (simulate, info; replay, eval and studies come with the
-// odometry). Exit codes: 0 success, 2 bad input or usage, 1 anything else.
+// trocar: the command-line tool (simulate, info, replay, eval).
+// Exit codes: 0 success, 2 bad input or usage, 1 anything else.
 #include <cstdio>
 #include <cstring>
 #include <exception>
@@ -14,7 +14,9 @@ void usage(FILE* f) {
                "usage: trocar <command> [options]\n\n"
                "commands:\n"
                "  simulate  write a synthetic laparoscopy sequence (EuRoC layout)\n"
-               "  info      read a sequence back and print its summary\n\n"
+               "  info      read a sequence back and print its summary\n"
+               "  eval      compare an estimated trajectory with a sequence's ground truth\n"
+               "  replay    run the odometry over a sequence, write a TUM trajectory\n\n"
                "`trocar <command> --help` shows a command's options.\n");
 }
 }  // namespace
@@ -28,6 +30,8 @@ int main(int argc, char** argv) {
   try {
     if (cmd == "simulate") return trocar::cli::simulate(argc, argv);
     if (cmd == "info") return trocar::cli::info(argc, argv);
+    if (cmd == "eval") return trocar::cli::eval(argc, argv);
+    if (cmd == "replay") return trocar::cli::replay(argc, argv);
     std::fprintf(stderr, "trocar: unknown command '%s'\n", cmd.c_str());
     usage(stderr);
     return 2;

@@ -1,0 +1,302 @@
+#include "core/odometry/odometry.h"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/calib3d.hpp>
+
+#include "core/util/error.h"
+
+namespace trocar {
+
+namespace {
+constexpr double kDeg = M_PI / 180.0;
+}
+
+const char* toString(TrackingStatus s) {
+  switch (s) {
+    case TrackingStatus::kInitialising: return "initialising";
+    case TrackingStatus::kTracking: return "tracking";
+    case TrackingStatus::kDegraded: return "degraded";
+    case TrackingStatus::kLost: return "lost";
+  }
+  return "?";
+}
+
+const char* toString(Variant v) {
+  switch (v) {
+    case Variant::kV1: return "V1";
+    case Variant::kV2: return "V2";
+    case Variant::kV3: return "V3";
+    case Variant::kV4: return "V4";
+  }
+  return "?";
+}
+
+Variant parseVariant(const std::string& s) {
+  std::string u = s;
+  for (char& c : u) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  if (u == "V1") return Variant::kV1;
+  if (u == "V2") return Variant::kV2;
+  if (u == "V3") return Variant::kV3;
+  if (u == "V4") return Variant::kV4;
+  throw InputError("unknown variant '" + s + "' (expected V1, V2, V3 or V4)");
+}
+
+Odometry::Odometry(const SequenceCalibration& calib, const OdometryOptions& o)
+    : calib_(calib), opt_(o), gyro_(calib.imus), matcher_(std::make_unique<StereoMatcher>(calib.rig, o.stereo)),
+      refiner_(calib.rig, o.refine), trocar_est_(calib.constraint, o.trocar) {
+  lk_[0] = std::make_unique<LkTracker>(o.lk);
+  lk_[1] = std::make_unique<LkTracker>(o.lk);
+  if (usesImu() && calib.imus.empty()) {
+    throw InputError(std::string("variant ") + toString(o.variant) + " needs an IMU; the calibration has none");
+  }
+}
+
+Odometry::~Odometry() = default;
+
+void Odometry::addMag(const MagSample& s) {
+  if (s.imu < 0 || s.imu >= static_cast<int>(calib_.imus.size()) || !s.mag_i.allFinite()) return;
+  const ImuCalibration& c = calib_.imus[s.imu];
+  mag_c_.push_back(c.T_c_i.so3() * c.intrinsics.correctMag(s.mag_i));
+  if (mag_c_.size() > 64) mag_c_.erase(mag_c_.begin());
+}
+
+void Odometry::addIr(const PoseStamped& p) {
+  if (initialised_ || !p.T_w_c.translation().allFinite()) return;
+  PoseStamped q = p;
+  q.t_ns -= calib_.ir_time_offset_ns;
+  ir_.push_back(q);
+}
+
+bool Odometry::ready(int64_t t) const { return !usesImu() || gyro_.coveredUntil() >= t; }
+
+bool Odometry::trocarKnown() const {
+  return opt_.variant == Variant::kV1 || opt_.variant == Variant::kV3 ||
+         (opt_.variant == Variant::kV4 && trocar_est_.trusted());
+}
+
+Eigen::Vector3d Odometry::trocar() const {
+  return opt_.variant == Variant::kV4 ? trocar_est_.p_w_trocar() : calib_.p_w_trocar;
+}
+
+bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
+  // Algorithm 1's input: the first pose from the IR tracker when there is one ...
+  for (const PoseStamped& p : ir_) {
+    if (std::llabs(p.t_ns - t) <= opt_.ir_match_ns) {
+      *T_c_w = p.T_w_c.inverse();
+      return true;
+    }
+  }
+  if (!ir_.empty() && ir_.back().t_ns < t + opt_.ir_match_ns) return false;  // wait for it
+  if (!ir_.empty()) return false;
+  // ... otherwise gravity and the magnetic field fix the rotation (TRIAD) and the constraint
+  // with a nominal insertion depth fixes the position.
+  Eigen::Vector3d f_c;
+  if (mag_c_.empty() || !gyro_.meanSpecificForce(t, 200'000'000, &f_c)) return false;
+  Eigen::Vector3d m_c = Eigen::Vector3d::Zero();
+  for (const auto& m : mag_c_) m_c += m;
+  // At rest f = -g, so in c: R_c_w (-g_w) = f_c, and R_c_w m_w = m_c.
+  auto triad = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    Eigen::Matrix3d M;
+    M.col(0) = a.normalized();
+    M.col(1) = a.cross(b).normalized();
+    M.col(2) = M.col(0).cross(M.col(1));
+    return M;
+  };
+  const Eigen::Matrix3d Mc = triad(f_c, m_c), Mw = triad(-calib_.g_w, calib_.m_w);
+  const SO3d R_c_w = SO3d::fromMatrix(Mc * Mw.transpose());
+  *T_c_w = calib_.constraint.pose(R_c_w, opt_.initial_insertion_m) * SE3d(SO3d(), -calib_.p_w_trocar);
+  return true;
+}
+
+OdometryEstimate Odometry::process(const StereoFrame& f) {
+  OdometryEstimate out;
+  out.t_ns = f.t_ns;
+  const int64_t t = f.t_ns;
+  if (f.left.empty() || f.right.empty()) throw InputError("frame " + std::to_string(t) + ": empty image");
+  if (!initialised_) {
+    SE3d T;
+    if (!initialise(t, &T)) {
+      lk_[0]->push(f.left);
+      lk_[1]->push(f.right);
+      out.status = TrackingStatus::kInitialising;
+      return out;
+    }
+    initialised_ = true;
+    ir_.clear();
+    t_prev_ = t;
+    T_c_w_prev_ = T;
+    lk_[0]->push(f.left);
+    lk_[1]->push(f.right);
+    if (usesVision()) addKeyframe(f, T, true);
+    if (opt_.variant == Variant::kV4) trocar_est_.add(T.inverse());
+    out.T_w_c = T.inverse();
+    out.status = TrackingStatus::kTracking;
+    out.quality = 1;
+    out.keyframe = true;
+    out.p_w_trocar = trocar();
+    out.trocar_trusted = trocarKnown();
+    return out;
+  }
+
+  // 1. Gyro update: on the sphere about the trocar when it is known, else about the lens.
+  SE3d T_pred = T_c_w_prev_;
+  SO3d dR;
+  const bool have_gyro = usesImu() && gyro_.integrate(t_prev_, t, &dR);
+  if (have_gyro) {
+    if (trocarKnown()) {
+      const SE3d T_w_t(SO3d(), trocar());
+      T_pred = calib_.constraint.propagate(T_c_w_prev_ * T_w_t, dR) * T_w_t.inverse();
+    } else {
+      const SE3d T_w_c = T_c_w_prev_.inverse();
+      T_pred = SE3d(T_w_c.so3() * dR, T_w_c.translation()).inverse();
+    }
+  }
+  gyro_.prune(t);
+  TrackingStatus status = have_gyro ? TrackingStatus::kDegraded : TrackingStatus::kLost;
+  SE3d T = T_pred;
+  double rms = 0;
+  int inliers = 0;
+
+  if (usesVision()) {
+    const bool ok0 = lk_[0]->push(f.left), ok1 = lk_[1]->push(f.right);
+    // 2. LK tracking from the previous frame, initialised by the predicted projections.
+    const SE3d T_c1_w = calib_.rig.T_c0_c1.inverse() * T_pred;
+    for (int k = 0; k < 2 && ok0 && ok1; ++k) {
+      std::vector<Eigen::Vector2f> prev, cur;
+      std::vector<int> idx;
+      const PinholeRadtan& cam = k == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
+      const SE3d& Tk = k == 0 ? T_pred : T_c1_w;
+      for (size_t j = 0; j < lms_.size(); ++j) {
+        if (!lms_[j].seen[k]) continue;
+        Eigen::Vector2d u;
+        if (!cam.project(Tk * lms_[j].p_w, &u, nullptr)) u = lms_[j].u[k].cast<double>();
+        prev.push_back(lms_[j].u[k]);
+        cur.push_back(u.cast<float>());
+        idx.push_back(static_cast<int>(j));
+      }
+      std::vector<uint8_t> st;
+      if (!prev.empty()) lk_[k]->track(prev, &cur, &st);
+      for (size_t i = 0; i < idx.size(); ++i) {
+        Landmark& l = lms_[idx[i]];
+        l.seen[k] = st[i] != 0;
+        if (l.seen[k]) l.u[k] = cur[i];
+      }
+    }
+    lms_.erase(std::remove_if(lms_.begin(), lms_.end(), [](const Landmark& l) { return !l.seen[0] && !l.seen[1]; }),
+               lms_.end());
+    // 3. PnP in RANSAC on the left eye, initialised by the prediction.
+    std::vector<cv::Point3d> obj;
+    std::vector<cv::Point2d> img;
+    std::vector<int> idx;
+    for (size_t j = 0; j < lms_.size(); ++j) {
+      if (!lms_[j].seen[0]) continue;
+      Eigen::Vector2d xn;
+      if (!calib_.rig.cam0.undistort(lms_[j].u[0].cast<double>(), &xn)) continue;
+      obj.emplace_back(lms_[j].p_w.x(), lms_[j].p_w.y(), lms_[j].p_w.z());
+      img.emplace_back(xn.x(), xn.y());
+      idx.push_back(static_cast<int>(j));
+    }
+    bool accepted = false;
+    if (static_cast<int>(obj.size()) >= opt_.min_inliers) {
+      const Eigen::Vector3d rv = T_pred.so3().log();
+      cv::Mat rvec = (cv::Mat_<double>(3, 1) << rv.x(), rv.y(), rv.z());
+      cv::Mat tvec = (cv::Mat_<double>(3, 1) << T_pred.translation().x(), T_pred.translation().y(),
+                      T_pred.translation().z());
+      std::vector<int> in;
+      const bool pnp = cv::solvePnPRansac(obj, img, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec, tvec,
+                                          true, opt_.ransac_iterations, opt_.ransac_px / calib_.rig.cam0.fx,
+                                          0.99, in, cv::SOLVEPNP_ITERATIVE);
+      if (pnp && static_cast<int>(in.size()) >= opt_.min_inliers) {
+        const SE3d T_pnp(SO3d::exp(Eigen::Vector3d(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2))),
+                         Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
+        // Sanity checks (paper §IV-B): rotation against the gyro, translation against the
+        // constraint. A pose locked on instruments or moving tissue fails them.
+        bool sane = true;
+        if (have_gyro) sane &= (T_pnp.so3() * T_pred.so3().inverse()).log().norm() < opt_.sanity_rotation_deg * kDeg;
+        if (trocarKnown() && usesImu()) {
+          sane &= calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() < opt_.sanity_pivot_m;
+        }
+        if (sane) {
+          std::vector<Observation> obs;
+          std::vector<int> who;
+          for (int i : in) {
+            const Landmark& l = lms_[idx[i]];
+            obs.push_back({l.p_w, l.u[0].cast<double>(), 0});
+            who.push_back(idx[i]);
+            if (l.seen[1]) obs.push_back({l.p_w, l.u[1].cast<double>(), 1}), who.push_back(idx[i]);
+          }
+          T = have_gyro ? T_pred : T_pnp;
+          std::vector<uint8_t> good;
+          const bool prior = usesImu() && trocarKnown();
+          const SO3d R_pred = T_pred.so3();
+          rms = refiner_.refine(obs, prior ? &calib_.constraint : nullptr, trocar(), have_gyro ? &R_pred : nullptr,
+                                &T, &good);
+          // Keep only landmarks consistent with the refined pose.
+          std::vector<uint8_t> keep(lms_.size(), 0);
+          for (size_t j = 0; j < obs.size(); ++j)
+            if (good[j] && obs[j].cam == 0) keep[who[j]] = 1, ++inliers;
+          size_t w = 0;
+          for (size_t j = 0; j < lms_.size(); ++j)
+            if (keep[j] || !lms_[j].seen[0]) lms_[w++] = lms_[j];
+          lms_.resize(w);
+          accepted = inliers >= opt_.min_inliers && rms <= opt_.max_rms_px &&
+                     (!have_gyro || (T.so3() * T_pred.so3().inverse()).log().norm() < opt_.sanity_rotation_deg * kDeg);
+        }
+      }
+    }
+    if (accepted) {
+      status = TrackingStatus::kTracking;
+    } else {
+      T = T_pred;
+    }
+  }
+
+  // 4. Keyframes.
+  const double since_kf = (t - t_kf_) * 1e-9;
+  const double rot_kf = (T.so3() * T_c_w_kf_.so3().inverse()).log().norm();
+  out.keyframe = usesVision() && (static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
+                                  since_kf > opt_.keyframe_max_interval_s ||
+                                  rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
+  if (out.keyframe) {
+    addKeyframe(f, T, status == TrackingStatus::kTracking);
+    if (opt_.variant == Variant::kV4 && status == TrackingStatus::kTracking) trocar_est_.add(T.inverse());
+  }
+
+  t_prev_ = t;
+  T_c_w_prev_ = T;
+  out.T_w_c = T.inverse();
+  out.status = status;
+  out.tracked = inliers;
+  out.rms_px = rms;
+  out.quality = status == TrackingStatus::kTracking
+                    ? std::min(1.0, inliers / 100.0) * std::exp(-0.5 * rms * rms)
+                    : 0.0;
+  out.p_w_trocar = trocar();
+  out.trocar_trusted = trocarKnown();
+  return out;
+}
+
+void Odometry::addKeyframe(const StereoFrame& f, const SE3d& T_c_w, bool /*vision_ok*/) {
+  std::vector<Eigen::Vector2d> occupied;
+  for (const Landmark& l : lms_)
+    if (l.seen[0]) occupied.push_back(l.u[0].cast<double>());
+  const std::vector<StereoPoint> pts = matcher_->match(f.left, f.right, occupied);
+  const SE3d T_w_c = T_c_w.inverse();
+  for (const StereoPoint& p : pts) {
+    if (static_cast<int>(lms_.size()) >= opt_.max_landmarks) break;
+    Landmark l;
+    l.x_c = p.p_c0;
+    l.p_w = T_w_c * p.p_c0;
+    l.anchor = keyframes_;
+    l.u[0] = p.u0.cast<float>();
+    l.u[1] = p.u1.cast<float>();
+    l.seen[0] = l.seen[1] = true;
+    lms_.push_back(l);
+  }
+  ++keyframes_;
+  t_kf_ = f.t_ns;
+  T_c_w_kf_ = T_c_w;
+}
+
+}  // namespace trocar

@@ -1,0 +1,109 @@
+#pragma once
+// Constrained visual-inertial odometry: the paper's Algorithm 1, one stereo frame at a time.
+//   1 gyro update on the sphere about the trocar (eq. update_imu)
+//   2 Lucas-Kanade tracking of every live landmark in each eye, initialised by the prediction
+//   3 PnP in RANSAC from the prediction, refinement with the pivot and gyro priors, and the
+//     sanity checks (rotation against the gyro, translation against the constraint)
+//   4 on a keyframe: ORB stereo matching, triangulation, landmarks anchored in the keyframe
+//     (eq_res2D_new), and (V4) a new shaft line for the trocar estimate.
+// Variants (paper Table tab_fig4): V1 gyro only; V2 LK/PnP only; V3 both, trocar given;
+// V4 both, trocar estimated online. Callable synchronously: process(frame) -> estimate.
+#include <Eigen/Core>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/frontend/lk_tracker.h"
+#include "core/frontend/stereo_matcher.h"
+#include "core/io/calibration.h"
+#include "core/odometry/gyro_integrator.h"
+#include "core/odometry/pose_refiner.h"
+#include "core/odometry/trocar_estimator.h"
+#include "core/types/messages.h"
+
+namespace trocar {
+
+enum class Variant { kV1, kV2, kV3, kV4 };
+enum class TrackingStatus { kInitialising, kTracking, kDegraded, kLost };
+const char* toString(TrackingStatus s);
+/// "V1".."V4" (case-insensitive); throws InputError otherwise.
+Variant parseVariant(const std::string& s);
+const char* toString(Variant v);
+
+struct OdometryOptions {
+  Variant variant = Variant::kV4;
+  LkOptions lk;
+  StereoMatcherOptions stereo;
+  PoseRefinerOptions refine;
+  TrocarEstimatorOptions trocar;
+  int min_inliers = 25;                 ///< fewer: vision does not support the pose
+  int keyframe_min_tracked = 150;       ///< fewer live landmarks: new keyframe
+  double keyframe_max_interval_s = 0.5;
+  double keyframe_max_rotation_deg = 4.0;
+  int max_landmarks = 600;
+  double ransac_px = 2.0;
+  int ransac_iterations = 60;
+  double sanity_rotation_deg = 1.5;     ///< PnP rotation vs gyro prediction
+  double sanity_pivot_m = 0.003;        ///< PnP translation vs the constraint
+  double max_rms_px = 1.5;
+  double initial_insertion_m = 0.085;   ///< without an IR tracker: nominal depth at start
+  int64_t ir_match_ns = 5'000'000;      ///< IR pose this close to the first frame initialises
+};
+
+struct OdometryEstimate {
+  int64_t t_ns = 0;
+  SE3d T_w_c;
+  TrackingStatus status = TrackingStatus::kInitialising;
+  double quality = 0;  ///< 0 … 1: inlier support × reprojection quality
+  int tracked = 0;     ///< landmarks supporting the pose
+  double rms_px = 0;
+  bool keyframe = false;
+  Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();
+  bool trocar_trusted = false;
+};
+
+class Odometry {
+ public:
+  Odometry(const SequenceCalibration& calib, const OdometryOptions& options);
+  ~Odometry();
+
+  void addImu(const ImuSample& s) { gyro_.add(s); }
+  void addMag(const MagSample& s);
+  void addIr(const PoseStamped& p);
+  /// True when the IMU data up to t_ns (true time) has arrived (always without IMUs/V2).
+  bool ready(int64_t t_ns) const;
+  OdometryEstimate process(const StereoFrame& frame);
+
+ private:
+  struct Landmark {
+    Eigen::Vector3d p_w;
+    Eigen::Vector3d x_c;  ///< in the anchor keyframe's camera frame (eq_res2D_new)
+    int anchor = 0;       ///< keyframe index
+    Eigen::Vector2f u[2];
+    bool seen[2] = {false, false};
+  };
+  bool initialise(int64_t t, SE3d* T_c_w);
+  void addKeyframe(const StereoFrame& f, const SE3d& T_c_w, bool vision_ok);
+  bool usesImu() const { return opt_.variant != Variant::kV2; }
+  bool usesVision() const { return opt_.variant != Variant::kV1; }
+  bool trocarKnown() const;
+  Eigen::Vector3d trocar() const;
+
+  SequenceCalibration calib_;
+  OdometryOptions opt_;
+  GyroIntegrator gyro_;
+  std::unique_ptr<LkTracker> lk_[2];
+  std::unique_ptr<StereoMatcher> matcher_;
+  PoseRefiner refiner_;
+  TrocarEstimator trocar_est_;
+  std::vector<PoseStamped> ir_;
+  std::vector<Eigen::Vector3d> mag_c_;
+  std::vector<Landmark> lms_;
+  bool initialised_ = false;
+  int64_t t_prev_ = 0, t_kf_ = 0;
+  SE3d T_c_w_prev_, T_c_w_kf_;
+  int keyframes_ = 0;
+};
+
+}  // namespace trocar

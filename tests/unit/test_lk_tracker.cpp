@@ -1,0 +1,235 @@
+// Lucas-Kanade tracking against the simulator's exact optical flow: a pixel u of frame k is
+// back-projected with the exact depth along its ray, moved with the exact poses into frame j and
+// projected again.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/frontend/lk_tracker.h"
+#include "core/sim/scenario.h"
+#include "core/sim/simulator.h"
+
+namespace trocar {
+namespace {
+
+cv::Mat mat(const ImageU8& im) {
+  return cv::Mat(im.height, im.width, CV_8UC1, im.data, static_cast<size_t>(im.stride));
+}
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return NAN;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
+  std::nth_element(v.begin(), v.begin() + static_cast<ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+// Corners of an image, as the odometry would seed tracks.
+std::vector<Eigen::Vector2f> corners(const ImageU8& im, int n) {
+  std::vector<cv::Point2f> c;
+  cv::goodFeaturesToTrack(mat(im), c, n, 0.01, 10);
+  std::vector<Eigen::Vector2f> out;
+  for (const auto& p : c) out.emplace_back(p.x, p.y);
+  return out;
+}
+
+// Exact position in c0 of frame time t1 of what c0 sees at pixel u at time t0; false if it
+// leaves the image or is hidden (another surface is nearer along the new ray).
+bool trueFlow(const Simulator& sim, int64_t t0, int64_t t1, const Eigen::Vector2f& u,
+              Eigen::Vector2d* u1) {
+  const PinholeRadtan& cam = sim.rig().cam0;
+  Eigen::Vector3d ray;
+  if (!cam.unproject(u.cast<double>(), &ray)) return false;
+  const Eigen::Vector3d p_w = sim.T_w_c(t0) * (sim.rayDistance(t0, ray) * ray);
+  const Eigen::Vector3d p1 = sim.T_w_c(t1).inverse() * p_w;
+  if (!cam.project(p1, u1, nullptr) || !cam.inImage(*u1, 2)) return false;
+  return sim.rayDistance(t1, p1.normalized()) > p1.norm() - 1e-3;
+}
+
+struct FlowStats {
+  int visible = 0;  // points with a valid, visible true position
+  int tracked = 0;  // ... of which LK kept
+  double median = NAN, p95 = NAN, max = NAN;
+};
+
+// Tracks corners of frame k0 into frame k1 of c0 (zero initial flow) and compares them with the
+// true flow.
+FlowStats trackFrames(const std::string& scenario, int64_t k0, int64_t k1,
+                      const LkOptions& opt = {}) {
+  // The truth (rayDistance) knows no instruments: leave them out of the accuracy runs.
+  Simulator sim(loadScenario(
+      scenario, {"camera.width=640", "camera.height=360", "disturbances.instruments=0"}));
+  StereoFrame f0, f1;
+  sim.renderFrame(k0, f0);
+  sim.renderFrame(k1, f1);
+  LkTracker lk(opt);
+  EXPECT_TRUE(lk.push(f0.left));
+  EXPECT_TRUE(lk.push(f1.left));
+  const std::vector<Eigen::Vector2f> pts = corners(f0.left, 300);
+  std::vector<Eigen::Vector2f> cur = pts;
+  std::vector<uint8_t> status;
+  lk.track(pts, &cur, &status);
+  EXPECT_EQ(cur.size(), pts.size());
+  EXPECT_EQ(status.size(), pts.size());
+  FlowStats s;
+  std::vector<double> err, flow;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    Eigen::Vector2d truth;
+    if (!trueFlow(sim, f0.t_ns, f1.t_ns, pts[i], &truth)) continue;
+    ++s.visible;
+    flow.push_back((truth - pts[i].cast<double>()).norm());
+    if (!status[i]) continue;
+    ++s.tracked;
+    err.push_back((cur[i].cast<double>() - truth).norm());
+  }
+  s.median = quantile(err, 0.5);
+  s.p95 = quantile(err, 0.95);
+  s.max = err.empty() ? NAN : *std::max_element(err.begin(), err.end());
+  std::printf(
+      "%-12s %4lld -> %4lld: flow median %5.1f px, %3d visible, %3d tracked, error median "
+      "%.3f p95 %.3f max %.2f px\n",
+      scenario.c_str(), static_cast<long long>(k0), static_cast<long long>(k1), quantile(flow, 0.5),
+      s.visible, s.tracked, s.median, s.p95, s.max);
+  return s;
+}
+
+void expectAccurate(const FlowStats& s) {
+  ASSERT_GT(s.visible, 150);
+  EXPECT_GT(s.tracked, 0.8 * s.visible);
+  EXPECT_LT(s.median, 0.2);
+  EXPECT_LT(s.p95, 1.0);
+}
+
+TEST(LkTracker, FollowsTheTrueFlowOfASlowSweep) {
+  expectAccurate(trackFrames("sweep", 120, 121));
+  expectAccurate(trackFrames("sweep", 120, 122));
+  expectAccurate(trackFrames("sweep", 600, 602));
+}
+
+TEST(LkTracker, FollowsTheTrueFlowOfAFastSwing) {
+  // Peak of the first 44 deg swing (2.5-3.9 s): ~60 deg/s, ~8 px per frame at 640 px.
+  expectAccurate(trackFrames("fast-lateral", 192, 193));
+  expectAccurate(trackFrames("fast-lateral", 192, 194));
+}
+
+TEST(LkTracker, ForwardBackwardRejectsAFoggedFrame) {
+  Simulator sim(loadScenario("occlusion", {"camera.width=640", "camera.height=360"}));
+  const int64_t clear = 174, next = 175, fogged = 210;  // 2.9 s, 2.917 s, 3.5 s (fog: 3-4 s)
+  ASSERT_LT(sim.seconds(sim.frameTime(clear)), 3.0);
+  ASSERT_NEAR(sim.seconds(sim.frameTime(fogged)), 3.5, 0.02);
+  StereoFrame a, b, c;
+  sim.renderFrame(clear, a);
+  sim.renderFrame(next, b);
+  sim.renderFrame(fogged, c);
+  const std::vector<Eigen::Vector2f> pts = corners(a.left, 300);
+  ASSERT_GT(pts.size(), 150u);
+  const auto trackedFraction = [&](const ImageU8& to) {
+    LkTracker lk;
+    lk.push(a.left);
+    lk.push(to);
+    std::vector<Eigen::Vector2f> cur = pts;
+    std::vector<uint8_t> status;
+    lk.track(pts, &cur, &status);
+    return static_cast<double>(std::count(status.begin(), status.end(), 1)) /
+           static_cast<double>(pts.size());
+  };
+  const double into_next = trackedFraction(b.left), into_fog = trackedFraction(c.left);
+  std::printf("occlusion: tracked into the next frame %.3f, into the fog %.3f\n", into_next,
+              into_fog);
+  EXPECT_GT(into_next, 0.8);  // instruments cross the view: some points do move
+  EXPECT_LT(into_fog, 0.05);
+}
+
+TEST(LkTracker, UsesThePredictionForLargeMotion) {
+  // Four frames of the fast swing (~50 px): from zero flow many tracks are lost; from a
+  // prediction 2 px off (what gyro + trocar constraint give) they are kept, and the backward
+  // pass, started with the reversed prediction, does not throw them away.
+  Simulator sim(loadScenario(
+      "fast-lateral", {"camera.width=640", "camera.height=360", "disturbances.instruments=0"}));
+  StereoFrame f0, f1;
+  sim.renderFrame(192, f0);
+  sim.renderFrame(196, f1);
+  LkTracker lk;
+  lk.push(f0.left);
+  lk.push(f1.left);
+  const std::vector<Eigen::Vector2f> pts = corners(f0.left, 300);
+  std::vector<Eigen::Vector2f> pred = pts;
+  std::vector<Eigen::Vector2d> truth(pts.size());
+  std::vector<uint8_t> visible(pts.size(), 0);
+  for (size_t i = 0; i < pts.size(); ++i) {
+    visible[i] = trueFlow(sim, f0.t_ns, f1.t_ns, pts[i], &truth[i]);
+    if (visible[i]) pred[i] = truth[i].cast<float>() + Eigen::Vector2f(1.6f, -1.2f);
+  }
+  const auto run = [&](std::vector<Eigen::Vector2f> cur, const char* what) {
+    std::vector<uint8_t> status;
+    lk.track(pts, &cur, &status);
+    int n = 0, kept = 0, wrong = 0;
+    for (size_t i = 0; i < pts.size(); ++i) {
+      if (!visible[i]) continue;
+      ++n;
+      if (!status[i]) continue;
+      ++kept;
+      if ((cur[i].cast<double>() - truth[i]).norm() > 1.0) ++wrong;
+    }
+    std::printf("fast-lateral 192 -> 196 from %s: %d of %d kept, %d > 1 px off\n", what, kept, n,
+                wrong);
+    EXPECT_GT(n, 150);
+    return std::pair(static_cast<double>(kept) / n, wrong);
+  };
+  const auto [from_zero, wrong_zero] = run(pts, "zero flow");
+  const auto [from_pred, wrong_pred] = run(pred, "prediction");
+  EXPECT_GT(from_pred, 0.9);
+  EXPECT_LE(wrong_pred, 3);
+  EXPECT_GT(from_pred, from_zero + 0.3);
+  // Beyond the pyramid's reach a few tracks stick in a wrong minimum in both directions: the
+  // forward-backward check cannot see those (PnP-RANSAC must).
+  EXPECT_LE(wrong_zero, 15);
+}
+
+TEST(LkTracker, NeedsTwoImagesOfOneSize) {
+  Simulator sim(loadScenario("sweep", {"camera.width=320", "camera.height=180"}));
+  StereoFrame f;
+  sim.renderFrame(0, f);
+  LkTracker lk;
+  const std::vector<Eigen::Vector2f> pts{{100, 80}, {200, 90}};
+  std::vector<Eigen::Vector2f> cur;
+  std::vector<uint8_t> status;
+  EXPECT_FALSE(lk.push(ImageU8{}));
+  EXPECT_EQ(lk.imageCount(), 0);
+  lk.track(pts, &cur, &status);
+  EXPECT_EQ(cur, pts);  // sized to pts_prev: zero flow
+  EXPECT_EQ(status, std::vector<uint8_t>(2, 0));
+  ASSERT_TRUE(lk.push(f.left));
+  lk.track(pts, &cur, &status);
+  EXPECT_EQ(status, std::vector<uint8_t>(2, 0));
+  ASSERT_TRUE(lk.push(f.left));
+  EXPECT_EQ(lk.imageCount(), 2);
+  lk.track(pts, &cur, &status);
+  EXPECT_EQ(status, std::vector<uint8_t>(2, 1));
+  EXPECT_LT((cur[0] - pts[0]).norm(), 0.05f);
+  // A point tracked off the image is not kept.
+  std::vector<Eigen::Vector2f> edge{{1, 1}};
+  std::vector<Eigen::Vector2f> out{{-30, -30}};
+  lk.track(edge, &out, &status);
+  EXPECT_TRUE(status[0] == 0 || (out[0].x() >= -0.5f && out[0].y() >= -0.5f));
+  // A new size starts a new sequence; reset forgets everything.
+  ImageU8 big;
+  big.allocate(640, 360);
+  std::fill(big.data, big.data + 640 * 360, uint8_t{128});
+  ASSERT_TRUE(lk.push(big));
+  EXPECT_EQ(lk.imageCount(), 1);
+  lk.reset();
+  EXPECT_EQ(lk.imageCount(), 0);
+  std::vector<Eigen::Vector2f> none;
+  lk.track({}, &none, &status);
+  EXPECT_TRUE(none.empty());
+  EXPECT_TRUE(status.empty());
+}
+
+}  // namespace
+}  // namespace trocar

@@ -1,0 +1,98 @@
+// End to end: the odometry on short simulated sequences (rendered in memory), against the
+// exact ground truth.
+#include <gtest/gtest.h>
+
+#include <deque>
+#include <cstdio>
+#include <map>
+
+#include "core/odometry/odometry.h"
+#include "core/sim/export.h"
+#include "core/sim/simulator.h"
+
+using namespace trocar;
+
+namespace {
+
+struct RunResult {
+  double ate_mm = 0, rot_deg = 0, max_tracking_err_mm = 0, tracked_fraction = 0;
+  std::map<TrackingStatus, int> counts;
+  Eigen::Vector3d trocar = Eigen::Vector3d::Zero();
+  bool trocar_trusted = false;
+};
+
+RunResult run(const std::string& scenario, Variant v, std::vector<std::string> overrides = {}) {
+  overrides.insert(overrides.begin(), {"camera.width=640", "camera.height=360"});
+  Simulator sim(loadScenario(scenario, overrides));
+  OdometryOptions opt;
+  opt.variant = v;
+  Odometry odo(calibrationOf(sim), opt);
+  std::deque<int64_t> queue;
+  RunResult r;
+  double se = 0, sr = 0;
+  int n = 0;
+  StereoFrame frame;
+  auto process = [&](int64_t k) {
+    sim.renderFrame(k, frame);
+    const OdometryEstimate e = odo.process(frame);
+    ++r.counts[e.status];
+    if (e.status == TrackingStatus::kInitialising) return;
+    const SE3d truth = sim.T_w_c(frame.t_ns);
+    const double err = (e.T_w_c.translation() - truth.translation()).norm() * 1e3;
+    se += err * err;
+    sr += std::pow(ominus(truth.so3(), e.T_w_c.so3()).norm() * 180 / M_PI, 2);
+    ++n;
+    if (e.status == TrackingStatus::kTracking) r.max_tracking_err_mm = std::max(r.max_tracking_err_mm, err);
+    r.trocar = e.p_w_trocar;
+    r.trocar_trusted = e.trocar_trusted;
+  };
+  SimEvent ev;
+  while (sim.next(ev)) {
+    if (ev.kind == SimEvent::Kind::kImu) odo.addImu(ev.imu);
+    if (ev.kind == SimEvent::Kind::kMag) odo.addMag(ev.mag);
+    if (ev.kind == SimEvent::Kind::kIr) odo.addIr(ev.ir);
+    if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
+    while (!queue.empty() && odo.ready(sim.frameTime(queue.front()))) process(queue.front()), queue.pop_front();
+  }
+  for (int64_t k : queue) process(k);
+  r.ate_mm = std::sqrt(se / std::max(1, n));
+  r.rot_deg = std::sqrt(sr / std::max(1, n));
+  r.tracked_fraction = static_cast<double>(r.counts[TrackingStatus::kTracking]) / sim.frameCount();
+  return r;
+}
+
+std::string describe(const RunResult& r) {
+  return "ATE " + std::to_string(r.ate_mm) + " mm, rot " + std::to_string(r.rot_deg) + " deg, tracked " +
+         std::to_string(r.tracked_fraction) + ", worst tracking " + std::to_string(r.max_tracking_err_mm) + " mm";
+}
+
+}  // namespace
+
+TEST(Odometry, V4TracksASweepWithinMillimetres) {
+  const RunResult r = run("sweep", Variant::kV4, {"duration_s=8", "seed=11"});
+  std::printf("sweep V4: %s\n", describe(r).c_str());
+  EXPECT_LT(r.ate_mm, 3.0) << describe(r);
+  EXPECT_LT(r.rot_deg, 1.0) << describe(r);
+  EXPECT_GT(r.tracked_fraction, 0.97) << describe(r);
+  EXPECT_LT(r.max_tracking_err_mm, 6.0) << describe(r);
+}
+
+TEST(Odometry, FullOcclusionIsBridgedByTheImuAndReportedDegraded) {
+  const RunResult r = run("occlusion", Variant::kV3, {"duration_s=6", "seed=12"});
+  // The 1 s occlusion (60 frames) cannot be tracked by vision.
+  std::printf("occlusion V3: %s\n", describe(r).c_str());
+  EXPECT_GE(r.counts.at(TrackingStatus::kDegraded), 40) << describe(r);
+  EXPECT_LT(r.ate_mm, 5.0) << describe(r);
+  EXPECT_LT(r.max_tracking_err_mm, 8.0) << describe(r);
+}
+
+TEST(Odometry, VariantsOrderAsInThePaper) {
+  // Insertion changes are invisible to gyro-only tracking (V1); vision + IMU + constraint (V3)
+  // sees them.
+  const RunResult v1 = run("insertion", Variant::kV1, {"duration_s=8", "seed=13"});
+  const RunResult v3 = run("insertion", Variant::kV3, {"duration_s=8", "seed=13"});
+  EXPECT_LT(v3.ate_mm * 3, v1.ate_mm) << "V1 " << describe(v1) << " / V3 " << describe(v3);
+  // V1 never claims vision support after the initial (IR) pose.
+  EXPECT_LE(v1.counts.count(TrackingStatus::kTracking) ? v1.counts.at(TrackingStatus::kTracking) : 0, 1);
+  std::printf("insertion V1: %s\ninsertion V3: %s\n", describe(v1).c_str(), describe(v3).c_str());
+}
