@@ -15,10 +15,13 @@ cmake --build "$build" -j"$(nproc)"
 
 case "$what" in
   demo)
-    # Until the odometry lands: simulate a short sequence and read it back.
+    # Simulate a short laparoscopy (instruments, a 1 s occlusion), run the odometry (V4) over
+    # it and print its accuracy against the exact ground truth.
+    seq="$build"/demo-sequence
     "$build"/bin/trocar simulate --scenario occlusion --seconds 5 --resolution 960x540 \
-      --out "$build"/demo-sequence --force
-    "$build"/bin/trocar info "$build"/demo-sequence
+      --out "$seq" --force
+    "$build"/bin/trocar replay "$seq" --variant V4 --out "$build"/demo-v4.tum
+    "$build"/bin/trocar eval --gt "$seq" --est "$build"/demo-v4.tum --plot "$build"/demo-plots
     ;;
   test)
     ctest --test-dir "$build" --output-on-failure -j"$(nproc)" --timeout 900
