@@ -529,3 +529,50 @@ void writePlots(const std::string& dir, const Trajectory& gt, const Trajectory& 
 }
 
 }  // namespace trocar
+
+namespace trocar {
+
+void writeVariantsPlot(const std::string& png, const Trajectory& gt,
+                       const std::vector<std::string>& names, const std::vector<EvalResult>& results,
+                       const std::string& title_text) {
+  static const cv::Scalar colours[] = {cv::Scalar(40, 40, 200), cv::Scalar(30, 150, 230),
+                                       cv::Scalar(60, 160, 40), cv::Scalar(190, 100, 20),
+                                       cv::Scalar(140, 60, 150), cv::Scalar(90, 90, 90)};
+  cv::Mat img(kH, kW, CV_8UC3, kWhite);
+  title(img, title_text, "error against the exact ground truth over time, one line per variant");
+  const int64_t t0 = gt.empty() ? 0 : gt.t_ns.front();
+  double tmax = gt.empty() ? 1 : (gt.t_ns.back() - t0) * 1e-9;
+  double pmax = 0.01, rmax = 0.01;
+  std::vector<std::vector<double>> ts(results.size());
+  for (size_t v = 0; v < results.size(); ++v) {
+    for (int64_t t : results[v].t_ns) ts[v].push_back((t - t0) * 1e-9), tmax = std::max(tmax, ts[v].back());
+    for (double x : results[v].pos_err_mm) if (std::isfinite(x)) pmax = std::max(pmax, x);
+    for (double x : results[v].rot_err_deg) if (std::isfinite(x)) rmax = std::max(rmax, x);
+  }
+  const int top = 96, gap_px = 48, bottom = 62, left = 110, right = 60;
+  const int h = (kH - top - bottom - gap_px) / 2;
+  for (int p = 0; p < 2; ++p) {
+    Axes ax;
+    ax.box = cv::Rect(left, top + p * (h + gap_px), kW - left - right, h);
+    ax.x0 = 0, ax.x1 = tmax, ax.xstep = niceStep(tmax, 12);
+    const double m = (p == 0 ? pmax : rmax) * 1.05;
+    ax.ystep = niceStep(m, 5);
+    ax.y0 = 0, ax.y1 = std::ceil(m / ax.ystep - 1e-9) * ax.ystep;
+    drawFrame(img, ax, p == 1 ? "time since the first ground-truth frame [s]" : "",
+              p == 0 ? "position error [mm]" : "rotation error [deg]", p == 1);
+    std::vector<LegendItem> items;
+    for (size_t v = 0; v < results.size(); ++v) {
+      const double step = medianStep(ts[v]);
+      const double gap = step > 0 ? 3 * step : std::numeric_limits<double>::infinity();
+      const cv::Scalar& c = colours[v % 6];
+      plotLine(img, ax, ts[v], p == 0 ? results[v].pos_err_mm : results[v].rot_err_deg, ts[v], gap, c, 2);
+      items.push_back({names[v] + (p == 0 ? "  ATE " + fmt("%.2f", results[v].ate_rmse_mm) + " mm"
+                                          : "  " + fmt("%.2f", results[v].rot_rmse_deg) + " deg"),
+                       c});
+    }
+    legendRow(img, {ax.box.x, ax.box.y - 14}, Align::kLeft, items);
+  }
+  save(png, img);
+}
+
+}  // namespace trocar

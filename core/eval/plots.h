@@ -27,4 +27,10 @@ void writePlots(const std::string& dir, const Trajectory& gt, const Trajectory& 
                 const EvalResult& r, const std::vector<FrameStatus>* status,
                 const std::string& title);
 
+/// Position and rotation error over time of several estimates of the same sequence (the paper's
+/// Fig. 4 for variants V1–V4). Throws InputError if it cannot be written.
+void writeVariantsPlot(const std::string& png, const Trajectory& gt,
+                       const std::vector<std::string>& names, const std::vector<EvalResult>& results,
+                       const std::string& title);
+
 }  // namespace trocar

@@ -22,12 +22,14 @@ void GyroIntegrator::add(const ImuSample& s) {
     return;
   }
   const SO3d& R_c_i = c.T_c_i.so3();
-  q.push_back({t, R_c_i * c.intrinsics.correctGyro(s.gyro_i), R_c_i * c.intrinsics.correctAccel(s.accel_i)});
+  q.push_back({t, R_c_i * c.intrinsics.correctGyro(s.gyro_i),
+               R_c_i * c.intrinsics.correctAccel(s.accel_i)});
 }
 
 int64_t GyroIntegrator::coveredUntil() const {
   int64_t t = std::numeric_limits<int64_t>::max();
-  for (const auto& q : q_) t = std::min(t, q.empty() ? std::numeric_limits<int64_t>::min() : q.back().t);
+  for (const auto& q : q_)
+    t = std::min(t, q.empty() ? std::numeric_limits<int64_t>::min() : q.back().t);
   return q_.empty() ? std::numeric_limits<int64_t>::min() : t;
 }
 
@@ -35,7 +37,8 @@ bool GyroIntegrator::integrateBoard(const std::deque<Sample>& q, int64_t t1, int
                                     SO3d* dR) const {
   if (q.empty() || q.front().t > t1 || q.back().t < t2) return false;
   // Sample k holds over [t_k, t_{k+1}); find the one holding at t1.
-  auto it = std::upper_bound(q.begin(), q.end(), t1, [](int64_t t, const Sample& s) { return t < s.t; });
+  auto it =
+      std::upper_bound(q.begin(), q.end(), t1, [](int64_t t, const Sample& s) { return t < s.t; });
   --it;
   SO3d R;
   int64_t t = t1;

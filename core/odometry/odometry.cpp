@@ -14,20 +14,28 @@ constexpr double kDeg = M_PI / 180.0;
 
 const char* toString(TrackingStatus s) {
   switch (s) {
-    case TrackingStatus::kInitialising: return "initialising";
-    case TrackingStatus::kTracking: return "tracking";
-    case TrackingStatus::kDegraded: return "degraded";
-    case TrackingStatus::kLost: return "lost";
+    case TrackingStatus::kInitialising:
+      return "initialising";
+    case TrackingStatus::kTracking:
+      return "tracking";
+    case TrackingStatus::kDegraded:
+      return "degraded";
+    case TrackingStatus::kLost:
+      return "lost";
   }
   return "?";
 }
 
 const char* toString(Variant v) {
   switch (v) {
-    case Variant::kV1: return "V1";
-    case Variant::kV2: return "V2";
-    case Variant::kV3: return "V3";
-    case Variant::kV4: return "V4";
+    case Variant::kV1:
+      return "V1";
+    case Variant::kV2:
+      return "V2";
+    case Variant::kV3:
+      return "V3";
+    case Variant::kV4:
+      return "V4";
   }
   return "?";
 }
@@ -43,12 +51,17 @@ Variant parseVariant(const std::string& s) {
 }
 
 Odometry::Odometry(const SequenceCalibration& calib, const OdometryOptions& o)
-    : calib_(calib), opt_(o), gyro_(calib.imus), matcher_(std::make_unique<StereoMatcher>(calib.rig, o.stereo)),
-      refiner_(calib.rig, o.refine), trocar_est_(calib.constraint, o.trocar) {
+    : calib_(calib),
+      opt_(o),
+      gyro_(calib.imus),
+      matcher_(std::make_unique<StereoMatcher>(calib.rig, o.stereo)),
+      refiner_(calib.rig, o.refine),
+      trocar_est_(calib.constraint, o.trocar) {
   lk_[0] = std::make_unique<LkTracker>(o.lk);
   lk_[1] = std::make_unique<LkTracker>(o.lk);
   if (usesImu() && calib.imus.empty()) {
-    throw InputError(std::string("variant ") + toString(o.variant) + " needs an IMU; the calibration has none");
+    throw InputError(std::string("variant ") + toString(o.variant) +
+                     " needs an IMU; the calibration has none");
   }
 }
 
@@ -68,7 +81,11 @@ void Odometry::addIr(const PoseStamped& p) {
   ir_.push_back(q);
 }
 
-bool Odometry::ready(int64_t t) const { return !usesImu() || gyro_.coveredUntil() >= t; }
+bool Odometry::ready(int64_t t) const {
+  if (!initialised_ && expect_ir_ && (ir_.empty() || ir_.back().t_ns < t - opt_.ir_match_ns))
+    return false;
+  return !usesImu() || gyro_.coveredUntil() >= t;
+}
 
 bool Odometry::trocarKnown() const {
   return opt_.variant == Variant::kV1 || opt_.variant == Variant::kV3 ||
@@ -87,8 +104,7 @@ bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
       return true;
     }
   }
-  if (!ir_.empty() && ir_.back().t_ns < t + opt_.ir_match_ns) return false;  // wait for it
-  if (!ir_.empty()) return false;
+  if (expect_ir_ || !ir_.empty()) return false;  // the IR pose of this frame is missing
   // ... otherwise gravity and the magnetic field fix the rotation (TRIAD) and the constraint
   // with a nominal insertion depth fixes the position.
   Eigen::Vector3d f_c;
@@ -105,7 +121,8 @@ bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
   };
   const Eigen::Matrix3d Mc = triad(f_c, m_c), Mw = triad(-calib_.g_w, calib_.m_w);
   const SO3d R_c_w = SO3d::fromMatrix(Mc * Mw.transpose());
-  *T_c_w = calib_.constraint.pose(R_c_w, opt_.initial_insertion_m) * SE3d(SO3d(), -calib_.p_w_trocar);
+  *T_c_w =
+      calib_.constraint.pose(R_c_w, opt_.initial_insertion_m) * SE3d(SO3d(), -calib_.p_w_trocar);
   return true;
 }
 
@@ -113,7 +130,8 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
   OdometryEstimate out;
   out.t_ns = f.t_ns;
   const int64_t t = f.t_ns;
-  if (f.left.empty() || f.right.empty()) throw InputError("frame " + std::to_string(t) + ": empty image");
+  if (f.left.empty() || f.right.empty())
+    throw InputError("frame " + std::to_string(t) + ": empty image");
   if (!initialised_) {
     SE3d T;
     if (!initialise(t, &T)) {
@@ -183,7 +201,8 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
         if (l.seen[k]) l.u[k] = cur[i];
       }
     }
-    lms_.erase(std::remove_if(lms_.begin(), lms_.end(), [](const Landmark& l) { return !l.seen[0] && !l.seen[1]; }),
+    lms_.erase(std::remove_if(lms_.begin(), lms_.end(),
+                              [](const Landmark& l) { return !l.seen[0] && !l.seen[1]; }),
                lms_.end());
     // 3. PnP in RANSAC on the left eye, initialised by the prediction.
     std::vector<cv::Point3d> obj;
@@ -204,18 +223,23 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
       cv::Mat tvec = (cv::Mat_<double>(3, 1) << T_pred.translation().x(), T_pred.translation().y(),
                       T_pred.translation().z());
       std::vector<int> in;
-      const bool pnp = cv::solvePnPRansac(obj, img, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec, tvec,
-                                          true, opt_.ransac_iterations, opt_.ransac_px / calib_.rig.cam0.fx,
-                                          0.99, in, cv::SOLVEPNP_ITERATIVE);
+      const bool pnp =
+          cv::solvePnPRansac(obj, img, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec, tvec, true,
+                             opt_.ransac_iterations, opt_.ransac_px / calib_.rig.cam0.fx, 0.99, in,
+                             cv::SOLVEPNP_ITERATIVE);
       if (pnp && static_cast<int>(in.size()) >= opt_.min_inliers) {
-        const SE3d T_pnp(SO3d::exp(Eigen::Vector3d(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2))),
-                         Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
+        const SE3d T_pnp(
+            SO3d::exp(Eigen::Vector3d(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2))),
+            Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
         // Sanity checks (paper §IV-B): rotation against the gyro, translation against the
         // constraint. A pose locked on instruments or moving tissue fails them.
         bool sane = true;
-        if (have_gyro) sane &= (T_pnp.so3() * T_pred.so3().inverse()).log().norm() < opt_.sanity_rotation_deg * kDeg;
+        if (have_gyro)
+          sane &=
+              (T_pnp.so3() * T_pred.so3().inverse()).log().norm() < opt_.sanity_rotation_deg * kDeg;
         if (trocarKnown() && usesImu()) {
-          sane &= calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() < opt_.sanity_pivot_m;
+          sane &= calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() <
+                  opt_.sanity_pivot_m;
         }
         if (sane) {
           std::vector<Observation> obs;
@@ -230,8 +254,8 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
           std::vector<uint8_t> good;
           const bool prior = usesImu() && trocarKnown();
           const SO3d R_pred = T_pred.so3();
-          rms = refiner_.refine(obs, prior ? &calib_.constraint : nullptr, trocar(), have_gyro ? &R_pred : nullptr,
-                                &T, &good);
+          rms = refiner_.refine(obs, prior ? &calib_.constraint : nullptr, trocar(),
+                                have_gyro ? &R_pred : nullptr, &T, &good);
           // Keep only landmarks consistent with the refined pose.
           std::vector<uint8_t> keep(lms_.size(), 0);
           for (size_t j = 0; j < obs.size(); ++j)
@@ -241,7 +265,8 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
             if (keep[j] || !lms_[j].seen[0]) lms_[w++] = lms_[j];
           lms_.resize(w);
           accepted = inliers >= opt_.min_inliers && rms <= opt_.max_rms_px &&
-                     (!have_gyro || (T.so3() * T_pred.so3().inverse()).log().norm() < opt_.sanity_rotation_deg * kDeg);
+                     (!have_gyro || (T.so3() * T_pred.so3().inverse()).log().norm() <
+                                        opt_.sanity_rotation_deg * kDeg);
         }
       }
     }
@@ -260,7 +285,8 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
                                   rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
   if (out.keyframe) {
     addKeyframe(f, T, status == TrackingStatus::kTracking);
-    if (opt_.variant == Variant::kV4 && status == TrackingStatus::kTracking) trocar_est_.add(T.inverse());
+    if (opt_.variant == Variant::kV4 && status == TrackingStatus::kTracking)
+      trocar_est_.add(T.inverse());
   }
 
   t_prev_ = t;

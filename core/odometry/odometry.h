@@ -37,18 +37,18 @@ struct OdometryOptions {
   StereoMatcherOptions stereo;
   PoseRefinerOptions refine;
   TrocarEstimatorOptions trocar;
-  int min_inliers = 25;                 ///< fewer: vision does not support the pose
-  int keyframe_min_tracked = 150;       ///< fewer live landmarks: new keyframe
+  int min_inliers = 25;            ///< fewer: vision does not support the pose
+  int keyframe_min_tracked = 150;  ///< fewer live landmarks: new keyframe
   double keyframe_max_interval_s = 0.5;
   double keyframe_max_rotation_deg = 4.0;
   int max_landmarks = 600;
   double ransac_px = 2.0;
   int ransac_iterations = 60;
-  double sanity_rotation_deg = 1.5;     ///< PnP rotation vs gyro prediction
-  double sanity_pivot_m = 0.003;        ///< PnP translation vs the constraint
+  double sanity_rotation_deg = 1.5;  ///< PnP rotation vs gyro prediction
+  double sanity_pivot_m = 0.003;     ///< PnP translation vs the constraint
   double max_rms_px = 1.5;
-  double initial_insertion_m = 0.085;   ///< without an IR tracker: nominal depth at start
-  int64_t ir_match_ns = 5'000'000;      ///< IR pose this close to the first frame initialises
+  double initial_insertion_m = 0.085;  ///< without an IR tracker: nominal depth at start
+  int64_t ir_match_ns = 5'000'000;     ///< IR pose this close to the first frame initialises
 };
 
 struct OdometryEstimate {
@@ -71,7 +71,11 @@ class Odometry {
   void addImu(const ImuSample& s) { gyro_.add(s); }
   void addMag(const MagSample& s);
   void addIr(const PoseStamped& p);
-  /// True when the IMU data up to t_ns (true time) has arrived (always without IMUs/V2).
+  /// The source has an IR tracker: wait for its (late) pose to initialise, do not fall back to
+  /// gravity and magnetometer.
+  void expectIr(bool yes) { expect_ir_ = yes; }
+  /// True when the data frame t_ns needs has arrived: IMU samples up to t_ns (true time) for the
+  /// variants that use them, and before initialisation the IR pose of t_ns if one is expected.
   bool ready(int64_t t_ns) const;
   OdometryEstimate process(const StereoFrame& frame);
 
@@ -100,7 +104,7 @@ class Odometry {
   std::vector<PoseStamped> ir_;
   std::vector<Eigen::Vector3d> mag_c_;
   std::vector<Landmark> lms_;
-  bool initialised_ = false;
+  bool initialised_ = false, expect_ir_ = false;
   int64_t t_prev_ = 0, t_kf_ = 0;
   SE3d T_c_w_prev_, T_c_w_kf_;
   int keyframes_ = 0;

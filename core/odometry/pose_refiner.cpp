@@ -52,7 +52,8 @@ double PoseRefiner::refine(const std::vector<Observation>& obs, const TrocarCons
     }
     if (R_pred) {
       const Eigen::Vector3d r = (T.so3() * R_pred->inverse()).log() / opt_.sigma_rot_rad;
-      const Eigen::Matrix3d J = SO3d::leftJacobianInverse(r * opt_.sigma_rot_rad) / opt_.sigma_rot_rad;
+      const Eigen::Matrix3d J =
+          SO3d::leftJacobianInverse(r * opt_.sigma_rot_rad) / opt_.sigma_rot_rad;
       H.topLeftCorner<3, 3>() += J.transpose() * J;
       g.head<3>() += J.transpose() * r;
     }

@@ -24,9 +24,9 @@ struct Observation {
 struct PoseRefinerOptions {
   int iterations = 8;
   double sigma_px = 1.0;
-  double huber = 2.0;            ///< on the normalised error
-  double sigma_pivot_m = 0.0005; ///< how tightly the constraint holds
-  double sigma_rot_rad = 0.0005; ///< trust in the gyro prediction per frame (0.03°)
+  double huber = 2.0;             ///< on the normalised error
+  double sigma_pivot_m = 0.0005;  ///< how tightly the constraint holds
+  double sigma_rot_rad = 0.0005;  ///< trust in the gyro prediction per frame (0.03°)
 };
 
 class PoseRefiner {

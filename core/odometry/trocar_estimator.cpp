@@ -56,8 +56,8 @@ void TrocarEstimator::solve() {
   // Each line contributes 2 constraints: σ² per direction ≈ se / (2N - 3).
   const double sigma2 = se / std::max(1.0, 2 * n - 3);
   cov_ = sigma2 * A.inverse();
-  trusted_ = static_cast<int>(lines_.size()) >= opt_.min_lines && lambda_min >= opt_.min_eigenvalue &&
-             rms_ <= opt_.max_rms_m;
+  trusted_ = static_cast<int>(lines_.size()) >= opt_.min_lines &&
+             lambda_min >= opt_.min_eigenvalue && rms_ <= opt_.max_rms_m;
   if (trusted_) p_trusted_ = p_, has_trusted_ = true;
 }
 

@@ -17,11 +17,11 @@ namespace trocar {
 
 struct TrocarEstimatorOptions {
   int min_lines = 8;
-  double min_eigenvalue = 0.02;       ///< of A / N: (≈ sin² of the spread, ~8°)
-  double max_rms_m = 0.003;           ///< lines must meet within 3 mm to be trusted
-  double moved_m = 0.015;             ///< a new line this far from a trusted trocar: it moved
-  int moved_count = 5;                ///< consecutive far lines before starting over
-  int window = 200;                   ///< lines kept
+  double min_eigenvalue = 0.02;  ///< of A / N: (≈ sin² of the spread, ~8°)
+  double max_rms_m = 0.003;      ///< lines must meet within 3 mm to be trusted
+  double moved_m = 0.015;        ///< a new line this far from a trusted trocar: it moved
+  int moved_count = 5;           ///< consecutive far lines before starting over
+  int window = 200;              ///< lines kept
 };
 
 class TrocarEstimator {

@@ -170,5 +170,14 @@ TEST(Cli, BadInputExitsTwoAndWritesNothing) {
   EXPECT_TRUE(fs::exists(out + "/mav0/cam0/data.csv"));
   EXPECT_EQ(run("simulate --scenario sweep --seconds 0.2 --resolution 96x64 --out " + out), 2);
   EXPECT_EQ(run("info --check-images " + out), 0);
+  // replay and study: bad input exits 2, a good run 0 with both outputs in place.
+  EXPECT_EQ(run("replay " + out + ".nope --out " + out + "/t.tum"), 2);
+  EXPECT_EQ(run("replay " + out + " --variant V9 --out " + out + "/t.tum"), 2);
+  EXPECT_EQ(run("replay " + out), 2);
+  EXPECT_EQ(run("replay " + out + " --variant V3 --quiet --out " + out + "/t.tum"), 0);
+  EXPECT_TRUE(fs::exists(out + "/t.tum"));
+  EXPECT_TRUE(fs::exists(out + "/t.status.csv"));
+  EXPECT_EQ(run("study variants --scenario nope --out " + out + "/study"), 2);
+  EXPECT_EQ(run("study frobnicate"), 2);
   fs::remove_all(out);
 }

@@ -2,8 +2,8 @@
 // exact ground truth.
 #include <gtest/gtest.h>
 
-#include <deque>
 #include <cstdio>
+#include <deque>
 #include <map>
 
 #include "core/odometry/odometry.h"
@@ -27,6 +27,7 @@ RunResult run(const std::string& scenario, Variant v, std::vector<std::string> o
   OdometryOptions opt;
   opt.variant = v;
   Odometry odo(calibrationOf(sim), opt);
+  odo.expectIr(true);
   std::deque<int64_t> queue;
   RunResult r;
   double se = 0, sr = 0;
@@ -42,7 +43,8 @@ RunResult run(const std::string& scenario, Variant v, std::vector<std::string> o
     se += err * err;
     sr += std::pow(ominus(truth.so3(), e.T_w_c.so3()).norm() * 180 / M_PI, 2);
     ++n;
-    if (e.status == TrackingStatus::kTracking) r.max_tracking_err_mm = std::max(r.max_tracking_err_mm, err);
+    if (e.status == TrackingStatus::kTracking)
+      r.max_tracking_err_mm = std::max(r.max_tracking_err_mm, err);
     r.trocar = e.p_w_trocar;
     r.trocar_trusted = e.trocar_trusted;
   };
@@ -52,7 +54,8 @@ RunResult run(const std::string& scenario, Variant v, std::vector<std::string> o
     if (ev.kind == SimEvent::Kind::kMag) odo.addMag(ev.mag);
     if (ev.kind == SimEvent::Kind::kIr) odo.addIr(ev.ir);
     if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
-    while (!queue.empty() && odo.ready(sim.frameTime(queue.front()))) process(queue.front()), queue.pop_front();
+    while (!queue.empty() && odo.ready(sim.frameTime(queue.front())))
+      process(queue.front()), queue.pop_front();
   }
   for (int64_t k : queue) process(k);
   r.ate_mm = std::sqrt(se / std::max(1, n));
@@ -62,8 +65,9 @@ RunResult run(const std::string& scenario, Variant v, std::vector<std::string> o
 }
 
 std::string describe(const RunResult& r) {
-  return "ATE " + std::to_string(r.ate_mm) + " mm, rot " + std::to_string(r.rot_deg) + " deg, tracked " +
-         std::to_string(r.tracked_fraction) + ", worst tracking " + std::to_string(r.max_tracking_err_mm) + " mm";
+  return "ATE " + std::to_string(r.ate_mm) + " mm, rot " + std::to_string(r.rot_deg) +
+         " deg, tracked " + std::to_string(r.tracked_fraction) + ", worst tracking " +
+         std::to_string(r.max_tracking_err_mm) + " mm";
 }
 
 }  // namespace
@@ -93,6 +97,7 @@ TEST(Odometry, VariantsOrderAsInThePaper) {
   const RunResult v3 = run("insertion", Variant::kV3, {"duration_s=8", "seed=13"});
   EXPECT_LT(v3.ate_mm * 3, v1.ate_mm) << "V1 " << describe(v1) << " / V3 " << describe(v3);
   // V1 never claims vision support after the initial (IR) pose.
-  EXPECT_LE(v1.counts.count(TrackingStatus::kTracking) ? v1.counts.at(TrackingStatus::kTracking) : 0, 1);
+  EXPECT_LE(
+      v1.counts.count(TrackingStatus::kTracking) ? v1.counts.at(TrackingStatus::kTracking) : 0, 1);
   std::printf("insertion V1: %s\ninsertion V3: %s\n", describe(v1).c_str(), describe(v3).c_str());
 }

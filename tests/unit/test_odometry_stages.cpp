@@ -18,8 +18,8 @@ std::vector<ImuCalibration> imusOf(const Simulator& sim) { return calibrationOf(
 
 TEST(GyroIntegrator, MatchesTheExactRelativeRotationBetweenFrames) {
   for (const char* name : {"sweep", "fast-lateral"}) {
-    Simulator sim(loadScenario(name, {"duration_s=6", "camera.width=64", "camera.height=48",
-                                      "scene.texture_size=64"}));
+    Simulator sim(loadScenario(
+        name, {"duration_s=6", "camera.width=64", "camera.height=48", "scene.texture_size=64"}));
     GyroIntegrator g(imusOf(sim));
     std::vector<ImuCalibration> no_offset = imusOf(sim);
     for (auto& c : no_offset) c.time_offset_ns = 0;
@@ -65,7 +65,7 @@ TEST(GyroIntegrator, RejectsGapsAndBadSamples) {
   EXPECT_EQ(g.dropped(), 1);
   SO3d R;
   ASSERT_TRUE(g.integrate(10'000'000, 110'000'000, &R));
-  EXPECT_NEAR(R.log().z(), 0.1, 1e-12);  // 1 rad/s for 100 ms
+  EXPECT_NEAR(R.log().z(), 0.1, 1e-12);                     // 1 rad/s for 100 ms
   EXPECT_FALSE(g.integrate(200'000'000, 500'000'000, &R));  // across the gap
 }
 
@@ -128,7 +128,10 @@ TEST(PoseRefiner, ConvergesRejectsOutliersAndHonoursTheConstraint) {
     }
   }
   PoseRefiner refiner(rig);
-  SE3d T = SE3d::exp((Eigen::Matrix<double, 6, 1>() << 0.02, -0.01, 0.015, 0.003, -0.002, 0.004).finished()) * T_true;
+  SE3d T =
+      SE3d::exp(
+          (Eigen::Matrix<double, 6, 1>() << 0.02, -0.01, 0.015, 0.003, -0.002, 0.004).finished()) *
+      T_true;
   std::vector<uint8_t> inl;
   const double rms_free = refiner.refine(obs, nullptr, Eigen::Vector3d::Zero(), nullptr, &T, &inl);
   EXPECT_LT(ominus(T, T_true).tail<3>().norm(), 0.0005);

@@ -24,10 +24,11 @@ struct Span {
 int info(int argc, char** argv) {
   const Args a(argc, argv, 2, {}, {"help", "check-images"});
   if (a.has("help") || a.positional().size() != 1) {
-    std::fputs("usage: trocar info SEQUENCE_DIR [--check-images]\n\n"
-               "Streams through a EuRoC-layout sequence and prints its streams, rates and\n"
-               "calibration; --check-images also decodes every image.\n",
-               a.has("help") ? stdout : stderr);
+    std::fputs(
+        "usage: trocar info SEQUENCE_DIR [--check-images]\n\n"
+        "Streams through a EuRoC-layout sequence and prints its streams, rates and\n"
+        "calibration; --check-images also decodes every image.\n",
+        a.has("help") ? stdout : stderr);
     return a.has("help") ? 0 : 2;
   }
   EurocReader r(a.positional()[0]);
@@ -41,9 +42,15 @@ int info(int argc, char** argv) {
         spans["cam0+cam1"].add(e.t_ns);
         if (a.has("check-images")) r.loadFrame(e, &frame);
         break;
-      case SequenceEvent::Kind::kImu: spans["imu" + std::to_string(e.imu.imu)].add(e.t_ns); break;
-      case SequenceEvent::Kind::kMag: spans["mag" + std::to_string(e.mag.imu)].add(e.t_ns); break;
-      case SequenceEvent::Kind::kIr: spans["ir0"].add(e.t_ns); break;
+      case SequenceEvent::Kind::kImu:
+        spans["imu" + std::to_string(e.imu.imu)].add(e.t_ns);
+        break;
+      case SequenceEvent::Kind::kMag:
+        spans["mag" + std::to_string(e.mag.imu)].add(e.t_ns);
+        break;
+      case SequenceEvent::Kind::kIr:
+        spans["ir0"].add(e.t_ns);
+        break;
     }
   }
   GroundTruthSample g;

@@ -1,31 +1,23 @@
 // trocar replay: runs the odometry as fast as it can over a recorded or simulated sequence.
+#include "core/odometry/replay.h"
+
 #include <yaml-cpp/yaml.h>
 
-#include <algorithm>
-#include <chrono>
 #include <cstdio>
-#include <deque>
-#include <filesystem>
-#include <fstream>
 #include <map>
 #include <string>
 
-#include "core/io/euroc.h"
 #include "core/odometry/odometry.h"
 #include "core/util/error.h"
-#include "core/util/progress.h"
 #include "tools/trocar/args.h"
 #include "tools/trocar/commands.h"
 
 namespace trocar::cli {
 
-namespace {
-
 /// Odometry options from YAML: flat keys (`min_inliers: 30`, `lk.window: 25`, ...); unknown
 /// keys and wrong types are errors naming file, line and key.
-void loadOptions(const std::string& path, OdometryOptions* o) {
+void loadOdometryOptions(const std::string& path, OdometryOptions* o) {
   std::map<std::string, double*> num = {
-      {"min_inliers_f", nullptr},
       {"keyframe_max_interval_s", &o->keyframe_max_interval_s},
       {"keyframe_max_rotation_deg", &o->keyframe_max_rotation_deg},
       {"ransac_px", &o->ransac_px},
@@ -43,12 +35,15 @@ void loadOptions(const std::string& path, OdometryOptions* o) {
       {"trocar.min_eigenvalue", &o->trocar.min_eigenvalue},
       {"trocar.max_rms_m", &o->trocar.max_rms_m},
   };
-  num.erase("min_inliers_f");
   std::map<std::string, int*> ints = {
-      {"min_inliers", &o->min_inliers},         {"keyframe_min_tracked", &o->keyframe_min_tracked},
-      {"max_landmarks", &o->max_landmarks},     {"ransac_iterations", &o->ransac_iterations},
-      {"lk.window", &o->lk.window},             {"lk.levels", &o->lk.levels},
-      {"stereo.max_features", &o->stereo.max_features}, {"stereo.max_hamming", &o->stereo.max_hamming},
+      {"min_inliers", &o->min_inliers},
+      {"keyframe_min_tracked", &o->keyframe_min_tracked},
+      {"max_landmarks", &o->max_landmarks},
+      {"ransac_iterations", &o->ransac_iterations},
+      {"lk.window", &o->lk.window},
+      {"lk.levels", &o->lk.levels},
+      {"stereo.max_features", &o->stereo.max_features},
+      {"stereo.max_hamming", &o->stereo.max_hamming},
       {"trocar.min_lines", &o->trocar.min_lines},
   };
   YAML::Node root;
@@ -80,83 +75,29 @@ void loadOptions(const std::string& path, OdometryOptions* o) {
   }
 }
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1) + 0.5))];
-}
-
-}  // namespace
-
 int replay(int argc, char** argv) {
   const Args a(argc, argv, 2, {"out", "variant", "config"}, {"quiet", "help"});
   if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
-    std::fputs("usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant V1|V2|V3|V4] [--config FILE] [--quiet]\n\n"
-               "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
-               "trajectory and, beside it, <out stem>.status.csv (t_ns,status,quality,tracked,trocar).\n",
-               a.has("help") ? stdout : stderr);
+    std::fputs(
+        "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant V1|V2|V3|V4] [--config FILE] "
+        "[--quiet]\n\n"
+        "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
+        "trajectory and, beside it, <out stem>.status.csv (t_ns,status,quality,tracked,trocar).\n",
+        a.has("help") ? stdout : stderr);
     return a.has("help") ? 0 : 2;
   }
   OdometryOptions opt;
-  if (a.has("config")) loadOptions(a.get("config"), &opt);
+  if (a.has("config")) loadOdometryOptions(a.get("config"), &opt);
   if (a.has("variant")) opt.variant = parseVariant(a.get("variant"));
-  EurocReader reader(a.positional()[0]);
-  Odometry odo(reader.calibration(), opt);
-
-  const std::string out = a.get("out");
-  std::string stem = out;
-  if (stem.size() > 4 && stem.substr(stem.size() - 4) == ".tum") stem = stem.substr(0, stem.size() - 4);
-  const std::string status_path = stem + ".status.csv";
-  std::ofstream tum(out + ".partial"), st(status_path + ".partial");
-  if (!tum || !st) throw InputError(out + ": cannot write");
-  tum << "# trocar replay " << toString(opt.variant) << ": T_w_c0, t[s] tx ty tz qx qy qz qw\n";
-  st << "#t_ns,status,quality,tracked,p_w_trocar_x,p_w_trocar_y,p_w_trocar_z\n";
-
-  std::map<std::string, int> counts;
-  std::vector<double> ms;
-  std::deque<StereoFrame> queue;
-  auto run = [&](const StereoFrame& f) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const OdometryEstimate e = odo.process(f);
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-    ++counts[toString(e.status)];
-    if (e.status != TrackingStatus::kInitialising) tum << tumLine(e.t_ns, e.T_w_c);
-    st << e.t_ns << "," << toString(e.status) << "," << formatDouble(e.quality) << "," << e.tracked << ","
-       << formatDouble(e.p_w_trocar.x()) << "," << formatDouble(e.p_w_trocar.y()) << ","
-       << formatDouble(e.p_w_trocar.z()) << "\n";
-  };
-  SequenceEvent ev;
-  int64_t frames = 0;
-  Progress progress("replay", 0, true);
-  while (reader.next(&ev)) {
-    switch (ev.kind) {
-      case SequenceEvent::Kind::kImu: odo.addImu(ev.imu); break;
-      case SequenceEvent::Kind::kMag: odo.addMag(ev.mag); break;
-      case SequenceEvent::Kind::kIr: odo.addIr(ev.ir); break;
-      case SequenceEvent::Kind::kFrame: {
-        queue.emplace_back();
-        reader.loadFrame(ev, &queue.back());
-        ++frames;
-        break;
-      }
-    }
-    // A frame is processed once the (late-stamped) IMU data up to its time has arrived.
-    while (!queue.empty() && odo.ready(queue.front().t_ns)) {
-      run(queue.front());
-      queue.pop_front();
-    }
-  }
-  for (const StereoFrame& f : queue) run(f);
-  tum.close();
-  st.close();
-  std::filesystem::rename(out + ".partial", out);
-  std::filesystem::rename(status_path + ".partial", status_path);
+  const ReplaySummary r = replaySequence(a.positional()[0], opt, a.get("out"));
   if (!a.has("quiet")) {
-    std::printf("replay %s: %lld frames (", toString(opt.variant), static_cast<long long>(frames));
+    std::printf("replay %s: %lld frames (", toString(opt.variant),
+                static_cast<long long>(r.frames));
     bool first = true;
-    for (const auto& [k, n] : counts) std::printf("%s%s %d", first ? "" : ", ", k.c_str(), n), first = false;
-    std::printf(")\n  per frame: median %.2f ms, p99 %.2f ms\n  wrote %s and %s\n", percentile(ms, 0.5),
-                percentile(ms, 0.99), out.c_str(), status_path.c_str());
+    for (const auto& [k, n] : r.status_counts)
+      std::printf("%s%s %d", first ? "" : ", ", k.c_str(), n), first = false;
+    std::printf(")\n  per frame: median %.2f ms, p99 %.2f ms\n  wrote %s and %s\n", r.median_ms,
+                r.p99_ms, r.tum_path.c_str(), r.status_path.c_str());
   }
   return 0;
 }

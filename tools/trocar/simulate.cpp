@@ -77,19 +77,22 @@ int simulate(int argc, char** argv) {
   std::printf("camera       %dx%d stereo @ %.0f Hz, %.0f deg hfov, baseline %.1f mm, scope %s\n",
               sc.camera.width, sc.camera.height, sc.camera.rate_hz, sc.camera.hfov_deg,
               sc.camera.baseline_m * 1e3, sc.scope.type.c_str());
-  std::printf("duration     %.2f s: %lld frame pairs, %lld IMU samples (%zu boards @ %.0f Hz), "
-              "%lld magnetometer, %lld IR poses\n",
-              s.duration_s, static_cast<long long>(s.frames), static_cast<long long>(s.imu_samples),
-              sc.imu.boards.size(), sc.imu.rate_hz, static_cast<long long>(s.mag_samples),
-              static_cast<long long>(s.ir_poses));
-  std::printf("motion       rotation speed median %.1f deg/s, max %.1f deg/s; insertion %.1f-%.1f cm\n",
-              s.median_rot_speed_dps, s.max_rot_speed_dps, s.min_insertion_m * 100,
-              s.max_insertion_m * 100);
+  std::printf(
+      "duration     %.2f s: %lld frame pairs, %lld IMU samples (%zu boards @ %.0f Hz), "
+      "%lld magnetometer, %lld IR poses\n",
+      s.duration_s, static_cast<long long>(s.frames), static_cast<long long>(s.imu_samples),
+      sc.imu.boards.size(), sc.imu.rate_hz, static_cast<long long>(s.mag_samples),
+      static_cast<long long>(s.ir_poses));
+  std::printf(
+      "motion       rotation speed median %.1f deg/s, max %.1f deg/s; insertion %.1f-%.1f cm\n",
+      s.median_rot_speed_dps, s.max_rot_speed_dps, s.min_insertion_m * 100,
+      s.max_insertion_m * 100);
   std::printf("tissue       distance along the optical axis %.1f-%.1f cm (median %.1f cm)\n",
               s.min_tissue_m * 100, s.max_tissue_m * 100, s.median_tissue_m * 100);
-  std::printf("disturbance  %lld occluded frames, %lld smoky frames, %d instruments, breathing %.1f mm\n",
-              static_cast<long long>(s.occluded_frames), static_cast<long long>(s.smoky_frames),
-              sc.disturbances.instruments, sc.disturbances.breathing_amplitude_m * 1e3);
+  std::printf(
+      "disturbance  %lld occluded frames, %lld smoky frames, %d instruments, breathing %.1f mm\n",
+      static_cast<long long>(s.occluded_frames), static_cast<long long>(s.smoky_frames),
+      sc.disturbances.instruments, sc.disturbances.breathing_amplitude_m * 1e3);
   std::printf("written      %.1f MB in %.1f s (rendering %.1f ms per stereo pair)\n",
               static_cast<double>(s.bytes) / 1e6, s.wall_s, s.render_ms_per_pair);
   return 0;

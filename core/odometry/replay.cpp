@@ -1,0 +1,83 @@
+#include "core/odometry/replay.h"
+
+#include <algorithm>
+#include <chrono>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+
+#include "core/io/euroc.h"
+#include "core/util/error.h"
+
+namespace trocar {
+
+namespace {
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1) + 0.5))];
+}
+}  // namespace
+
+ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
+                             const std::string& out) {
+  EurocReader reader(dir);
+  Odometry odo(reader.calibration(), opt);
+  odo.expectIr(reader.hasIr());
+  ReplaySummary sum;
+  sum.tum_path = out;
+  std::string stem = out;
+  if (stem.size() > 4 && stem.substr(stem.size() - 4) == ".tum") stem.resize(stem.size() - 4);
+  sum.status_path = stem + ".status.csv";
+  std::ofstream tum(out + ".partial"), st(sum.status_path + ".partial");
+  if (!tum || !st) throw InputError(out + ": cannot write");
+  tum << "# trocar replay " << toString(opt.variant) << ": T_w_c0, t[s] tx ty tz qx qy qz qw\n";
+  st << "#t_ns,status,quality,tracked,p_w_trocar_x,p_w_trocar_y,p_w_trocar_z\n";
+  std::vector<double> ms;
+  auto run = [&](const StereoFrame& f) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const OdometryEstimate e = odo.process(f);
+    ms.push_back(
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    ++sum.status_counts[toString(e.status)];
+    if (e.status != TrackingStatus::kInitialising) tum << tumLine(e.t_ns, e.T_w_c);
+    st << e.t_ns << "," << toString(e.status) << "," << formatDouble(e.quality) << "," << e.tracked
+       << "," << formatDouble(e.p_w_trocar.x()) << "," << formatDouble(e.p_w_trocar.y()) << ","
+       << formatDouble(e.p_w_trocar.z()) << "\n";
+  };
+  std::deque<StereoFrame> queue;
+  SequenceEvent ev;
+  while (reader.next(&ev)) {
+    switch (ev.kind) {
+      case SequenceEvent::Kind::kImu:
+        odo.addImu(ev.imu);
+        break;
+      case SequenceEvent::Kind::kMag:
+        odo.addMag(ev.mag);
+        break;
+      case SequenceEvent::Kind::kIr:
+        odo.addIr(ev.ir);
+        break;
+      case SequenceEvent::Kind::kFrame:
+        queue.emplace_back();
+        reader.loadFrame(ev, &queue.back());
+        ++sum.frames;
+        break;
+    }
+    while (!queue.empty() && odo.ready(queue.front().t_ns)) {
+      run(queue.front());
+      queue.pop_front();
+    }
+  }
+  for (const StereoFrame& f : queue) run(f);  // the end: no more IMU data will come
+  tum.close();
+  st.close();
+  if (!tum || !st) throw InputError(out + ": write failed");
+  std::filesystem::rename(out + ".partial", out);
+  std::filesystem::rename(sum.status_path + ".partial", sum.status_path);
+  sum.median_ms = percentile(ms, 0.5);
+  sum.p99_ms = percentile(ms, 0.99);
+  return sum;
+}
+
+}  // namespace trocar

@@ -1,0 +1,25 @@
+#pragma once
+// Runs the odometry over a recorded or simulated sequence (EuRoC layout) as fast as it can,
+// feeding sensors in stamp order; a frame is processed once the late-stamped IMU data up to
+// its time has arrived. Writes the TUM trajectory and `<stem>.status.csv` beside it.
+#include <map>
+#include <string>
+#include <vector>
+
+#include "core/odometry/odometry.h"
+
+namespace trocar {
+
+struct ReplaySummary {
+  int64_t frames = 0;
+  std::map<std::string, int> status_counts;
+  double median_ms = 0, p99_ms = 0;  ///< process() per frame
+  std::string tum_path, status_path;
+};
+
+/// `tum_path` ".tum" → status beside it as ".status.csv". Both are written as *.partial and
+/// renamed when complete. Throws InputError on bad input.
+ReplaySummary replaySequence(const std::string& sequence_dir, const OdometryOptions& options,
+                             const std::string& tum_path);
+
+}  // namespace trocar

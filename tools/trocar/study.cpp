@@ -1,0 +1,104 @@
+// trocar study variants: the paper's Fig. 4 as numbers — V1..V4 on one simulated sequence.
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/eval/metrics.h"
+#include "core/eval/plots.h"
+#include "core/eval/trajectory.h"
+#include "core/odometry/replay.h"
+#include "core/sim/export.h"
+#include "core/sim/scenario.h"
+#include "core/util/error.h"
+#include "core/util/progress.h"
+#include "tools/trocar/args.h"
+#include "tools/trocar/commands.h"
+
+namespace trocar::cli {
+
+namespace {
+constexpr const char* kHelp =
+    "usage: trocar study variants --scenario NAME|FILE [options]\n\n"
+    "Simulates one sequence, runs the odometry variants V1..V4 of the paper (Table tab_fig4) over\n"
+    "it and prints their errors against the exact ground truth; plots per variant and together.\n\n"
+    "  --scenario NAME|FILE  (default sweep)    --seconds S   --resolution WxH   --seed N\n"
+    "  --set KEY=VALUE       scenario override  --config FILE odometry options\n"
+    "  --out DIR             (default study-<scenario>-<seed>)   --json   --quiet\n";
+}  // namespace
+
+int study(int argc, char** argv) {
+  if (argc < 3 || std::string(argv[2]) != "variants") {
+    std::fputs(kHelp, argc >= 3 && std::string(argv[2]) == "--help" ? stdout : stderr);
+    return argc >= 3 && std::string(argv[2]) == "--help" ? 0 : 2;
+  }
+  const Args a(argc, argv, 3, {"scenario", "seconds", "resolution", "seed", "out", "config"},
+               {"json", "quiet", "help"}, {"set"});
+  if (a.has("help")) {
+    std::fputs(kHelp, stdout);
+    return 0;
+  }
+  std::vector<std::string> overrides;
+  if (a.has("seconds")) overrides.push_back("duration_s=" + a.get("seconds"));
+  if (a.has("seed")) overrides.push_back("seed=" + a.get("seed"));
+  if (a.has("resolution")) {
+    const std::string r = a.get("resolution");
+    const auto x = r.find('x');
+    if (x == std::string::npos) throw InputError("--resolution: expected WxH, got '" + r + "'");
+    overrides.push_back("camera.width=" + r.substr(0, x));
+    overrides.push_back("camera.height=" + r.substr(x + 1));
+  }
+  for (const std::string& s : a.all("set")) overrides.push_back(s);
+  const Scenario sc = loadScenario(a.get("scenario", "sweep"), overrides);
+  OdometryOptions base;
+  if (a.has("config")) loadOdometryOptions(a.get("config"), &base);
+  const std::string out = a.get("out", "study-" + sc.name + "-" + std::to_string(sc.seed));
+  std::filesystem::create_directories(out);
+  const std::string seq = out + "/sequence";
+  {
+    Progress p("simulate " + sc.name, static_cast<int64_t>(sc.duration_s * sc.camera.rate_hz),
+               a.has("quiet"));
+    simulateToEuroc(sc, seq, true, &p);
+  }
+  const Trajectory gt = readGroundTruth(seq);
+  std::vector<std::string> names;
+  std::vector<EvalResult> results;
+  for (Variant v : {Variant::kV1, Variant::kV2, Variant::kV3, Variant::kV4}) {
+    OdometryOptions o = base;
+    o.variant = v;
+    const std::string name = toString(v);
+    const ReplaySummary r = replaySequence(seq, o, out + "/" + name + ".tum");
+    const Trajectory est = readTum(r.tum_path);
+    const std::vector<FrameStatus> status = readStatus(r.status_path);
+    results.push_back(evaluate(gt, est, &status));
+    names.push_back(name);
+    writePlots(out + "/" + name, gt, est, results.back(), &status, sc.name + " " + name);
+  }
+  writeVariantsPlot(out + "/variants.png", gt, names, results, "variants on " + sc.name);
+  if (a.has("json")) {
+    std::printf("{");
+    for (size_t k = 0; k < names.size(); ++k) {
+      std::printf("%s\"%s\": %s", k ? ", " : "", names[k].c_str(), toJson(results[k]).c_str());
+    }
+    std::printf("}\n");
+    return 0;
+  }
+  std::printf(
+      "variants on %s (seed %llu, %.0f s, %dx%d) — paper Table tab_fig4:\n"
+      "  V1 gyro only | V2 LK/PnP only | V3 both, trocar given | V4 both, trocar online\n\n",
+      sc.name.c_str(), static_cast<unsigned long long>(sc.seed), sc.duration_s, sc.camera.width,
+      sc.camera.height);
+  std::printf(
+      "  variant  ATE mm  aligned mm  rot deg  RPE/1s mm  RPE deg  tracked  worst tracking mm\n");
+  for (size_t k = 0; k < names.size(); ++k) {
+    const EvalResult& r = results[k];
+    std::printf("  %-7s %7.2f %11.2f %8.2f %10.2f %8.2f %8.3f %18.2f\n", names[k].c_str(),
+                r.ate_rmse_mm, r.ate_aligned_rmse_mm, r.rot_rmse_deg, r.rpe_trans_mm, r.rpe_rot_deg,
+                r.tracked_fraction, r.max_tracking_error_mm);
+  }
+  std::printf("\n  plots: %s/variants.png and %s/V*/{trajectory,errors}.png\n", out.c_str(),
+              out.c_str());
+  return 0;
+}
+
+}  // namespace trocar::cli
