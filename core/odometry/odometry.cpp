@@ -144,6 +144,7 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
     ir_.clear();
     t_prev_ = t;
     T_c_w_prev_ = T;
+    R_att_c_w_ = T.so3();
     lk_[0]->push(f.left);
     lk_[1]->push(f.right);
     if (usesVision()) addKeyframe(f, T, true);
@@ -161,6 +162,7 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
   SE3d T_pred = T_c_w_prev_;
   SO3d dR;
   const bool have_gyro = usesImu() && gyro_.integrate(t_prev_, t, &dR);
+  if (have_gyro) R_att_c_w_ = dR.inverse() * R_att_c_w_;
   if (have_gyro) {
     if (trocarKnown()) {
       const SE3d T_w_t(SO3d(), trocar());
@@ -253,7 +255,9 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
           T = have_gyro ? T_pred : T_pnp;
           std::vector<uint8_t> good;
           const bool prior = usesImu() && trocarKnown();
-          const SO3d R_pred = T_pred.so3();
+          // Rotation prior: the prediction, pulled slowly towards the gyro-only attitude so
+          // rotation errors of the landmark map do not accumulate (a complementary filter).
+          const SO3d R_pred = SO3d::interpolate(T_pred.so3(), R_att_c_w_, opt_.attitude_blend);
           rms = refiner_.refine(obs, prior ? &calib_.constraint : nullptr, trocar(),
                                 have_gyro ? &R_pred : nullptr, &T, &good);
           // Keep only landmarks consistent with the refined pose.

@@ -47,6 +47,10 @@ struct OdometryOptions {
   double sanity_rotation_deg = 1.5;  ///< PnP rotation vs gyro prediction
   double sanity_pivot_m = 0.003;     ///< PnP translation vs the constraint
   double max_rms_px = 1.5;
+  /// Per frame, how far the rotation prior moves from the prediction towards the gyro-only
+  /// attitude (0: never; 0.1: a time constant of ~10 frames). Chosen on simulated data, whose
+  /// gyro calibration is exact: real gyro bias drift may want less.
+  double attitude_blend = 0.1;
   double initial_insertion_m = 0.085;  ///< without an IR tracker: nominal depth at start
   int64_t ir_match_ns = 5'000'000;     ///< IR pose this close to the first frame initialises
 };
@@ -107,6 +111,7 @@ class Odometry {
   bool initialised_ = false, expect_ir_ = false;
   int64_t t_prev_ = 0, t_kf_ = 0;
   SE3d T_c_w_prev_, T_c_w_kf_;
+  SO3d R_att_c_w_;  ///< gyro-only attitude since initialisation (variant V1's rotation)
   int keyframes_ = 0;
 };
 

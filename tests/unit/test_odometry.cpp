@@ -75,10 +75,10 @@ std::string describe(const RunResult& r) {
 TEST(Odometry, V4TracksASweepWithinMillimetres) {
   const RunResult r = run("sweep", Variant::kV4, {"duration_s=8", "seed=11"});
   std::printf("sweep V4: %s\n", describe(r).c_str());
-  EXPECT_LT(r.ate_mm, 3.0) << describe(r);
-  EXPECT_LT(r.rot_deg, 1.0) << describe(r);
-  EXPECT_GT(r.tracked_fraction, 0.97) << describe(r);
-  EXPECT_LT(r.max_tracking_err_mm, 6.0) << describe(r);
+  EXPECT_LT(r.ate_mm, 1.5) << describe(r);
+  EXPECT_LT(r.rot_deg, 0.7) << describe(r);
+  EXPECT_GT(r.tracked_fraction, 0.99) << describe(r);
+  EXPECT_LT(r.max_tracking_err_mm, 3.0) << describe(r);
 }
 
 TEST(Odometry, FullOcclusionIsBridgedByTheImuAndReportedDegraded) {
@@ -86,8 +86,8 @@ TEST(Odometry, FullOcclusionIsBridgedByTheImuAndReportedDegraded) {
   // The 1 s occlusion (60 frames) cannot be tracked by vision.
   std::printf("occlusion V3: %s\n", describe(r).c_str());
   EXPECT_GE(r.counts.at(TrackingStatus::kDegraded), 40) << describe(r);
-  EXPECT_LT(r.ate_mm, 5.0) << describe(r);
-  EXPECT_LT(r.max_tracking_err_mm, 8.0) << describe(r);
+  EXPECT_LT(r.ate_mm, 2.0) << describe(r);
+  EXPECT_LT(r.max_tracking_err_mm, 3.0) << describe(r);
 }
 
 TEST(Odometry, VariantsOrderAsInThePaper) {

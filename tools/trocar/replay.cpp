@@ -24,6 +24,7 @@ void loadOdometryOptions(const std::string& path, OdometryOptions* o) {
       {"sanity_rotation_deg", &o->sanity_rotation_deg},
       {"sanity_pivot_m", &o->sanity_pivot_m},
       {"max_rms_px", &o->max_rms_px},
+      {"attitude_blend", &o->attitude_blend},
       {"initial_insertion_m", &o->initial_insertion_m},
       {"lk.fb_max_px", &o->lk.fb_max_px},
       {"stereo.epipolar_max", &o->stereo.epipolar_max},
