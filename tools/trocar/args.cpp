@@ -74,4 +74,20 @@ long long Args::integer(const std::string& name, long long fallback) const {
   return v;
 }
 
+std::vector<std::string> scenarioOverrides(const Args& a) {
+  std::vector<std::string> o;
+  if (a.has("seconds")) o.push_back("duration_s=" + a.get("seconds"));
+  if (a.has("rate")) o.push_back("camera.rate_hz=" + a.get("rate"));
+  if (a.has("seed")) o.push_back("seed=" + a.get("seed"));
+  if (a.has("resolution")) {
+    const std::string r = a.get("resolution");
+    const auto x = r.find('x');
+    if (x == std::string::npos) throw InputError("--resolution: expected WxH, got '" + r + "'");
+    o.push_back("camera.width=" + r.substr(0, x));
+    o.push_back("camera.height=" + r.substr(x + 1));
+  }
+  for (const std::string& s : a.all("set")) o.push_back(s);
+  return o;
+}
+
 }  // namespace trocar::cli

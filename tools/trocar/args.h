@@ -25,4 +25,8 @@ class Args {
   std::vector<std::string> positional_;
 };
 
+/// Scenario overrides ("key=value") from the shortcut options --seconds, --rate, --seed,
+/// --resolution WxH and every --set, in that order (those given).
+std::vector<std::string> scenarioOverrides(const Args& a);
+
 }  // namespace trocar::cli

@@ -50,18 +50,7 @@ int simulate(int argc, char** argv) {
   }
   if (!a.positional().empty()) throw InputError("unexpected argument '" + a.positional()[0] + "'");
   if (!a.has("out")) throw InputError("--out DIR is required");
-  std::vector<std::string> overrides;
-  if (a.has("seconds")) overrides.push_back("duration_s=" + a.get("seconds"));
-  if (a.has("rate")) overrides.push_back("camera.rate_hz=" + a.get("rate"));
-  if (a.has("seed")) overrides.push_back("seed=" + a.get("seed"));
-  if (a.has("resolution")) {
-    const std::string r = a.get("resolution");
-    const auto x = r.find('x');
-    if (x == std::string::npos) throw InputError("--resolution: expected WxH, got '" + r + "'");
-    overrides.push_back("camera.width=" + r.substr(0, x));
-    overrides.push_back("camera.height=" + r.substr(x + 1));
-  }
-  for (const std::string& s : a.all("set")) overrides.push_back(s);
+  const std::vector<std::string> overrides = scenarioOverrides(a);
   const Scenario sc = loadScenario(a.get("scenario", "sweep"), overrides);
 
   std::signal(SIGINT, onSignal);

@@ -38,17 +38,7 @@ int study(int argc, char** argv) {
     std::fputs(kHelp, stdout);
     return 0;
   }
-  std::vector<std::string> overrides;
-  if (a.has("seconds")) overrides.push_back("duration_s=" + a.get("seconds"));
-  if (a.has("seed")) overrides.push_back("seed=" + a.get("seed"));
-  if (a.has("resolution")) {
-    const std::string r = a.get("resolution");
-    const auto x = r.find('x');
-    if (x == std::string::npos) throw InputError("--resolution: expected WxH, got '" + r + "'");
-    overrides.push_back("camera.width=" + r.substr(0, x));
-    overrides.push_back("camera.height=" + r.substr(x + 1));
-  }
-  for (const std::string& s : a.all("set")) overrides.push_back(s);
+  const std::vector<std::string> overrides = scenarioOverrides(a);
   const Scenario sc = loadScenario(a.get("scenario", "sweep"), overrides);
   OdometryOptions base;
   if (a.has("config")) loadOdometryOptions(a.get("config"), &base);
