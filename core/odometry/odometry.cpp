@@ -147,7 +147,7 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
     R_att_c_w_ = T.so3();
     lk_[0]->push(f.left);
     lk_[1]->push(f.right);
-    if (usesVision()) addKeyframe(f, T, true);
+    if (usesVision()) addKeyframe(f, T);
     if (opt_.variant == Variant::kV4) trocar_est_.add(T.inverse());
     out.T_w_c = T.inverse();
     out.status = TrackingStatus::kTracking;
@@ -288,7 +288,7 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
                                   since_kf > opt_.keyframe_max_interval_s ||
                                   rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
   if (out.keyframe) {
-    addKeyframe(f, T, status == TrackingStatus::kTracking);
+    addKeyframe(f, T);  // also when degraded: new landmarks let vision take over again
     if (opt_.variant == Variant::kV4 && status == TrackingStatus::kTracking)
       trocar_est_.add(T.inverse());
   }
@@ -307,7 +307,7 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
   return out;
 }
 
-void Odometry::addKeyframe(const StereoFrame& f, const SE3d& T_c_w, bool /*vision_ok*/) {
+void Odometry::addKeyframe(const StereoFrame& f, const SE3d& T_c_w) {
   std::vector<Eigen::Vector2d> occupied;
   for (const Landmark& l : lms_)
     if (l.seen[0]) occupied.push_back(l.u[0].cast<double>());

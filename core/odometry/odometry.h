@@ -92,7 +92,7 @@ class Odometry {
     bool seen[2] = {false, false};
   };
   bool initialise(int64_t t, SE3d* T_c_w);
-  void addKeyframe(const StereoFrame& f, const SE3d& T_c_w, bool vision_ok);
+  void addKeyframe(const StereoFrame& f, const SE3d& T_c_w);
   bool usesImu() const { return opt_.variant != Variant::kV2; }
   bool usesVision() const { return opt_.variant != Variant::kV1; }
   bool trocarKnown() const;
