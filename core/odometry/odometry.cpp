@@ -158,19 +158,21 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
     return out;
   }
 
-  // 1. Gyro update: on the sphere about the trocar when it is known, else about the lens.
+  // 1. Gyro update on the sphere about the trocar (eq. update_imu). Before V4 trusts its
+  // estimate it still pivots about the best guess: the estimate once a few shaft lines exist,
+  // else the point the nominal insertion depth puts behind the lens. Pivoting about the lens
+  // itself would be a guess wrong by the whole insertion depth.
   SE3d T_pred = T_c_w_prev_;
   SO3d dR;
   const bool have_gyro = usesImu() && gyro_.integrate(t_prev_, t, &dR);
-  if (have_gyro) R_att_c_w_ = dR.inverse() * R_att_c_w_;
   if (have_gyro) {
-    if (trocarKnown()) {
-      const SE3d T_w_t(SO3d(), trocar());
-      T_pred = calib_.constraint.propagate(T_c_w_prev_ * T_w_t, dR) * T_w_t.inverse();
-    } else {
-      const SE3d T_w_c = T_c_w_prev_.inverse();
-      T_pred = SE3d(T_w_c.so3() * dR, T_w_c.translation()).inverse();
+    R_att_c_w_ = dR.inverse() * R_att_c_w_;
+    Eigen::Vector3d pivot = trocar();
+    if (!trocarKnown() && trocar_est_.lines() < 3) {
+      pivot = T_c_w_prev_.inverse() * (calib_.constraint.o_c() + opt_.initial_insertion_m * calib_.constraint.d_c());
     }
+    const SE3d T_w_t(SO3d(), pivot);
+    T_pred = calib_.constraint.propagate(T_c_w_prev_ * T_w_t, dR) * T_w_t.inverse();
   }
   gyro_.prune(t);
   TrackingStatus status = have_gyro ? TrackingStatus::kDegraded : TrackingStatus::kLost;
