@@ -21,6 +21,9 @@ add_custom_command(
   VERBATIM)
 target_sources(trocar_core PRIVATE ${TROCAR_SCENARIOS_CPP})
 
-# The renderer is the simulator's hot loop (a 1080p stereo pair per frame).
+# The hot loops: the renderer (a 1080p stereo pair per simulated frame) and LK tracking. LK's
+# patch sums may be reassociated (vectorised reductions; same binary, same result).
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/sim/renderer.cpp PROPERTIES
   COMPILE_OPTIONS "-O3;-fno-math-errno;-fno-trapping-math")
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/frontend/lk_tracker.cpp PROPERTIES
+  COMPILE_OPTIONS "-O3;-fno-math-errno;-fno-trapping-math;-fno-signed-zeros;-fassociative-math")

@@ -1,63 +1,287 @@
 #include "core/frontend/lk_tracker.h"
 
-#include <opencv2/core.hpp>
-#include <opencv2/imgproc.hpp>
-#include <opencv2/video/tracking.hpp>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+#include <string>
 #include <utility>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace trocar {
 
-// Eigen::Vector2f and cv::Point2f are both two packed floats: point vectors are handed to
-// OpenCV as CV_32FC2 headers, without copies.
-static_assert(sizeof(Eigen::Vector2f) == sizeof(cv::Point2f));
+namespace {
 
-struct LkTracker::State {
-  std::vector<cv::Mat> pyr_prev, pyr_cur;  // images and derivatives, interleaved (OpenCV layout)
-  cv::Ptr<cv::CLAHE> clahe;
-  cv::Mat equalized;
-  int count = 0;
-  int width = 0, height = 0;
-  std::vector<Eigen::Vector2f> pred;  // predicted flow (input pts_cur - pts_prev)
-  std::vector<cv::Point2f> back;      // backward-tracked positions
-  std::vector<uint8_t> back_status;
+constexpr int kMaxWindow = 31;
+
+// One pyramid level with a replicated border, so that patches near the edge sample unchecked.
+struct Level {
+  int w = 0, h = 0, pad = 0, stride = 0;
+  std::vector<uint8_t> buf;
+
+  void resize(int width, int height, int border) {
+    w = width;
+    h = height;
+    pad = border;
+    stride = w + 2 * pad;
+    const size_t n = static_cast<size_t>(stride) * static_cast<size_t>(h + 2 * pad);
+    if (buf.size() != n) buf.assign(n, 0);  // allocates only when the size changes
+  }
+  uint8_t* row(int y) { return buf.data() + static_cast<ptrdiff_t>(y + pad) * stride + pad; }
+  const uint8_t* row(int y) const {
+    return buf.data() + static_cast<ptrdiff_t>(y + pad) * stride + pad;
+  }
+  void fillBorder() {
+    for (int y = 0; y < h; ++y) {
+      uint8_t* r = row(y);
+      std::memset(r - pad, r[0], static_cast<size_t>(pad));
+      std::memset(r + w, r[w - 1], static_cast<size_t>(pad));
+    }
+    for (int y = 1; y <= pad; ++y) {
+      std::memcpy(row(-y) - pad, row(0) - pad, static_cast<size_t>(stride));
+      std::memcpy(row(h - 1 + y) - pad, row(h - 1) - pad, static_cast<size_t>(stride));
+    }
+  }
 };
 
-namespace {
-cv::Mat header(const std::vector<Eigen::Vector2f>& v) {
-  return cv::Mat(static_cast<int>(v.size()), 1, CV_32FC2, const_cast<Eigen::Vector2f*>(v.data()));
+// dst(x, y) = mean of the 2x2 block of src at (2x, 2y), rounded: a level's pixel centre x is
+// the previous level's 2x + 0.5. 16 output pixels per SSE2 step (the 1080p halving is the one
+// full-resolution pass of LK).
+void halve(const uint8_t* src, ptrdiff_t src_stride, int src_w, int src_h, Level* dst, int pad) {
+  dst->resize(src_w / 2, src_h / 2, pad);
+  for (int y = 0; y < dst->h; ++y) {
+    const uint8_t* a = src + 2 * y * src_stride;
+    const uint8_t* b = a + src_stride;
+    uint8_t* __restrict o = dst->row(y);
+    int x = 0;
+#if defined(__SSE2__)
+    const __m128i lo = _mm_set1_epi16(0x00ff), two = _mm_set1_epi16(2);
+    for (; x + 16 <= dst->w; x += 16) {
+      const __m128i a0 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(a + 2 * x));
+      const __m128i a1 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(a + 2 * x + 16));
+      const __m128i b0 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(b + 2 * x));
+      const __m128i b1 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(b + 2 * x + 16));
+      // Per 16-bit lane: even byte + odd byte of each row, then both rows, + 2, >> 2.
+      const auto pairs = [&](__m128i v) {
+        return _mm_add_epi16(_mm_and_si128(v, lo), _mm_srli_epi16(v, 8));
+      };
+      const __m128i s0 = _mm_srli_epi16(_mm_add_epi16(_mm_add_epi16(pairs(a0), pairs(b0)), two), 2);
+      const __m128i s1 = _mm_srli_epi16(_mm_add_epi16(_mm_add_epi16(pairs(a1), pairs(b1)), two), 2);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(o + x), _mm_packus_epi16(s0, s1));
+    }
+#endif
+    for (; x < dst->w; ++x) {
+      o[x] = static_cast<uint8_t>((a[2 * x] + a[2 * x + 1] + b[2 * x] + b[2 * x + 1] + 2) >> 2);
+    }
+  }
 }
+
+// Bilinear samples of the n x n patch whose top-left sample is at (x, y), level coordinates.
+// One sub-pixel offset for the whole patch, so the four weights are constant. False if the
+// patch leaves the padded level.
+template <int n>
+bool sample(const Level& L, float x, float y, float* __restrict out) {
+  const float fx = std::floor(x), fy = std::floor(y);
+  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
+  if (ix < -L.pad || iy < -L.pad || ix + n + 1 > L.w + L.pad || iy + n + 1 > L.h + L.pad)
+    return false;
+  const float ax = x - fx, ay = y - fy;
+  const float w00 = (1 - ax) * (1 - ay), w01 = ax * (1 - ay), w10 = (1 - ax) * ay, w11 = ax * ay;
+  for (int r = 0; r < n; ++r) {
+    const uint8_t* a = L.row(iy + r) + ix;
+    const uint8_t* b = a + L.stride;
+    float* __restrict o = out + r * n;
+    for (int c = 0; c < n; ++c)
+      o[c] = w00 * a[c] + w01 * a[c + 1] + w10 * b[c] + w11 * b[c + 1];
+  }
+  return true;
+}
+
+// Mean and 1 / standard deviation of n values; the standard deviation itself in *sd.
+template <int n>
+void moments(const float* __restrict v, float* mean, float* sd) {
+  float s = 0;
+  for (int i = 0; i < n; ++i) s += v[i];
+  const float m = s / static_cast<float>(n);
+  float q = 0;
+  for (int i = 0; i < n; ++i) q += (v[i] - m) * (v[i] - m);
+  *mean = m;
+  *sd = std::sqrt(q / static_cast<float>(n));
+}
+
 }  // namespace
 
+struct LkTracker::State {
+  struct Pyramid {
+    std::vector<Level> levels;   // [0] the tracked level
+    std::vector<Level> skipped;  // full-resolution side of the tracked level (> 1 halving)
+  };
+  Pyramid prev, cur;
+  int count = 0;
+  int width = 0, height = 0;  // pushed image size
+  int down = 0;               // halvings to the tracked level
+};
+
 LkTracker::LkTracker(const LkOptions& o) : opt_(o), s_(std::make_unique<State>()) {
-  if (opt_.clahe_clip > 0) s_->clahe = cv::createCLAHE(opt_.clahe_clip, cv::Size(8, 8));
+  if (opt_.window < 5 || opt_.window > kMaxWindow || opt_.window % 2 == 0)
+    throw std::invalid_argument("lk.window must be odd and within 5.." +
+                                std::to_string(kMaxWindow) + ", got " +
+                                std::to_string(opt_.window));
+  if (opt_.levels < 0 || opt_.levels > 6)
+    throw std::invalid_argument("lk.levels must be within 0..6, got " +
+                                std::to_string(opt_.levels));
+  if (opt_.max_width < 64) throw std::invalid_argument("lk.max_width must be at least 64");
 }
 LkTracker::~LkTracker() = default;
 
 int LkTracker::imageCount() const { return s_->count; }
+int LkTracker::trackedLevel() const { return s_->down; }
 
 void LkTracker::reset() { s_->count = 0; }
 
 bool LkTracker::push(const ImageU8& image) {
   if (image.empty()) return false;
-  const cv::Mat m(image.height, image.width, CV_8UC1, image.data,
-                  static_cast<size_t>(image.stride));
+  State& s = *s_;
   // The old previous pyramid's buffers become the new current's: no allocation once sizes settle.
-  std::swap(s_->pyr_prev, s_->pyr_cur);
-  // Derivatives are stored with the pyramid: each image is the "previous" of LK once forward
-  // (next frame) and once backward (this frame), so its Scharr gradients are computed only here.
-  const cv::Mat* base = &m;
-  if (s_->clahe) {
-    s_->clahe->apply(m, s_->equalized);
-    base = &s_->equalized;
+  std::swap(s.prev, s.cur);
+  int down = 0;
+  while ((image.width >> down) > opt_.max_width) ++down;
+  const int pad = opt_.window / 2 + 3;
+  State::Pyramid& p = s.cur;
+  p.levels.resize(static_cast<size_t>(opt_.levels) + 1);
+  if (down == 0) {
+    Level& L = p.levels[0];
+    L.resize(image.width, image.height, pad);
+    for (int y = 0; y < image.height; ++y)
+      std::memcpy(L.row(y), image.row(y), static_cast<size_t>(image.width));
+  } else {
+    // Straight from the caller's buffer to the first halving: no full-resolution copy.
+    p.skipped.resize(static_cast<size_t>(down - 1));
+    const uint8_t* src = image.data;
+    ptrdiff_t stride = image.stride;
+    int w = image.width, h = image.height;
+    for (int k = 0; k < down; ++k) {
+      Level& dst = k + 1 == down ? p.levels[0] : p.skipped[static_cast<size_t>(k)];
+      halve(src, stride, w, h, &dst, k + 1 == down ? pad : 0);
+      src = dst.row(0);
+      stride = dst.stride;
+      w = dst.w;
+      h = dst.h;
+    }
   }
-  cv::buildOpticalFlowPyramid(*base, s_->pyr_cur, cv::Size(opt_.window, opt_.window), opt_.levels,
-                              /*withDerivatives=*/true);
-  const bool same_size = image.width == s_->width && image.height == s_->height;
-  s_->width = image.width;
-  s_->height = image.height;
-  s_->count = (s_->count >= 1 && same_size) ? 2 : 1;
+  p.levels[0].fillBorder();
+  for (size_t l = 1; l < p.levels.size(); ++l) {
+    const Level& below = p.levels[l - 1];
+    halve(below.row(0), below.stride, below.w, below.h, &p.levels[l], pad);
+    p.levels[l].fillBorder();
+  }
+  const bool same_size = image.width == s.width && image.height == s.height;
+  s.width = image.width;
+  s.height = image.height;
+  s.down = down;
+  s.count = (s.count >= 1 && same_size) ? 2 : 1;
   return true;
 }
+
+namespace {
+
+struct TrackParams {
+  int iterations;
+  float epsilon, min_contrast, min_eig, min_ncc;
+};
+
+// Tracks the point x0 (tracked-level coordinates) of pyramid `from` into `to`; *flow (same
+// coordinates) is the initial flow on input and the result on output. Inverse compositional:
+// the normalised template T and its gradients g are fixed per level; each iteration samples the
+// current patch I at x + h, normalises it, and h -= H^-1 sum g (I - T).
+template <int W>
+bool trackPoint(const std::vector<Level>& from, const std::vector<Level>& to,
+                const Eigen::Vector2f& x0, Eigen::Vector2f* flow, const TrackParams& p) {
+  constexpr int n = W * W, S = W + 2;
+  const float r = static_cast<float>(W / 2);
+  alignas(32) float T2[S * S], T[n], Gx[n], Gy[n], I[n];
+  const int top = static_cast<int>(from.size()) - 1;
+  Eigen::Vector2f h = *flow / static_cast<float>(1 << top);
+  for (int l = top; l >= 0; --l) {
+    const float s = 1.0f / static_cast<float>(1 << l);
+    const float xl = (x0.x() + 0.5f) * s - 0.5f, yl = (x0.y() + 0.5f) * s - 0.5f;
+    if (!sample<S>(from[static_cast<size_t>(l)], xl - r - 1, yl - r - 1, T2)) return false;
+    for (int y = 0; y < W; ++y) {
+      const float* c = T2 + (y + 1) * S + 1;
+      for (int x = 0; x < W; ++x) {
+        T[y * W + x] = c[x];
+        Gx[y * W + x] = 0.5f * (c[x + 1] - c[x - 1]);
+        Gy[y * W + x] = 0.5f * (c[x + S] - c[x - S]);
+      }
+    }
+    float mt, sdt;
+    moments<n>(T, &mt, &sdt);
+    const bool finest = l == 0;
+    if (sdt < (finest ? p.min_contrast : 1e-3f)) {
+      if (finest) return false;
+      h *= 2.0f;  // a flat coarse patch says nothing: keep the guess
+      continue;
+    }
+    const float inv = 1.0f / sdt;
+    float hxx = 0, hxy = 0, hyy = 0;
+    for (int i = 0; i < n; ++i) {
+      T[i] = (T[i] - mt) * inv;
+      Gx[i] *= inv;
+      Gy[i] *= inv;
+      hxx += Gx[i] * Gx[i];
+      hxy += Gx[i] * Gy[i];
+      hyy += Gy[i] * Gy[i];
+    }
+    const float tr = 0.5f * (hxx + hyy);
+    const float lmin = tr - std::sqrt(std::max(0.0f, tr * tr - (hxx * hyy - hxy * hxy)));
+    if (lmin / static_cast<float>(n) < (finest ? p.min_eig : 1e-6f)) {
+      if (finest) return false;
+      h *= 2.0f;
+      continue;
+    }
+    const float det = hxx * hyy - hxy * hxy;
+    float ncc = 0;
+    for (int it = 0; it < p.iterations; ++it) {
+      if (!sample<W>(to[static_cast<size_t>(l)], xl + h.x() - r, yl + h.y() - r, I)) return false;
+      float mi, sdi;
+      moments<n>(I, &mi, &sdi);
+      if (sdi < 1e-3f) return false;
+      const float invi = 1.0f / sdi;
+      float bx = 0, by = 0, ee = 0;
+      for (int i = 0; i < n; ++i) {
+        const float e = (I[i] - mi) * invi - T[i];
+        bx += Gx[i] * e;
+        by += Gy[i] * e;
+        ee += e * e;
+      }
+      ncc = 1.0f - 0.5f * ee / static_cast<float>(n);  // |a - b|^2 = 2 n (1 - ncc), unit patches
+      const Eigen::Vector2f d((hyy * bx - hxy * by) / det, (hxx * by - hxy * bx) / det);
+      h -= d;
+      if (d.squaredNorm() < p.epsilon * p.epsilon) break;
+    }
+    if (finest && ncc < p.min_ncc) return false;  // converged, but to a different patch
+    if (l > 0) h *= 2.0f;
+  }
+  *flow = h;
+  return true;
+}
+
+using TrackFn = bool (*)(const std::vector<Level>&, const std::vector<Level>&,
+                        const Eigen::Vector2f&, Eigen::Vector2f*, const TrackParams&);
+
+// The window is a compile-time constant in the inner loops (they unroll and vectorise); one
+// instantiation per odd window 5..31, chosen once per track() call.
+template <int... k>
+constexpr std::array<TrackFn, sizeof...(k)> trackTable(std::integer_sequence<int, k...>) {
+  return {&trackPoint<2 * k + 5>...};
+}
+constexpr auto kTrack = trackTable(std::make_integer_sequence<int, (kMaxWindow - 5) / 2 + 1>());
+
+}  // namespace
 
 void LkTracker::track(const std::vector<Eigen::Vector2f>& pts_prev,
                       std::vector<Eigen::Vector2f>* pts_cur, std::vector<uint8_t>* status) {
@@ -65,43 +289,31 @@ void LkTracker::track(const std::vector<Eigen::Vector2f>& pts_prev,
   if (pts_cur->size() != n) *pts_cur = pts_prev;
   status->assign(n, 0);
   if (n == 0 || s_->count < 2) return;
-
-  const cv::Size win(opt_.window, opt_.window);
-  const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, opt_.max_iterations,
-                              opt_.epsilon);
-  // The predicted flow, kept for the backward pass (the forward pass overwrites pts_cur).
-  s_->pred.resize(n);
-  for (size_t i = 0; i < n; ++i) s_->pred[i] = (*pts_cur)[i] - pts_prev[i];
-  const cv::Mat prev = header(pts_prev);
-  cv::Mat cur = header(*pts_cur);
-  cv::Mat st(static_cast<int>(n), 1, CV_8UC1, status->data());
-  cv::calcOpticalFlowPyrLK(s_->pyr_prev, s_->pyr_cur, prev, cur, st, cv::noArray(), win,
-                           opt_.levels, term, cv::OPTFLOW_USE_INITIAL_FLOW, opt_.min_eig);
-
-  // Backward, started at the tracked position minus the *predicted* flow, so that it faces the
-  // same prediction error as the forward pass. Started at pts_prev (tracked minus tracked flow)
-  // it would begin at the answer, and a forward pass caught in a wrong minimum would pass.
-  s_->back.resize(n);
+  const State& s = *s_;
+  const TrackFn trackOne = kTrack[static_cast<size_t>((opt_.window - 5) / 2)];
+  const TrackParams p{opt_.max_iterations, static_cast<float>(opt_.epsilon),
+                      static_cast<float>(opt_.min_contrast), static_cast<float>(opt_.min_eig),
+                      static_cast<float>(opt_.min_ncc)};
+  // Full-resolution u <-> tracked level x: x = (u + 0.5) / 2^down - 0.5.
+  const float k = static_cast<float>(1 << s.down), inv_k = 1.0f / k;
+  const Eigen::Vector2f half(0.5f, 0.5f);
+  const float fb2 = static_cast<float>(opt_.fb_max_px * opt_.fb_max_px) * inv_k * inv_k;
+  const float xmax = static_cast<float>(s.width) - 0.5f, ymax = static_cast<float>(s.height) - 0.5f;
   for (size_t i = 0; i < n; ++i) {
-    const Eigen::Vector2f b = (*pts_cur)[i] - s_->pred[i];
-    s_->back[i] = cv::Point2f(b.x(), b.y());
-  }
-  s_->back_status.resize(n);
-  cv::calcOpticalFlowPyrLK(s_->pyr_cur, s_->pyr_prev, cur, s_->back, s_->back_status, cv::noArray(),
-                           win, opt_.levels, term, cv::OPTFLOW_USE_INITIAL_FLOW, opt_.min_eig);
-
-  const float fb2 = static_cast<float>(opt_.fb_max_px * opt_.fb_max_px);
-  const float xmax = static_cast<float>(s_->width) - 0.5f,
-              ymax = static_cast<float>(s_->height) - 0.5f;
-  for (size_t i = 0; i < n; ++i) {
-    if (!(*status)[i] || !s_->back_status[i]) {
-      (*status)[i] = 0;
-      continue;
-    }
-    const Eigen::Vector2f& u = (*pts_cur)[i];
-    const float dx = s_->back[i].x - pts_prev[i].x(), dy = s_->back[i].y - pts_prev[i].y();
+    const Eigen::Vector2f x0 = (pts_prev[i] + half) * inv_k - half;
+    const Eigen::Vector2f pred = ((*pts_cur)[i] - pts_prev[i]) * inv_k;
+    Eigen::Vector2f fwd = pred;
+    if (!trackOne(s.prev.levels, s.cur.levels, x0, &fwd, p)) continue;
+    // Backward, started at the tracked position minus the *predicted* flow, so that it faces the
+    // same prediction error as the forward pass. Started at pts_prev (tracked minus tracked flow)
+    // it would begin at the answer, and a forward pass caught in a wrong minimum would pass.
+    Eigen::Vector2f bwd = -pred;
+    if (!trackOne(s.cur.levels, s.prev.levels, x0 + fwd, &bwd, p)) continue;
+    const Eigen::Vector2f u = (x0 + fwd + half) * k - half;
     const bool inside = u.x() >= -0.5f && u.y() >= -0.5f && u.x() < xmax && u.y() < ymax;
-    (*status)[i] = (inside && dx * dx + dy * dy < fb2) ? 1 : 0;
+    if (!inside || (fwd + bwd).squaredNorm() >= fb2) continue;
+    (*pts_cur)[i] = u;
+    (*status)[i] = 1;
   }
 }
 

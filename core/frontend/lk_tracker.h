@@ -11,39 +11,49 @@
 namespace trocar {
 
 struct LkOptions {
-  int window = 21;          ///< square patch side (px, odd)
-  int levels = 3;           ///< pyramid levels above full resolution (OpenCV's maxLevel)
-  int max_iterations = 20;  ///< per level
-  double epsilon = 0.03;    ///< stop when the update is below this (px)
-  double fb_max_px = 0.5;   ///< max |backward(forward(u)) - u|
-  double min_eig = 1e-4;    ///< OpenCV's minEigThreshold (structure tensor / window area)
-  /// Contrast-limited histogram equalisation (8x8 tiles) of each image before its pyramid; 0
-  /// disables. The scope carries its light: shading changes by up to ~10 grey levels between
-  /// frames of a fast swing, which plain LK (brightness constancy) cannot absorb on the
-  /// low-contrast tissue; equalising restores > 95% of the tracks there (45-55% without).
-  double clahe_clip = 3.0;
+  int window = 15;          ///< square patch side, in pixels of the tracked level (odd, 5..31)
+  int levels = 3;           ///< pyramid levels above the tracked one
+  int max_iterations = 12;  ///< per level
+  double epsilon = 0.02;    ///< stop when the update is below this (px of the level)
+  double fb_max_px = 0.5;   ///< max |backward(forward(u)) - u|, full-resolution px
+  /// Images wider than this are tracked on their half- (quarter-, ...) resolution level, made
+  /// straight from the caller's buffer: at 1080p LK needs no full-resolution copy, and the
+  /// tracked level's 0.1 px are 0.2 px at full resolution, well under what PnP needs.
+  int max_width = 1024;
+  double min_contrast = 2.0;  ///< grey-level standard deviation of a patch, at least
+  double min_eig = 2e-3;      ///< smallest eigenvalue of the normalised structure tensor / area
+  double min_ncc = 0.6;       ///< normalised cross-correlation of the tracked patch, at least
 };
 
-/// Per point, LK finds the displacement h minimising sum_W (I_cur(u + h + w) - I_prev(u + w))^2
-/// over the window W, coarse to fine from the given initial flow. A track is kept only if the
-/// backward track (current -> previous, from the tracked point with the reversed *predicted*
-/// flow) returns within fb_max_px of u_prev: occluded, deformed or ambiguous patches and
-/// most forward passes caught in a wrong minimum fail it. Not all: started beyond the pyramid's
-/// reach (on this tissue at 640x360 and 3 levels, 26 px of flow from zero still tracks 99%,
-/// 50 px only 13%), a few percent stick in the same wrong minimum both ways and pass, so a good
-/// prediction matters and PnP-RANSAC stays needed.
+/// Per point, LK finds the displacement h minimising
+///   sum_w ( N[I_cur](u + h + w) - N[I_prev](u + w) )^2 over the window W,
+/// coarse to fine from the given initial flow, where N[.] normalises a patch to zero mean and
+/// unit variance. The scope carries its light: between frames of a fast swing the shading of a
+/// patch changes by up to ~10 grey levels in offset and ~10% in gain, which plain LK (brightness
+/// constancy) cannot absorb on the low-contrast tissue. Normalising each patch makes the match
+/// invariant to both, at no per-image cost (an earlier version equalised whole images with
+/// CLAHE: 5.7 ms per 1080p image). Inverse compositional: the template's gradients and Hessian
+/// are computed once per point and level.
 ///
-/// Not thread-safe; pyramids and scratch buffers are members, reused across calls.
+/// A track is kept only if the backward track (current -> previous, from the tracked point with
+/// the reversed *predicted* flow) returns within fb_max_px of u_prev: occluded, deformed or
+/// ambiguous patches and most forward passes caught in a wrong minimum fail it. Not all: started
+/// beyond the pyramid's reach a few percent stick in the same wrong minimum both ways and pass,
+/// so a good prediction matters and RANSAC stays needed.
+///
+/// No allocation once the first two images of a size have been pushed and the point vectors
+/// have reached their size. Not thread-safe; pyramids and scratch buffers are members.
 class LkTracker {
  public:
+  /// Throws std::invalid_argument for an even or out-of-range window.
   explicit LkTracker(const LkOptions& o = {});
   ~LkTracker();
   LkTracker(const LkTracker&) = delete;
   LkTracker& operator=(const LkTracker&) = delete;
 
-  /// Makes `image` the new current image (builds its pyramid once, copying the pixels, so the
-  /// caller may reuse its buffer); the previous current becomes `previous`. Returns false (state
-  /// unchanged) for an empty image.
+  /// Makes `image` the new current image (builds its pyramid once, so the caller may reuse its
+  /// buffer); the previous current becomes `previous`. Returns false (state unchanged) for an
+  /// empty image.
   bool push(const ImageU8& image);
 
   /// Tracks pts_prev (in the previous image) into the current one. pts_cur: on input the
@@ -59,6 +69,8 @@ class LkTracker {
 
   /// Number of images held (0, 1 or 2).
   int imageCount() const;
+  /// Halvings from the pushed images to the tracked level (0 up to max_width).
+  int trackedLevel() const;
   const LkOptions& options() const { return opt_; }
 
  private:

@@ -1,6 +1,8 @@
 // Rendering one 1080p stereo pair of the synthetic laparoscopy (target: < 50 ms on one core).
 #include <benchmark/benchmark.h>
 
+#include <opencv2/core/utility.hpp>
+
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
 
@@ -29,4 +31,13 @@ BENCHMARK(BM_RenderStereo1080p_Smoke)->Unit(benchmark::kMillisecond)->MinTime(3.
 
 }  // namespace
 
-BENCHMARK_MAIN();
+// One core, as the odometry thread gets in the daemon: OpenCV's own thread pool would borrow
+// the second core and make the per-stage figures incomparable.
+int main(int argc, char** argv) {
+  cv::setNumThreads(1);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
