@@ -141,6 +141,23 @@ LkTracker::~LkTracker() = default;
 int LkTracker::imageCount() const { return s_->count; }
 int LkTracker::trackedLevel() const { return s_->down; }
 
+int LkTracker::trackedLevelFor(int width, int max_width) {
+  int down = 0;
+  while ((width >> down) > max_width) ++down;
+  return down;
+}
+
+ImageU8 LkTracker::trackedImage() const {
+  ImageU8 im;
+  if (s_->count == 0 || s_->cur.levels.empty()) return im;
+  Level& L = s_->cur.levels[0];
+  im.width = L.w;
+  im.height = L.h;
+  im.stride = L.stride;
+  im.data = L.row(0);
+  return im;
+}
+
 void LkTracker::reset() { s_->count = 0; }
 
 bool LkTracker::push(const ImageU8& image) {
@@ -148,8 +165,7 @@ bool LkTracker::push(const ImageU8& image) {
   State& s = *s_;
   // The old previous pyramid's buffers become the new current's: no allocation once sizes settle.
   std::swap(s.prev, s.cur);
-  int down = 0;
-  while ((image.width >> down) > opt_.max_width) ++down;
+  const int down = trackedLevelFor(image.width, opt_.max_width);
   const int pad = opt_.window / 2 + 3;
   State::Pyramid& p = s.cur;
   p.levels.resize(static_cast<size_t>(opt_.levels) + 1);

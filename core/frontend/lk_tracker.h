@@ -13,7 +13,7 @@ namespace trocar {
 struct LkOptions {
   int window = 15;          ///< square patch side, in pixels of the tracked level (odd, 5..31)
   int levels = 3;           ///< pyramid levels above the tracked one
-  int max_iterations = 12;  ///< per level
+  int max_iterations = 8;   ///< per level
   double epsilon = 0.02;    ///< stop when the update is below this (px of the level)
   double fb_max_px = 0.5;   ///< max |backward(forward(u)) - u|, full-resolution px
   /// Images wider than this are tracked on their half- (quarter-, ...) resolution level, made
@@ -71,6 +71,11 @@ class LkTracker {
   int imageCount() const;
   /// Halvings from the pushed images to the tracked level (0 up to max_width).
   int trackedLevel() const;
+  /// The halvings an image `width` px wide is tracked at, for max_width.
+  static int trackedLevelFor(int width, int max_width);
+  /// The current image at the tracked level: a view into the pyramid, valid until the next
+  /// push or reset (empty before the first push). Keyframe matching reuses it.
+  ImageU8 trackedImage() const;
   const LkOptions& options() const { return opt_; }
 
  private:

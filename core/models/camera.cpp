@@ -160,6 +160,19 @@ bool PinholeRadtan::project(const Eigen::Vector3d& p_c, Eigen::Vector2d* u,
   return true;
 }
 
+PinholeRadtan PinholeRadtan::downsampled(int halvings) const {
+  PinholeRadtan c = *this;
+  const double s = 1.0 / static_cast<double>(1 << halvings);
+  c.width = width >> halvings;
+  c.height = height >> halvings;
+  c.fx = fx * s;
+  c.fy = fy * s;
+  c.cx = (cx + 0.5) * s - 0.5;
+  c.cy = (cy + 0.5) * s - 0.5;
+  c.finalize();
+  return c;
+}
+
 bool PinholeRadtan::undistort(const Eigen::Vector2d& u, Eigen::Vector2d* xn) const {
   constexpr int kMaxIterations = 20;
   const double max_r2 = maxNormalizedRadius2();

@@ -45,6 +45,10 @@ struct PinholeRadtan {
   /// Recomputes the cached fold-over limit from k1, k2, k3.
   void finalize();
 
+  /// The model of this camera's image after `halvings` 2x2 box halvings (the LK pyramid's
+  /// levels): pixel centre u maps to (u + 0.5) / 2^h - 0.5; the distortion is unchanged.
+  PinholeRadtan downsampled(int halvings) const;
+
   /// Normalized (x/z, y/z) -> distorted normalized coordinates. Templated for Ceres Jets.
   template <typename T>
   Eigen::Matrix<T, 2, 1> distort(const Eigen::Matrix<T, 2, 1>& xn) const;

@@ -6,7 +6,9 @@
 namespace trocar {
 
 GyroIntegrator::GyroIntegrator(const std::vector<ImuCalibration>& imus)
-    : imus_(imus), q_(imus.size()) {}
+    : imus_(imus), q_(imus.size()) {
+  for (auto& q : q_) q.reserve(kCapacity);
+}
 
 void GyroIntegrator::add(const ImuSample& s) {
   if (s.imu < 0 || s.imu >= static_cast<int>(imus_.size()) || !s.gyro_i.allFinite() ||
@@ -21,6 +23,7 @@ void GyroIntegrator::add(const ImuSample& s) {
     ++dropped_;
     return;
   }
+  if (q.size() == kCapacity) q.erase(q.begin(), q.begin() + kCapacity / 4);
   const SO3d& R_c_i = c.T_c_i.so3();
   q.push_back({t, R_c_i * c.intrinsics.correctGyro(s.gyro_i),
                R_c_i * c.intrinsics.correctAccel(s.accel_i)});
@@ -33,7 +36,7 @@ int64_t GyroIntegrator::coveredUntil() const {
   return q_.empty() ? std::numeric_limits<int64_t>::min() : t;
 }
 
-bool GyroIntegrator::integrateBoard(const std::deque<Sample>& q, int64_t t1, int64_t t2,
+bool GyroIntegrator::integrateBoard(const std::vector<Sample>& q, int64_t t1, int64_t t2,
                                     SO3d* dR) const {
   if (q.empty() || q.front().t > t1 || q.back().t < t2) return false;
   // Sample k holds over [t_k, t_{k+1}); find the one holding at t1.
@@ -86,7 +89,9 @@ bool GyroIntegrator::meanSpecificForce(int64_t t, int64_t window_ns, Eigen::Vect
 void GyroIntegrator::prune(int64_t t) {
   for (auto& q : q_) {
     // Keep one sample before t - 1 s so integration from the previous frame still works.
-    while (q.size() > 2 && q[1].t < t - 1'000'000'000) q.pop_front();
+    size_t k = 0;
+    while (q.size() - k > 2 && q[k + 1].t < t - 1'000'000'000) ++k;
+    q.erase(q.begin(), q.begin() + static_cast<ptrdiff_t>(k));
   }
 }
 

@@ -5,7 +5,6 @@
 // (true time = stamp - time_offset_ns) and integrated piecewise-constant over exactly
 // [t1, t2]; the boards' results are averaged on SO(3).
 #include <cstdint>
-#include <deque>
 #include <vector>
 
 #include "core/geometry/so3.h"
@@ -18,7 +17,8 @@ class GyroIntegrator {
  public:
   explicit GyroIntegrator(const std::vector<ImuCalibration>& imus);
 
-  /// Adds a raw sample (stamp as reported). Non-finite samples are dropped and counted.
+  /// Adds a raw sample (stamp as reported). Non-finite and out-of-order samples are dropped and
+  /// counted.
   void add(const ImuSample& s);
   /// True time up to which every board has data (INT64_MIN if a board has none yet).
   int64_t coveredUntil() const;
@@ -36,10 +36,13 @@ class GyroIntegrator {
     int64_t t;  ///< true time
     Eigen::Vector3d w_c, f_c;
   };
-  bool integrateBoard(const std::deque<Sample>& q, int64_t t1, int64_t t2, SO3d* dR) const;
+  bool integrateBoard(const std::vector<Sample>& q, int64_t t1, int64_t t2, SO3d* dR) const;
 
   std::vector<ImuCalibration> imus_;
-  std::vector<std::deque<Sample>> q_;
+  // Per board, oldest first; capacity reserved once (kCapacity), so adding and pruning never
+  // allocate. Full (no frame processed for ~18 s): the oldest quarter is forgotten.
+  static constexpr size_t kCapacity = 4096;
+  std::vector<std::vector<Sample>> q_;
   int64_t dropped_ = 0;
 };
 

@@ -10,6 +10,7 @@ namespace trocar {
 
 namespace {
 constexpr double kDeg = M_PI / 180.0;
+constexpr size_t kMagWindow = 64;  // magnetometer samples averaged for the initial heading
 }
 
 const char* toString(TrackingStatus s) {
@@ -50,13 +51,65 @@ Variant parseVariant(const std::string& s) {
   throw InputError("unknown variant '" + s + "' (expected V1, V2, V3 or V4)");
 }
 
+// Per-frame buffers, sized once: the tracking step allocates nothing once warmed up.
+struct Odometry::Scratch {
+  std::vector<Eigen::Vector2f> prev, cur;
+  std::vector<int> idx, pidx, who;
+  std::vector<uint8_t> status, in, good, keep;
+  std::vector<Eigen::Vector3d> p_w;
+  std::vector<Eigen::Vector2d> x_n;
+  std::vector<Observation> obs;
+  explicit Scratch(size_t n) {
+    prev.reserve(n), cur.reserve(n), idx.reserve(n), pidx.reserve(n), who.reserve(2 * n);
+    status.reserve(n), in.reserve(n), good.reserve(2 * n), keep.reserve(n);
+    p_w.reserve(n), x_n.reserve(n), obs.reserve(2 * n);
+  }
+};
+
+// General PnP-RANSAC (OpenCV; allocates) for the frames without a gyro rotation. Fills
+// scratch_->in like KnownRotationPnp.
+bool Odometry::generalPnp(const SE3d& T_init, SE3d* T_pnp) {
+  Scratch& sc = *scratch_;
+  std::vector<cv::Point3d> obj;
+  std::vector<cv::Point2d> img;
+  for (size_t j = 0; j < sc.p_w.size(); ++j) {
+    obj.emplace_back(sc.p_w[j].x(), sc.p_w[j].y(), sc.p_w[j].z());
+    img.emplace_back(sc.x_n[j].x(), sc.x_n[j].y());
+  }
+  const Eigen::Vector3d rv = T_init.so3().log();
+  cv::Mat rvec = (cv::Mat_<double>(3, 1) << rv.x(), rv.y(), rv.z());
+  cv::Mat tvec = (cv::Mat_<double>(3, 1) << T_init.translation().x(), T_init.translation().y(),
+                  T_init.translation().z());
+  std::vector<int> in;
+  const bool ok = cv::solvePnPRansac(obj, img, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec,
+                                     tvec, true, opt_.ransac_iterations,
+                                     opt_.ransac_px / calib_.rig.cam0.fx, 0.99, in,
+                                     cv::SOLVEPNP_ITERATIVE);
+  if (!ok || static_cast<int>(in.size()) < opt_.min_inliers) return false;
+  sc.in.assign(sc.p_w.size(), 0);
+  for (int i : in) sc.in[static_cast<size_t>(i)] = 1;
+  *T_pnp = SE3d(
+      SO3d::exp(Eigen::Vector3d(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2))),
+      Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
+  return true;
+}
+
 Odometry::Odometry(const SequenceCalibration& calib, const OdometryOptions& o)
     : calib_(calib),
       opt_(o),
       gyro_(calib.imus),
-      matcher_(std::make_unique<StereoMatcher>(calib.rig, o.stereo)),
+      down_(LkTracker::trackedLevelFor(calib.rig.cam0.width, o.lk.max_width)),
+      matcher_(std::make_unique<StereoMatcher>(
+          StereoRig{calib.rig.cam0.downsampled(down_), calib.rig.cam1.downsampled(down_),
+                    calib.rig.T_c0_c1},
+          o.stereo)),
       refiner_(calib.rig, o.refine),
-      trocar_est_(calib.constraint, o.trocar) {
+      trocar_est_(calib.constraint, o.trocar),
+      pnp_({.iterations = o.ransac_iterations, .threshold = o.ransac_px / calib.rig.cam0.fx}),
+      scratch_(std::make_unique<Scratch>(static_cast<size_t>(std::max(o.max_landmarks, 1)))) {
+  lms_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
+  pnp_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
+  mag_c_.reserve(kMagWindow + 1);
   lk_[0] = std::make_unique<LkTracker>(o.lk);
   lk_[1] = std::make_unique<LkTracker>(o.lk);
   if (usesImu() && calib.imus.empty()) {
@@ -71,7 +124,7 @@ void Odometry::addMag(const MagSample& s) {
   if (s.imu < 0 || s.imu >= static_cast<int>(calib_.imus.size()) || !s.mag_i.allFinite()) return;
   const ImuCalibration& c = calib_.imus[s.imu];
   mag_c_.push_back(c.T_c_i.so3() * c.intrinsics.correctMag(s.mag_i));
-  if (mag_c_.size() > 64) mag_c_.erase(mag_c_.begin());
+  if (mag_c_.size() > kMagWindow) mag_c_.erase(mag_c_.begin());
 }
 
 void Odometry::addIr(const PoseStamped& p) {
@@ -181,99 +234,96 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
   int inliers = 0;
 
   if (usesVision()) {
+    Scratch& sc = *scratch_;
     const bool ok0 = lk_[0]->push(f.left), ok1 = lk_[1]->push(f.right);
     // 2. LK tracking from the previous frame, initialised by the predicted projections.
     const SE3d T_c1_w = calib_.rig.T_c0_c1.inverse() * T_pred;
     for (int k = 0; k < 2 && ok0 && ok1; ++k) {
-      std::vector<Eigen::Vector2f> prev, cur;
-      std::vector<int> idx;
+      sc.prev.clear();
+      sc.cur.clear();
+      sc.idx.clear();
       const PinholeRadtan& cam = k == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
       const SE3d& Tk = k == 0 ? T_pred : T_c1_w;
       for (size_t j = 0; j < lms_.size(); ++j) {
         if (!lms_[j].seen[k]) continue;
         Eigen::Vector2d u;
         if (!cam.project(Tk * lms_[j].p_w, &u, nullptr)) u = lms_[j].u[k].cast<double>();
-        prev.push_back(lms_[j].u[k]);
-        cur.push_back(u.cast<float>());
-        idx.push_back(static_cast<int>(j));
+        sc.prev.push_back(lms_[j].u[k]);
+        sc.cur.push_back(u.cast<float>());
+        sc.idx.push_back(static_cast<int>(j));
       }
-      std::vector<uint8_t> st;
-      if (!prev.empty()) lk_[k]->track(prev, &cur, &st);
-      for (size_t i = 0; i < idx.size(); ++i) {
-        Landmark& l = lms_[idx[i]];
-        l.seen[k] = st[i] != 0;
-        if (l.seen[k]) l.u[k] = cur[i];
+      if (!sc.prev.empty()) lk_[k]->track(sc.prev, &sc.cur, &sc.status);
+      for (size_t i = 0; i < sc.idx.size(); ++i) {
+        Landmark& l = lms_[sc.idx[i]];
+        l.seen[k] = sc.status[i] != 0;
+        if (l.seen[k]) l.u[k] = sc.cur[i];
       }
     }
     lms_.erase(std::remove_if(lms_.begin(), lms_.end(),
                               [](const Landmark& l) { return !l.seen[0] && !l.seen[1]; }),
                lms_.end());
-    // 3. PnP in RANSAC on the left eye, initialised by the prediction.
-    std::vector<cv::Point3d> obj;
-    std::vector<cv::Point2d> img;
-    std::vector<int> idx;
+    // 3. PnP in RANSAC on the left eye. With the gyro, the rotation is the prediction's and
+    // RANSAC searches the translation only (KnownRotationPnp); without it (V2, a gyro gap),
+    // OpenCV's general PnP-RANSAC, initialised by the previous pose.
+    sc.p_w.clear();
+    sc.x_n.clear();
+    sc.pidx.clear();
     for (size_t j = 0; j < lms_.size(); ++j) {
       if (!lms_[j].seen[0]) continue;
       Eigen::Vector2d xn;
       if (!calib_.rig.cam0.undistort(lms_[j].u[0].cast<double>(), &xn)) continue;
-      obj.emplace_back(lms_[j].p_w.x(), lms_[j].p_w.y(), lms_[j].p_w.z());
-      img.emplace_back(xn.x(), xn.y());
-      idx.push_back(static_cast<int>(j));
+      sc.p_w.push_back(lms_[j].p_w);
+      sc.x_n.push_back(xn);
+      sc.pidx.push_back(static_cast<int>(j));
     }
     bool accepted = false;
-    if (static_cast<int>(obj.size()) >= opt_.min_inliers) {
-      const Eigen::Vector3d rv = T_pred.so3().log();
-      cv::Mat rvec = (cv::Mat_<double>(3, 1) << rv.x(), rv.y(), rv.z());
-      cv::Mat tvec = (cv::Mat_<double>(3, 1) << T_pred.translation().x(), T_pred.translation().y(),
-                      T_pred.translation().z());
-      std::vector<int> in;
-      const bool pnp =
-          cv::solvePnPRansac(obj, img, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec, tvec, true,
-                             opt_.ransac_iterations, opt_.ransac_px / calib_.rig.cam0.fx, 0.99, in,
-                             cv::SOLVEPNP_ITERATIVE);
-      if (pnp && static_cast<int>(in.size()) >= opt_.min_inliers) {
-        const SE3d T_pnp(
-            SO3d::exp(Eigen::Vector3d(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2))),
-            Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
-        // Sanity checks (paper §IV-B): rotation against the gyro, translation against the
-        // constraint. A pose locked on instruments or moving tissue fails them.
-        bool sane = true;
-        if (have_gyro)
-          sane &=
-              (T_pnp.so3() * T_pred.so3().inverse()).log().norm() < opt_.sanity_rotation_deg * kDeg;
-        if (trocarKnown() && usesImu()) {
-          sane &= calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() <
-                  opt_.sanity_pivot_m;
+    SE3d T_pnp;
+    bool pnp = false;
+    if (static_cast<int>(sc.p_w.size()) >= opt_.min_inliers) {
+      if (have_gyro) {
+        pnp = pnp_.solve(sc.p_w, sc.x_n, T_pred.so3(), &T_pnp, &sc.in) >= opt_.min_inliers;
+      } else {
+        pnp = generalPnp(T_pred, &T_pnp);
+      }
+    }
+    if (pnp) {
+      // Sanity checks (paper §IV-B): rotation against the gyro (here on the refined pose,
+      // below), translation against the constraint. A pose locked on instruments or moving
+      // tissue fails them.
+      bool sane = true;
+      if (trocarKnown() && usesImu()) {
+        sane &= calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() <
+                opt_.sanity_pivot_m;
+      }
+      if (sane) {
+        sc.obs.clear();
+        sc.who.clear();
+        for (size_t i = 0; i < sc.in.size(); ++i) {
+          if (!sc.in[i]) continue;
+          const int j = sc.pidx[i];
+          const Landmark& l = lms_[j];
+          sc.obs.push_back({l.p_w, l.u[0].cast<double>(), 0});
+          sc.who.push_back(j);
+          if (l.seen[1]) sc.obs.push_back({l.p_w, l.u[1].cast<double>(), 1}), sc.who.push_back(j);
         }
-        if (sane) {
-          std::vector<Observation> obs;
-          std::vector<int> who;
-          for (int i : in) {
-            const Landmark& l = lms_[idx[i]];
-            obs.push_back({l.p_w, l.u[0].cast<double>(), 0});
-            who.push_back(idx[i]);
-            if (l.seen[1]) obs.push_back({l.p_w, l.u[1].cast<double>(), 1}), who.push_back(idx[i]);
-          }
-          T = have_gyro ? T_pred : T_pnp;
-          std::vector<uint8_t> good;
-          const bool prior = usesImu() && trocarKnown();
-          // Rotation prior: the prediction, pulled slowly towards the gyro-only attitude so
-          // rotation errors of the landmark map do not accumulate (a complementary filter).
-          const SO3d R_pred = SO3d::interpolate(T_pred.so3(), R_att_c_w_, opt_.attitude_blend);
-          rms = refiner_.refine(obs, prior ? &calib_.constraint : nullptr, trocar(),
-                                have_gyro ? &R_pred : nullptr, &T, &good);
-          // Keep only landmarks consistent with the refined pose.
-          std::vector<uint8_t> keep(lms_.size(), 0);
-          for (size_t j = 0; j < obs.size(); ++j)
-            if (good[j] && obs[j].cam == 0) keep[who[j]] = 1, ++inliers;
-          size_t w = 0;
-          for (size_t j = 0; j < lms_.size(); ++j)
-            if (keep[j] || !lms_[j].seen[0]) lms_[w++] = lms_[j];
-          lms_.resize(w);
-          accepted = inliers >= opt_.min_inliers && rms <= opt_.max_rms_px &&
-                     (!have_gyro || (T.so3() * T_pred.so3().inverse()).log().norm() <
-                                        opt_.sanity_rotation_deg * kDeg);
-        }
+        T = have_gyro ? T_pred : T_pnp;
+        const bool prior = usesImu() && trocarKnown();
+        // Rotation prior: the prediction, pulled slowly towards the gyro-only attitude so
+        // rotation errors of the landmark map do not accumulate (a complementary filter).
+        const SO3d R_pred = SO3d::interpolate(T_pred.so3(), R_att_c_w_, opt_.attitude_blend);
+        rms = refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(),
+                              have_gyro ? &R_pred : nullptr, &T, &sc.good);
+        // Keep only landmarks consistent with the refined pose.
+        sc.keep.assign(lms_.size(), 0);
+        for (size_t j = 0; j < sc.obs.size(); ++j)
+          if (sc.good[j] && sc.obs[j].cam == 0) sc.keep[sc.who[j]] = 1, ++inliers;
+        size_t w = 0;
+        for (size_t j = 0; j < lms_.size(); ++j)
+          if (sc.keep[j] || !lms_[j].seen[0]) lms_[w++] = lms_[j];
+        lms_.resize(w);
+        accepted = inliers >= opt_.min_inliers && rms <= opt_.max_rms_px &&
+                   (!have_gyro || (T.so3() * T_pred.so3().inverse()).log().norm() <
+                                      opt_.sanity_rotation_deg * kDeg);
       }
     }
     if (accepted) {
@@ -310,10 +360,20 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
 }
 
 void Odometry::addKeyframe(const StereoFrame& f, const SE3d& T_c_w) {
+  // Keyframes are matched on the level LK tracks (at 1080p the half-resolution images its
+  // pyramid already holds): a quarter of the pixels for FAST and ORB, and the sub-pixel stereo
+  // refinement keeps the depth error within what the tracking level can use anyway.
+  const float k = static_cast<float>(1 << down_), inv_k = 1.0f / k;
+  const auto toLevel = [&](const Eigen::Vector2f& u) { return (u.array() + 0.5f) * inv_k - 0.5f; };
+  const auto toFull = [&](const Eigen::Vector2d& x) {
+    return ((x.array() + 0.5) * static_cast<double>(k) - 0.5).matrix().cast<float>();
+  };
   std::vector<Eigen::Vector2d> occupied;
   for (const Landmark& l : lms_)
-    if (l.seen[0]) occupied.push_back(l.u[0].cast<double>());
-  const std::vector<StereoPoint> pts = matcher_->match(f.left, f.right, occupied);
+    if (l.seen[0]) occupied.push_back(toLevel(l.u[0]).matrix().cast<double>());
+  const ImageU8 left = down_ ? lk_[0]->trackedImage() : f.left;
+  const ImageU8 right = down_ ? lk_[1]->trackedImage() : f.right;
+  const std::vector<StereoPoint> pts = matcher_->match(left, right, occupied);
   const SE3d T_w_c = T_c_w.inverse();
   for (const StereoPoint& p : pts) {
     if (static_cast<int>(lms_.size()) >= opt_.max_landmarks) break;
@@ -321,8 +381,8 @@ void Odometry::addKeyframe(const StereoFrame& f, const SE3d& T_c_w) {
     l.x_c = p.p_c0;
     l.p_w = T_w_c * p.p_c0;
     l.anchor = keyframes_;
-    l.u[0] = p.u0.cast<float>();
-    l.u[1] = p.u1.cast<float>();
+    l.u[0] = toFull(p.u0);
+    l.u[1] = toFull(p.u1);
     l.seen[0] = l.seen[1] = true;
     lms_.push_back(l);
   }

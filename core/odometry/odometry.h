@@ -18,6 +18,7 @@
 #include "core/frontend/stereo_matcher.h"
 #include "core/io/calibration.h"
 #include "core/odometry/gyro_integrator.h"
+#include "core/odometry/known_rotation_pnp.h"
 #include "core/odometry/pose_refiner.h"
 #include "core/odometry/trocar_estimator.h"
 #include "core/types/messages.h"
@@ -40,11 +41,11 @@ struct OdometryOptions {
   int min_inliers = 25;            ///< fewer: vision does not support the pose
   int keyframe_min_tracked = 150;  ///< fewer live landmarks: new keyframe
   double keyframe_max_interval_s = 0.5;
-  double keyframe_max_rotation_deg = 4.0;
-  int max_landmarks = 600;
+  double keyframe_max_rotation_deg = 8.0;
+  int max_landmarks = 300;
   double ransac_px = 2.0;
   int ransac_iterations = 60;
-  double sanity_rotation_deg = 1.5;  ///< PnP rotation vs gyro prediction
+  double sanity_rotation_deg = 1.5;  ///< refined rotation vs gyro prediction
   double sanity_pivot_m = 0.003;     ///< PnP translation vs the constraint
   double max_rms_px = 1.5;
   /// Per frame, how far the rotation prior moves from the prediction towards the gyro-only
@@ -91,7 +92,9 @@ class Odometry {
     Eigen::Vector2f u[2];
     bool seen[2] = {false, false};
   };
+  struct Scratch;
   bool initialise(int64_t t, SE3d* T_c_w);
+  bool generalPnp(const SE3d& T_init, SE3d* T_pnp);
   void addKeyframe(const StereoFrame& f, const SE3d& T_c_w);
   bool usesImu() const { return opt_.variant != Variant::kV2; }
   bool usesVision() const { return opt_.variant != Variant::kV1; }
@@ -102,9 +105,12 @@ class Odometry {
   OdometryOptions opt_;
   GyroIntegrator gyro_;
   std::unique_ptr<LkTracker> lk_[2];
+  int down_ = 0;  ///< halvings from the frames to the level LK tracks and keyframes match
   std::unique_ptr<StereoMatcher> matcher_;
   PoseRefiner refiner_;
   TrocarEstimator trocar_est_;
+  KnownRotationPnp pnp_;
+  std::unique_ptr<Scratch> scratch_;
   std::vector<PoseStamped> ir_;
   std::vector<Eigen::Vector3d> mag_c_;
   std::vector<Landmark> lms_;

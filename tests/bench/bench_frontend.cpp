@@ -82,3 +82,22 @@ BENCHMARK(BM_LkTrack200Stereo1080p)->Unit(benchmark::kMillisecond)->MinTime(2.0)
 BENCHMARK(BM_StereoMatch1080p)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 }  // namespace
+
+namespace {
+
+// Undistorting a tracked pixel (per landmark per frame, for PnP).
+void BM_Undistort1080p(benchmark::State& state) {
+  const trocar::PinholeRadtan& cam = frames().sim.rig().cam0;
+  std::vector<Eigen::Vector2d> u;
+  for (int y = 20; y < cam.height; y += 97)
+    for (int x = 20; x < cam.width; x += 101) u.emplace_back(x + 0.3, y + 0.7);
+  size_t i = 0;
+  Eigen::Vector2d xn;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(cam.undistort(u[i], &xn));
+    i = i + 1 == u.size() ? 0 : i + 1;
+  }
+}
+BENCHMARK(BM_Undistort1080p);
+
+}  // namespace

@@ -30,7 +30,7 @@ void BM_OdometryStep1080p(benchmark::State& state) {
   SimEvent e;
   while (sim.next(e))
     if (e.kind != SimEvent::Kind::kFrame) imu.push_back(e);
-  std::vector<double> all, key, other;
+  std::vector<double> all, key, other, inliers;
   for (auto _ : state) {
     Odometry odo(calibrationOf(sim), OdometryOptions{});
     odo.expectIr(true);
@@ -46,6 +46,7 @@ void BM_OdometryStep1080p(benchmark::State& state) {
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       if (est.status == TrackingStatus::kInitialising) continue;
       all.push_back(ms);
+      inliers.push_back(est.tracked);
       (est.keyframe ? key : other).push_back(ms);
     }
   }
@@ -55,6 +56,7 @@ void BM_OdometryStep1080p(benchmark::State& state) {
   state.counters["keyframe_median_ms"] = pct(key, 0.5);
   state.counters["keyframe_p99_ms"] = pct(key, 0.99);
   state.counters["keyframes"] = static_cast<double>(key.size());
+  state.counters["inliers_median"] = pct(inliers, 0.5);
 }
 
 BENCHMARK(BM_OdometryStep1080p)->Unit(benchmark::kMillisecond)->Iterations(3);

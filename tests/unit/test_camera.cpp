@@ -408,6 +408,26 @@ TEST(PinholeRadtan, FromHorizontalFov) {
                std::invalid_argument);
 }
 
+TEST_P(LaparoscopeTest, DownsampledModelMatchesTheHalvedImage) {
+  for (int h : {1, 2}) {
+    const PinholeRadtan half = cam.downsampled(h);
+    EXPECT_EQ(half.width, cam.width >> h);
+    EXPECT_EQ(half.height, cam.height >> h);
+    const double s = 1.0 / (1 << h);
+    for (size_t i = 0; i < points.size(); ++i) {
+      Eigen::Vector2d u, v;
+      ASSERT_TRUE(cam.project(points[i], &u, nullptr));
+      ASSERT_TRUE(half.project(points[i], &v, nullptr));
+      // A 2x2 box's output pixel x covers input pixels 2x and 2x+1: centre 2x + 0.5.
+      EXPECT_LT((v - ((u.array() + 0.5) * s - 0.5).matrix()).norm(), 1e-9);
+      Eigen::Vector2d x0, x1;
+      ASSERT_TRUE(cam.undistort(u, &x0));
+      ASSERT_TRUE(half.undistort(v, &x1));
+      EXPECT_LT((x0 - x1).norm(), 1e-9);
+    }
+  }
+}
+
 TEST(PinholeRadtan, InImage) {
   const PinholeRadtan cam = laparoscope(-0.02);
   EXPECT_TRUE(cam.inImage({-0.5, -0.5}));

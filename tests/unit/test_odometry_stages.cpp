@@ -5,6 +5,7 @@
 #include <random>
 
 #include "core/odometry/gyro_integrator.h"
+#include "core/odometry/known_rotation_pnp.h"
 #include "core/odometry/pose_refiner.h"
 #include "core/odometry/trocar_estimator.h"
 #include "core/sim/export.h"
@@ -146,4 +147,51 @@ TEST(PoseRefiner, ConvergesRejectsOutliersAndHonoursTheConstraint) {
   refiner.refine(obs, &cs, Eigen::Vector3d::Zero(), nullptr, &Tc, &inl);
   EXPECT_LT(cs.pivotResidual(Tc).norm(), 0.0002);
   EXPECT_LT((Tc.translation() - T_true.translation()).norm(), 0.0005);
+}
+
+TEST(KnownRotationPnp, RecoversTheTranslationDespiteOutliers) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> xy(-0.05, 0.05), z(0.04, 0.2), px(-0.3, 0.3);
+  std::normal_distribution<double> noise(0, 0.5 / 1000);  // 0.5 px at f = 1000 px
+  const SE3d T_c_w(SO3d::exp(Eigen::Vector3d(0.3, -0.2, 0.1)), Eigen::Vector3d(0.01, -0.02, 0.09));
+  for (const bool noisy : {false, true}) {
+    std::vector<Eigen::Vector3d> p_w;
+    std::vector<Eigen::Vector2d> x_n;
+    std::vector<uint8_t> outlier;
+    for (int j = 0; j < 150; ++j) {
+      const Eigen::Vector3d p_c(xy(rng), xy(rng), z(rng));
+      p_w.push_back(T_c_w.inverse() * p_c);
+      Eigen::Vector2d x = p_c.head<2>() / p_c.z();
+      const bool bad = j % 5 < 2;  // 40% outliers: anywhere in the view
+      if (bad) x = Eigen::Vector2d(px(rng), px(rng));
+      if (noisy) x += Eigen::Vector2d(noise(rng), noise(rng));
+      x_n.push_back(x);
+      outlier.push_back(bad);
+    }
+    KnownRotationPnp pnp({.iterations = 40, .threshold = 2.5e-3, .min_depth = 1e-3});
+    SE3d T;
+    std::vector<uint8_t> in;
+    const int n = pnp.solve(p_w, x_n, T_c_w.so3(), &T, &in);
+    int wrong = 0;
+    for (size_t j = 0; j < in.size(); ++j) wrong += in[j] && outlier[j];
+    const double err = (T.translation() - T_c_w.translation()).norm();
+    std::printf("known-rotation PnP (%s): %d inliers, %d outliers accepted, |dt| %.2e m\n",
+                noisy ? "0.5 px noise" : "exact", n, wrong, err);
+    EXPECT_LE(wrong, 1);  // an outlier may land by chance within the threshold
+    EXPECT_GE(n, noisy ? 85 : 90);
+    EXPECT_LT(err, noisy ? 2e-4 : 1e-9);
+    // The rotation is the given one, untouched.
+    EXPECT_LT((T.so3() * T_c_w.so3().inverse()).log().norm(), 1e-12);
+  }
+}
+
+TEST(KnownRotationPnp, RefusesTooFewMatchesAndPointsBehindTheCamera) {
+  KnownRotationPnp pnp;
+  SE3d T;
+  std::vector<uint8_t> in;
+  EXPECT_EQ(pnp.solve({Eigen::Vector3d(0, 0, 1)}, {Eigen::Vector2d(0, 0)}, SO3d(), &T, &in), 0);
+  // Two points whose only consistent translation puts them behind the camera.
+  const std::vector<Eigen::Vector3d> p{{0.01, 0, -0.1}, {-0.01, 0, -0.1}};
+  const std::vector<Eigen::Vector2d> x{{-0.1, 0}, {0.1, 0}};
+  EXPECT_EQ(pnp.solve(p, x, SO3d(), &T, &in), 0);
 }
