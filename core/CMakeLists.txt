@@ -1,3 +1,12 @@
+# trocar_rt: the real-time plumbing in core/rt (rings, mailbox, frame pool). Header-only and
+# free of trocar_core's dependencies, so its tests build in seconds, also under ThreadSanitizer.
+add_library(trocar_rt INTERFACE)
+target_include_directories(trocar_rt INTERFACE ${PROJECT_SOURCE_DIR})
+target_link_libraries(trocar_rt INTERFACE Eigen3::Eigen Threads::Threads)
+if(TROCAR_RT_ONLY)
+  return()
+endif()
+
 # trocar_core: the method (geometry, models, simulator, I/O) without devices or threads.
 # One folder per role; sources are picked up per folder.
 file(GLOB TROCAR_CORE_SOURCES CONFIGURE_DEPENDS

@@ -1,4 +1,18 @@
 include(GoogleTest)
+# Tests of the header-only real-time plumbing: tests/rt/test_<name>.cpp -> rt_test_<name>, linked
+# without trocar_core (a TROCAR_RT_ONLY=ON, TROCAR_SANITIZE=thread build runs just these).
+file(GLOB TROCAR_RT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/rt/test_*.cpp)
+foreach(src ${TROCAR_RT_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(rt_${name} ${src})
+  target_link_libraries(rt_${name} PRIVATE trocar_rt trocar_warnings GTest::gtest_main)
+  set_target_properties(rt_${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  gtest_discover_tests(rt_${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS rt)
+endforeach()
+if(TROCAR_RT_ONLY)
+  return()
+endif()
+
 # One gtest executable per unit-test file: tests/unit/test_<name>.cpp -> test_<name>.
 file(GLOB TROCAR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
 foreach(src ${TROCAR_UNIT_TESTS})
