@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The README's two commands, and what CI runs:
 #   tools/dev.sh demo   install, build, run the main job on the built-in default
-#   tools/dev.sh test   install, build, run the whole test suite
+#   tools/dev.sh test   install, build, run the whole test suite, then the real-time plumbing's
+#                       tests (tests/rt) again under ThreadSanitizer in a small second build
 # Works as root on a fresh Debian 12 machine (tools/install-deps.sh installs what is missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,5 +26,10 @@ case "$what" in
     ;;
   test)
     ctest --test-dir "$build" --output-on-failure -j"$(nproc)" --timeout 900
+    tsan="$build-tsan"
+    cmake -S . -B "$tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTROCAR_SANITIZE=thread \
+      -DTROCAR_RT_ONLY=ON >/dev/null
+    cmake --build "$tsan" -j"$(nproc)"
+    ctest --test-dir "$tsan" --output-on-failure -j"$(nproc)" --timeout 900
     ;;
 esac
