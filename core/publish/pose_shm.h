@@ -1,0 +1,325 @@
+/* trocar pose shared memory, layout version 1: the layout and a header-only reader.
+ *
+ * This file is meant to be copied into AR applications: it needs only a C11 or C++ compiler
+ * (GCC or Clang: the __atomic builtins) and POSIX shm (link -lrt on glibc < 2.34). No trocar code.
+ *
+ * The trocar daemon publishes every camera pose into a POSIX shared-memory segment (default
+ * name "/trocar-poses", i.e. /dev/shm/trocar-poses): a header, then a ring of `slot_count`
+ * slots (a power of two). Pose number n (n = 1, 2, ...) goes to slot n & (slot_count - 1).
+ * Each slot is a seqlock: its `seqlock` word is 2n - 1 while pose n is being written and 2n once
+ * it is complete, so a reader can tell exactly which pose a slot holds, whether it is torn,
+ * and whether the pose it wanted has been overwritten (overrun). Readers map the segment
+ * PROT_READ: they never write and never slow the writer down.
+ *
+ * Memory model (Boehm, "Can Seqlocks Get Along with Programming Language Memory Models?", 2012):
+ * the writer stores seqlock = odd (relaxed), a release fence, the payload words (relaxed
+ * atomics), seqlock = even (release). The reader loads seqlock (acquire), copies the payload
+ * words (relaxed atomics), an acquire fence, loads seqlock again (relaxed), and keeps the copy
+ * only if both loads are equal and even. The __atomic builtins used here are what GCC and Clang
+ * implement std::atomic with; they work on plain objects in a read-only mapping, from C and C++
+ * (std::atomic_ref<const T> only arrives in C++26).
+ *
+ * Versioning: within a layout version fields never move or change meaning. New fields may be
+ * appended inside the header or the slot only by growing header_size / slot_size, which readers
+ * take from the header (never from sizeof), so old readers keep working. Anything else bumps
+ * TROCAR_POSE_SHM_VERSION, and a reader refuses a version it does not know.
+ *
+ * Restart: on a clean stop the daemon sets writer_alive = 0 and unlinks the name; readers that
+ * still have the segment mapped keep the last poses (and see writer_alive == 0). A new daemon
+ * creates a new segment under the same name (with a new generation, sequence restarting at 1).
+ * trocar_pose_reader_stale() tells a reader that it should reopen. See docs/shared-memory.md.
+ *
+ * Values: host byte order; time in ns on CLOCK_MONOTONIC of the host; lengths in metres;
+ * T_w_c maps camera-c0 coordinates to world (trocar) coordinates: p_w = R_w_c p_c + t_w_c. */
+#ifndef TROCAR_PUBLISH_POSE_SHM_H
+#define TROCAR_PUBLISH_POSE_SHM_H
+
+#include <errno.h>
+#include <fcntl.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#ifdef __cplusplus
+#define TROCAR_SHM_STATIC_ASSERT(c, m) static_assert(c, m)
+#else
+#define TROCAR_SHM_STATIC_ASSERT(c, m) _Static_assert(c, m)
+#endif
+
+#define TROCAR_POSE_SHM_DEFAULT_NAME "/trocar-poses"
+/** "TROCPOSE" in memory (little-endian). */
+#define TROCAR_POSE_SHM_MAGIC 0x45534f50434f5254ull
+#define TROCAR_POSE_SHM_VERSION 1u
+
+/** trocar_pose.status */
+enum {
+  TROCAR_POSE_INITIALISING = 0,
+  TROCAR_POSE_TRACKING = 1,
+  TROCAR_POSE_DEGRADED = 2,
+  TROCAR_POSE_LOST = 3
+};
+
+/** Result codes: 0 success; -errno for a failed system call; these for the rest. */
+enum {
+  TROCAR_SHM_OK = 0,
+  TROCAR_SHM_EMAGIC = -10001,   /**< not a trocar pose segment */
+  TROCAR_SHM_EVERSION = -10002, /**< a layout version this reader does not know */
+  TROCAR_SHM_ELAYOUT = -10003,  /**< inconsistent sizes (or a segment smaller than it claims) */
+  TROCAR_SHM_ENOTREADY = -10004 /**< the writer is still initialising it: retry shortly */
+};
+
+/** trocar_pose_read_seq() results. */
+enum {
+  TROCAR_POSE_READ_OK = 0,
+  TROCAR_POSE_NOT_YET = 1, /**< not (completely) written yet */
+  TROCAR_POSE_OVERRUN = 2  /**< already overwritten by a newer pose: you fell behind */
+};
+
+/** One published pose (120 bytes, 8-byte aligned). */
+typedef struct trocar_pose {
+  uint64_t seq;          /**< 1, 2, ... in the order published; restarts with the writer */
+  int64_t t_ns;          /**< time of the frame the pose is for, CLOCK_MONOTONIC */
+  int64_t t_pub_ns;      /**< when it was published, CLOCK_MONOTONIC */
+  double q_w_c[4];       /**< R_w_c as a Hamilton unit quaternion, (x, y, z, w) */
+  double t_w_c[3];       /**< camera c0 origin in the world frame, metres */
+  double quality;        /**< 0 (useless) .. 1 (best) */
+  double p_w_trocar[3];  /**< trocar (pivot) point in the world frame, metres */
+  uint32_t status;       /**< TROCAR_POSE_INITIALISING / TRACKING / DEGRADED / LOST */
+  uint32_t trocar_trusted; /**< 1 if p_w_trocar is a converged estimate */
+} trocar_pose;
+
+#define TROCAR_POSE_WORDS (sizeof(trocar_pose) / 8)
+
+/** A ring slot (128 bytes): the seqlock word, then a trocar_pose as 8-byte words. */
+typedef struct trocar_pose_slot {
+  uint64_t seqlock; /**< 2n: holds complete pose n; 2n - 1: pose n being written; 0: empty */
+  uint64_t payload[TROCAR_POSE_WORDS];
+} trocar_pose_slot;
+
+/** The segment header (128 bytes, offset 0); the slots follow at offset header_size. */
+typedef struct trocar_pose_shm_header {
+  uint64_t magic;          /**< TROCAR_POSE_SHM_MAGIC, stored last when the writer is ready */
+  uint32_t layout_version; /**< TROCAR_POSE_SHM_VERSION */
+  uint32_t header_size;    /**< offset of slot 0 */
+  uint32_t slot_count;     /**< a power of two */
+  uint32_t slot_size;      /**< bytes from one slot to the next */
+  uint64_t total_size;     /**< header_size + slot_count * slot_size */
+  uint64_t generation;     /**< the writer's start, CLOCK_REALTIME ns: differs on every start */
+  int64_t writer_pid;      /**< process id of the writer (in its pid namespace) */
+  uint64_t writer_alive;   /**< 1 while the writer runs; 0 after it stopped cleanly */
+  uint64_t latest_seq;     /**< the newest complete pose (0: none yet) */
+  int64_t t_start_ns;      /**< the writer's start, CLOCK_MONOTONIC */
+  uint64_t reserved[7];
+} trocar_pose_shm_header;
+
+TROCAR_SHM_STATIC_ASSERT(sizeof(trocar_pose) == 120, "trocar_pose layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose, t_ns) == 8, "trocar_pose layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose, t_pub_ns) == 16, "trocar_pose layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose, q_w_c) == 24, "trocar_pose layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose, t_w_c) == 56, "trocar_pose layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose, quality) == 80, "trocar_pose layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose, p_w_trocar) == 88, "trocar_pose layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose, status) == 112, "trocar_pose layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose, trocar_trusted) == 116, "trocar_pose layout");
+TROCAR_SHM_STATIC_ASSERT(sizeof(trocar_pose_slot) == 128, "trocar_pose_slot layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_slot, payload) == 8, "trocar_pose_slot layout");
+TROCAR_SHM_STATIC_ASSERT(sizeof(trocar_pose_shm_header) == 128, "header layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, layout_version) == 8, "header layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, slot_count) == 16, "header layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, total_size) == 24, "header layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, generation) == 32, "header layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, writer_pid) == 40, "header layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, writer_alive) == 48, "header layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, latest_seq) == 56, "header layout");
+TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, t_start_ns) == 64, "header layout");
+TROCAR_SHM_STATIC_ASSERT(sizeof(double) == 8 && sizeof(uint64_t) == 8, "8-byte words");
+TROCAR_SHM_STATIC_ASSERT(__atomic_always_lock_free(8, 0), "lock-free 64-bit atomics");
+
+/** A reader's mapping of the segment. */
+typedef struct trocar_pose_reader {
+  int fd;
+  const unsigned char* base;
+  size_t size;
+  const trocar_pose_shm_header* header;
+  uint32_t slot_count;
+  uint32_t slot_size;
+  uint32_t header_size;
+  uint64_t generation;
+  dev_t dev; /**< identity of the mapped segment, to notice a restarted writer */
+  ino_t ino;
+  char name[256];
+} trocar_pose_reader;
+
+static inline uint64_t trocar_shm_load_(const uint64_t* p, int order) {
+  return __atomic_load_n(p, order);
+}
+
+/** Human-readable text for a result code (strerror for -errno). */
+static inline const char* trocar_pose_shm_strerror(int code) {
+  switch (code) {
+    case TROCAR_SHM_OK: return "success";
+    case TROCAR_SHM_EMAGIC: return "not a trocar pose segment (bad magic)";
+    case TROCAR_SHM_EVERSION: return "unsupported trocar pose layout version";
+    case TROCAR_SHM_ELAYOUT: return "inconsistent trocar pose segment layout";
+    case TROCAR_SHM_ENOTREADY: return "trocar pose segment not initialised yet";
+    default: return code < 0 ? strerror(-code) : "unknown error";
+  }
+}
+
+static inline void trocar_pose_reader_close(trocar_pose_reader* r) {
+  if (r->base) munmap((void*)r->base, r->size);
+  if (r->fd >= 0) close(r->fd);
+  r->base = NULL;
+  r->header = NULL;
+  r->fd = -1;
+}
+
+/** Opens the segment `name` (e.g. TROCAR_POSE_SHM_DEFAULT_NAME) read-only and checks its layout.
+ * Returns TROCAR_SHM_OK, -errno (-ENOENT: no daemon publishing; -EACCES: not permitted) or a
+ * TROCAR_SHM_E* code. On failure nothing stays open. */
+static inline int trocar_pose_reader_open(trocar_pose_reader* r, const char* name) {
+  struct stat st;
+  const trocar_pose_shm_header* h;
+  uint64_t slots_bytes;
+  int rc;
+  memset(r, 0, sizeof(*r));
+  r->fd = -1;
+  if (strlen(name) >= sizeof(r->name)) return -ENAMETOOLONG;
+  strcpy(r->name, name);
+  r->fd = shm_open(name, O_RDONLY, 0);
+  if (r->fd < 0) return -errno;
+  if (fstat(r->fd, &st) != 0) {
+    rc = -errno;
+    goto fail;
+  }
+  if ((size_t)st.st_size < sizeof(trocar_pose_shm_header)) {
+    rc = TROCAR_SHM_ENOTREADY; /* created, not yet sized */
+    goto fail;
+  }
+  r->size = (size_t)st.st_size;
+  r->base = (const unsigned char*)mmap(NULL, r->size, PROT_READ, MAP_SHARED, r->fd, 0);
+  if (r->base == (const unsigned char*)MAP_FAILED) {
+    r->base = NULL;
+    rc = -errno;
+    goto fail;
+  }
+  h = (const trocar_pose_shm_header*)r->base;
+  r->header = h;
+  switch (trocar_shm_load_(&h->magic, __ATOMIC_ACQUIRE)) { /* the rest is written before it */
+    case TROCAR_POSE_SHM_MAGIC: break;
+    case 0: rc = TROCAR_SHM_ENOTREADY; goto fail;
+    default: rc = TROCAR_SHM_EMAGIC; goto fail;
+  }
+  if (h->layout_version != TROCAR_POSE_SHM_VERSION) {
+    rc = TROCAR_SHM_EVERSION;
+    goto fail;
+  }
+  slots_bytes = (uint64_t)h->slot_count * h->slot_size;
+  if (h->header_size < sizeof(trocar_pose_shm_header) || h->header_size % 8 != 0 ||
+      h->slot_size < sizeof(trocar_pose_slot) || h->slot_size % 8 != 0 || h->slot_count == 0 ||
+      (h->slot_count & (h->slot_count - 1)) != 0 ||
+      h->total_size != h->header_size + slots_bytes || h->total_size > r->size) {
+    rc = TROCAR_SHM_ELAYOUT;
+    goto fail;
+  }
+  r->slot_count = h->slot_count;
+  r->slot_size = h->slot_size;
+  r->header_size = h->header_size;
+  r->generation = h->generation;
+  r->dev = st.st_dev;
+  r->ino = st.st_ino;
+  return TROCAR_SHM_OK;
+fail:
+  trocar_pose_reader_close(r);
+  return rc;
+}
+
+static inline const trocar_pose_slot* trocar_pose_slot_(const trocar_pose_reader* r,
+                                                        uint64_t seq) {
+  return (const trocar_pose_slot*)(r->base + r->header_size +
+                                   (size_t)(seq & (r->slot_count - 1)) * r->slot_size);
+}
+
+/** Sequence number of the newest complete pose (0: none yet). */
+static inline uint64_t trocar_pose_latest_seq(const trocar_pose_reader* r) {
+  return trocar_shm_load_(&r->header->latest_seq, __ATOMIC_ACQUIRE);
+}
+
+/** Copies pose number `seq` into *out if it is complete and not yet overwritten. Never waits. */
+static inline int trocar_pose_read_seq(const trocar_pose_reader* r, uint64_t seq,
+                                       trocar_pose* out) {
+  const trocar_pose_slot* s;
+  uint64_t words[TROCAR_POSE_WORDS];
+  uint64_t s1, s2;
+  size_t k;
+  if (seq == 0) return TROCAR_POSE_NOT_YET;
+  s = trocar_pose_slot_(r, seq);
+  s1 = trocar_shm_load_(&s->seqlock, __ATOMIC_ACQUIRE);
+  if (s1 < 2 * seq) return TROCAR_POSE_NOT_YET; /* an older pose, or pose seq being written */
+  if (s1 > 2 * seq) return TROCAR_POSE_OVERRUN;
+  for (k = 0; k < TROCAR_POSE_WORDS; ++k)
+    words[k] = trocar_shm_load_(&s->payload[k], __ATOMIC_RELAXED);
+  __atomic_thread_fence(__ATOMIC_ACQUIRE);
+  s2 = trocar_shm_load_(&s->seqlock, __ATOMIC_RELAXED);
+  if (s2 != s1) return TROCAR_POSE_OVERRUN; /* pose seq + slot_count began meanwhile */
+  memcpy(out, words, sizeof(*out));
+  return TROCAR_POSE_READ_OK;
+}
+
+/** Copies the newest complete pose into *out. Returns 1 if a consistent pose was read, 0 if
+ * there is none yet (or the writer lapped the whole ring on every one of a few tries). */
+static inline int trocar_pose_read_latest(const trocar_pose_reader* r, trocar_pose* out) {
+  int tries;
+  for (tries = 0; tries < 8; ++tries) {
+    const uint64_t n = trocar_pose_latest_seq(r);
+    if (n == 0) return 0;
+    if (trocar_pose_read_seq(r, n, out) == TROCAR_POSE_READ_OK) return 1;
+  }
+  return 0;
+}
+
+/** 1 while the writer of this segment runs; 0 once it stopped cleanly. */
+static inline int trocar_pose_writer_alive(const trocar_pose_reader* r) {
+  return trocar_shm_load_(&r->header->writer_alive, __ATOMIC_ACQUIRE) != 0;
+}
+
+/** 1 if this mapping is no longer the live one: its writer stopped cleanly, or the name is gone
+ * or now names another segment (the daemon restarted, possibly after a crash). Then close and
+ * reopen, and restart sequence numbers from the new segment's latest. Makes system calls: call
+ * it now and then (e.g. when no new pose arrived for 100 ms), not per pose. */
+static inline int trocar_pose_reader_stale(const trocar_pose_reader* r) {
+  struct stat st;
+  int fd, same;
+  if (!trocar_pose_writer_alive(r)) return 1;
+  fd = shm_open(r->name, O_RDONLY, 0);
+  if (fd < 0) return errno == ENOENT;
+  same = fstat(fd, &st) == 0 && st.st_dev == r->dev && st.st_ino == r->ino;
+  close(fd);
+  return !same;
+}
+
+/** The 4x4 matrix T_w_c, column-major (OpenGL order; m[12..14] = t_w_c). */
+static inline void trocar_pose_to_matrix(const trocar_pose* p, double m[16]) {
+  const double x = p->q_w_c[0], y = p->q_w_c[1], z = p->q_w_c[2], w = p->q_w_c[3];
+  m[0] = 1 - 2 * (y * y + z * z);
+  m[1] = 2 * (x * y + z * w);
+  m[2] = 2 * (x * z - y * w);
+  m[3] = 0;
+  m[4] = 2 * (x * y - z * w);
+  m[5] = 1 - 2 * (x * x + z * z);
+  m[6] = 2 * (y * z + x * w);
+  m[7] = 0;
+  m[8] = 2 * (x * z + y * w);
+  m[9] = 2 * (y * z - x * w);
+  m[10] = 1 - 2 * (x * x + y * y);
+  m[11] = 0;
+  m[12] = p->t_w_c[0];
+  m[13] = p->t_w_c[1];
+  m[14] = p->t_w_c[2];
+  m[15] = 1;
+}
+
+#endif /* TROCAR_PUBLISH_POSE_SHM_H */
