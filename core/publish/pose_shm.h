@@ -136,7 +136,9 @@ TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, writer_alive) == 48, "
 TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, latest_seq) == 56, "header layout");
 TROCAR_SHM_STATIC_ASSERT(offsetof(trocar_pose_shm_header, t_start_ns) == 64, "header layout");
 TROCAR_SHM_STATIC_ASSERT(sizeof(double) == 8 && sizeof(uint64_t) == 8, "8-byte words");
-TROCAR_SHM_STATIC_ASSERT(__atomic_always_lock_free(8, 0), "lock-free 64-bit atomics");
+#if !defined(__GCC_ATOMIC_LLONG_LOCK_FREE) || __GCC_ATOMIC_LLONG_LOCK_FREE != 2
+#error "trocar pose shm needs GCC/Clang __atomic builtins with lock-free 64-bit atomics"
+#endif
 
 /** A reader's mapping of the segment. */
 typedef struct trocar_pose_reader {
@@ -152,6 +154,23 @@ typedef struct trocar_pose_reader {
   ino_t ino;
   char name[256];
 } trocar_pose_reader;
+
+/* ThreadSanitizer does not model stand-alone fences; under it, the reader uses acquire loads of
+ * the payload instead of relaxed loads + a fence (stronger, and understood by the tool). */
+#if defined(__SANITIZE_THREAD__)
+#define TROCAR_SHM_TSAN_ 1
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define TROCAR_SHM_TSAN_ 1
+#endif
+#endif
+#ifdef TROCAR_SHM_TSAN_
+#define TROCAR_SHM_PAYLOAD_LOAD_ __ATOMIC_ACQUIRE
+#define TROCAR_SHM_ACQUIRE_FENCE_() ((void)0)
+#else
+#define TROCAR_SHM_PAYLOAD_LOAD_ __ATOMIC_RELAXED
+#define TROCAR_SHM_ACQUIRE_FENCE_() __atomic_thread_fence(__ATOMIC_ACQUIRE)
+#endif
 
 static inline uint64_t trocar_shm_load_(const uint64_t* p, int order) {
   return __atomic_load_n(p, order);
@@ -261,8 +280,8 @@ static inline int trocar_pose_read_seq(const trocar_pose_reader* r, uint64_t seq
   if (s1 < 2 * seq) return TROCAR_POSE_NOT_YET; /* an older pose, or pose seq being written */
   if (s1 > 2 * seq) return TROCAR_POSE_OVERRUN;
   for (k = 0; k < TROCAR_POSE_WORDS; ++k)
-    words[k] = trocar_shm_load_(&s->payload[k], __ATOMIC_RELAXED);
-  __atomic_thread_fence(__ATOMIC_ACQUIRE);
+    words[k] = trocar_shm_load_(&s->payload[k], TROCAR_SHM_PAYLOAD_LOAD_);
+  TROCAR_SHM_ACQUIRE_FENCE_();
   s2 = trocar_shm_load_(&s->seqlock, __ATOMIC_RELAXED);
   if (s2 != s1) return TROCAR_POSE_OVERRUN; /* pose seq + slot_count began meanwhile */
   memcpy(out, words, sizeof(*out));

@@ -126,11 +126,17 @@ uint64_t PoseShmWriter::publish(const trocar_pose& pose) noexcept {
 
   auto* slot = reinterpret_cast<trocar_pose_slot*>(base_ + header_->header_size +
                                                    (n & mask_) * header_->slot_size);
-  // Boehm's writer: odd, release fence, relaxed payload, even with release.
+  // Boehm's writer: odd, release fence, relaxed payload, even with release. (ThreadSanitizer
+  // does not model fences: under it, release stores of the payload, which are stronger.)
   __atomic_store_n(&slot->seqlock, 2 * n - 1, __ATOMIC_RELAXED);
+#ifdef TROCAR_SHM_TSAN_
+  constexpr int kPayloadStore = __ATOMIC_RELEASE;
+#else
+  constexpr int kPayloadStore = __ATOMIC_RELAXED;
   __atomic_thread_fence(__ATOMIC_RELEASE);
+#endif
   for (size_t k = 0; k < TROCAR_POSE_WORDS; ++k)
-    __atomic_store_n(&slot->payload[k], words[k], __ATOMIC_RELAXED);
+    __atomic_store_n(&slot->payload[k], words[k], kPayloadStore);
   __atomic_store_n(&slot->seqlock, 2 * n, __ATOMIC_RELEASE);
   __atomic_store_n(&header_->latest_seq, n, __ATOMIC_RELEASE);
   return n;

@@ -21,7 +21,9 @@
 //   producer's tail load acquires). Because the losing consumer's copy may overlap an overwrite,
 //   slots are copied word by word through relaxed atomics (race-free in the C++ memory model),
 //   which needs a trivially copyable T (fine for real-time messages: they must not own heap
-//   memory anyway; frames travel as pool indices).
+//   memory anyway; frames travel as pool indices). Lock-free, not wait-free: a producer pushing
+//   back to back into a full ring can make the consumer's claim fail repeatedly (see
+//   BM_SpscRing_Transfer_TwoThreads); at camera rates the consumer wins at once.
 #include <atomic>
 #include <cstddef>
 #include <cstdint>

@@ -51,8 +51,7 @@ void BM_SpscRing_Transfer_TwoThreads(benchmark::State& state) {
   Item out{};
   uint64_t got = 0;
   for (auto _ : state) {
-    while (!ring.try_pop(out)) {
-    }
+    while (!ring.try_pop(out)) std::this_thread::yield();  // the cores may be shared
     ++got;
     benchmark::DoNotOptimize(out);
   }
