@@ -80,14 +80,14 @@ enum {
 
 /** One published pose (120 bytes, 8-byte aligned). */
 typedef struct trocar_pose {
-  uint64_t seq;          /**< 1, 2, ... in the order published; restarts with the writer */
-  int64_t t_ns;          /**< time of the frame the pose is for, CLOCK_MONOTONIC */
-  int64_t t_pub_ns;      /**< when it was published, CLOCK_MONOTONIC */
-  double q_w_c[4];       /**< R_w_c as a Hamilton unit quaternion, (x, y, z, w) */
-  double t_w_c[3];       /**< camera c0 origin in the world frame, metres */
-  double quality;        /**< 0 (useless) .. 1 (best) */
-  double p_w_trocar[3];  /**< trocar (pivot) point in the world frame, metres */
-  uint32_t status;       /**< TROCAR_POSE_INITIALISING / TRACKING / DEGRADED / LOST */
+  uint64_t seq;            /**< 1, 2, ... in the order published; restarts with the writer */
+  int64_t t_ns;            /**< time of the frame the pose is for, CLOCK_MONOTONIC */
+  int64_t t_pub_ns;        /**< when it was published, CLOCK_MONOTONIC */
+  double q_w_c[4];         /**< R_w_c as a Hamilton unit quaternion, (x, y, z, w) */
+  double t_w_c[3];         /**< camera c0 origin in the world frame, metres */
+  double quality;          /**< 0 (useless) .. 1 (best) */
+  double p_w_trocar[3];    /**< trocar (pivot) point in the world frame, metres */
+  uint32_t status;         /**< TROCAR_POSE_INITIALISING / TRACKING / DEGRADED / LOST */
   uint32_t trocar_trusted; /**< 1 if p_w_trocar is a converged estimate */
 } trocar_pose;
 
@@ -179,12 +179,18 @@ static inline uint64_t trocar_shm_load_(const uint64_t* p, int order) {
 /** Human-readable text for a result code (strerror for -errno). */
 static inline const char* trocar_pose_shm_strerror(int code) {
   switch (code) {
-    case TROCAR_SHM_OK: return "success";
-    case TROCAR_SHM_EMAGIC: return "not a trocar pose segment (bad magic)";
-    case TROCAR_SHM_EVERSION: return "unsupported trocar pose layout version";
-    case TROCAR_SHM_ELAYOUT: return "inconsistent trocar pose segment layout";
-    case TROCAR_SHM_ENOTREADY: return "trocar pose segment not initialised yet";
-    default: return code < 0 ? strerror(-code) : "unknown error";
+    case TROCAR_SHM_OK:
+      return "success";
+    case TROCAR_SHM_EMAGIC:
+      return "not a trocar pose segment (bad magic)";
+    case TROCAR_SHM_EVERSION:
+      return "unsupported trocar pose layout version";
+    case TROCAR_SHM_ELAYOUT:
+      return "inconsistent trocar pose segment layout";
+    case TROCAR_SHM_ENOTREADY:
+      return "trocar pose segment not initialised yet";
+    default:
+      return code < 0 ? strerror(-code) : "unknown error";
   }
 }
 
@@ -228,9 +234,14 @@ static inline int trocar_pose_reader_open(trocar_pose_reader* r, const char* nam
   h = (const trocar_pose_shm_header*)r->base;
   r->header = h;
   switch (trocar_shm_load_(&h->magic, __ATOMIC_ACQUIRE)) { /* the rest is written before it */
-    case TROCAR_POSE_SHM_MAGIC: break;
-    case 0: rc = TROCAR_SHM_ENOTREADY; goto fail;
-    default: rc = TROCAR_SHM_EMAGIC; goto fail;
+    case TROCAR_POSE_SHM_MAGIC:
+      break;
+    case 0:
+      rc = TROCAR_SHM_ENOTREADY;
+      goto fail;
+    default:
+      rc = TROCAR_SHM_EMAGIC;
+      goto fail;
   }
   if (h->layout_version != TROCAR_POSE_SHM_VERSION) {
     rc = TROCAR_SHM_EVERSION;
@@ -239,8 +250,8 @@ static inline int trocar_pose_reader_open(trocar_pose_reader* r, const char* nam
   slots_bytes = (uint64_t)h->slot_count * h->slot_size;
   if (h->header_size < sizeof(trocar_pose_shm_header) || h->header_size % 8 != 0 ||
       h->slot_size < sizeof(trocar_pose_slot) || h->slot_size % 8 != 0 || h->slot_count == 0 ||
-      (h->slot_count & (h->slot_count - 1)) != 0 ||
-      h->total_size != h->header_size + slots_bytes || h->total_size > r->size) {
+      (h->slot_count & (h->slot_count - 1)) != 0 || h->total_size != h->header_size + slots_bytes ||
+      h->total_size > r->size) {
     rc = TROCAR_SHM_ELAYOUT;
     goto fail;
   }
@@ -256,8 +267,7 @@ fail:
   return rc;
 }
 
-static inline const trocar_pose_slot* trocar_pose_slot_(const trocar_pose_reader* r,
-                                                        uint64_t seq) {
+static inline const trocar_pose_slot* trocar_pose_slot_(const trocar_pose_reader* r, uint64_t seq) {
   return (const trocar_pose_slot*)(r->base + r->header_size +
                                    (size_t)(seq & (r->slot_count - 1)) * r->slot_size);
 }

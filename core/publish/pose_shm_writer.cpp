@@ -53,8 +53,9 @@ void remove_stale(const std::string& name) {
     if (p != MAP_FAILED) {
       const auto* h = static_cast<const trocar_pose_shm_header*>(p);
       const pid_t pid = static_cast<pid_t>(h->writer_pid);
-      if (h->magic == TROCAR_POSE_SHM_MAGIC && __atomic_load_n(&h->writer_alive, __ATOMIC_ACQUIRE) &&
-          pid > 0 && pid != getpid() && (kill(pid, 0) == 0 || errno == EPERM))
+      if (h->magic == TROCAR_POSE_SHM_MAGIC &&
+          __atomic_load_n(&h->writer_alive, __ATOMIC_ACQUIRE) && pid > 0 && pid != getpid() &&
+          (kill(pid, 0) == 0 || errno == EPERM))
         running = pid;
       munmap(p, sizeof(trocar_pose_shm_header));
     }
@@ -74,8 +75,8 @@ PoseShmWriter::PoseShmWriter(const PoseShmOptions& options) : options_(options) 
   if (n == 0 || (n & (n - 1)) != 0)
     throw std::runtime_error("pose shm " + name + ": slot_count must be a power of two, got " +
                              std::to_string(n));
-  const gid_t gid = options_.group.empty() ? static_cast<gid_t>(-1)
-                                           : resolve_group(name, options_.group);
+  const gid_t gid =
+      options_.group.empty() ? static_cast<gid_t>(-1) : resolve_group(name, options_.group);
   remove_stale(name);
 
   fd_ = shm_open(name.c_str(), O_RDWR | O_CREAT | O_EXCL, options_.mode & 0777);
@@ -142,9 +143,8 @@ uint64_t PoseShmWriter::publish(const trocar_pose& pose) noexcept {
   return n;
 }
 
-uint64_t PoseShmWriter::publish(int64_t t_ns, const SE3d& T_w_c, PoseStatus status,
-                                double quality, const Eigen::Vector3d& p_w_trocar,
-                                bool trocar_trusted) noexcept {
+uint64_t PoseShmWriter::publish(int64_t t_ns, const SE3d& T_w_c, PoseStatus status, double quality,
+                                const Eigen::Vector3d& p_w_trocar, bool trocar_trusted) noexcept {
   trocar_pose p{};
   p.t_ns = t_ns;
   const Eigen::Quaterniond& q = T_w_c.so3().quaternion();

@@ -8,10 +8,10 @@
 //        +---------------- free ring (inside the pool) <------ release(i) ----+
 //
 // The daemon owns the ready ring (SpscRing<FramePool::Index, Overflow::kDropOldest>, so odometry
-// gets the freshest frame); an index evicted from it (push_evicting) is the producer's again: give it back
-// with recycle() (never release(), which is the consumer's side of the free ring). Every index is
-// therefore always in exactly one place: the free ring, the producer's stash, the producer's
-// hands, the ready ring or the consumer's hands.
+// gets the freshest frame); an index evicted from it (push_evicting) is the producer's again: give
+// it back with recycle() (never release(), which is the consumer's side of the free ring). Every
+// index is therefore always in exactly one place: the free ring, the producer's stash, the
+// producer's hands, the ready ring or the consumer's hands.
 //
 // Each frame's ImageU8s borrow the pool's pixels (null `storage`): write the pixels, never call
 // ImageU8::allocate() or reassign the images. Rows start on 64-byte boundaries.

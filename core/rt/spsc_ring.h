@@ -42,8 +42,8 @@ enum class Overflow : uint8_t { kDropNewest, kDropOldest };
 template <typename T, Overflow kPolicy = Overflow::kDropNewest>
 class SpscRing {
   static constexpr bool kEvicting = kPolicy == Overflow::kDropOldest;
-  static_assert(!kEvicting || (std::is_trivially_copyable_v<T> &&
-                                std::is_default_constructible_v<T>),
+  static_assert(!kEvicting ||
+                    (std::is_trivially_copyable_v<T> && std::is_default_constructible_v<T>),
                 "kDropOldest copies slots through atomics: T must be trivially copyable");
   static_assert(kEvicting || (std::is_default_constructible_v<T> && std::is_move_assignable_v<T>));
 
@@ -69,9 +69,7 @@ class SpscRing {
   /// kDropOldest: pushes `item` (always succeeds). If the oldest unread item had to be evicted to
   /// make room, copies it to `evicted` and returns true, so the producer can recycle what it
   /// stood for (a frame-pool index); returns false if there was room.
-  bool push_evicting(const T& item, T& evicted)
-    requires kEvicting
-  {
+  bool push_evicting(const T& item, T& evicted) requires kEvicting {
     bool did = false;
     emplace(item, &evicted, &did);
     return did;
@@ -142,9 +140,7 @@ class SpscRing {
     c.store(c.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
   }
 
-  T load_slot(uint64_t i) const
-    requires kEvicting
-  {
+  T load_slot(uint64_t i) const requires kEvicting {
     uint64_t buf[kWords];
     for (size_t k = 0; k < kWords; ++k)
       buf[k] = slots_[i & mask_].w[k].load(std::memory_order_relaxed);
@@ -152,9 +148,7 @@ class SpscRing {
     std::memcpy(static_cast<void*>(&v), buf, sizeof(T));
     return v;
   }
-  void store_slot(uint64_t i, const T& v)
-    requires kEvicting
-  {
+  void store_slot(uint64_t i, const T& v) requires kEvicting {
     uint64_t buf[kWords] = {};
     std::memcpy(buf, static_cast<const void*>(&v), sizeof(T));
     for (size_t k = 0; k < kWords; ++k)

@@ -3,8 +3,8 @@
 // publishes at full speed (every pose intact, sequence monotone), permissions enforced on another
 // uid, missing segments and bad magic / version / layout reported, and what readers see across a
 // writer restart.
-#include <gtest/gtest.h>
 #include <grp.h>
+#include <gtest/gtest.h>
 #include <pwd.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
@@ -229,8 +229,8 @@ TEST(PoseShm, ReaderChecksTheSeqlock) {
   const int fd = shm_open(o.name.c_str(), O_RDWR, 0);
   ASSERT_GE(fd, 0);
   const size_t size = 128 + 4 * 128;
-  auto* base = static_cast<unsigned char*>(mmap(nullptr, size, PROT_READ | PROT_WRITE,
-                                                MAP_SHARED, fd, 0));
+  auto* base =
+      static_cast<unsigned char*>(mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0));
   ASSERT_NE(base, MAP_FAILED);
   auto* slot2 = reinterpret_cast<trocar_pose_slot*>(base + 128 + 2 * 128);
   trocar_pose_reader r;
@@ -347,8 +347,7 @@ TEST(PoseShm, GroupGivesItsMembersAccess) {
   });
   EXPECT_EQ(as_member, 0);
   const int as_other = inChild([&] {  // a uid and gid outside the group
-    if (setgroups(0, nullptr) != 0 || setgid(12345) != 0 || setuid(nobody->pw_uid) != 0)
-      return 100;
+    if (setgroups(0, nullptr) != 0 || setgid(12345) != 0 || setuid(nobody->pw_uid) != 0) return 100;
     trocar_pose_reader r;
     return trocar_pose_reader_open(&r, o.name.c_str()) == -EACCES ? 0 : 1;
   });
