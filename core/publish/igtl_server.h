@@ -1,0 +1,115 @@
+#pragma once
+// OpenIGTLink TCP server for 3D Slicer (OpenIGTLinkIF, client mode) and PLUS.
+//
+// Threading (two threads, no lock between them):
+//   - publish(message) is called by ONE producer, the odometry thread. It copies the message
+//     into a preallocated SPSC ring and writes a non-blocking eventfd to wake the service
+//     thread: no allocation, lock, blocking or exception, whatever the clients do. If the
+//     ring is full (service thread stalled), the message is dropped and counted.
+//   - service(timeout_ms) is called in a loop by ONE low-priority publisher thread. It owns
+//     every socket: poll() on the listener, the eventfd and the clients; accepts; moves queued
+//     messages into each client's bounded send buffer (preallocated for max_clients); flushes
+//     with non-blocking send(MSG_DONTWAIT | MSG_NOSIGNAL).
+//   - wake() (any thread) makes a blocked service() return, e.g. to check a stop flag.
+// Counters are atomics readable by any thread.
+//
+// Clients: accepted only from `allowlist` (IPv4 address or CIDR; an empty list admits nobody,
+// "0.0.0.0/0" admits everyone) and only while fewer than `max_clients` are connected; a refused
+// client is closed at accept and counted. A client whose send buffer cannot take the next
+// message (slow or dead) is disconnected and counted, so it can never hold back the others.
+// Nothing a client sends changes state: incoming bytes (Slicer's GET_/STT_/STP_ queries,
+// its own TRANSFORMs) are read and discarded; a client that closes is removed.
+#include <poll.h>
+
+#include <atomic>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/publish/spsc_message_ring.h"
+
+namespace trocar {
+
+struct IgtlServerOptions {
+  std::string bind_address = "127.0.0.1";  ///< IPv4; "0.0.0.0" for all interfaces
+  uint16_t port = 18944;                   ///< 0 = ephemeral (tests); see IgtlServer::port()
+  std::vector<std::string> allowlist = {"127.0.0.0/8"};
+  int max_clients = 4;
+  size_t client_buffer_bytes = 64 * 1024;  ///< per client, beyond the kernel's socket buffer
+  int socket_send_buffer_bytes = 0;        ///< SO_SNDBUF per client; 0 = kernel default
+  size_t queue_messages = 256;             ///< publish() -> service() ring (rounded to 2^k)
+};
+
+class IgtlServer {
+ public:
+  struct Counters {
+    uint64_t published = 0;           ///< messages publish() queued
+    uint64_t queue_full = 0;          ///< messages publish() dropped: ring full or too long
+    uint64_t accepted = 0;            ///< clients admitted
+    uint64_t refused_allowlist = 0;   ///< closed at accept: address not allowed
+    uint64_t refused_limit = 0;       ///< closed at accept: max_clients reached
+    uint64_t dropped_slow = 0;        ///< disconnected: send buffer full
+    uint64_t disconnected = 0;        ///< closed by the client or a socket error
+    uint64_t messages_to_clients = 0;  ///< message copies put into client buffers
+    uint64_t bytes_sent = 0;
+    int clients = 0;                  ///< connected now
+  };
+
+  /// Binds and listens. Throws std::runtime_error naming the address on any failure.
+  explicit IgtlServer(const IgtlServerOptions& options);
+  ~IgtlServer();
+  IgtlServer(const IgtlServer&) = delete;
+  IgtlServer& operator=(const IgtlServer&) = delete;
+
+  /// Producer thread only. False if dropped (ring full, message empty or > 256 bytes).
+  bool publish(std::span<const uint8_t> message) noexcept;
+
+  /// Service thread only. Waits up to `timeout_ms` (0 = don't wait, -1 = forever) for
+  /// a message, a connection or client I/O, then handles everything ready.
+  void service(int timeout_ms);
+
+  /// Any thread: makes a blocked service() return.
+  void wake() noexcept;
+
+  uint16_t port() const { return port_; }
+  Counters counters() const;
+
+ private:
+  struct Client {
+    int fd = -1;
+    std::unique_ptr<uint8_t[]> buf;  ///< client_buffer_bytes, allocated once
+    size_t begin = 0;                ///< unsent bytes are buf[begin, end)
+    size_t end = 0;
+  };
+  struct Cidr {
+    uint32_t net = 0;   ///< host byte order
+    uint32_t mask = 0;
+  };
+
+  void acceptAll();
+  bool allowed(uint32_t addr_host_order) const;
+  bool enqueue(Client& c, std::span<const uint8_t> message);
+  bool flush(Client& c);  ///< false if the client must be closed
+  void drainIncoming(Client& c);
+  void closeClient(Client& c);
+
+  IgtlServerOptions options_;
+  std::vector<Cidr> allowlist_;
+  int listen_fd_ = -1;
+  int wake_fd_ = -1;
+  uint16_t port_ = 0;
+  SpscMessageRing ring_;
+  std::vector<Client> clients_;    ///< max_clients slots; fd < 0 = free
+  std::vector<pollfd> pollfds_;    ///< reused by service()
+  std::vector<int> poll_client_;   ///< pollfds_[k] -> clients_ index (or -1)
+
+  std::atomic<uint64_t> published_{0}, queue_full_{0}, accepted_{0}, refused_allowlist_{0},
+      refused_limit_{0}, dropped_slow_{0}, disconnected_{0}, messages_to_clients_{0},
+      bytes_sent_{0};
+  std::atomic<int> clients_now_{0};
+};
+
+}  // namespace trocar
