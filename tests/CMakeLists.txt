@@ -1,4 +1,10 @@
 include(GoogleTest)
+
+# Debian's libopenigtlink (1.11) is the independent oracle for our OpenIGTLink encoder; test
+# only, never linked into trocar. Its old-style config sets variables, no imported target.
+find_package(OpenIGTLink REQUIRED CONFIG HINTS /usr/lib/openigtlink)
+find_library(OPENIGTLINK_LIBRARY NAMES ${OpenIGTLink_LIBRARIES}
+             HINTS ${OpenIGTLink_LIBRARY_DIRS} REQUIRED)
 # One gtest executable per unit-test file: tests/unit/test_<name>.cpp -> test_<name>.
 file(GLOB TROCAR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
 foreach(src ${TROCAR_UNIT_TESTS})
@@ -9,6 +15,10 @@ foreach(src ${TROCAR_UNIT_TESTS})
   target_compile_definitions(${name} PRIVATE
     TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TROCAR_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  if(name MATCHES "^test_igtl_")
+    target_include_directories(${name} SYSTEM PRIVATE ${OpenIGTLink_INCLUDE_DIRS})
+    target_link_libraries(${name} PRIVATE ${OPENIGTLINK_LIBRARY})
+  endif()
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endforeach()
