@@ -12,45 +12,13 @@
 
 #include "core/publish/igtl_clock.h"
 #include "core/publish/igtl_codec.h"
+#include "igtl_oracle.h"
 
 namespace trocar {
 namespace {
 
-SE3d randomPose(std::mt19937& rng) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  SE3d::Tangent xi;
-  for (int i = 0; i < 6; ++i) xi[i] = n(rng);
-  xi.tail<3>() *= 0.1;  // ~10 cm, a laparoscope's range about the trocar
-  return SE3d::exp(xi);
-}
-
-// libopenigtlink's view of one message held in memory: header, then body with the CRC checked.
-struct OracleTransform {
-  bool body_ok = false;
-  std::string type, device;
-  unsigned sec = 0, frac = 0;
-  igtl::Matrix4x4 m;
-};
-OracleTransform unpackWithLibigtl(const uint8_t* bytes, size_t size) {
-  OracleTransform o;
-  igtl::MessageHeader::Pointer h = igtl::MessageHeader::New();
-  h->InitPack();
-  EXPECT_EQ(size_t(h->GetPackSize()), kIgtlHeaderSize);
-  std::memcpy(h->GetPackPointer(), bytes, kIgtlHeaderSize);
-  h->Unpack();
-  o.type = h->GetDeviceType();
-  EXPECT_EQ(size_t(h->GetBodySizeToRead()), size - kIgtlHeaderSize);
-  igtl::TransformMessage::Pointer t = igtl::TransformMessage::New();
-  t->SetMessageHeader(h);
-  t->AllocatePack();
-  EXPECT_EQ(size_t(t->GetPackBodySize()), size - kIgtlHeaderSize);
-  std::memcpy(t->GetPackBodyPointer(), bytes + kIgtlHeaderSize, size - kIgtlHeaderSize);
-  o.body_ok = (t->Unpack(1) & igtl::MessageHeader::UNPACK_BODY) != 0;
-  o.device = t->GetDeviceName();
-  t->GetTimeStamp(&o.sec, &o.frac);
-  t->GetMatrix(o.m);
-  return o;
-}
+using igtl_test::randomPose;
+using igtl_test::unpackWithLibigtl;
 
 TEST(IgtlCrc, CheckValue) {
   const char* s = "123456789";
@@ -99,19 +67,7 @@ TEST(IgtlCodec, LibigtlDecodesOurTransform) {
     const uint64_t stamp = (uint64_t(1'700'000'000 + k) << 32) | uint64_t(rng());
     IgtlTransformBuffer buf;
     encodeIgtlTransform("TrocarCamera", stamp, T_w_c, &buf);
-    const OracleTransform o = unpackWithLibigtl(buf.data(), buf.size());
-    ASSERT_TRUE(o.body_ok) << "libopenigtlink rejected our CRC";
-    EXPECT_EQ(o.type, "TRANSFORM");
-    EXPECT_EQ(o.device, "TrocarCamera");
-    EXPECT_EQ(o.sec, unsigned(stamp >> 32));
-    EXPECT_EQ(o.frac, unsigned(stamp & 0xffffffff));
-    const Eigen::Matrix3d R = T_w_c.so3().matrix();
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c) EXPECT_EQ(o.m[r][c], float(R(r, c))) << r << c;
-      EXPECT_EQ(o.m[r][3], float(T_w_c.translation()[r] * 1000.0)) << r;
-      EXPECT_EQ(o.m[3][r], 0.0f);
-    }
-    EXPECT_EQ(o.m[3][3], 1.0f);
+    igtl_test::expectSame(unpackWithLibigtl(buf.data(), buf.size()), "TrocarCamera", stamp, T_w_c);
   }
 }
 
