@@ -23,6 +23,11 @@ inline constexpr size_t kIgtlTransformBodySize = 48;
 inline constexpr size_t kIgtlPositionBodySize = 28;
 inline constexpr size_t kIgtlTransformMessageSize = kIgtlHeaderSize + kIgtlTransformBodySize;
 inline constexpr size_t kIgtlPositionMessageSize = kIgtlHeaderSize + kIgtlPositionBodySize;
+/// Default device names (docs/openigtlink.md). "CameraToTrocar" is T_w_c in PLUS's "FromToTo"
+/// form (w is the trocar frame), so PLUS's OpenIGTLinkTracker reads it as tool "Camera".
+inline constexpr const char* kIgtlDeviceCamera = "CameraToTrocar";
+inline constexpr const char* kIgtlDeviceTrocarPoint = "TrocarPoint";
+
 using IgtlTransformBuffer = std::array<uint8_t, kIgtlTransformMessageSize>;
 using IgtlPositionBuffer = std::array<uint8_t, kIgtlPositionMessageSize>;
 
