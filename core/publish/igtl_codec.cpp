@@ -111,14 +111,22 @@ size_t encodeIgtlPosition(std::string_view device_name, uint64_t timestamp,
 
 const char* toString(IgtlDecodeError e) {
   switch (e) {
-    case IgtlDecodeError::kOk: return "ok";
-    case IgtlDecodeError::kTooShort: return "message shorter than its header says";
-    case IgtlDecodeError::kTooLong: return "message longer than its header says";
-    case IgtlDecodeError::kUnsupportedVersion: return "unsupported header version (want 1)";
-    case IgtlDecodeError::kBadCrc: return "body CRC-64 mismatch";
-    case IgtlDecodeError::kWrongType: return "unexpected message type";
-    case IgtlDecodeError::kBadBodySize: return "body size does not fit the message type";
-    case IgtlDecodeError::kNotFinite: return "non-finite value in body";
+    case IgtlDecodeError::kOk:
+      return "ok";
+    case IgtlDecodeError::kTooShort:
+      return "message shorter than its header says";
+    case IgtlDecodeError::kTooLong:
+      return "message longer than its header says";
+    case IgtlDecodeError::kUnsupportedVersion:
+      return "unsupported header version (want 1)";
+    case IgtlDecodeError::kBadCrc:
+      return "body CRC-64 mismatch";
+    case IgtlDecodeError::kWrongType:
+      return "unexpected message type";
+    case IgtlDecodeError::kBadBodySize:
+      return "body size does not fit the message type";
+    case IgtlDecodeError::kNotFinite:
+      return "non-finite value in body";
   }
   return "unknown error";
 }

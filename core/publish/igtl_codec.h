@@ -60,9 +60,9 @@ const char* toString(IgtlDecodeError e);
 
 struct IgtlHeader {
   uint16_t version = 0;
-  char type[kIgtlTypeSize + 1] = {};                ///< zero-terminated copy
+  char type[kIgtlTypeSize + 1] = {};               ///< zero-terminated copy
   char device_name[kIgtlDeviceNameSize + 1] = {};  ///< zero-terminated copy
-  uint64_t timestamp = 0;                           ///< 32.32 Unix time, 0 = none
+  uint64_t timestamp = 0;                          ///< 32.32 Unix time, 0 = none
   uint64_t body_size = 0;
   uint64_t crc = 0;
 };
@@ -78,7 +78,7 @@ struct IgtlTransform {
 
 struct IgtlPosition {
   IgtlHeader header;
-  Eigen::Vector3d p_m = Eigen::Vector3d::Zero();  ///< metres
+  Eigen::Vector3d p_m = Eigen::Vector3d::Zero();     ///< metres
   Eigen::Vector4f q_xyzw = Eigen::Vector4f::Zero();  ///< as sent
 };
 

@@ -156,8 +156,8 @@ void IgtlServer::acceptAll() {
   for (;;) {
     sockaddr_in peer{};
     socklen_t len = sizeof(peer);
-    const int fd = accept4(listen_fd_, reinterpret_cast<sockaddr*>(&peer), &len,
-                           SOCK_NONBLOCK | SOCK_CLOEXEC);
+    const int fd =
+        accept4(listen_fd_, reinterpret_cast<sockaddr*>(&peer), &len, SOCK_NONBLOCK | SOCK_CLOEXEC);
     if (fd < 0) return;  // EAGAIN: none left; ECONNABORTED, EMFILE, ...: retried next call
     if (!allowed(ntohl(peer.sin_addr.s_addr))) {
       close(fd);
@@ -208,7 +208,8 @@ bool IgtlServer::enqueue(Client& c, std::span<const uint8_t> m) {
 
 bool IgtlServer::flush(Client& c) {
   while (c.begin < c.end) {
-    const ssize_t n = send(c.fd, c.buf.get() + c.begin, c.end - c.begin, MSG_DONTWAIT | MSG_NOSIGNAL);
+    const ssize_t n =
+        send(c.fd, c.buf.get() + c.begin, c.end - c.begin, MSG_DONTWAIT | MSG_NOSIGNAL);
     if (n > 0) {
       c.begin += size_t(n);
       bytes_sent_.fetch_add(uint64_t(n), std::memory_order_relaxed);

@@ -46,16 +46,16 @@ struct IgtlServerOptions {
 class IgtlServer {
  public:
   struct Counters {
-    uint64_t published = 0;           ///< messages publish() queued
-    uint64_t queue_full = 0;          ///< messages publish() dropped: ring full or too long
-    uint64_t accepted = 0;            ///< clients admitted
-    uint64_t refused_allowlist = 0;   ///< closed at accept: address not allowed
-    uint64_t refused_limit = 0;       ///< closed at accept: max_clients reached
-    uint64_t dropped_slow = 0;        ///< disconnected: send buffer full
-    uint64_t disconnected = 0;        ///< closed by the client or a socket error
+    uint64_t published = 0;            ///< messages publish() queued
+    uint64_t queue_full = 0;           ///< messages publish() dropped: ring full or too long
+    uint64_t accepted = 0;             ///< clients admitted
+    uint64_t refused_allowlist = 0;    ///< closed at accept: address not allowed
+    uint64_t refused_limit = 0;        ///< closed at accept: max_clients reached
+    uint64_t dropped_slow = 0;         ///< disconnected: send buffer full
+    uint64_t disconnected = 0;         ///< closed by the client or a socket error
     uint64_t messages_to_clients = 0;  ///< message copies put into client buffers
     uint64_t bytes_sent = 0;
-    int clients = 0;                  ///< connected now
+    int clients = 0;  ///< connected now
   };
 
   /// Binds and listens. Throws std::runtime_error naming the address on any failure.
@@ -85,7 +85,7 @@ class IgtlServer {
     size_t end = 0;
   };
   struct Cidr {
-    uint32_t net = 0;   ///< host byte order
+    uint32_t net = 0;  ///< host byte order
     uint32_t mask = 0;
   };
 
@@ -102,9 +102,9 @@ class IgtlServer {
   int wake_fd_ = -1;
   uint16_t port_ = 0;
   SpscMessageRing ring_;
-  std::vector<Client> clients_;    ///< max_clients slots; fd < 0 = free
-  std::vector<pollfd> pollfds_;    ///< reused by service()
-  std::vector<int> poll_client_;   ///< pollfds_[k] -> clients_ index (or -1)
+  std::vector<Client> clients_;   ///< max_clients slots; fd < 0 = free
+  std::vector<pollfd> pollfds_;   ///< reused by service()
+  std::vector<int> poll_client_;  ///< pollfds_[k] -> clients_ index (or -1)
 
   std::atomic<uint64_t> published_{0}, queue_full_{0}, accepted_{0}, refused_allowlist_{0},
       refused_limit_{0}, dropped_slow_{0}, disconnected_{0}, messages_to_clients_{0},

@@ -32,7 +32,8 @@ sockaddr_in resolve(const std::string& dest) {
   } catch (const std::exception&) {
     used = 0;
   }
-  if (used != port_text.size() || port < 1 || port > 65535) fail(dest, "bad port '" + port_text + "'");
+  if (used != port_text.size() || port < 1 || port > 65535)
+    fail(dest, "bad port '" + port_text + "'");
 
   addrinfo hints{};
   hints.ai_family = AF_INET;  // IPv4 only, as documented
@@ -55,7 +56,8 @@ std::string toText(const sockaddr_in& a) {
 
 void setOpt(int fd, int level, int name, const void* v, socklen_t len, const std::string& dest,
             const char* what) {
-  if (setsockopt(fd, level, name, v, len) != 0) fail(dest, std::string("setsockopt ") + what, errno);
+  if (setsockopt(fd, level, name, v, len) != 0)
+    fail(dest, std::string("setsockopt ") + what, errno);
 }
 
 }  // namespace
@@ -71,7 +73,8 @@ UdpPublisher::UdpPublisher(const UdpPublisherOptions& o)
       d.fd = socket(AF_INET, SOCK_DGRAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
       if (d.fd < 0) fail(d.name, "socket", errno);
       if (IN_MULTICAST(ntohl(addr.sin_addr.s_addr))) {
-        if (o.multicast_ttl < 0 || o.multicast_ttl > 255) fail(d.name, "multicast_ttl not in 0..255");
+        if (o.multicast_ttl < 0 || o.multicast_ttl > 255)
+          fail(d.name, "multicast_ttl not in 0..255");
         const int ttl = o.multicast_ttl;
         const int loop = o.multicast_loopback ? 1 : 0;
         setOpt(d.fd, IPPROTO_IP, IP_MULTICAST_TTL, &ttl, sizeof(ttl), d.name, "IP_MULTICAST_TTL");
@@ -80,7 +83,8 @@ UdpPublisher::UdpPublisher(const UdpPublisherOptions& o)
         if (!o.multicast_interface.empty()) {
           in_addr ifaddr{};
           if (inet_pton(AF_INET, o.multicast_interface.c_str(), &ifaddr) != 1)
-            fail(d.name, "multicast_interface '" + o.multicast_interface + "' is not an IPv4 address");
+            fail(d.name,
+                 "multicast_interface '" + o.multicast_interface + "' is not an IPv4 address");
           setOpt(d.fd, IPPROTO_IP, IP_MULTICAST_IF, &ifaddr, sizeof(ifaddr), d.name,
                  "IP_MULTICAST_IF");
         }

@@ -26,7 +26,7 @@ struct UdpPublisherOptions {
   /// "host:port"; host an IPv4 address or a name resolved once at construction.
   std::vector<std::string> destinations;
   int multicast_ttl = 1;            ///< IP_MULTICAST_TTL; 1 = this subnet only
-  bool multicast_loopback = true;  ///< IP_MULTICAST_LOOP: also deliver to listeners on this host
+  bool multicast_loopback = true;   ///< IP_MULTICAST_LOOP: also deliver to listeners on this host
   std::string multicast_interface;  ///< IPv4 address of the sending interface; empty = routing
 };
 

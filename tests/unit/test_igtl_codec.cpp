@@ -203,8 +203,8 @@ TEST(IgtlClock, ExactPoints) {
   EXPECT_EQ(IgtlClock::unixNsToIgtl(1'999'999'999), (1ull << 32) | 4294967292ull);
   // 27.1 ms = 116'393'613.72 units -> 116'393'614 (rounds up, truncation would give ...613).
   EXPECT_EQ(IgtlClock::unixNsToIgtl(27'100'000) & 0xffffffff, 116'393'614u);
-  EXPECT_EQ(IgtlClock::unixNsToIgtl(0), 0u);     // "no timestamp"
-  EXPECT_EQ(IgtlClock::unixNsToIgtl(-5), 0u);    // before 1970
+  EXPECT_EQ(IgtlClock::unixNsToIgtl(0), 0u);             // "no timestamp"
+  EXPECT_EQ(IgtlClock::unixNsToIgtl(-5), 0u);            // before 1970
   EXPECT_EQ(IgtlClock::unixNsToIgtl(INT64_MAX), ~0ull);  // after 2106
 }
 

@@ -25,9 +25,10 @@ namespace {
 /// Runs service() on its own thread, as the daemon's publisher thread does.
 class ServiceThread {
  public:
-  explicit ServiceThread(IgtlServer& s) : server_(s), thread_([this] {
-      while (!stop_.load()) server_.service(100);
-    }) {}
+  explicit ServiceThread(IgtlServer& s)
+      : server_(s), thread_([this] {
+          while (!stop_.load()) server_.service(100);
+        }) {}
   ~ServiceThread() {
     stop_.store(true);
     server_.wake();
@@ -109,8 +110,8 @@ TEST(IgtlServer, LibigtlClientReadsEveryPose) {
   std::mt19937 rng(9);
   std::vector<Sent> sent;
   for (int k = 0; k < kPoses; ++k) {
-    sent.push_back({(uint64_t(1'700'000'000 + k / 30) << 32) | uint64_t(rng()),
-                    igtl_test::randomPose(rng)});
+    sent.push_back(
+        {(uint64_t(1'700'000'000 + k / 30) << 32) | uint64_t(rng()), igtl_test::randomPose(rng)});
     IgtlTransformBuffer msg;
     encodeIgtlTransform("TrocarCamera", sent.back().stamp, sent.back().T, &msg);
     ASSERT_TRUE(server.publish(msg));
@@ -128,8 +129,7 @@ TEST(IgtlServer, LibigtlClientReadsEveryPose) {
     igtl::TransformMessage::Pointer t = igtl::TransformMessage::New();
     t->SetMessageHeader(h);
     t->AllocatePack();
-    ASSERT_EQ(client->Receive(t->GetPackBodyPointer(), t->GetPackBodySize()),
-              t->GetPackBodySize());
+    ASSERT_EQ(client->Receive(t->GetPackBodyPointer(), t->GetPackBodySize()), t->GetPackBodySize());
     ASSERT_TRUE(t->Unpack(1) & igtl::MessageHeader::UNPACK_BODY) << k;
     igtl_test::OracleTransform o;
     o.body_ok = true;
@@ -305,8 +305,8 @@ TEST(IgtlServer, IncomingBytesAreIgnored) {
   ASSERT_TRUE(server.publish(msg));
   uint8_t buf[kIgtlTransformMessageSize];
   ASSERT_EQ(client->Receive(buf, int(sizeof(buf))), int(sizeof(buf)));
-  igtl_test::expectSame(igtl_test::unpackWithLibigtl(buf, sizeof(buf)), "TrocarCamera",
-                        77ull << 32, T);
+  igtl_test::expectSame(igtl_test::unpackWithLibigtl(buf, sizeof(buf)), "TrocarCamera", 77ull << 32,
+                        T);
   const IgtlServer::Counters c = server.counters();
   EXPECT_EQ(c.clients, 1);
   EXPECT_EQ(c.published, 1u);
