@@ -125,8 +125,8 @@ void IgtlServer::service(int timeout_ms) {
     Client& c = clients_[size_t(poll_client_[k])];
     const short ev = pollfds_[k].revents;
     if (ev & (POLLERR | POLLNVAL)) {
-      closeClient(c);
       disconnected_.fetch_add(1, std::memory_order_relaxed);
+      closeClient(c);
     } else if (ev & (POLLIN | POLLHUP)) {
       drainIncoming(c);
     }
@@ -139,15 +139,15 @@ void IgtlServer::service(int timeout_ms) {
       if (c.fd < 0) continue;
       // Make room by sending first; only a client that still cannot take it is dropped.
       if (!enqueue(c, {msg, len}) && (!flush(c) || !enqueue(c, {msg, len}))) {
-        closeClient(c);
         dropped_slow_.fetch_add(1, std::memory_order_relaxed);
+        closeClient(c);
       }
     }
   }
   for (Client& c : clients_) {
     if (c.fd >= 0 && c.end > c.begin && !flush(c)) {
-      closeClient(c);
       disconnected_.fetch_add(1, std::memory_order_relaxed);
+      closeClient(c);
     }
   }
 }
@@ -160,8 +160,8 @@ void IgtlServer::acceptAll() {
         accept4(listen_fd_, reinterpret_cast<sockaddr*>(&peer), &len, SOCK_NONBLOCK | SOCK_CLOEXEC);
     if (fd < 0) return;  // EAGAIN: none left; ECONNABORTED, EMFILE, ...: retried next call
     if (!allowed(ntohl(peer.sin_addr.s_addr))) {
-      close(fd);
-      refused_allowlist_.fetch_add(1, std::memory_order_relaxed);
+      refused_allowlist_.fetch_add(1, std::memory_order_relaxed);  // counted before the peer
+      close(fd);                                                   // can see the close
       continue;
     }
     Client* slot = nullptr;
@@ -171,8 +171,8 @@ void IgtlServer::acceptAll() {
         break;
       }
     if (!slot) {
-      close(fd);
       refused_limit_.fetch_add(1, std::memory_order_relaxed);
+      close(fd);
       continue;
     }
     const int one = 1;
@@ -181,8 +181,10 @@ void IgtlServer::acceptAll() {
       setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &options_.socket_send_buffer_bytes, sizeof(int));
     slot->fd = fd;
     slot->begin = slot->end = 0;
-    accepted_.fetch_add(1, std::memory_order_relaxed);
+    // Event counters after the state they describe, so an observer that saw the count also
+    // sees the state (the tests rely on it; so can a status page).
     clients_now_.fetch_add(1, std::memory_order_relaxed);
+    accepted_.fetch_add(1, std::memory_order_relaxed);
   }
 }
 
@@ -231,8 +233,8 @@ void IgtlServer::drainIncoming(Client& c) {
     const ssize_t n = recv(c.fd, scratch, sizeof(scratch), MSG_DONTWAIT);
     if (n > 0) continue;  // discarded: nothing a client sends changes our state
     if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) return;
-    closeClient(c);  // 0: orderly close; < 0: reset
     disconnected_.fetch_add(1, std::memory_order_relaxed);
+    closeClient(c);  // 0: orderly close; < 0: reset
     return;
   }
 }

@@ -144,8 +144,10 @@ TEST(IgtlServer, LibigtlClientReadsEveryPose) {
   EXPECT_EQ(c.queue_full, 0u);
   EXPECT_EQ(c.bytes_sent, uint64_t(kPoses) * kIgtlTransformMessageSize);
   client->CloseSocket();
-  EXPECT_TRUE(eventually([&] { return server.counters().disconnected == 1; }));
-  EXPECT_EQ(server.counters().clients, 0);
+  EXPECT_TRUE(eventually([&] {
+    const IgtlServer::Counters c = server.counters();
+    return c.disconnected == 1 && c.clients == 0;
+  }));
 }
 
 TEST(IgtlServer, ClientOutsideAllowlistIsRefused) {
