@@ -181,10 +181,10 @@ void IgtlServer::acceptAll() {
       setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &options_.socket_send_buffer_bytes, sizeof(int));
     slot->fd = fd;
     slot->begin = slot->end = 0;
-    // Event counters after the state they describe, so an observer that saw the count also
-    // sees the state (the tests rely on it; so can a status page).
+    // clients before accepted (release; counters() loads accepted first, acquire): whoever
+    // sees the admission counted also sees the client in `clients`.
     clients_now_.fetch_add(1, std::memory_order_relaxed);
-    accepted_.fetch_add(1, std::memory_order_relaxed);
+    accepted_.fetch_add(1, std::memory_order_release);
   }
 }
 
@@ -250,7 +250,7 @@ IgtlServer::Counters IgtlServer::counters() const {
   Counters k;
   k.published = published_.load(std::memory_order_relaxed);
   k.queue_full = queue_full_.load(std::memory_order_relaxed);
-  k.accepted = accepted_.load(std::memory_order_relaxed);
+  k.accepted = accepted_.load(std::memory_order_acquire);
   k.refused_allowlist = refused_allowlist_.load(std::memory_order_relaxed);
   k.refused_limit = refused_limit_.load(std::memory_order_relaxed);
   k.dropped_slow = dropped_slow_.load(std::memory_order_relaxed);
