@@ -1,0 +1,116 @@
+#pragma once
+// trocard's configuration: one YAML file (config/trocard.yaml documents every key with its
+// default). Validation is strict: an unknown key, a wrong type or an out-of-range value is a
+// ConfigError naming the file, line and key path; trocard then exits with 78 (EX_CONFIG) and
+// starts nothing.
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "core/odometry/odometry.h"
+
+namespace trocar {
+
+/// "FILE:LINE: KEY.PATH: what is wrong" (one line).
+class ConfigError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+enum class SourceKind { kSimulator, kReplay };
+enum class RingOverflow { kDropOldest, kDropNewest };
+
+struct SimulatorSourceConfig {
+  std::string scenario = "sweep";       ///< built-in name or a scenario YAML file
+  int width = 1920, height = 1080;      ///< "resolution: 1920x1080"
+  uint64_t seed = 1;
+  double clip_seconds = 4.0;            ///< pre-rendered, held in memory, played back and forth
+  std::vector<std::string> overrides;   ///< scenario overrides, as `trocar simulate --set`
+};
+
+struct ReplaySourceConfig {
+  std::string path;        ///< a sequence in our EuRoC layout (required for kind: replay)
+  bool realtime = true;    ///< pace at the recorded rate (false: as fast as the odometry runs)
+  bool loop = false;
+};
+
+struct SourceConfig {
+  SourceKind kind = SourceKind::kSimulator;
+  SimulatorSourceConfig simulator;
+  ReplaySourceConfig replay;
+};
+
+struct ShmPublishConfig {
+  bool enabled = true;
+  std::string name = "/trocar-poses";
+  uint32_t slots = 256;   ///< power of two
+  uint32_t mode = 0640;   ///< octal in YAML ("0640")
+  std::string group;      ///< empty: the daemon's group
+};
+
+struct UdpPublishConfig {
+  bool enabled = false;
+  std::vector<std::string> destinations;  ///< "host:port", unicast or multicast IPv4
+  int multicast_ttl = 1;                  ///< 0..255
+  bool multicast_loopback = true;
+  std::string multicast_interface;        ///< IPv4 address of the interface, empty: default
+};
+
+struct IgtlPublishConfig {
+  bool enabled = true;
+  std::string bind = "127.0.0.1";
+  uint16_t port = 18944;
+  std::vector<std::string> allowlist = {"127.0.0.0/8"};  ///< IPv4 addresses or CIDR blocks
+  int max_clients = 4;                                   ///< 1..64
+  uint32_t client_buffer_kb = 64;                        ///< per client; full: client dropped
+};
+
+struct PublishConfig {
+  std::string device_name = "CameraToTrocar";  ///< OpenIGTLink device name of T_w_c
+  ShmPublishConfig shm;
+  UdpPublishConfig udp;
+  IgtlPublishConfig igtl;
+};
+
+struct ThreadConfig {
+  int odometry_priority = 50;  ///< SCHED_FIFO 1..99; 0: normal scheduling
+  int odometry_cpu = -1;       ///< CPU to pin the odometry thread to; -1: no affinity
+  bool mlockall = true;
+  int background_nice = 10;    ///< keyframe consumer, publisher service, recording: 0..19
+};
+
+struct RingConfig {
+  uint32_t frames = 4;  ///< frame pool slots and ready-ring capacity (power of two, >= 2)
+  RingOverflow frames_overflow = RingOverflow::kDropOldest;
+  uint32_t imu = 1024;  ///< power of two
+  uint32_t keyframes = 16;
+};
+
+struct RunConfig {
+  double seconds = 0;    ///< stop after this long (0: until SIGTERM/SIGINT)
+  bool summary = true;   ///< at exit: rates, drops, latency, accuracy vs ground truth if known
+  std::string trajectory;  ///< TUM file written at exit (empty: none)
+};
+
+struct DaemonConfig {
+  std::string path;  ///< the file this came from ("" for built-in defaults)
+  SourceConfig source;
+  Variant variant = Variant::kV4;
+  OdometryOptions odometry;          ///< "odometry:" map, same keys as `trocar replay --config`
+  double max_imu_extrapolation_ms = 5.0;  ///< live sources: how far the gyro may be extrapolated
+  PublishConfig publish;
+  ThreadConfig threads;
+  RingConfig rings;
+  RunConfig run;
+  std::string log_level = "info";  ///< trace debug info warn error
+};
+
+/// Parses and validates a trocard YAML file; throws ConfigError (or InputError when the file
+/// cannot be read) with "FILE:LINE: KEY: ..." messages.
+DaemonConfig loadDaemonConfig(const std::string& path);
+/// What SIGHUP may change without a restart: publisher destinations and allowlist, log level.
+/// Returns the keys that differ but need a restart (reported, not applied).
+std::vector<std::string> reloadableDiff(const DaemonConfig& running, const DaemonConfig& fresh);
+
+}  // namespace trocar
