@@ -2,6 +2,9 @@
 # drive the daemon's parts (config, sources, the run loop) in-process.
 file(GLOB TROCAR_DAEMON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 list(REMOVE_ITEM TROCAR_DAEMON_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
+if(NOT TROCAR_DAEMON_SOURCES)
+  return()
+endif()
 add_library(trocar_daemon STATIC ${TROCAR_DAEMON_SOURCES})
 target_include_directories(trocar_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(trocar_daemon
