@@ -38,7 +38,7 @@ int64_t GyroIntegrator::coveredUntil() const {
 
 bool GyroIntegrator::integrateBoard(const std::vector<Sample>& q, int64_t t1, int64_t t2,
                                     SO3d* dR) const {
-  if (q.empty() || q.front().t > t1 || q.back().t < t2) return false;
+  if (q.empty() || q.front().t > t1 || q.back().t < t2 - max_extrapolation_ns_) return false;
   // Sample k holds over [t_k, t_{k+1}); find the one holding at t1.
   auto it =
       std::upper_bound(q.begin(), q.end(), t1, [](int64_t t, const Sample& s) { return t < s.t; });

@@ -29,6 +29,8 @@ class GyroIntegrator {
   /// Forgets samples older than t (true time) minus a margin.
   void prune(int64_t t);
   int64_t dropped() const { return dropped_; }
+  /// integrate() may run past a board's last sample by this much, holding its rate.
+  void setMaxExtrapolation(int64_t ns) { max_extrapolation_ns_ = ns; }
   bool empty() const { return imus_.empty(); }
 
  private:
@@ -44,6 +46,7 @@ class GyroIntegrator {
   static constexpr size_t kCapacity = 4096;
   std::vector<std::vector<Sample>> q_;
   int64_t dropped_ = 0;
+  int64_t max_extrapolation_ns_ = 0;
 };
 
 }  // namespace trocar

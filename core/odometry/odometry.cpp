@@ -107,6 +107,7 @@ Odometry::Odometry(const SequenceCalibration& calib, const OdometryOptions& o)
       trocar_est_(calib.constraint, o.trocar),
       pnp_({.iterations = o.ransac_iterations, .threshold = o.ransac_px / calib.rig.cam0.fx}),
       scratch_(std::make_unique<Scratch>(static_cast<size_t>(std::max(o.max_landmarks, 1)))) {
+  gyro_.setMaxExtrapolation(o.max_gyro_extrapolation_ns);
   lms_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
   pnp_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
   mag_c_.reserve(kMagWindow + 1);
@@ -137,7 +138,7 @@ void Odometry::addIr(const PoseStamped& p) {
 bool Odometry::ready(int64_t t) const {
   if (!initialised_ && expect_ir_ && (ir_.empty() || ir_.back().t_ns < t - opt_.ir_match_ns))
     return false;
-  return !usesImu() || gyro_.coveredUntil() >= t;
+  return !usesImu() || gyro_.coveredUntil() >= t - opt_.max_gyro_extrapolation_ns;
 }
 
 bool Odometry::trocarKnown() const {
@@ -180,6 +181,20 @@ bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
 }
 
 OdometryEstimate Odometry::process(const StereoFrame& f) {
+  const OdometryEstimate e = track(f);
+  if (e.keyframe) completeKeyframe(f);
+  return e;
+}
+
+void Odometry::completeKeyframe(const StereoFrame& f) {
+  if (!pending_kf_ || f.t_ns != pending_kf_t_) return;
+  pending_kf_ = false;
+  if (usesVision()) addKeyframe(f, pending_kf_T_);  // also when degraded: new landmarks let
+                                                      // vision take over again
+  if (pending_kf_line_) trocar_est_.add(pending_kf_T_.inverse());
+}
+
+OdometryEstimate Odometry::track(const StereoFrame& f) {
   OdometryEstimate out;
   out.t_ns = f.t_ns;
   const int64_t t = f.t_ns;
@@ -200,8 +215,7 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
     R_att_c_w_ = T.so3();
     lk_[0]->push(f.left);
     lk_[1]->push(f.right);
-    if (usesVision()) addKeyframe(f, T);
-    if (opt_.variant == Variant::kV4) trocar_est_.add(T.inverse());
+    deferKeyframe(t, T, opt_.variant == Variant::kV4);
     out.T_w_c = T.inverse();
     out.status = TrackingStatus::kTracking;
     out.quality = 1;
@@ -339,11 +353,8 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
   out.keyframe = usesVision() && (static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
                                   since_kf > opt_.keyframe_max_interval_s ||
                                   rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
-  if (out.keyframe) {
-    addKeyframe(f, T);  // also when degraded: new landmarks let vision take over again
-    if (opt_.variant == Variant::kV4 && status == TrackingStatus::kTracking)
-      trocar_est_.add(T.inverse());
-  }
+  if (out.keyframe)
+    deferKeyframe(t, T, opt_.variant == Variant::kV4 && status == TrackingStatus::kTracking);
 
   t_prev_ = t;
   T_c_w_prev_ = T;
@@ -357,6 +368,16 @@ OdometryEstimate Odometry::process(const StereoFrame& f) {
   out.p_w_trocar = trocar();
   out.trocar_trusted = trocarKnown();
   return out;
+}
+
+void Odometry::deferKeyframe(int64_t t, const SE3d& T_c_w, bool shaft_line) {
+  pending_kf_ = true;
+  pending_kf_t_ = t;
+  pending_kf_T_ = T_c_w;
+  pending_kf_line_ = shaft_line;
+  // The keyframe policy's clocks start now, whether or not completeKeyframe() follows.
+  t_kf_ = t;
+  T_c_w_kf_ = T_c_w;
 }
 
 void Odometry::addKeyframe(const StereoFrame& f, const SE3d& T_c_w) {
@@ -387,8 +408,6 @@ void Odometry::addKeyframe(const StereoFrame& f, const SE3d& T_c_w) {
     lms_.push_back(l);
   }
   ++keyframes_;
-  t_kf_ = f.t_ns;
-  T_c_w_kf_ = T_c_w;
 }
 
 }  // namespace trocar

@@ -54,6 +54,10 @@ struct OdometryOptions {
   double attitude_blend = 0.1;
   double initial_insertion_m = 0.085;  ///< without an IR tracker: nominal depth at start
   int64_t ir_match_ns = 5'000'000;     ///< IR pose this close to the first frame initialises
+  /// How far past the last gyro sample a frame may be (the last rate is held). 0 for recorded
+  /// sequences (exact); a live daemon uses a few ms rather than wait up to 4.5 ms (220 Hz) for
+  /// the sample after the frame: at 1000 deg/s^2 holding the rate 5 ms costs 0.01 deg.
+  int64_t max_gyro_extrapolation_ns = 0;
 };
 
 struct OdometryEstimate {
@@ -82,7 +86,16 @@ class Odometry {
   /// True when the data frame t_ns needs has arrived: IMU samples up to t_ns (true time) for the
   /// variants that use them, and before initialisation the IR pose of t_ns if one is expected.
   bool ready(int64_t t_ns) const;
+  /// track(frame), then completeKeyframe(frame) if it asked for one.
   OdometryEstimate process(const StereoFrame& frame);
+  /// The per-frame step (Algorithm 1 lines 2-5): the pose of `frame`. When the estimate says
+  /// `keyframe`, the keyframe's work (stereo matching, new landmarks, V4's shaft line) is left
+  /// to completeKeyframe(frame), so a real-time caller can publish the pose first. Skipping
+  /// completeKeyframe() skips that keyframe's new landmarks, nothing else.
+  OdometryEstimate track(const StereoFrame& frame);
+  /// Completes the keyframe the last track() decided on; `frame` must be that frame, still
+  /// valid (at resolutions LK downsamples, only its pyramid is used). No-op otherwise.
+  void completeKeyframe(const StereoFrame& frame);
 
  private:
   struct Landmark {
@@ -96,6 +109,7 @@ class Odometry {
   bool initialise(int64_t t, SE3d* T_c_w);
   bool generalPnp(const SE3d& T_init, SE3d* T_pnp);
   void addKeyframe(const StereoFrame& f, const SE3d& T_c_w);
+  void deferKeyframe(int64_t t, const SE3d& T_c_w, bool shaft_line);
   bool usesImu() const { return opt_.variant != Variant::kV2; }
   bool usesVision() const { return opt_.variant != Variant::kV1; }
   bool trocarKnown() const;
@@ -119,6 +133,9 @@ class Odometry {
   SE3d T_c_w_prev_, T_c_w_kf_;
   SO3d R_att_c_w_;  ///< gyro-only attitude since initialisation (variant V1's rotation)
   int keyframes_ = 0;
+  bool pending_kf_ = false, pending_kf_line_ = false;
+  int64_t pending_kf_t_ = 0;
+  SE3d pending_kf_T_;
 };
 
 }  // namespace trocar

@@ -195,3 +195,16 @@ TEST(KnownRotationPnp, RefusesTooFewMatchesAndPointsBehindTheCamera) {
   const std::vector<Eigen::Vector2d> x{{-0.1, 0}, {0.1, 0}};
   EXPECT_EQ(pnp.solve(p, x, SO3d(), &T, &in), 0);
 }
+
+TEST(GyroIntegrator, ExtrapolatesOnlyAsFarAsAllowed) {
+  ImuCalibration c;
+  GyroIntegrator g({c});
+  const Eigen::Vector3d w(0, 0, 1.0);  // rad/s about z
+  for (int k = 0; k <= 10; ++k) g.add({k * 4'000'000, 0, w, Eigen::Vector3d(0, 0, 9.81)});
+  SO3d dR;
+  EXPECT_FALSE(g.integrate(0, 43'000'000, &dR));  // 3 ms past the last sample at 40 ms
+  g.setMaxExtrapolation(5'000'000);
+  ASSERT_TRUE(g.integrate(0, 43'000'000, &dR));
+  EXPECT_NEAR(dR.log().z(), 0.043, 1e-12);  // the last rate held to 43 ms
+  EXPECT_FALSE(g.integrate(0, 46'000'000, &dR));
+}
