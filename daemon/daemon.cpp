@@ -1,0 +1,341 @@
+#include "daemon/daemon.h"
+
+#include <spdlog/spdlog.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "core/io/euroc.h"
+#include "core/odometry/odometry.h"
+#include "core/publish/igtl_clock.h"
+#include "core/publish/igtl_codec.h"
+#include "core/publish/igtl_server.h"
+#include "core/publish/pose_shm_writer.h"
+#include "core/publish/udp_publisher.h"
+#include "core/util/error.h"
+#include "daemon/pacing.h"
+#include "daemon/realtime.h"
+#include "daemon/replay_source.h"
+#include "daemon/simulator_source.h"
+
+namespace trocar {
+
+namespace {
+// A live frame whose gyro samples have not arrived this long after its stamp is processed
+// without them (IMU loss): vision alone, reported degraded if vision fails too.
+constexpr int64_t kImuWaitNs = 30'000'000;
+constexpr int64_t kIdleWaitNs = 100'000'000;  // heartbeat period of idle threads
+}  // namespace
+
+Daemon::Daemon(const DaemonConfig& c) : config_(c) {
+  if (c.source.kind == SourceKind::kSimulator) {
+    source_ = std::make_unique<SimulatorSource>(c.source.simulator);
+  } else {
+    source_ = std::make_unique<ReplaySource>(c.source.replay);
+  }
+  pool_ = std::make_unique<FramePool>(c.rings.frames, source_->width(), source_->height());
+  frames_ = std::make_unique<FrameRing>(c.rings.frames);
+  sensors_ = std::make_unique<SensorRing>(c.rings.imu);
+  keyframes_ = std::make_unique<KeyframeRing>(c.rings.keyframes);
+  OdometryOptions o = c.odometry;
+  o.variant = c.variant;
+  if (source_->live())
+    o.max_gyro_extrapolation_ns = static_cast<int64_t>(c.max_imu_extrapolation_ms * 1e6);
+  odometry_ = std::make_unique<Odometry>(source_->calibration(), o);
+  odometry_->expectIr(source_->hasIr());
+  const PublishConfig& p = c.publish;
+  if (p.shm.enabled)
+    shm_ = std::make_unique<PoseShmWriter>(
+        PoseShmOptions{p.shm.name, p.shm.slots, p.shm.mode, p.shm.group});
+  if (p.udp.enabled && !p.udp.destinations.empty())
+    udp_ = std::make_unique<UdpPublisher>(UdpPublisherOptions{
+        p.udp.destinations, p.udp.multicast_ttl, p.udp.multicast_loopback,
+        p.udp.multicast_interface});
+  if (p.igtl.enabled) {
+    IgtlServerOptions io;
+    io.bind_address = p.igtl.bind;
+    io.port = p.igtl.port;
+    io.allowlist = p.igtl.allowlist;
+    io.max_clients = p.igtl.max_clients;
+    io.client_buffer_bytes = static_cast<size_t>(p.igtl.client_buffer_kb) * 1024;
+    igtl_ = std::make_unique<IgtlServer>(io);
+  }
+  clock_ = std::make_unique<IgtlClock>();
+  // The run's trajectory, preallocated (an hour at the camera rate unless the run is shorter).
+  const double rate = source_->calibration().camera_rate_hz;
+  const double secs = c.run.seconds > 0 ? c.run.seconds + 5 : 3600;
+  poses_.resize(static_cast<size_t>(secs * rate));
+}
+
+Daemon::~Daemon() { stop(); }
+
+void Daemon::start() {
+  if (running_) return;
+  stop_ = false;
+  t_start_ = monotonicNs();
+  const int64_t now = monotonicNs();
+  hb_source_ = hb_odometry_ = hb_keyframes_ = hb_publisher_ = now;
+  running_ = true;
+  odometry_thread_ = std::thread([this] { odometryLoop(); });
+  keyframe_thread_ = std::thread([this] { keyframeLoop(); });
+  if (igtl_) publisher_thread_ = std::thread([this] { publisherLoop(); });
+  SourceSinks s{pool_.get(), frames_.get(), sensors_.get(), &doorbell_, &hb_source_};
+  source_->start(s);
+  spdlog::info("source: {}", source_->describe());
+}
+
+void Daemon::stop() {
+  if (!running_) return;
+  source_->stop();  // no more input; what is in the rings is still processed
+  stop_ = true;
+  doorbell_.ring();
+  if (odometry_thread_.joinable()) odometry_thread_.join();
+  keyframe_bell_.ring();
+  if (keyframe_thread_.joinable()) keyframe_thread_.join();
+  if (igtl_) igtl_->wake();
+  if (publisher_thread_.joinable()) publisher_thread_.join();
+  if (shm_) shm_->close();  // readers see writer_alive = 0; the name is unlinked
+  running_ = false;
+}
+
+bool Daemon::finished() const { return source_->finished() && frames_->empty(); }
+
+bool Daemon::streaming() const { return source_->counters().frames.load() > 0; }
+
+bool Daemon::healthy(int64_t max_age_ns, std::string* stale) const {
+  const int64_t now = monotonicNs();
+  const auto fresh = [&](const std::atomic<int64_t>& hb, const char* name) {
+    if (now - hb.load(std::memory_order_relaxed) <= max_age_ns) return true;
+    if (stale) *stale = name;
+    return false;
+  };
+  return fresh(hb_source_, "source") && fresh(hb_odometry_, "odometry") &&
+         fresh(hb_keyframes_, "keyframes") && (!igtl_ || fresh(hb_publisher_, "publisher"));
+}
+
+void Daemon::publish(const OdometryEstimate& e) {
+  const int st = static_cast<int>(e.status);
+  if (shm_)
+    shm_->publish(e.t_ns, e.T_w_c, static_cast<PoseStatus>(st), e.quality, e.p_w_trocar,
+                  e.trocar_trusted);
+  latency_.add(monotonicNs() - e.t_ns);  // the pose is readable in shared memory now
+  // OpenIGTLink receivers get every pose once there is one (not while initialising).
+  if ((udp_ || igtl_) && e.status != TrackingStatus::kInitialising) {
+    IgtlTransformBuffer buf;
+    const size_t n =
+        encodeIgtlTransform(config_.publish.device_name, clock_->toIgtl(e.t_ns), e.T_w_c, &buf);
+    if (n > 0) {
+      const std::span<const uint8_t> msg(buf.data(), n);
+      if (udp_) udp_->publish(msg);
+      if (igtl_) igtl_->publish(msg);
+    }
+  }
+  const size_t k = pose_count_.load(std::memory_order_relaxed);
+  if (k < poses_.size()) {
+    poses_[k] = {e.t_ns, e.T_w_c, st};
+    pose_count_.store(k + 1, std::memory_order_release);
+  }
+  status_count_[st].fetch_add(1, std::memory_order_relaxed);
+  last_status_.store(st, std::memory_order_relaxed);
+}
+
+void Daemon::odometryLoop() {
+  const ThreadConfig& tc = config_.threads;
+  std::string why;
+  if ((tc.odometry_priority > 0 || tc.odometry_cpu >= 0) &&
+      !makeCurrentThreadRealtime(tc.odometry_priority, tc.odometry_cpu, &why))
+    spdlog::warn("odometry thread: {}; running with normal scheduling", why);
+  bool have = false;
+  FramePool::Index idx = 0;
+  for (;;) {
+    const uint32_t bell = doorbell_.value();
+    hb_odometry_.store(monotonicNs(), std::memory_order_relaxed);
+    // Samples first: a frame needs the gyro up to its stamp.
+    SensorMsg m;
+    while (sensors_->try_pop(m)) {
+      switch (m.kind) {
+        case SensorMsg::Kind::kImu:
+          odometry_->addImu(m.imu);
+          break;
+        case SensorMsg::Kind::kMag:
+          odometry_->addMag(m.mag);
+          break;
+        case SensorMsg::Kind::kIr:
+          odometry_->addIr(m.ir);
+          break;
+      }
+    }
+    // The optimiser's latest corrected window (the windowed-optimisation issue applies it).
+    if (corrections_.take()) corrections_seen_.fetch_add(1, std::memory_order_relaxed);
+    if (!have) have = frames_->try_pop(idx);
+    if (have) {
+      const StereoFrame& f = pool_->frame(idx);
+      const bool ready = odometry_->ready(f.t_ns);
+      const bool give_up = stop_ || source_->finished() ||
+                           (source_->live() && monotonicNs() - f.t_ns > kImuWaitNs);
+      if (ready || give_up) {
+        if (!ready) without_imu_.fetch_add(1, std::memory_order_relaxed);
+        const OdometryEstimate e = odometry_->track(f);
+        publish(e);
+        if (e.keyframe) {
+          odometry_->completeKeyframe(f);
+          KeyframeMsg k{kf_sent_.load(std::memory_order_relaxed), e.t_ns, e.T_w_c,
+                        static_cast<int>(e.status), e.tracked, e.p_w_trocar};
+          if (keyframes_->try_push(k)) kf_sent_.fetch_add(1, std::memory_order_relaxed);
+          keyframe_bell_.ring();
+        }
+        pool_->release(idx);
+        have = false;
+        processed_.fetch_add(1, std::memory_order_relaxed);
+        continue;
+      }
+    }
+    if (stop_ && !have && frames_->empty() && sensors_->empty()) break;
+    // Sleep until a producer rings; briefly while a frame waits for its gyro samples.
+    doorbell_.wait(bell, have ? 2'000'000 : kIdleWaitNs);
+  }
+  drained_ = true;
+}
+
+void Daemon::keyframeLoop() {
+  std::string why;
+  if (!makeCurrentThreadBackground(config_.threads.background_nice, &why))
+    spdlog::warn("keyframe thread: {}", why);
+  for (;;) {
+    const uint32_t bell = keyframe_bell_.value();
+    hb_keyframes_.store(monotonicNs(), std::memory_order_relaxed);
+    KeyframeMsg k;
+    while (keyframes_->try_pop(k)) recorder_.consume(k);
+    if (drained_ && keyframes_->empty()) break;
+    keyframe_bell_.wait(bell, kIdleWaitNs);
+  }
+}
+
+void Daemon::publisherLoop() {
+  std::string why;
+  if (!makeCurrentThreadBackground(config_.threads.background_nice, &why))
+    spdlog::warn("publisher thread: {}", why);
+  while (!drained_) {
+    hb_publisher_.store(monotonicNs(), std::memory_order_relaxed);
+    igtl_->service(100);
+  }
+  igtl_->service(0);  // the last poses
+}
+
+DaemonStats Daemon::stats() const {
+  DaemonStats s;
+  const SourceCounters& sc = source_->counters();
+  s.frames_delivered = sc.frames.load();
+  s.frames_no_slot = sc.frames_no_slot.load();
+  s.frames_dropped_ring = frames_->dropped();
+  s.frames_processed = processed_.load();
+  s.sensors_delivered = sc.sensors.load();
+  s.sensors_dropped = sc.sensors_dropped.load();
+  s.keyframes_sent = kf_sent_.load();
+  s.keyframes_dropped = keyframes_->dropped();
+  s.keyframes_received = recorder_.received.load();
+  s.corrections_received = corrections_seen_.load();
+  s.processed_without_imu = without_imu_.load();
+  for (int i = 0; i < 4; ++i) s.status[i] = status_count_[i].load();
+  s.last_status = last_status_.load();
+  if (shm_) s.shm_published = shm_->published();
+  if (udp_) {
+    for (size_t i = 0; i < udp_->destinationCount(); ++i) {
+      const auto c = udp_->counters(i);
+      s.udp_sent += c.sent;
+      s.udp_errors += c.errors;
+    }
+  }
+  if (igtl_) {
+    const auto c = igtl_->counters();
+    s.igtl_published = c.published;
+    s.igtl_queue_full = c.queue_full;
+    s.igtl_clients = static_cast<uint64_t>(c.clients);
+    s.igtl_refused = c.refused_allowlist + c.refused_limit;
+    s.igtl_dropped = c.dropped_slow;
+  }
+  s.latency_median_ms = latency_.quantileMs(0.5);
+  s.latency_p99_ms = latency_.quantileMs(0.99);
+  s.latency_max_ms = latency_.maxMs();
+  const int64_t now = monotonicNs();
+  s.seconds = t_start_ ? (now - t_start_) * 1e-9 : 0;
+  // Rate over the interval since the previous call (at least 0.5 s).
+  const int64_t t_prev = rate_t_.load();
+  if (t_prev == 0) {
+    rate_t_ = now;
+    rate_n_ = s.frames_processed;
+  } else if (now - t_prev >= 500'000'000) {
+    rate_hz_ = (s.frames_processed - rate_n_.load()) / ((now - t_prev) * 1e-9);
+    rate_t_ = now;
+    rate_n_ = s.frames_processed;
+  }
+  s.rate_hz = rate_hz_.load();
+  return s;
+}
+
+std::string Daemon::statusLine() const {
+  const DaemonStats s = stats();
+  static const char* names[] = {"initialising", "tracking", "degraded", "lost"};
+  char buf[320];
+  std::snprintf(buf, sizeof(buf),
+                "%s, %.1f Hz, latency p50 %.1f p99 %.1f ms, drops: frames %llu, samples %llu, "
+                "igtl clients %llu",
+                s.frames_processed ? names[s.last_status] : "waiting for frames", s.rate_hz,
+                s.latency_median_ms, s.latency_p99_ms,
+                static_cast<unsigned long long>(s.frames_dropped_ring + s.frames_no_slot),
+                static_cast<unsigned long long>(s.sensors_dropped),
+                static_cast<unsigned long long>(s.igtl_clients));
+  return buf;
+}
+
+DaemonAccuracy Daemon::accuracy() const {
+  DaemonAccuracy a;
+  double se = 0, sr = 0;
+  const size_t n = pose_count_.load(std::memory_order_acquire);
+  for (size_t i = 0; i < n; ++i) {
+    const PoseRecord& p = poses_[i];
+    if (p.status == static_cast<int>(TrackingStatus::kInitialising)) continue;
+    SE3d truth;
+    if (!source_->groundTruth(p.t_ns, &truth)) continue;
+    const double e = (p.T_w_c.translation() - truth.translation()).norm() * 1e3;
+    se += e * e;
+    sr += std::pow(ominus(truth.so3(), p.T_w_c.so3()).norm() * 180 / M_PI, 2);
+    ++a.poses;
+    if (p.status == static_cast<int>(TrackingStatus::kTracking)) {
+      ++a.tracked;
+      a.max_tracking_err_mm = std::max(a.max_tracking_err_mm, e);
+    }
+  }
+  if (a.poses) {
+    a.ate_rmse_mm = std::sqrt(se / a.poses);
+    a.rot_rmse_deg = std::sqrt(sr / a.poses);
+  }
+  return a;
+}
+
+bool Daemon::writeTrajectory(const std::string& path) const {
+  const size_t n = pose_count_.load(std::memory_order_acquire);
+  std::ofstream out(path + ".partial");
+  if (!out) throw InputError(path + ": cannot write");
+  out << "# trocard: T_w_c0, t[s] tx ty tz qx qy qz qw\n";
+  size_t written = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (poses_[i].status == static_cast<int>(TrackingStatus::kInitialising)) continue;
+    out << tumLine(poses_[i].t_ns, poses_[i].T_w_c);
+    ++written;
+  }
+  out.close();
+  if (!out) throw InputError(path + ": write failed");
+  std::rename((path + ".partial").c_str(), path.c_str());
+  return written > 0;
+}
+
+std::vector<std::string> Daemon::reload(const DaemonConfig& fresh) {
+  std::vector<std::string> restart = reloadableDiff(config_, fresh);
+  config_.log_level = fresh.log_level;
+  spdlog::set_level(spdlog::level::from_str(fresh.log_level));
+  clock_->resample();  // the wall clock may have been stepped (NTP)
+  return restart;
+}
+
+}  // namespace trocar

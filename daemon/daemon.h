@@ -1,0 +1,122 @@
+#pragma once
+// trocard's wiring (DESIGN.md §6): a source thread fills the frame pool / frame ring and the
+// sensor ring; the real-time odometry thread drains them, runs Odometry::track(), publishes the
+// pose (shared memory, UDP, the OpenIGTLink server's queue), then completes a keyframe and
+// hands it to the low-priority keyframe thread; a low-priority publisher thread serves the TCP
+// clients. Rings are the only coupling between threads; nothing on the odometry thread
+// allocates, locks or blocks once warmed up (its waits are futex waits for new input).
+#include <atomic>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "daemon/config.h"
+#include "daemon/keyframe_handoff.h"
+#include "daemon/latency_histogram.h"
+#include "daemon/source.h"
+
+namespace trocar {
+
+class Odometry;
+class PoseShmWriter;
+class UdpPublisher;
+class IgtlServer;
+class IgtlClock;
+
+/// A snapshot of the daemon's counters (any thread).
+struct DaemonStats {
+  uint64_t frames_delivered = 0, frames_processed = 0, frames_dropped_ring = 0,
+           frames_no_slot = 0;
+  uint64_t sensors_delivered = 0, sensors_dropped = 0;
+  uint64_t keyframes_sent = 0, keyframes_dropped = 0, keyframes_received = 0;
+  uint64_t corrections_received = 0;
+  uint64_t processed_without_imu = 0;  ///< frames the gyro did not reach in time (IMU loss)
+  uint64_t status[4] = {0, 0, 0, 0};   ///< by TrackingStatus
+  uint64_t shm_published = 0, udp_sent = 0, udp_errors = 0, igtl_published = 0,
+           igtl_queue_full = 0, igtl_clients = 0, igtl_refused = 0, igtl_dropped = 0;
+  double latency_median_ms = 0, latency_p99_ms = 0, latency_max_ms = 0;
+  double rate_hz = 0;  ///< poses per second over the last status interval
+  int last_status = 0;
+  double seconds = 0;  ///< since start
+};
+
+/// Accuracy of the published poses against the source's ground truth (when it has one).
+struct DaemonAccuracy {
+  size_t poses = 0, tracked = 0;
+  double ate_rmse_mm = 0, rot_rmse_deg = 0, max_tracking_err_mm = 0;
+};
+
+class Daemon {
+ public:
+  /// Builds the source (the simulator renders its clip here), the rings and the publishers.
+  /// Throws (InputError, std::runtime_error) with a message naming what failed.
+  explicit Daemon(const DaemonConfig& config);
+  ~Daemon();
+  Daemon(const Daemon&) = delete;
+  Daemon& operator=(const Daemon&) = delete;
+
+  /// Starts every thread. Warnings (no real-time scheduling) go to spdlog once.
+  void start();
+  /// Stops the source, lets the odometry drain the rings, stops the rest; idempotent.
+  void stop();
+  /// A finite source has ended and its samples are processed.
+  bool finished() const;
+  /// The source has delivered its first frame (systemd's READY=1).
+  bool streaming() const;
+  /// Every thread's heartbeat is younger than max_age_ns.
+  bool healthy(int64_t max_age_ns, std::string* stale = nullptr) const;
+  DaemonStats stats() const;
+  /// One line for systemd's STATUS= and the log.
+  std::string statusLine() const;
+  DaemonAccuracy accuracy() const;
+  /// Writes the published poses (TUM) to path; false if there are none.
+  bool writeTrajectory(const std::string& path) const;
+  /// SIGHUP: applies what may change at run time, returns the keys that need a restart.
+  std::vector<std::string> reload(const DaemonConfig& fresh);
+
+  Source& source() { return *source_; }
+  CorrectionMailbox& corrections() { return corrections_; }
+  const KeyframeRecorder& keyframeRecorder() const { return recorder_; }
+
+ private:
+  struct PoseRecord {
+    int64_t t_ns;
+    SE3d T_w_c;
+    int status;
+  };
+  void odometryLoop();
+  void keyframeLoop();
+  void publisherLoop();
+  void publish(const struct OdometryEstimate& e);
+
+  DaemonConfig config_;
+  std::unique_ptr<Source> source_;
+  std::unique_ptr<FramePool> pool_;
+  std::unique_ptr<FrameRing> frames_;
+  std::unique_ptr<SensorRing> sensors_;
+  std::unique_ptr<KeyframeRing> keyframes_;
+  CorrectionMailbox corrections_;
+  KeyframeRecorder recorder_;
+  Doorbell doorbell_, keyframe_bell_;
+  std::unique_ptr<Odometry> odometry_;
+  std::unique_ptr<PoseShmWriter> shm_;
+  std::unique_ptr<UdpPublisher> udp_;
+  std::unique_ptr<IgtlServer> igtl_;
+  std::unique_ptr<IgtlClock> clock_;
+  std::vector<PoseRecord> poses_;  ///< preallocated: the run's trajectory
+  std::atomic<size_t> pose_count_{0};
+  LatencyHistogram latency_;
+  std::thread odometry_thread_, keyframe_thread_, publisher_thread_;
+  std::atomic<bool> stop_{false}, running_{false}, drained_{false};
+  std::atomic<int64_t> hb_source_{0}, hb_odometry_{0}, hb_keyframes_{0}, hb_publisher_{0};
+  std::atomic<uint64_t> processed_{0}, without_imu_{0}, kf_sent_{0}, corrections_seen_{0};
+  std::atomic<uint64_t> status_count_[4] = {};
+  std::atomic<int> last_status_{0};
+  int64_t t_start_ = 0;
+  mutable std::atomic<int64_t> rate_t_{0};
+  mutable std::atomic<uint64_t> rate_n_{0};
+  mutable std::atomic<double> rate_hz_{0};
+};
+
+}  // namespace trocar
