@@ -1,0 +1,111 @@
+// trocard in-process: the live simulator through the rings and the real-time odometry thread to
+// shared memory, UDP and OpenIGTLink, and the faults the daemon must survive.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <thread>
+
+#include "core/publish/pose_shm.h"
+#include "daemon/daemon.h"
+#include "daemon/pacing.h"
+#include "daemon/simulator_source.h"
+
+using namespace trocar;
+
+namespace {
+
+DaemonConfig smallConfig(const std::string& tag) {
+  DaemonConfig c;
+  c.source.simulator.scenario = "sweep";
+  c.source.simulator.width = 640;
+  c.source.simulator.height = 360;
+  c.source.simulator.clip_seconds = 2.0;
+  c.publish.shm.name = "/trocar-test-" + tag + "-" + std::to_string(getpid());
+  c.publish.igtl.port = 0;  // ephemeral
+  c.publish.udp.enabled = true;
+  c.publish.udp.destinations = {"127.0.0.1:9"};  // nobody listens: ECONNREFUSED, counted
+  c.threads.odometry_priority = 0;  // tests share the machine
+  c.threads.mlockall = false;
+  c.threads.background_nice = 0;
+  return c;
+}
+
+void runFor(double seconds) {
+  std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(seconds * 1000)));
+}
+
+TEST(Daemon, StreamsPosesThroughEveryChannelAndStopsCleanly) {
+  const DaemonConfig c = smallConfig("stream");
+  Daemon d(c);
+  d.start();
+  runFor(3.0);
+  // A reader process would see this: the segment, poses with consecutive sequence numbers.
+  trocar_pose_reader r;
+  ASSERT_EQ(trocar_pose_reader_open(&r, c.publish.shm.name.c_str()), 0);
+  trocar_pose p;
+  ASSERT_EQ(trocar_pose_read_latest(&r, &p), 1);
+  EXPECT_EQ(p.status, static_cast<uint32_t>(TROCAR_POSE_TRACKING));
+  d.corrections().publish(WindowCorrection{1, p.t_ns, SE3d()});
+  runFor(0.5);
+  const auto t0 = std::chrono::steady_clock::now();
+  d.stop();
+  const double stop_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  trocar_pose_reader_close(&r);
+
+  const DaemonStats s = d.stats();
+  const DaemonAccuracy a = d.accuracy();
+  std::printf("daemon: %llu frames delivered, %llu processed, ring drops %llu, no slot %llu, "
+              "latency p50 %.2f p99 %.2f ms, ATE %.2f mm over %zu poses, stop %.3f s\n",
+              static_cast<unsigned long long>(s.frames_delivered),
+              static_cast<unsigned long long>(s.frames_processed),
+              static_cast<unsigned long long>(s.frames_dropped_ring),
+              static_cast<unsigned long long>(s.frames_no_slot), s.latency_median_ms,
+              s.latency_p99_ms, a.ate_rmse_mm, a.poses, stop_s);
+  EXPECT_GT(s.frames_processed, 150u);  // 3.5 s at 60 Hz
+  EXPECT_EQ(s.frames_processed, s.frames_delivered - s.frames_dropped_ring);
+  EXPECT_EQ(s.shm_published, s.frames_processed);
+  EXPECT_GT(s.igtl_published, 0u);
+  EXPECT_GT(s.udp_errors + s.udp_sent, 0u);  // an unreachable destination is counted, no more
+  EXPECT_GT(s.keyframes_sent, 0u);
+  EXPECT_EQ(s.keyframes_received, s.keyframes_sent);
+  EXPECT_EQ(d.keyframeRecorder().out_of_order.load(), 0u);
+  EXPECT_EQ(s.corrections_received, 1u);
+  EXPECT_GT(a.tracked, a.poses * 9 / 10);
+  EXPECT_LT(a.ate_rmse_mm, 3.0);
+  EXPECT_LT(stop_s, 3.0);  // the requirement is 1 s; a loaded test machine gets slack
+  // The segment is gone after a clean stop: new readers get ENOENT.
+  trocar_pose_reader r2;
+  EXPECT_EQ(trocar_pose_reader_open(&r2, c.publish.shm.name.c_str()), -ENOENT);
+}
+
+TEST(Daemon, SurvivesACameraStallAndAnImuLoss) {
+  Daemon d(smallConfig("faults"));
+  auto& sim = dynamic_cast<SimulatorSource&>(d.source());
+  d.start();
+  runFor(1.5);
+  const uint64_t before = d.stats().frames_processed;
+  sim.setCameraStalled(true);
+  runFor(0.6);
+  std::string stale;
+  EXPECT_TRUE(d.healthy(400'000'000, &stale)) << stale << " thread stopped beating in a stall";
+  const uint64_t during = d.stats().frames_processed;
+  EXPECT_LE(during - before, 3u);
+  sim.setCameraStalled(false);
+  runFor(0.5);
+  EXPECT_GT(d.stats().frames_processed, during + 20) << "frames resume after the stall";
+  // IMU loss: frames go on (vision only, or degraded), the gyro is used again once it returns.
+  sim.setImuLost(true);
+  runFor(1.0);
+  const DaemonStats lost = d.stats();
+  EXPECT_GT(lost.processed_without_imu, 20u);
+  EXPECT_TRUE(d.healthy(400'000'000, &stale)) << stale;
+  sim.setImuLost(false);
+  runFor(1.0);
+  const DaemonStats back = d.stats();
+  EXPECT_LE(back.processed_without_imu - lost.processed_without_imu, 3u);
+  EXPECT_EQ(back.last_status, static_cast<int>(TrackingStatus::kTracking));
+  d.stop();
+}
+
+}  // namespace
