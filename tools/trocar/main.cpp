@@ -1,4 +1,4 @@
-// trocar: the command-line tool (simulate, info, replay, eval, study).
+// trocar: the command-line tool (simulate, info, replay, eval, study, listen).
 // Exit codes: 0 success, 2 bad input or usage, 1 anything else.
 #include <cstdio>
 #include <cstring>
@@ -17,7 +17,8 @@ void usage(FILE* f) {
                "  info      read a sequence back and print its summary\n"
                "  eval      compare an estimated trajectory with a sequence's ground truth\n"
                "  replay    run the odometry over a sequence, write a TUM trajectory\n"
-               "  study     the paper's studies on simulated sequences (variants)\n\n"
+               "  study     the paper's studies on simulated sequences (variants)\n"
+               "  listen    receive the daemon's poses (shm, UDP, OpenIGTLink) and check them\n\n"
                "`trocar <command> --help` shows a command's options.\n");
 }
 }  // namespace
@@ -34,6 +35,7 @@ int main(int argc, char** argv) {
     if (cmd == "eval") return trocar::cli::eval(argc, argv);
     if (cmd == "replay") return trocar::cli::replay(argc, argv);
     if (cmd == "study") return trocar::cli::study(argc, argv);
+    if (cmd == "listen") return trocar::cli::listen(argc, argv);
     std::fprintf(stderr, "trocar: unknown command '%s'\n", cmd.c_str());
     usage(stderr);
     return 2;
