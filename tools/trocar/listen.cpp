@@ -232,7 +232,7 @@ int listen(int argc, char** argv) {
                  static_cast<unsigned long long>(s.no_timestamp));
   if (shm && !json) {
     const LatencyStats::Summary pub = s.publish_latency_ms.summarize();
-    std::fprintf(out, "  of which daemon (t_pub - t_ns): ");
+    std::fprintf(out, "  daemon's share (t_pub - t_ns): ");
     printLatency(out, pub);
     std::fputc('\n', out);
   }
