@@ -55,8 +55,7 @@ in_addr resolve(const std::string& what, const std::string& text, const std::str
   hints.ai_socktype = socktype;
   addrinfo* res = nullptr;
   if (const int rc = getaddrinfo(host.c_str(), nullptr, &hints, &res); rc != 0 || !res)
-    throw InputError(what + " '" + text + "': cannot resolve '" + host + "': " +
-                     gai_strerror(rc));
+    throw InputError(what + " '" + text + "': cannot resolve '" + host + "': " + gai_strerror(rc));
   const in_addr a = reinterpret_cast<const sockaddr_in*>(res->ai_addr)->sin_addr;
   freeaddrinfo(res);
   return a;
@@ -164,8 +163,10 @@ PoseListener::PoseListener(const PoseListenerOptions& options) : options_(option
     if (n == 0) fail("connect to " + target, ETIMEDOUT);
     int err = 0;
     socklen_t len = sizeof(err);
-    if (n < 0) err = errno;
-    else getsockopt(fd_, SOL_SOCKET, SO_ERROR, &err, &len);
+    if (n < 0)
+      err = errno;
+    else
+      getsockopt(fd_, SOL_SOCKET, SO_ERROR, &err, &len);
     if (err != 0) fail("connect to " + target, err);
   }
   port_ = port;
@@ -201,8 +202,10 @@ void PoseListener::deliver(ReceivedPose& p, const Callback& cb) {
   if (p.t_ns != 0) s.latency_ms.add(p.latencyMs());
   if (p.has_status) {
     s.publish_latency_ms.add(double(p.t_pub_ns - p.t_ns) * 1e-6);
-    if (p.status < s.status.size()) ++s.status[p.status];
-    else ++s.status_unknown;
+    if (p.status < s.status.size())
+      ++s.status[p.status];
+    else
+      ++s.status_unknown;
   }
   if (cb) cb(p);
 }
@@ -352,8 +355,10 @@ void PoseListener::handleIgtlMessage(const uint8_t* data, size_t size, const Cal
   r.seq = ++arrivals_;
   r.t_recv_ns = nowNs();
   r.t_ns = t.header.timestamp ? clock_.fromIgtl(t.header.timestamp) : 0;
-  if (r.t_ns == 0) ++stats_.no_timestamp;
-  else countStampGap(r.t_ns);
+  if (r.t_ns == 0)
+    ++stats_.no_timestamp;
+  else
+    countStampGap(r.t_ns);
   r.T_w_c = t.T_a_b;
   r.device.assign(t.header.device_name);
   deliver(r, cb);

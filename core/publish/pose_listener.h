@@ -39,31 +39,31 @@ struct PoseListenerOptions {
   /// kShm: segment name ("/trocar-poses"; a missing leading '/' is added);
   /// kUdp: "[ADDR:]PORT" (PORT 0: ephemeral, see port()); kIgtl: "HOST:PORT".
   std::string address = TROCAR_POSE_SHM_DEFAULT_NAME;
-  int connect_timeout_ms = 2000;      ///< kIgtl
+  int connect_timeout_ms = 2000;         ///< kIgtl
   int64_t stale_check_ns = 100'000'000;  ///< kShm: check for a restart after this long idle
-  size_t reserve_samples = 1 << 16;   ///< latency samples preallocated (18 min at 60 Hz)
+  size_t reserve_samples = 1 << 16;      ///< latency samples preallocated (18 min at 60 Hz)
 };
 
 /// One received pose. Times on this host's CLOCK_MONOTONIC.
 struct ReceivedPose {
-  uint64_t seq = 0;        ///< kShm: the writer's; OpenIGTLink: 1, 2, ... in arrival order
-  int64_t t_ns = 0;        ///< the pose's time (OpenIGTLink: from its stamp; 0 if none)
-  int64_t t_recv_ns = 0;   ///< when it was read
-  int64_t t_pub_ns = 0;    ///< kShm: when the writer published it; else 0
-  SE3d T_w_c;              ///< metres (OpenIGTLink's mm converted back)
-  bool has_status = false; ///< only the shm carries status, quality and the trocar point
-  uint32_t status = 0;     ///< TROCAR_POSE_*
+  uint64_t seq = 0;         ///< kShm: the writer's; OpenIGTLink: 1, 2, ... in arrival order
+  int64_t t_ns = 0;         ///< the pose's time (OpenIGTLink: from its stamp; 0 if none)
+  int64_t t_recv_ns = 0;    ///< when it was read
+  int64_t t_pub_ns = 0;     ///< kShm: when the writer published it; else 0
+  SE3d T_w_c;               ///< metres (OpenIGTLink's mm converted back)
+  bool has_status = false;  ///< only the shm carries status, quality and the trocar point
+  uint32_t status = 0;      ///< TROCAR_POSE_*
   double quality = 0;
   Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();
-  std::string device;      ///< OpenIGTLink device name
+  std::string device;  ///< OpenIGTLink device name
   double latencyMs() const { return double(t_recv_ns - t_ns) * 1e-6; }
 };
 
 struct PoseListenerStats {
   uint64_t received = 0;
-  uint64_t missed = 0;    ///< kShm: skipped sequence numbers; OpenIGTLink: from stamp gaps
-  uint64_t overruns = 0;  ///< kShm: times the writer lapped us (their poses are in `missed`)
-  uint64_t reopens = 0;   ///< kShm: segments reopened after a writer restart
+  uint64_t missed = 0;          ///< kShm: skipped sequence numbers; OpenIGTLink: from stamp gaps
+  uint64_t overruns = 0;        ///< kShm: times the writer lapped us (their poses are in `missed`)
+  uint64_t reopens = 0;         ///< kShm: segments reopened after a writer restart
   uint64_t decode_errors = 0;   ///< OpenIGTLink: malformed messages (bad CRC, size, ...)
   uint64_t other_messages = 0;  ///< OpenIGTLink: well-formed, not TRANSFORM (e.g. POSITION)
   uint64_t no_timestamp = 0;    ///< OpenIGTLink: TRANSFORMs with stamp 0 (no latency sample)

@@ -154,8 +154,9 @@ TEST(PoseListenerShm, WaitsForTheSegmentAndFollowsARestart) {
   auto a = std::make_unique<PoseShmWriter>(wo);
   listener.poll(30 * kMs);
   ASSERT_EQ(listener.state(), PoseListener::State::kReceiving);
-  for (int k = 0; k < 5; ++k) a->publish(PoseListener::nowNs(), poseK(k), PoseStatus::kTracking, 1,
-                                         Eigen::Vector3d::Zero(), true);
+  for (int k = 0; k < 5; ++k)
+    a->publish(PoseListener::nowNs(), poseK(k), PoseStatus::kTracking, 1, Eigen::Vector3d::Zero(),
+               true);
   EXPECT_EQ(receive(listener, 5).size(), 5u);
   a.reset();  // clean stop: writer_alive = 0, name unlinked
   PoseShmWriter b(wo);
@@ -261,9 +262,10 @@ TEST(PoseListenerUdp, GapsInTimestampsCountAsMissedAndGarbageAsErrors) {
 
 /// Runs service() on its own thread, as the daemon's publisher thread does.
 struct ServiceThread {
-  explicit ServiceThread(IgtlServer& s) : server(s), thread([this] {
-    while (!stop.load()) server.service(100);
-  }) {}
+  explicit ServiceThread(IgtlServer& s)
+      : server(s), thread([this] {
+          while (!stop.load()) server.service(100);
+        }) {}
   ~ServiceThread() {
     stop.store(true);
     server.wake();
@@ -342,9 +344,8 @@ TEST(PoseListener, BadArgumentsAreOneLineInputErrors) {
             std::string::npos);
   EXPECT_NE(inputError([&] { make(Source::kUdp, "300.1.1.1:5000"); }).find("cannot resolve"),
             std::string::npos);
-  const std::string refused = inputError([&] {
-    make(Source::kIgtl, "127.0.0.1:" + std::to_string(deadPort(SOCK_STREAM)));
-  });
+  const std::string refused = inputError(
+      [&] { make(Source::kIgtl, "127.0.0.1:" + std::to_string(deadPort(SOCK_STREAM))); });
   EXPECT_NE(refused.find("Connection refused"), std::string::npos) << refused;
   EXPECT_EQ(refused.find('\n'), std::string::npos);
   EXPECT_NE(inputError([&] { make(Source::kShm, "/a/b"); }).find("no further '/'"),
@@ -359,8 +360,8 @@ struct CliRun {
 CliRun runTrocar(const std::string& args) {
   const std::string dir = ::testing::TempDir();
   const std::string out = dir + "listen_out.txt", err = dir + "listen_err.txt";
-  const std::string cmd = std::string(TROCAR_BIN_DIR) + "/trocar listen " + args + " >" + out +
-                          " 2>" + err;
+  const std::string cmd =
+      std::string(TROCAR_BIN_DIR) + "/trocar listen " + args + " >" + out + " 2>" + err;
   const int rc = std::system(cmd.c_str());
   CliRun r;
   r.code = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
@@ -378,8 +379,9 @@ CliRun runTrocar(const std::string& args) {
 TEST(ListenCli, BadArgumentsExitTwoWithOneLine) {
   CliRun r = runTrocar("--udp 127.0.0.1:notaport");
   EXPECT_EQ(r.code, 2);
-  EXPECT_EQ(r.err, "trocar listen: error: UDP address '127.0.0.1:notaport': bad port 'notaport' "
-                   "(expected 0..65535)\n");
+  EXPECT_EQ(r.err,
+            "trocar listen: error: UDP address '127.0.0.1:notaport': bad port 'notaport' "
+            "(expected 0..65535)\n");
   r = runTrocar("");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("give exactly one of --shm, --udp, --igtl"), std::string::npos) << r.err;
@@ -407,7 +409,8 @@ TEST(ListenCli, JsonSummaryOfALiveSegment) {
     }
   });
   const std::string csv = ::testing::TempDir() + "listen_latency.csv";
-  const CliRun r = runTrocar("--shm " + wo.name + " --seconds 1 --json --quiet --latency-csv " + csv);
+  const CliRun r =
+      runTrocar("--shm " + wo.name + " --seconds 1 --json --quiet --latency-csv " + csv);
   stop.store(true);
   th.join();
   EXPECT_EQ(r.code, 0) << r.err;

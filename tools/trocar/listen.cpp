@@ -160,9 +160,11 @@ int listen(int argc, char** argv) {
     last_line = p.t_recv_ns;
     const Eigen::Vector3d t = p.T_w_c.translation() * 1e3;
     const Eigen::Quaterniond& q = p.T_w_c.so3().quaternion();
-    std::fprintf(out, "%s %-6llu latency %7.2f ms  t_w_c [%8.2f %8.2f %8.2f] mm  q_w_c [%.4f %.4f %.4f %.4f]",
-                 p.has_status ? "seq" : "#", static_cast<unsigned long long>(p.seq),
-                 p.t_ns ? p.latencyMs() : 0.0, t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
+    std::fprintf(
+        out,
+        "%s %-6llu latency %7.2f ms  t_w_c [%8.2f %8.2f %8.2f] mm  q_w_c [%.4f %.4f %.4f %.4f]",
+        p.has_status ? "seq" : "#", static_cast<unsigned long long>(p.seq),
+        p.t_ns ? p.latencyMs() : 0.0, t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
     if (p.has_status)
       std::fprintf(out, "  %s q %.2f", statusName(p.status), p.quality);
     else
@@ -178,8 +180,9 @@ int listen(int argc, char** argv) {
     printLatency(out, s.latency_ms.summarize(first));
     if (shm) {
       for (uint32_t k = 0; k < 4; ++k)
-        if (s.status[k]) std::fprintf(out, "  %s %llu", statusName(k),
-                                      static_cast<unsigned long long>(s.status[k]));
+        if (s.status[k])
+          std::fprintf(out, "  %s %llu", statusName(k),
+                       static_cast<unsigned long long>(s.status[k]));
     }
     std::fputc('\n', out);
   };
