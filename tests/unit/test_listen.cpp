@@ -390,7 +390,7 @@ TEST(ListenCli, BadArgumentsExitTwoWithOneLine) {
   EXPECT_NE(r.err.find("Connection refused"), std::string::npos) << r.err;
   r = runTrocar("--shm " + segmentName("absent") + " --seconds 0.3");
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.err.find("gave up after 0.3 s"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("did not appear within 0.3 s"), std::string::npos) << r.err;
   r = runTrocar("--shm --seconds -1");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("--seconds: must be > 0"), std::string::npos) << r.err;

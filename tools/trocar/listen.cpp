@@ -218,10 +218,12 @@ int listen(int argc, char** argv) {
   std::fflush(out);
 
   const PoseListenerStats& s = listener.stats();
-  if (shm && !listener.stats().received && listener.state() == PoseListener::State::kWaiting &&
-      timed && !g_stop)
-    throw InputError(listener.stateMessage() + " (gave up after " + a.get("seconds") +
-                     " s; is trocard running, is the name right?)");
+  // Documented choice: a segment that never appears is an error only when a time limit was
+  // given; without one we wait (the daemon may start later) until Ctrl-C.
+  if (shm && s.received == 0 && s.reopens == 0 &&
+      listener.state() == PoseListener::State::kWaiting && timed && !g_stop)
+    throw InputError("shared memory " + listener.options().address + " did not appear within " +
+                     a.get("seconds") + " s (is trocard running, is the name right?)");
 
   if (!quiet || !json) printSummary("total:", s.rateHz(), 0);
   if (shm && (s.overruns || s.reopens) && !json)
