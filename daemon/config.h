@@ -106,8 +106,11 @@ struct DaemonConfig {
   std::string log_level = "info";  ///< trace debug info warn error
 };
 
-/// Parses and validates a trocard YAML file; throws ConfigError (or InputError when the file
-/// cannot be read) with "FILE:LINE: KEY: ..." messages.
+/// Parses and validates a trocard YAML file; throws ConfigError with "FILE:LINE: KEY: ..."
+/// messages, also when the file cannot be read (a missing file is a configuration error: 78).
+/// Relative paths in it (scenario file, replay sequence) are taken from the file's directory
+/// and stored resolved. A built-in or file scenario and its overrides are loaded once to check
+/// them; a replay sequence must be an existing directory; a shm group must exist.
 DaemonConfig loadDaemonConfig(const std::string& path);
 /// What SIGHUP may change without a restart: publisher destinations and allowlist, log level.
 /// Returns the keys that differ but need a restart (reported, not applied).

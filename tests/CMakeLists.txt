@@ -27,12 +27,19 @@ find_library(OPENIGTLINK_LIBRARY NAMES ${OpenIGTLink_LIBRARIES}
 file(GLOB TROCAR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
 foreach(src ${TROCAR_UNIT_TESTS})
   get_filename_component(name ${src} NAME_WE)
+  # test_daemon*: the daemon's parts, in trocar_daemon (absent while daemon/ has no sources).
+  if(name MATCHES "^test_daemon" AND NOT TARGET trocar_daemon)
+    continue()
+  endif()
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE trocar_core trocar_warnings GTest::gtest_main
                         ${OpenCV_LIBS} yaml-cpp)
   target_compile_definitions(${name} PRIVATE
     TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TROCAR_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  if(name MATCHES "^test_daemon")
+    target_link_libraries(${name} PRIVATE trocar_daemon)
+  endif()
   if(name MATCHES "^test_igtl_")
     target_include_directories(${name} SYSTEM PRIVATE ${OpenIGTLink_INCLUDE_DIRS})
     target_link_libraries(${name} PRIVATE ${OPENIGTLINK_LIBRARY})

@@ -4,49 +4,18 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cstdio>
-#include <map>
 #include <string>
 
 #include "core/odometry/odometry.h"
+#include "core/odometry/odometry_options_yaml.h"
 #include "core/util/error.h"
 #include "tools/trocar/args.h"
 #include "tools/trocar/commands.h"
 
 namespace trocar::cli {
 
-/// Odometry options from YAML: flat keys (`min_inliers: 30`, `lk.window: 25`, ...); unknown
-/// keys and wrong types are errors naming file, line and key.
+/// Odometry options from a YAML file of flat keys (the table: core/odometry/odometry_options_yaml.h).
 void loadOdometryOptions(const std::string& path, OdometryOptions* o) {
-  std::map<std::string, double*> num = {
-      {"keyframe_max_interval_s", &o->keyframe_max_interval_s},
-      {"keyframe_max_rotation_deg", &o->keyframe_max_rotation_deg},
-      {"ransac_px", &o->ransac_px},
-      {"sanity_rotation_deg", &o->sanity_rotation_deg},
-      {"sanity_pivot_m", &o->sanity_pivot_m},
-      {"max_rms_px", &o->max_rms_px},
-      {"attitude_blend", &o->attitude_blend},
-      {"initial_insertion_m", &o->initial_insertion_m},
-      {"lk.fb_max_px", &o->lk.fb_max_px},
-      {"stereo.epipolar_max", &o->stereo.epipolar_max},
-      {"stereo.ratio", &o->stereo.ratio},
-      {"refine.sigma_px", &o->refine.sigma_px},
-      {"refine.huber", &o->refine.huber},
-      {"refine.sigma_pivot_m", &o->refine.sigma_pivot_m},
-      {"refine.sigma_rot_rad", &o->refine.sigma_rot_rad},
-      {"trocar.min_eigenvalue", &o->trocar.min_eigenvalue},
-      {"trocar.max_rms_m", &o->trocar.max_rms_m},
-  };
-  std::map<std::string, int*> ints = {
-      {"min_inliers", &o->min_inliers},
-      {"keyframe_min_tracked", &o->keyframe_min_tracked},
-      {"max_landmarks", &o->max_landmarks},
-      {"ransac_iterations", &o->ransac_iterations},
-      {"lk.window", &o->lk.window},
-      {"lk.levels", &o->lk.levels},
-      {"stereo.max_features", &o->stereo.max_features},
-      {"stereo.max_hamming", &o->stereo.max_hamming},
-      {"trocar.min_lines", &o->trocar.min_lines},
-  };
   YAML::Node root;
   try {
     root = YAML::LoadFile(path);
@@ -55,25 +24,7 @@ void loadOdometryOptions(const std::string& path, OdometryOptions* o) {
   } catch (const YAML::ParserException& e) {
     throw InputError(where(path, e.mark.line + 1) + ": " + e.msg);
   }
-  if (root.IsNull()) return;
-  if (!root.IsMap()) throw InputError(path + ": expected a map of option: value");
-  for (const auto& kv : root) {
-    const std::string key = kv.first.as<std::string>();
-    const int line = kv.first.Mark().line + 1;
-    try {
-      if (key == "variant") {
-        o->variant = parseVariant(kv.second.as<std::string>());
-      } else if (num.count(key)) {
-        *num[key] = kv.second.as<double>();
-      } else if (ints.count(key)) {
-        *ints[key] = kv.second.as<int>();
-      } else {
-        throw InputError(where(path, line, key) + ": unknown option");
-      }
-    } catch (const YAML::Exception&) {
-      throw InputError(where(path, line, key) + ": wrong type");
-    }
-  }
+  applyOdometryOptions(root, path, "", o);
 }
 
 int replay(int argc, char** argv) {

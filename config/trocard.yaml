@@ -1,0 +1,94 @@
+# trocard configuration: every key, set to its default. This file is the reference.
+#   trocard --config /etc/trocar/trocard.yaml
+# Validation is strict: an unknown key, a wrong type or an out-of-range value stops trocard
+# with "FILE:LINE: key.path: what is wrong" and exit status 78 (nothing is started). A key or
+# whole section left out takes the default shown here. Relative paths are taken from this
+# file's directory. SIGHUP re-reads the file and applies only publish.udp.destinations,
+# publish.igtl.allowlist and log_level; other changed keys are logged as needing a restart.
+
+source:
+  kind: simulator            # simulator (built-in live simulator) | replay (recorded sequence)
+  simulator:
+    scenario: sweep          # built-in name (trocar simulate --list) or a scenario YAML file
+    resolution: 1920x1080    # WxH of each camera, even, 64x64..7680x4320
+    seed: 1                  # random seed of the scenario (same seed: same images)
+    clip_seconds: 4.0        # clip pre-rendered at start, held in memory, played back and forth (0.1..60)
+    overrides: []            # scenario overrides as in `trocar simulate --set`, e.g. ["render.noise_sigma=3"]
+  replay:
+    path: ""                 # sequence directory in our EuRoC layout; required for kind: replay
+    realtime: true           # pace at the recorded rate; false: as fast as the odometry runs
+    loop: false              # start over at the end instead of stopping
+
+variant: V4                  # V1 gyro only | V2 vision only | V3 both, trocar given | V4 both, trocar estimated
+max_imu_extrapolation_ms: 5.0  # live sources: how far past the last gyro sample a frame may be (0..100)
+
+# Odometry tuning, the same flat keys as `trocar replay --config` (docs/odometry.md); the
+# variant is the top-level key above.
+odometry:
+  min_inliers: 25                  # fewer inliers: vision does not support the pose
+  keyframe_min_tracked: 150        # fewer live landmarks: new keyframe
+  keyframe_max_interval_s: 0.5     # new keyframe at least this often
+  keyframe_max_rotation_deg: 8.0   # or after this much rotation
+  max_landmarks: 300               # landmarks kept
+  ransac_px: 2.0                   # RANSAC inlier threshold, pixels
+  ransac_iterations: 60            # RANSAC hypotheses per frame
+  sanity_rotation_deg: 1.5         # refined rotation vs gyro prediction, larger: rejected
+  sanity_pivot_m: 0.003            # PnP translation vs the trocar constraint, larger: rejected
+  max_rms_px: 1.5                  # reprojection RMS above this: degraded
+  attitude_blend: 0.1              # pull of the vision attitude on the gyro attitude (0: never)
+  initial_insertion_m: 0.085       # without an IR tracker: nominal insertion depth at start
+  lk.window: 15                    # LK patch side, pixels of the tracked level (odd, 5..31)
+  lk.levels: 3                     # LK pyramid levels above the tracked one
+  lk.fb_max_px: 0.5                # LK forward-backward error limit, full-resolution pixels
+  stereo.max_features: 600         # FAST corners in the left image
+  stereo.max_hamming: 64           # ORB descriptor distance limit, of 256 bits
+  stereo.ratio: 0.85               # best / second-best descriptor distance
+  stereo.epipolar_max: 0.002       # distance from the epipolar line, normalised plane
+  refine.sigma_px: 1.0             # pose refinement: pixel noise
+  refine.huber: 2.0                # pose refinement: Huber threshold on the normalised error
+  refine.sigma_pivot_m: 0.0005     # pose refinement: how tightly the trocar constraint holds
+  refine.sigma_rot_rad: 0.0005     # pose refinement: trust in the gyro rotation per frame
+  trocar.min_lines: 8              # trocar estimate: shaft lines needed
+  trocar.min_eigenvalue: 0.02      # trocar estimate: spread of the lines needed
+  trocar.max_rms_m: 0.003          # trocar estimate: lines must meet within this to be trusted
+
+publish:
+  device_name: CameraToTrocar      # OpenIGTLink device name of T_w_c (at most 20 bytes)
+  shm:                             # shared-memory pose ring (docs/shared-memory.md)
+    enabled: true
+    name: /trocar-poses            # POSIX shm name, /dev/shm/trocar-poses; unlinked on clean stop
+    slots: 256                     # poses kept for readers to catch up, power of two (2..65536)
+    mode: "0640"                   # octal, quoted; owner rw, group/others at most r (readers map it read-only)
+    group: ""                      # group owning the segment (name or number); "": trocard's group
+  udp:                             # OpenIGTLink TRANSFORM as UDP datagrams (docs/openigtlink.md)
+    enabled: false
+    destinations: []               # "host:port" (IPv4 or host name, unicast or multicast); reloadable
+    multicast_ttl: 1               # 0..255; 1: this subnet only
+    multicast_loopback: true       # also deliver multicast to listeners on this host
+    multicast_interface: ""        # IPv4 address of the sending interface; "": routing decides
+  igtl:                            # OpenIGTLink TCP server for 3D Slicer / PLUS
+    enabled: true
+    bind: 127.0.0.1                # IPv4 address to listen on; 0.0.0.0: all interfaces
+    port: 18944                    # OpenIGTLink's conventional port (0: any free port)
+    allowlist: [127.0.0.0/8]       # IPv4 addresses or CIDR blocks admitted; []: nobody; reloadable
+    max_clients: 4                 # 1..64; more are refused at accept
+    client_buffer_kb: 64           # per-client send buffer (1..65536); a client that fills it is dropped
+
+threads:
+  odometry_priority: 50            # SCHED_FIFO priority of the odometry thread, 1..99; 0: normal scheduling
+  odometry_cpu: -1                 # CPU to pin the odometry thread to (0..1023); -1: no affinity
+  mlockall: true                   # lock all memory (no page faults on the real-time path)
+  background_nice: 10              # nice of the keyframe, publisher and recording threads (0..19)
+
+rings:
+  frames: 4                        # frame pool slots and ready-ring capacity, power of two (2..64)
+  frames_overflow: drop-oldest     # drop-oldest (lowest latency) | drop-newest, counted either way
+  imu: 1024                        # IMU ring capacity, power of two (16..65536)
+  keyframes: 16                    # keyframe ring to the optimisation thread, power of two (2..256)
+
+run:
+  seconds: 0                       # stop after this long; 0: until SIGTERM / SIGINT
+  summary: true                    # at exit: rates, drops, latency, accuracy vs ground truth if known
+  trajectory: ""                   # TUM trajectory written at exit; "": none
+
+log_level: info                    # trace | debug | info | warn | error; reloadable

@@ -1,0 +1,579 @@
+#include "daemon/config.h"
+
+#include <arpa/inet.h>
+#include <grp.h>
+#include <yaml-cpp/yaml.h>
+
+#include <charconv>
+#include <climits>
+#include <cstdint>
+#include <cmath>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <set>
+#include <utility>
+
+#include "core/odometry/odometry_options_yaml.h"
+#include "core/sim/scenario.h"
+#include "core/util/error.h"
+
+namespace trocar {
+namespace {
+
+std::string join(const std::string& prefix, const std::string& key) {
+  return prefix.empty() ? key : prefix + "." + key;
+}
+
+bool isPowerOfTwo(int64_t v) { return v > 0 && (v & (v - 1)) == 0; }
+
+bool isIpv4(const std::string& s) {
+  in_addr a{};
+  return inet_pton(AF_INET, s.c_str(), &a) == 1;
+}
+
+// RFC 1123 host name: letters, digits, '-' and '.'; all-digit-and-dot names must be addresses.
+bool isHostName(const std::string& s) {
+  if (s.empty() || s.size() > 253) return false;
+  if (s.find_first_not_of("0123456789.") == std::string::npos) return false;
+  return s.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-.") ==
+             std::string::npos &&
+         s.front() != '-' && s.front() != '.';
+}
+
+// One key of the document: its dotted path and its key and value nodes. Every error names the
+// file, the line of the offending node and the path.
+class Field {
+ public:
+  Field(const std::string& file, std::string path, YAML::Node key, YAML::Node value)
+      : file_(file), path_(std::move(path)), key_(std::move(key)), value_(std::move(value)) {}
+
+  const std::string& path() const { return path_; }
+  const YAML::Node& node() const { return value_; }
+  bool isNull() const { return value_.IsNull(); }
+
+  /// The value's line if it is a scalar (it may sit below its key), else the key's.
+  int line() const {
+    if (value_.IsScalar() && value_.Mark().line >= 0) return value_.Mark().line + 1;
+    if (key_.IsDefined() && key_.Mark().line >= 0) return key_.Mark().line + 1;
+    return value_.Mark().line >= 0 ? value_.Mark().line + 1 : 0;
+  }
+
+  [[noreturn]] void fail(const std::string& message) const {
+    throw ConfigError(where(file_, line(), path_) + ": " + message);
+  }
+
+  /// The map's keys, each handed to `handle`, which returns false for a key it does not know.
+  /// A null value (a section with every key commented out) is an empty map.
+  void forEachKey(const std::function<bool(const Field&)>& handle) const {
+    if (isNull()) return;
+    if (!value_.IsMap()) fail("expected a map of key: value");
+    std::set<std::string> seen;
+    for (const auto& kv : value_) {
+      if (!kv.first.IsScalar()) {
+        Field(file_, path_, kv.first, kv.first).fail("expected a plain key");
+      }
+      const std::string key = kv.first.Scalar();
+      const Field child(file_, join(path_, key), kv.first, kv.second);
+      if (!seen.insert(key).second) Field(file_, child.path(), kv.first, kv.first).fail("duplicate key");
+      if (!handle(child)) Field(file_, child.path(), kv.first, kv.first).fail("unknown key");
+    }
+  }
+
+  /// A sequence of scalars (null: empty); items' errors name "path[i]" and the item's line.
+  std::vector<std::string> asStringList(
+      const std::function<void(const Field& item, const std::string& value)>& check) const {
+    std::vector<std::string> out;
+    if (isNull()) return out;
+    if (!value_.IsSequence()) fail("expected a list");
+    for (size_t i = 0; i < value_.size(); ++i) {
+      const Field item(file_, path_ + "[" + std::to_string(i) + "]", YAML::Node(), value_[i]);
+      const std::string v = item.asString();
+      check(item, v);
+      out.push_back(v);
+    }
+    return out;
+  }
+
+  /// Any scalar, quoted or not; null is "" only where `empty_ok`.
+  std::string asString(bool empty_ok = false) const {
+    if (isNull() && empty_ok) return {};
+    if (!value_.IsScalar()) fail("expected a string");
+    const std::string s = value_.Scalar();
+    if (s.empty() && !empty_ok) fail("must not be empty");
+    return s;
+  }
+
+  bool asBool() const {
+    bool b = false;
+    if (!plainScalar() || !YAML::convert<bool>::decode(value_, b))
+      fail("expected true or false, got " + shown());
+    return b;
+  }
+
+  /// A decimal integer in [lo, hi] (no hex, no octal: "0640" would silently be 416).
+  int64_t asInt(int64_t lo, int64_t hi) const {
+    int64_t v = 0;
+    const std::string& s = plainScalar() ? value_.Scalar() : std::string();
+    const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+    if (s.empty() || ec == std::errc::invalid_argument || end != s.data() + s.size())
+      fail("expected an integer, got " + shown());
+    if (ec == std::errc::result_out_of_range || v < lo || v > hi)
+      fail("out of range: " + s + " (expected " + std::to_string(lo) + ".." + std::to_string(hi) +
+           ")");
+    return v;
+  }
+
+  int64_t asPowerOfTwo(int64_t lo, int64_t hi) const {
+    const int64_t v = asInt(lo, hi);
+    if (!isPowerOfTwo(v)) fail("must be a power of two, got " + std::to_string(v));
+    return v;
+  }
+
+  double asDouble(double lo, double hi) const {
+    double v = 0;
+    if (!plainScalar() || !YAML::convert<double>::decode(value_, v) || !std::isfinite(v))
+      fail("expected a number, got " + shown());
+    if (v < lo || v > hi)
+      fail("out of range: " + value_.Scalar() + " (expected " + YAML::Node(lo).Scalar() + ".." +
+           YAML::Node(hi).Scalar() + ")");
+    return v;
+  }
+
+ private:
+  // Numbers and booleans must be plain: a quoted "42" is a string, so a typo shows.
+  bool plainScalar() const { return value_.IsScalar() && value_.Tag() != "!"; }
+  std::string shown() const {
+    if (isNull()) return "nothing";
+    if (value_.IsMap()) return "a map";
+    if (value_.IsSequence()) return "a list";
+    return (value_.Tag() == "!" ? "the string '" : "'") + value_.Scalar() + "'";
+  }
+
+  const std::string& file_;
+  std::string path_;
+  YAML::Node key_, value_;
+};
+
+uint16_t parsePort(const Field& f, const std::string& text, int lo) {
+  int64_t v = -1;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (text.empty() || ec != std::errc() || end != text.data() + text.size() || v < lo || v > 65535)
+    f.fail("bad port '" + text + "' (expected " + std::to_string(lo) + "..65535)");
+  return static_cast<uint16_t>(v);
+}
+
+void checkDestination(const Field& f, const std::string& d) {
+  const size_t colon = d.rfind(':');
+  if (colon == std::string::npos) f.fail("expected host:port, got '" + d + "'");
+  const std::string host = d.substr(0, colon);
+  if (!isIpv4(host) && !isHostName(host))
+    f.fail("'" + host + "' is not an IPv4 address or a host name (expected host:port)");
+  parsePort(f, d.substr(colon + 1), 1);
+}
+
+void checkCidr(const Field& f, const std::string& e) {
+  const size_t slash = e.find('/');
+  if (!isIpv4(e.substr(0, slash)))
+    f.fail("'" + e + "' is not an IPv4 address or CIDR block (e.g. 10.0.0.0/8)");
+  if (slash == std::string::npos) return;
+  const std::string bits = e.substr(slash + 1);
+  int v = -1;
+  const auto [end, ec] = std::from_chars(bits.data(), bits.data() + bits.size(), v);
+  if (bits.empty() || ec != std::errc() || end != bits.data() + bits.size() || v < 0 || v > 32)
+    f.fail("'" + e + "': prefix length must be 0..32");
+}
+
+// Relative input paths are taken from the configuration file's directory, so a file works
+// wherever the daemon is started from.
+std::string besideConfig(const std::string& config_path, const std::string& p) {
+  const std::filesystem::path path(p);
+  if (path.is_absolute()) return p;
+  return (std::filesystem::path(config_path).parent_path() / path).lexically_normal().string();
+}
+
+bool isBuiltinScenario(const std::string& name) {
+  for (const std::string& n : builtinScenarioNames())
+    if (n == name) return true;
+  return false;
+}
+
+// The key after the section's path ("publish.igtl.port" in "publish.igtl" -> "port").
+std::string leaf(const Field& section, const Field& f) {
+  return section.path().empty() ? f.path() : f.path().substr(section.path().size() + 1);
+}
+
+void readSimulator(const Field& section, const std::string& file, SimulatorSourceConfig* s) {
+  std::optional<Field> scenario_at, overrides_at;
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "scenario") {
+      s->scenario = f.asString();
+      scenario_at.emplace(f);
+    } else if (k == "resolution") {
+      const std::string r = f.asString();
+      const size_t x = r.find('x');
+      const auto number = [](const std::string& t, int* v) {
+        const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), *v);
+        return !t.empty() && ec == std::errc() && end == t.data() + t.size();
+      };
+      int w = 0, h = 0;
+      if (x == std::string::npos || !number(r.substr(0, x), &w) || !number(r.substr(x + 1), &h))
+        f.fail("expected WxH, e.g. 1920x1080, got '" + r + "'");
+      if (w < 64 || h < 64 || w > 7680 || h > 4320 || w % 2 != 0 || h % 2 != 0)
+        f.fail("resolution " + r + ": width and height must be even, 64x64..7680x4320");
+      s->width = w;
+      s->height = h;
+    } else if (k == "seed") {
+      s->seed = static_cast<uint64_t>(f.asInt(0, INT64_MAX));
+    } else if (k == "clip_seconds") {
+      s->clip_seconds = f.asDouble(0.1, 60.0);
+    } else if (k == "overrides") {
+      s->overrides = f.asStringList([](const Field& item, const std::string& v) {
+        if (v.find('=') == std::string::npos || v.front() == '=')
+          item.fail("expected KEY=VALUE, got '" + v + "'");
+      });
+      overrides_at.emplace(f);
+    } else {
+      return false;
+    }
+    return true;
+  });
+  // The scenario and its overrides must load now, not once the daemon is half started.
+  if (!isBuiltinScenario(s->scenario)) s->scenario = besideConfig(file, s->scenario);
+  try {
+    (void)loadScenario(s->scenario, s->overrides);
+  } catch (const InputError& e) {
+    const Field& at = scenario_at && !overrides_at ? *scenario_at
+                      : overrides_at               ? *overrides_at
+                                                   : section;
+    at.fail(e.what());
+  }
+}
+
+void readReplay(const Field& section, const std::string& file, ReplaySourceConfig* r) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "path") {
+      r->path = f.asString(/*empty_ok=*/true);
+      if (r->path.empty()) return true;
+      r->path = besideConfig(file, r->path);
+      if (!std::filesystem::is_directory(r->path))
+        f.fail("no such sequence directory '" + r->path + "'");
+    } else if (k == "realtime") {
+      r->realtime = f.asBool();
+    } else if (k == "loop") {
+      r->loop = f.asBool();
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+void readSource(const Field& section, const std::string& file, SourceConfig* s) {
+  std::optional<Field> kind_at;
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "kind") {
+      const std::string v = f.asString();
+      if (v == "simulator") {
+        s->kind = SourceKind::kSimulator;
+      } else if (v == "replay") {
+        s->kind = SourceKind::kReplay;
+      } else {
+        f.fail("expected simulator or replay, got '" + v + "'");
+      }
+      kind_at.emplace(f);
+    } else if (k == "simulator") {
+      readSimulator(f, file, &s->simulator);
+    } else if (k == "replay") {
+      readReplay(f, file, &s->replay);
+    } else {
+      return false;
+    }
+    return true;
+  });
+  if (s->kind == SourceKind::kReplay && s->replay.path.empty()) {
+    Field at(file, "source.replay.path", YAML::Node(), kind_at->node());
+    at.fail("required when source.kind is replay");
+  }
+}
+
+void readShm(const Field& section, ShmPublishConfig* s) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "enabled") {
+      s->enabled = f.asBool();
+    } else if (k == "name") {
+      s->name = f.asString();
+      if (s->name.size() < 2 || s->name.size() > 255 || s->name[0] != '/' ||
+          s->name.find('/', 1) != std::string::npos)
+        f.fail("expected a POSIX shm name: '/' then up to 254 characters without '/', got '" +
+               s->name + "'");
+    } else if (k == "slots") {
+      s->slots = static_cast<uint32_t>(f.asPowerOfTwo(2, 65536));
+    } else if (k == "mode") {
+      // A string of octal digits: YAML 1.1 and 1.2 disagree on what a bare 0640 is.
+      const std::string m = f.asString();
+      if (m.size() < 3 || m.size() > 4 || m.find_first_not_of("01234567") != std::string::npos ||
+          (m.size() == 4 && m[0] != '0'))
+        f.fail("expected an octal permission mode like \"0640\", got '" + m + "'");
+      s->mode = static_cast<uint32_t>(std::stoul(m, nullptr, 8));
+      if ((s->mode & 0600) != 0600) f.fail("mode " + m + ": the owner (trocard) needs rw (06xx)");
+      // Readers map the segment read-only; anyone with write access could forge poses.
+      if ((s->mode & 0022) != 0)
+        f.fail("mode " + m + ": group and others must not have write access (e.g. 0640)");
+    } else if (k == "group") {
+      s->group = f.asString(/*empty_ok=*/true);
+      const bool numeric = !s->group.empty() &&
+                           s->group.find_first_not_of("0123456789") == std::string::npos;
+      if (!s->group.empty() && !numeric && getgrnam(s->group.c_str()) == nullptr)
+        f.fail("no such group '" + s->group + "'");
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+void readUdp(const Field& section, UdpPublishConfig* u) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "enabled") {
+      u->enabled = f.asBool();
+    } else if (k == "destinations") {
+      u->destinations = f.asStringList(checkDestination);
+    } else if (k == "multicast_ttl") {
+      u->multicast_ttl = static_cast<int>(f.asInt(0, 255));
+    } else if (k == "multicast_loopback") {
+      u->multicast_loopback = f.asBool();
+    } else if (k == "multicast_interface") {
+      u->multicast_interface = f.asString(/*empty_ok=*/true);
+      if (!u->multicast_interface.empty() && !isIpv4(u->multicast_interface))
+        f.fail("expected the IPv4 address of an interface, got '" + u->multicast_interface + "'");
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+void readIgtl(const Field& section, IgtlPublishConfig* g) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "enabled") {
+      g->enabled = f.asBool();
+    } else if (k == "bind") {
+      g->bind = f.asString();
+      if (!isIpv4(g->bind)) f.fail("expected an IPv4 address, got '" + g->bind + "'");
+    } else if (k == "port") {
+      g->port = static_cast<uint16_t>(f.asInt(0, 65535));
+    } else if (k == "allowlist") {
+      g->allowlist = f.asStringList(checkCidr);
+    } else if (k == "max_clients") {
+      g->max_clients = static_cast<int>(f.asInt(1, 64));
+    } else if (k == "client_buffer_kb") {
+      g->client_buffer_kb = static_cast<uint32_t>(f.asInt(1, 65536));
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+void readPublish(const Field& section, PublishConfig* p) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "device_name") {
+      p->device_name = f.asString();
+      if (p->device_name.size() > 20)
+        f.fail("'" + p->device_name + "' is longer than OpenIGTLink's 20-byte device name");
+    } else if (k == "shm") {
+      readShm(f, &p->shm);
+    } else if (k == "udp") {
+      readUdp(f, &p->udp);
+    } else if (k == "igtl") {
+      readIgtl(f, &p->igtl);
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+void readThreads(const Field& section, ThreadConfig* t) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "odometry_priority") {
+      t->odometry_priority = static_cast<int>(f.asInt(0, 99));
+    } else if (k == "odometry_cpu") {
+      t->odometry_cpu = static_cast<int>(f.asInt(-1, 1023));
+    } else if (k == "mlockall") {
+      t->mlockall = f.asBool();
+    } else if (k == "background_nice") {
+      t->background_nice = static_cast<int>(f.asInt(0, 19));
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+void readRings(const Field& section, RingConfig* r) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "frames") {
+      r->frames = static_cast<uint32_t>(f.asPowerOfTwo(2, 64));
+    } else if (k == "frames_overflow") {
+      const std::string v = f.asString();
+      if (v == "drop-oldest") {
+        r->frames_overflow = RingOverflow::kDropOldest;
+      } else if (v == "drop-newest") {
+        r->frames_overflow = RingOverflow::kDropNewest;
+      } else {
+        f.fail("expected drop-oldest or drop-newest, got '" + v + "'");
+      }
+    } else if (k == "imu") {
+      r->imu = static_cast<uint32_t>(f.asPowerOfTwo(16, 65536));
+    } else if (k == "keyframes") {
+      r->keyframes = static_cast<uint32_t>(f.asPowerOfTwo(2, 256));
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+void readRun(const Field& section, RunConfig* r) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "seconds") {
+      r->seconds = f.asDouble(0, 1e9);
+    } else if (k == "summary") {
+      r->summary = f.asBool();
+    } else if (k == "trajectory") {
+      r->trajectory = f.asString(/*empty_ok=*/true);
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+}  // namespace
+
+DaemonConfig loadDaemonConfig(const std::string& path) {
+  DaemonConfig c;
+  c.path = path;
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    // A missing file is a configuration error too: exit 78, so systemd does not restart-loop.
+    throw ConfigError(path + ": cannot open");
+  } catch (const YAML::ParserException& e) {
+    throw ConfigError(where(path, e.mark.line + 1) + ": " + e.msg);
+  }
+  const Field top(path, "", YAML::Node(), root);
+  top.forEachKey([&](const Field& f) {
+    const std::string& k = f.path();
+    if (k == "source") {
+      readSource(f, path, &c.source);
+    } else if (k == "variant") {
+      try {
+        c.variant = parseVariant(f.asString());
+      } catch (const InputError& e) {
+        f.fail(e.what());
+      }
+    } else if (k == "odometry") {
+      if (f.node().IsMap() && f.node()["variant"])
+        Field(path, "odometry.variant", YAML::Node(), f.node()["variant"])
+            .fail("set the top-level 'variant' instead");
+      try {
+        applyOdometryOptions(f.node(), path, "odometry.", &c.odometry);
+      } catch (const InputError& e) {
+        throw ConfigError(e.what());
+      }
+    } else if (k == "max_imu_extrapolation_ms") {
+      c.max_imu_extrapolation_ms = f.asDouble(0, 100);
+    } else if (k == "publish") {
+      readPublish(f, &c.publish);
+    } else if (k == "threads") {
+      readThreads(f, &c.threads);
+    } else if (k == "rings") {
+      readRings(f, &c.rings);
+    } else if (k == "run") {
+      readRun(f, &c.run);
+    } else if (k == "log_level") {
+      c.log_level = f.asString();
+      if (c.log_level != "trace" && c.log_level != "debug" && c.log_level != "info" &&
+          c.log_level != "warn" && c.log_level != "error")
+        f.fail("expected trace, debug, info, warn or error, got '" + c.log_level + "'");
+    } else {
+      return false;
+    }
+    return true;
+  });
+  c.odometry.variant = c.variant;  // one variant: the odometry runs what the daemon reports
+  return c;
+}
+
+std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfig& b) {
+  std::vector<std::string> out;
+  const auto differs = [&](const char* key, bool d) {
+    if (d) out.emplace_back(key);
+  };
+  differs("source.kind", a.source.kind != b.source.kind);
+  differs("source.simulator.scenario", a.source.simulator.scenario != b.source.simulator.scenario);
+  differs("source.simulator.resolution", a.source.simulator.width != b.source.simulator.width ||
+                                             a.source.simulator.height != b.source.simulator.height);
+  differs("source.simulator.seed", a.source.simulator.seed != b.source.simulator.seed);
+  differs("source.simulator.clip_seconds",
+          a.source.simulator.clip_seconds != b.source.simulator.clip_seconds);
+  differs("source.simulator.overrides",
+          a.source.simulator.overrides != b.source.simulator.overrides);
+  differs("source.replay.path", a.source.replay.path != b.source.replay.path);
+  differs("source.replay.realtime", a.source.replay.realtime != b.source.replay.realtime);
+  differs("source.replay.loop", a.source.replay.loop != b.source.replay.loop);
+  differs("variant", a.variant != b.variant);
+  for (const std::string& k : odometryOptionsDiff(a.odometry, b.odometry))
+    if (k != "variant") out.push_back("odometry." + k);  // the variant is reported above
+  differs("max_imu_extrapolation_ms", a.max_imu_extrapolation_ms != b.max_imu_extrapolation_ms);
+  const PublishConfig &p = a.publish, &q = b.publish;
+  differs("publish.device_name", p.device_name != q.device_name);
+  differs("publish.shm.enabled", p.shm.enabled != q.shm.enabled);
+  differs("publish.shm.name", p.shm.name != q.shm.name);
+  differs("publish.shm.slots", p.shm.slots != q.shm.slots);
+  differs("publish.shm.mode", p.shm.mode != q.shm.mode);
+  differs("publish.shm.group", p.shm.group != q.shm.group);
+  differs("publish.udp.enabled", p.udp.enabled != q.udp.enabled);
+  // publish.udp.destinations: reloadable.
+  differs("publish.udp.multicast_ttl", p.udp.multicast_ttl != q.udp.multicast_ttl);
+  differs("publish.udp.multicast_loopback", p.udp.multicast_loopback != q.udp.multicast_loopback);
+  differs("publish.udp.multicast_interface",
+          p.udp.multicast_interface != q.udp.multicast_interface);
+  differs("publish.igtl.enabled", p.igtl.enabled != q.igtl.enabled);
+  differs("publish.igtl.bind", p.igtl.bind != q.igtl.bind);
+  differs("publish.igtl.port", p.igtl.port != q.igtl.port);
+  // publish.igtl.allowlist: reloadable.
+  differs("publish.igtl.max_clients", p.igtl.max_clients != q.igtl.max_clients);
+  differs("publish.igtl.client_buffer_kb", p.igtl.client_buffer_kb != q.igtl.client_buffer_kb);
+  const ThreadConfig &t = a.threads, &u = b.threads;
+  differs("threads.odometry_priority", t.odometry_priority != u.odometry_priority);
+  differs("threads.odometry_cpu", t.odometry_cpu != u.odometry_cpu);
+  differs("threads.mlockall", t.mlockall != u.mlockall);
+  differs("threads.background_nice", t.background_nice != u.background_nice);
+  differs("rings.frames", a.rings.frames != b.rings.frames);
+  differs("rings.frames_overflow", a.rings.frames_overflow != b.rings.frames_overflow);
+  differs("rings.imu", a.rings.imu != b.rings.imu);
+  differs("rings.keyframes", a.rings.keyframes != b.rings.keyframes);
+  differs("run.seconds", a.run.seconds != b.run.seconds);
+  differs("run.summary", a.run.summary != b.run.summary);
+  differs("run.trajectory", a.run.trajectory != b.run.trajectory);
+  // log_level: reloadable.
+  return out;
+}
+
+}  // namespace trocar
