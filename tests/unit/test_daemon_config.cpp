@@ -1,0 +1,398 @@
+// trocard's configuration: the shipped files load (trocard.yaml to exactly the defaults), every
+// class of bad input names the right file, line and key, and reloadableDiff reports every key
+// that needs a restart.
+#include <gtest/gtest.h>
+#include <unistd.h>
+#include <yaml-cpp/yaml.h>
+
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <string>
+
+#include "core/odometry/odometry_options_yaml.h"
+#include "core/util/error.h"
+#include "daemon/config.h"
+
+namespace trocar {
+namespace {
+
+const std::string kSource = TROCAR_SOURCE_DIR;
+
+// A config file with `text` in a fresh directory of its own.
+std::string writeConfig(const std::string& text, const std::string& name = "trocard.yaml") {
+  static int n = 0;
+  const std::filesystem::path dir = std::filesystem::path(testing::TempDir()) /
+                                    ("daemon_config_" + std::to_string(getpid()) + "_" +
+                                     std::to_string(n++));
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / name).string();
+  std::ofstream(path) << text;
+  return path;
+}
+
+std::string errorOf(const std::string& text, std::string* path_out = nullptr) {
+  const std::string path = writeConfig(text);
+  if (path_out) *path_out = path;
+  try {
+    loadDaemonConfig(path);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+// The message must start "FILE:LINE: KEY: " and contain `what`.
+void expectError(const std::string& text, int line, const std::string& key,
+                 const std::string& what) {
+  std::string path;
+  const std::string e = errorOf(text, &path);
+  const std::string prefix =
+      path + ":" + std::to_string(line) + ": " + (key.empty() ? "" : key + ": ");
+  EXPECT_EQ(e.substr(0, prefix.size()), prefix) << "config:\n" << text;
+  EXPECT_NE(e.find(what), std::string::npos) << e;
+  EXPECT_EQ(e.find('\n'), std::string::npos) << "one line: " << e;
+}
+
+// Dotted paths of the leaves of a YAML map ("publish.igtl.port"; odometry keys are flat).
+void leafKeys(const YAML::Node& map, const std::string& prefix, std::set<std::string>* out) {
+  for (const auto& kv : map) {
+    const std::string k = prefix + kv.first.as<std::string>();
+    if (kv.second.IsMap() && kv.second.size() > 0)
+      leafKeys(kv.second, k + ".", out);
+    else
+      out->insert(k);
+  }
+}
+
+// Every documented key, each set to a valid value other than its default.
+constexpr const char* kEverythingChanged = R"(
+source:
+  kind: replay
+  simulator:
+    scenario: occlusion
+    resolution: 640x480
+    seed: 7
+    clip_seconds: 2.5
+    overrides: ["render.noise_sigma=3"]
+  replay:
+    path: seq
+    realtime: false
+    loop: true
+variant: V3
+max_imu_extrapolation_ms: 2.5
+odometry:
+  min_inliers: 30
+  keyframe_min_tracked: 100
+  keyframe_max_interval_s: 0.25
+  keyframe_max_rotation_deg: 5
+  max_landmarks: 200
+  ransac_px: 3
+  ransac_iterations: 50
+  sanity_rotation_deg: 2
+  sanity_pivot_m: 0.004
+  max_rms_px: 2
+  attitude_blend: 0.2
+  initial_insertion_m: 0.09
+  lk.window: 21
+  lk.levels: 2
+  lk.fb_max_px: 0.7
+  stereo.max_features: 500
+  stereo.max_hamming: 50
+  stereo.ratio: 0.8
+  stereo.epipolar_max: 0.003
+  refine.sigma_px: 1.5
+  refine.huber: 3
+  refine.sigma_pivot_m: 0.001
+  refine.sigma_rot_rad: 0.001
+  trocar.min_lines: 10
+  trocar.min_eigenvalue: 0.03
+  trocar.max_rms_m: 0.004
+publish:
+  device_name: Scope
+  shm:
+    enabled: false
+    name: /trocar-test
+    slots: 64
+    mode: "0600"
+    group: "0"
+  udp:
+    enabled: true
+    destinations: [239.1.2.3:18945]
+    multicast_ttl: 2
+    multicast_loopback: false
+    multicast_interface: 127.0.0.1
+  igtl:
+    enabled: false
+    bind: 0.0.0.0
+    port: 18950
+    allowlist: [10.0.0.0/8]
+    max_clients: 2
+    client_buffer_kb: 128
+threads:
+  odometry_priority: 0
+  odometry_cpu: 1
+  mlockall: false
+  background_nice: 5
+rings:
+  frames: 8
+  frames_overflow: drop-newest
+  imu: 2048
+  keyframes: 32
+run:
+  seconds: 3
+  summary: false
+  trajectory: out.tum
+log_level: debug
+)";
+
+const std::set<std::string> kReloadable = {"publish.udp.destinations", "publish.igtl.allowlist",
+                                           "log_level"};
+
+TEST(DaemonConfig, ShippedFileLoadsToExactlyTheDefaults) {
+  const std::string path = kSource + "/config/trocard.yaml";
+  const DaemonConfig c = loadDaemonConfig(path);
+  const DaemonConfig d;
+  EXPECT_EQ(c.path, path);
+  // reloadableDiff compares every restart-only key (its completeness is tested below) ...
+  const std::vector<std::string> diff = reloadableDiff(d, c);
+  EXPECT_TRUE(diff.empty()) << diff.front();
+  // ... and these are the reloadable rest.
+  EXPECT_EQ(c.publish.udp.destinations, d.publish.udp.destinations);
+  EXPECT_EQ(c.publish.igtl.allowlist, d.publish.igtl.allowlist);
+  EXPECT_EQ(c.log_level, d.log_level);
+  EXPECT_TRUE(odometryOptionsDiff(c.odometry, d.odometry).empty());
+  EXPECT_EQ(c.publish.shm.mode, 0640u);
+}
+
+TEST(DaemonConfig, ShippedFileDocumentsEveryOdometryKey) {
+  std::set<std::string> keys;
+  leafKeys(YAML::LoadFile(kSource + "/config/trocard.yaml"), "", &keys);
+  for (const std::string& k : odometryOptionKeys()) {
+    if (k != "variant") {
+      EXPECT_TRUE(keys.count("odometry." + k)) << "odometry." << k;
+    }
+  }
+  EXPECT_TRUE(keys.count("variant"));
+  EXPECT_FALSE(keys.count("odometry.variant"));
+}
+
+TEST(DaemonConfig, DemoFileLoads) {
+  const DaemonConfig c = loadDaemonConfig(kSource + "/config/trocard-demo.yaml");
+  EXPECT_EQ(c.source.kind, SourceKind::kSimulator);
+  EXPECT_EQ(c.source.simulator.width, 960);
+  EXPECT_EQ(c.source.simulator.height, 540);
+  EXPECT_LT(c.source.simulator.clip_seconds, SimulatorSourceConfig{}.clip_seconds);
+  EXPECT_EQ(c.run.seconds, 10.0);
+  EXPECT_TRUE(c.run.summary);
+}
+
+TEST(DaemonConfig, EmptyFileAndEmptySectionsAreDefaults) {
+  for (const char* text : {"", "# nothing but a comment\n", "publish:\nthreads:\nodometry:\n"}) {
+    const DaemonConfig c = loadDaemonConfig(writeConfig(text));
+    EXPECT_TRUE(reloadableDiff(DaemonConfig{}, c).empty()) << text;
+    EXPECT_EQ(c.log_level, "info");
+    EXPECT_EQ(c.publish.igtl.allowlist, DaemonConfig{}.publish.igtl.allowlist);
+  }
+}
+
+TEST(DaemonConfig, ReloadableDiffReportsEveryRestartOnlyKey) {
+  const std::string path = writeConfig(kEverythingChanged);
+  std::filesystem::create_directory(std::filesystem::path(path).parent_path() / "seq");
+  const DaemonConfig changed = loadDaemonConfig(path);
+
+  // The fixture sets exactly the keys trocard.yaml documents ...
+  std::set<std::string> documented, fixture;
+  leafKeys(YAML::LoadFile(kSource + "/config/trocard.yaml"), "", &documented);
+  leafKeys(YAML::Load(kEverythingChanged), "", &fixture);
+  EXPECT_EQ(documented, fixture);
+
+  // ... each to a new value, so every key but the reloadable ones needs a restart.
+  const std::vector<std::string> diff = reloadableDiff(DaemonConfig{}, changed);
+  const std::set<std::string> reported(diff.begin(), diff.end());
+  EXPECT_EQ(reported.size(), diff.size()) << "a key reported twice";
+  std::set<std::string> expected;
+  for (const std::string& k : documented)
+    if (!kReloadable.count(k)) expected.insert(k);
+  EXPECT_EQ(reported, expected);
+
+  // The reloadable keys changed too, and are not reported.
+  EXPECT_EQ(changed.publish.udp.destinations, std::vector<std::string>{"239.1.2.3:18945"});
+  EXPECT_EQ(changed.publish.igtl.allowlist, std::vector<std::string>{"10.0.0.0/8"});
+  EXPECT_EQ(changed.log_level, "debug");
+  DaemonConfig reload_only;
+  reload_only.publish.udp.destinations = {"127.0.0.1:5000"};
+  reload_only.publish.igtl.allowlist = {};
+  reload_only.log_level = "trace";
+  EXPECT_TRUE(reloadableDiff(DaemonConfig{}, reload_only).empty());
+}
+
+TEST(DaemonConfig, ValuesAreParsed) {
+  const std::string path = writeConfig(kEverythingChanged);
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  std::filesystem::create_directory(dir / "seq");
+  const DaemonConfig c = loadDaemonConfig(path);
+  EXPECT_EQ(c.source.kind, SourceKind::kReplay);
+  EXPECT_EQ(c.source.replay.path, (dir / "seq").string()) << "relative to the config's directory";
+  EXPECT_EQ(c.source.simulator.width, 640);
+  EXPECT_EQ(c.source.simulator.height, 480);
+  EXPECT_EQ(c.variant, Variant::kV3);
+  EXPECT_EQ(c.odometry.variant, Variant::kV3) << "the odometry runs the top-level variant";
+  EXPECT_EQ(c.odometry.lk.window, 21);
+  EXPECT_EQ(c.odometry.stereo.epipolar_max, 0.003);
+  EXPECT_EQ(c.publish.shm.mode, 0600u);
+  EXPECT_EQ(c.rings.frames_overflow, RingOverflow::kDropNewest);
+  EXPECT_EQ(c.publish.igtl.port, 18950);
+  EXPECT_EQ(c.threads.odometry_priority, 0);
+  // A bare 0640 is the mode 0640, not 640 (YAML 1.2) nor 416 (yaml-cpp's own integer reading).
+  EXPECT_EQ(loadDaemonConfig(writeConfig("publish:\n  shm:\n    mode: 0640\n")).publish.shm.mode,
+            0640u);
+}
+
+TEST(DaemonConfig, UnknownKeysNameTheirLine) {
+  expectError("sourc:\n  kind: replay\n", 1, "sourc", "unknown key");
+  expectError("# comment\npublish:\n  igtl:\n    port: 1\n    prot: 2\n", 5, "publish.igtl.prot",
+              "unknown key");
+  expectError("odometry:\n  min_inliers: 3\n  lk.windw: 3\n", 3, "odometry.lk.windw",
+              "unknown option");
+  expectError("run:\n  seconds: 1\n  seconds: 2\n", 3, "run.seconds", "duplicate key");
+  expectError("odometry:\n  variant: V2\n", 2, "odometry.variant", "top-level 'variant'");
+}
+
+TEST(DaemonConfig, WrongTypesNameTheirLine) {
+  expectError("threads:\n  mlockall: maybe\n", 2, "threads.mlockall", "expected true or false");
+  expectError("publish:\n  igtl:\n    port: \"18944\"\n", 3, "publish.igtl.port",
+              "expected an integer");
+  expectError("publish:\n  igtl:\n    port: 0x10\n", 3, "publish.igtl.port", "expected an integer");
+  expectError("publish:\n  igtl:\n    port:\n      a: 1\n", 3, "publish.igtl.port", "a map");
+  expectError("run:\n  seconds: soon\n", 2, "run.seconds", "expected a number");
+  expectError("run:\n  seconds: .inf\n", 2, "run.seconds", "expected a number");
+  expectError("publish: 5\n", 1, "publish", "expected a map");
+  expectError("publish:\n  igtl:\n    allowlist: 10.0.0.0/8\n", 3, "publish.igtl.allowlist",
+              "expected a list");
+  expectError("odometry:\n  min_inliers: many\n", 2, "odometry.min_inliers", "wrong type");
+  expectError("odometry: [1]\n", 1, "odometry", "expected a map");
+}
+
+TEST(DaemonConfig, OutOfRangeValuesNameTheirLine) {
+  expectError("publish:\n  igtl:\n    port: 70000\n", 3, "publish.igtl.port", "0..65535");
+  expectError("publish:\n  igtl:\n    port: -1\n", 3, "publish.igtl.port", "out of range");
+  expectError("threads:\n  odometry_priority: 100\n", 2, "threads.odometry_priority", "0..99");
+  expectError("threads:\n  background_nice: 20\n", 2, "threads.background_nice", "0..19");
+  expectError("threads:\n  background_nice: -5\n", 2, "threads.background_nice", "0..19");
+  expectError("threads:\n  odometry_cpu: 99999999999999999999\n", 2, "threads.odometry_cpu",
+              "out of range");
+  expectError("rings:\n  imu: 1000\n", 2, "rings.imu", "power of two");
+  expectError("rings:\n  frames: 1\n", 2, "rings.frames", "out of range");
+  expectError("publish:\n  shm:\n    slots: 3\n", 3, "publish.shm.slots", "power of two");
+  expectError("publish:\n  igtl:\n    max_clients: 0\n", 3, "publish.igtl.max_clients", "1..64");
+  expectError("publish:\n  udp:\n    multicast_ttl: 256\n", 3, "publish.udp.multicast_ttl",
+              "0..255");
+  expectError("source:\n  simulator:\n    clip_seconds: 0\n", 3, "source.simulator.clip_seconds",
+              "out of range");
+  expectError("source:\n  simulator:\n    seed: -1\n", 3, "source.simulator.seed", "out of range");
+  expectError("max_imu_extrapolation_ms: 500\n", 1, "max_imu_extrapolation_ms", "out of range");
+}
+
+TEST(DaemonConfig, BadFormatsNameTheirLine) {
+  expectError("source:\n  simulator:\n    resolution: 1920*1080\n", 3,
+              "source.simulator.resolution", "expected WxH");
+  expectError("source:\n  simulator:\n    resolution: 1920x\n", 3, "source.simulator.resolution",
+              "expected WxH");
+  expectError("source:\n  simulator:\n    resolution: 1921x1080\n", 3,
+              "source.simulator.resolution", "even");
+  expectError("publish:\n  shm:\n    mode: \"0648\"\n", 3, "publish.shm.mode", "octal");
+  expectError("publish:\n  shm:\n    mode: rw-r-----\n", 3, "publish.shm.mode", "octal");
+  expectError("publish:\n  shm:\n    mode: \"0666\"\n", 3, "publish.shm.mode", "write access");
+  expectError("publish:\n  shm:\n    mode: \"0440\"\n", 3, "publish.shm.mode", "owner");
+  expectError("publish:\n  shm:\n    name: trocar-poses\n", 3, "publish.shm.name", "POSIX shm");
+  expectError("rings:\n  frames_overflow: drop-middle\n", 2, "rings.frames_overflow",
+              "drop-oldest or drop-newest");
+  expectError("\nvariant: V5\n", 2, "variant", "V1, V2, V3 or V4");
+  expectError("source:\n  kind: camera\n", 2, "source.kind", "simulator or replay");
+  expectError("log_level: verbose\n", 1, "log_level", "trace, debug, info, warn or error");
+  expectError("publish:\n  device_name: ThisNameIsFarTooLongForIgtl\n", 2, "publish.device_name",
+              "20-byte");
+  expectError("publish:\n  igtl:\n    bind: localhost\n", 3, "publish.igtl.bind", "IPv4");
+  expectError("publish:\n  udp:\n    multicast_interface: eth0\n", 3,
+              "publish.udp.multicast_interface", "IPv4");
+  expectError("publish:\n  shm:\n    group: no-such-group-trocar-test\n", 3, "publish.shm.group",
+              "no such group");
+}
+
+TEST(DaemonConfig, ListItemsNameTheirOwnLine) {
+  const char* udp =
+      "publish:\n"
+      "  udp:\n"
+      "    destinations:\n"
+      "      - 127.0.0.1:5000\n"
+      "      - host.example:6000\n"
+      "      - 127.0.0.1\n";
+  expectError(udp, 6, "publish.udp.destinations[2]", "expected host:port");
+  expectError("publish:\n  udp:\n    destinations: [\"127.0.0.1:99999\"]\n", 3,
+              "publish.udp.destinations[0]", "bad port");
+  expectError("publish:\n  udp:\n    destinations: [\"10.0.0:5000\"]\n", 3,
+              "publish.udp.destinations[0]", "not an IPv4 address or a host name");
+  expectError("publish:\n  igtl:\n    allowlist:\n      - 127.0.0.1\n      - 10.0.0.0/33\n", 5,
+              "publish.igtl.allowlist[1]", "0..32");
+  expectError("publish:\n  igtl:\n    allowlist: [10.0.0/8]\n", 3, "publish.igtl.allowlist[0]",
+              "CIDR");
+  expectError("source:\n  simulator:\n    overrides:\n      - seed\n", 4,
+              "source.simulator.overrides[0]", "KEY=VALUE");
+}
+
+TEST(DaemonConfig, SourcesAreChecked) {
+  expectError("source:\n  kind: replay\n", 2, "source.replay.path", "required");
+  expectError("source:\n  kind: replay\n  replay:\n    path: \"\"\n", 2, "source.replay.path",
+              "required");
+  expectError("source:\n  kind: replay\n  replay:\n    path: /no/such/sequence\n", 4,
+              "source.replay.path", "no such sequence directory");
+  expectError("source:\n  simulator:\n    scenario: no-such-scenario\n", 3,
+              "source.simulator.scenario", "no-such-scenario");
+  expectError("source:\n  simulator:\n    overrides: [\"render.nosie=3\"]\n", 3,
+              "source.simulator.overrides", "nosie");
+}
+
+TEST(DaemonConfig, UnreadableFilesAreConfigErrors) {
+  const std::string missing = testing::TempDir() + "/no-such-trocard.yaml";
+  try {
+    loadDaemonConfig(missing);
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()), missing + ": cannot open");
+  }
+  std::string path;
+  const std::string e = errorOf("publish:\n  igtl: [1, 2\n", &path);
+  EXPECT_EQ(e.rfind(path + ":", 0), 0u) << e;
+  expectError("- a\n- b\n", 1, "", "expected a map");
+}
+
+// The key table trocar replay --config uses: with no prefix, its messages are unchanged.
+TEST(OdometryOptionsYaml, ReplayMessagesAndValues) {
+  OdometryOptions o;
+  applyOdometryOptions(YAML::Load("min_inliers: 30\nlk.window: 21\nvariant: v2\n"), "f.yaml", "",
+                       &o);
+  EXPECT_EQ(o.min_inliers, 30);
+  EXPECT_EQ(o.lk.window, 21);
+  EXPECT_EQ(o.variant, Variant::kV2);
+  EXPECT_EQ(odometryOptionsDiff(o, OdometryOptions{}),
+            (std::vector<std::string>{"variant", "min_inliers", "lk.window"}));
+  const auto message = [](const std::string& text, const std::string& prefix) {
+    OdometryOptions p;
+    try {
+      applyOdometryOptions(YAML::Load(text), "f.yaml", prefix, &p);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_EQ(message("min_inliers: 1\nlk.windw: 3\n", ""), "f.yaml:2: lk.windw: unknown option");
+  EXPECT_EQ(message("min_inliers: 2.5\n", ""), "f.yaml:1: min_inliers: wrong type");
+  EXPECT_EQ(message("min_inliers: 2.5\n", "odometry."), "f.yaml:1: odometry.min_inliers: wrong type");
+  EXPECT_EQ(message("[1]\n", ""), "f.yaml: expected a map of option: value");
+  EXPECT_NE(message("variant: V9\n", "").find("f.yaml:1: variant: unknown variant 'V9'"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace trocar
