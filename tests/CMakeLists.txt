@@ -52,3 +52,16 @@ file(GLOB TROCAR_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ben
 add_executable(trocar-bench ${TROCAR_BENCH_SOURCES})
 target_link_libraries(trocar-bench PRIVATE trocar_core trocar_warnings benchmark::benchmark
                       ${OpenCV_LIBS})
+
+# The systemd unit: `systemd-analyze verify` on a copy whose ExecStart is the built trocard, or
+# /bin/true while daemon/main.cpp does not exist (verify needs an existing executable).
+if(TARGET trocard)
+  set(TROCARD_STAND_IN $<TARGET_FILE:trocard>)
+else()
+  set(TROCARD_STAND_IN /bin/true)
+endif()
+add_test(NAME systemd_unit_verify
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/systemd/verify_unit.sh
+                 ${PROJECT_SOURCE_DIR}/systemd/trocard.service ${TROCARD_STAND_IN}
+                 ${CMAKE_CURRENT_BINARY_DIR}/systemd_unit_verify)
+set_tests_properties(systemd_unit_verify PROPERTIES SKIP_RETURN_CODE 77)
