@@ -1,23 +1,53 @@
 # Multi-stage build of trocar on Debian 12 with the project's own package list.
 #   docker build -t trocar .
-#   docker run --rm trocar                      # the demo: simulate a sequence, read it back
-# Real hardware (once the drivers land): pass the grabbers and the BlueZ socket through, e.g.
-#   --device /dev/video0 --device /dev/video1 -v /run/dbus:/run/dbus:ro
+#   docker run --rm trocar          # the demo: trocard, built-in live simulator, 10 s, summary
+#   docker run --rm trocar trocar simulate --scenario occlusion --seconds 5 --out demo --quiet
+# Not built or run on the development machines (no docker there): the package names below are
+# those installed on Debian 12 hosts, and the final stage fails the build if `ldd` finds a
+# library missing. trocard comes from daemon/main.cpp; a tree without it cannot build this.
+#
+# Real time. The container runs as the unprivileged user trocar, which never holds capabilities
+# (Docker grants no ambient ones), so give it the rlimits instead: SCHED_FIFO up to RLIMIT_RTPRIO
+# and mlockall within RLIMIT_MEMLOCK need no capability.
+#   --ulimit rtprio=99 --ulimit memlock=-1
+# Add --cap-add SYS_NICE --cap-add IPC_LOCK only when running as root (--user 0). Without
+# these trocard warns once and runs with normal scheduling. Kernels built with
+# CONFIG_RT_GROUP_SCHED also need --cpu-rt-runtime=950000 (Debian's kernel is not).
+#
+# Real hardware, once the drivers land (docs/daemon.md):
+#   --device /dev/video0 --device /dev/video1 --group-add "$(getent group video | cut -d: -f3)"
+#       the V4L2 stereo grabbers (the host's video group id: /dev/video* are group video)
+#   -v /run/dbus/system_bus_socket:/run/dbus/system_bus_socket
+#       BlueZ on the host, for the MetaMotion S over BLE (D-Bus system bus; the host's D-Bus
+#       policy must let the container's uid talk to org.bluez)
+#   --device /dev/bus/usb/BBB/DDD  (or -v /dev/bus/usb:/dev/bus/usb --device-cgroup-rule 'c 189:* rmw')
+#       the MetaMotion S over USB (libusb; BBB/DDD from lsusb)
+#   -v /path/to/trocard.yaml:/etc/trocar/trocard.yaml:ro ... trocard --config /etc/trocar/trocard.yaml
+# Outputs: the shm pose ring is in the container's /dev/shm (--ipc host to share it with AR
+# readers on the host); OpenIGTLink listens on the container's 127.0.0.1 by default, so for
+# 3D Slicer on the host use --network host, or bind 0.0.0.0 with an allowlist and -p 18944:18944.
 FROM debian:12 AS build
 COPY tools/install-deps.sh /src/tools/install-deps.sh
 RUN bash /src/tools/install-deps.sh --build-only
 COPY . /src
 RUN cmake -S /src -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DTROCAR_WERROR=OFF \
- && cmake --build /build -j"$(nproc)" --target trocar trocar-bench
+ && cmake --build /build -j"$(nproc)" --target trocar trocar-bench trocard
 
 FROM debian:12
+# Runtime libraries: OpenCV, yaml-cpp, spdlog/fmt (trocar, trocard); libsystemd0 (trocard's
+# sd_notify and journal sink); libsdbus-c++1 (BlueZ) and libusb-1.0-0 (MetaMotion S over USB)
+# for the IMU drivers. Nothing links Ceres yet: add libceres3 when core/optimization does.
 RUN apt-get update -qq \
  && apt-get install -y -qq --no-install-recommends libopencv-core406 libopencv-imgproc406 \
       libopencv-imgcodecs406 libopencv-video406 libopencv-features2d406 libopencv-calib3d406 \
-      libyaml-cpp0.7 libspdlog1.10 libfmt9 \
+      libyaml-cpp0.7 libspdlog1.10 libfmt9 libsystemd0 libsdbus-c++1 libusb-1.0-0 \
  && rm -rf /var/lib/apt/lists/* \
- && useradd --system --create-home --home-dir /var/lib/trocar trocar
+ && useradd --system --user-group --create-home --home-dir /var/lib/trocar \
+      --shell /usr/sbin/nologin trocar
 COPY --from=build /build/bin/ /usr/local/bin/
+COPY config/trocard.yaml config/trocard-demo.yaml /etc/trocar/
+# Fail the image build, not the first run, if a runtime library is missing.
+RUN ! ldd /usr/local/bin/* | grep 'not found'
 USER trocar
 WORKDIR /var/lib/trocar
-CMD ["sh", "-c", "trocar simulate --scenario occlusion --seconds 5 --resolution 960x540 --out demo --force --quiet && trocar info demo"]
+CMD ["trocard", "--config", "/etc/trocar/trocard-demo.yaml"]
