@@ -36,11 +36,12 @@ RUN cmake -S /src -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DTROCAR_WERROR=
 FROM debian:12
 # Runtime libraries: OpenCV, yaml-cpp, spdlog/fmt (trocar, trocard); libsystemd0 (trocard's
 # sd_notify and journal sink); libsdbus-c++1 (BlueZ) and libusb-1.0-0 (MetaMotion S over USB)
-# for the IMU drivers. Nothing links Ceres yet: add libceres3 when core/optimization does.
+# for the IMU drivers; libbenchmark1debian (trocar-bench links libbenchmark.so, which the
+# image lacked before). Nothing links Ceres yet: add libceres3 when core/optimization does.
 RUN apt-get update -qq \
  && apt-get install -y -qq --no-install-recommends libopencv-core406 libopencv-imgproc406 \
       libopencv-imgcodecs406 libopencv-video406 libopencv-features2d406 libopencv-calib3d406 \
-      libyaml-cpp0.7 libspdlog1.10 libfmt9 libsystemd0 libsdbus-c++1 libusb-1.0-0 \
+      libyaml-cpp0.7 libspdlog1.10 libfmt9 libsystemd0 libsdbus-c++1 libusb-1.0-0 libbenchmark1debian \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --user-group --create-home --home-dir /var/lib/trocar \
       --shell /usr/sbin/nologin trocar
