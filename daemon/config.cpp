@@ -5,12 +5,10 @@
 #include <yaml-cpp/yaml.h>
 
 #include <charconv>
-#include <climits>
-#include <cstdint>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <functional>
-#include <memory>
 #include <optional>
 #include <set>
 #include <utility>
@@ -76,7 +74,8 @@ class Field {
       }
       const std::string key = kv.first.Scalar();
       const Field child(file_, join(path_, key), kv.first, kv.second);
-      if (!seen.insert(key).second) Field(file_, child.path(), kv.first, kv.first).fail("duplicate key");
+      if (!seen.insert(key).second)
+        Field(file_, child.path(), kv.first, kv.first).fail("duplicate key");
       if (!handle(child)) Field(file_, child.path(), kv.first, kv.first).fail("unknown key");
     }
   }
@@ -327,8 +326,8 @@ void readShm(const Field& section, ShmPublishConfig* s) {
         f.fail("mode " + m + ": group and others must not have write access (e.g. 0640)");
     } else if (k == "group") {
       s->group = f.asString(/*empty_ok=*/true);
-      const bool numeric = !s->group.empty() &&
-                           s->group.find_first_not_of("0123456789") == std::string::npos;
+      const bool numeric =
+          !s->group.empty() && s->group.find_first_not_of("0123456789") == std::string::npos;
       if (!s->group.empty() && !numeric && getgrnam(s->group.c_str()) == nullptr)
         f.fail("no such group '" + s->group + "'");
     } else {
@@ -527,8 +526,9 @@ std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfi
   };
   differs("source.kind", a.source.kind != b.source.kind);
   differs("source.simulator.scenario", a.source.simulator.scenario != b.source.simulator.scenario);
-  differs("source.simulator.resolution", a.source.simulator.width != b.source.simulator.width ||
-                                             a.source.simulator.height != b.source.simulator.height);
+  differs("source.simulator.resolution",
+          a.source.simulator.width != b.source.simulator.width ||
+              a.source.simulator.height != b.source.simulator.height);
   differs("source.simulator.seed", a.source.simulator.seed != b.source.simulator.seed);
   differs("source.simulator.clip_seconds",
           a.source.simulator.clip_seconds != b.source.simulator.clip_seconds);

@@ -22,9 +22,9 @@ const std::string kSource = TROCAR_SOURCE_DIR;
 // A config file with `text` in a fresh directory of its own.
 std::string writeConfig(const std::string& text, const std::string& name = "trocard.yaml") {
   static int n = 0;
-  const std::filesystem::path dir = std::filesystem::path(testing::TempDir()) /
-                                    ("daemon_config_" + std::to_string(getpid()) + "_" +
-                                     std::to_string(n++));
+  const std::filesystem::path dir =
+      std::filesystem::path(testing::TempDir()) /
+      ("daemon_config_" + std::to_string(getpid()) + "_" + std::to_string(n++));
   std::filesystem::create_directories(dir);
   const std::string path = (dir / name).string();
   std::ofstream(path) << text;
@@ -353,6 +353,16 @@ TEST(DaemonConfig, SourcesAreChecked) {
               "source.simulator.overrides", "nosie");
 }
 
+TEST(DaemonConfig, ScenarioFilesAreTakenFromTheConfigsDirectory) {
+  const std::string path =
+      writeConfig("source:\n  simulator:\n    scenario: mine.yaml\n    overrides: [seed=3]\n");
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  std::filesystem::copy_file(kSource + "/config/scenarios/sweep.yaml", dir / "mine.yaml");
+  EXPECT_EQ(loadDaemonConfig(path).source.simulator.scenario, (dir / "mine.yaml").string());
+  std::filesystem::remove(dir / "mine.yaml");
+  EXPECT_THROW(loadDaemonConfig(path), ConfigError);
+}
+
 TEST(DaemonConfig, UnreadableFilesAreConfigErrors) {
   const std::string missing = testing::TempDir() + "/no-such-trocard.yaml";
   try {
@@ -388,7 +398,8 @@ TEST(OdometryOptionsYaml, ReplayMessagesAndValues) {
   };
   EXPECT_EQ(message("min_inliers: 1\nlk.windw: 3\n", ""), "f.yaml:2: lk.windw: unknown option");
   EXPECT_EQ(message("min_inliers: 2.5\n", ""), "f.yaml:1: min_inliers: wrong type");
-  EXPECT_EQ(message("min_inliers: 2.5\n", "odometry."), "f.yaml:1: odometry.min_inliers: wrong type");
+  EXPECT_EQ(message("min_inliers: 2.5\n", "odometry."),
+            "f.yaml:1: odometry.min_inliers: wrong type");
   EXPECT_EQ(message("[1]\n", ""), "f.yaml: expected a map of option: value");
   EXPECT_NE(message("variant: V9\n", "").find("f.yaml:1: variant: unknown variant 'V9'"),
             std::string::npos);

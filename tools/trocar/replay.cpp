@@ -14,7 +14,7 @@
 
 namespace trocar::cli {
 
-/// Odometry options from a YAML file of flat keys (the table: core/odometry/odometry_options_yaml.h).
+/// Odometry options from a YAML file of flat keys (core/odometry/odometry_options_yaml.h).
 void loadOdometryOptions(const std::string& path, OdometryOptions* o) {
   YAML::Node root;
   try {
