@@ -258,7 +258,8 @@ void readReplay(const Field& section, const std::string& file, ReplaySourceConfi
       r->path = f.asString(/*empty_ok=*/true);
       if (r->path.empty()) return true;
       r->path = besideConfig(file, r->path);
-      if (!std::filesystem::is_directory(r->path))
+      std::error_code ec;
+      if (!std::filesystem::is_directory(r->path, ec))
         f.fail("no such sequence directory '" + r->path + "'");
     } else if (k == "realtime") {
       r->realtime = f.asBool();
@@ -467,6 +468,8 @@ DaemonConfig loadDaemonConfig(const std::string& path) {
   DaemonConfig c;
   c.path = path;
   YAML::Node root;
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw ConfigError(path + ": is a directory");
   try {
     root = YAML::LoadFile(path);
   } catch (const YAML::BadFile&) {
@@ -474,6 +477,8 @@ DaemonConfig loadDaemonConfig(const std::string& path) {
     throw ConfigError(path + ": cannot open");
   } catch (const YAML::ParserException& e) {
     throw ConfigError(where(path, e.mark.line + 1) + ": " + e.msg);
+  } catch (const std::exception& e) {  // e.g. a read error after the open succeeded
+    throw ConfigError(path + ": cannot read: " + e.what());
   }
   const Field top(path, "", YAML::Node(), root);
   top.forEachKey([&](const Field& f) {

@@ -371,6 +371,12 @@ TEST(DaemonConfig, UnreadableFilesAreConfigErrors) {
   } catch (const ConfigError& e) {
     EXPECT_EQ(std::string(e.what()), missing + ": cannot open");
   }
+  try {
+    loadDaemonConfig(testing::TempDir());
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("is a directory"), std::string::npos) << e.what();
+  }
   std::string path;
   const std::string e = errorOf("publish:\n  igtl: [1, 2\n", &path);
   EXPECT_EQ(e.rfind(path + ":", 0), 0u) << e;
