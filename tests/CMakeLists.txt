@@ -27,12 +27,19 @@ find_library(OPENIGTLINK_LIBRARY NAMES ${OpenIGTLink_LIBRARIES}
 file(GLOB TROCAR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
 foreach(src ${TROCAR_UNIT_TESTS})
   get_filename_component(name ${src} NAME_WE)
+  # test_daemon*: the daemon's parts, in trocar_daemon (absent while daemon/ has no sources).
+  if(name MATCHES "^test_daemon" AND NOT TARGET trocar_daemon)
+    continue()
+  endif()
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE trocar_core trocar_warnings GTest::gtest_main
                         ${OpenCV_LIBS} yaml-cpp)
   target_compile_definitions(${name} PRIVATE
     TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TROCAR_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  if(name MATCHES "^test_daemon")
+    target_link_libraries(${name} PRIVATE trocar_daemon)
+  endif()
   if(name MATCHES "^test_igtl_")
     target_include_directories(${name} SYSTEM PRIVATE ${OpenIGTLink_INCLUDE_DIRS})
     target_link_libraries(${name} PRIVATE ${OPENIGTLINK_LIBRARY})
@@ -45,3 +52,16 @@ file(GLOB TROCAR_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ben
 add_executable(trocar-bench ${TROCAR_BENCH_SOURCES})
 target_link_libraries(trocar-bench PRIVATE trocar_core trocar_warnings benchmark::benchmark
                       ${OpenCV_LIBS})
+
+# The systemd unit: `systemd-analyze verify` on a copy whose ExecStart is the built trocard, or
+# /bin/true while daemon/main.cpp does not exist (verify needs an existing executable).
+if(TARGET trocard)
+  set(TROCARD_STAND_IN $<TARGET_FILE:trocard>)
+else()
+  set(TROCARD_STAND_IN /bin/true)
+endif()
+add_test(NAME systemd_unit_verify
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/systemd/verify_unit.sh
+                 ${PROJECT_SOURCE_DIR}/systemd/trocard.service ${TROCARD_STAND_IN}
+                 ${CMAKE_CURRENT_BINARY_DIR}/systemd_unit_verify)
+set_tests_properties(systemd_unit_verify PROPERTIES SKIP_RETURN_CODE 77)
