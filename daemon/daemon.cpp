@@ -74,10 +74,11 @@ void Daemon::start() {
   stop_ = false;
   t_start_ = monotonicNs();
   const int64_t now = monotonicNs();
-  hb_source_ = hb_odometry_ = hb_keyframes_ = hb_publisher_ = now;
+  hb_source_ = hb_odometry_ = hb_keyframes_ = hb_publisher_ = hb_matcher_ = now;
   running_ = true;
   odometry_thread_ = std::thread([this] { odometryLoop(); });
   keyframe_thread_ = std::thread([this] { keyframeLoop(); });
+  matcher_thread_ = std::thread([this] { matcherLoop(); });
   if (igtl_) publisher_thread_ = std::thread([this] { publisherLoop(); });
   SourceSinks s{pool_.get(), frames_.get(), sensors_.get(), &doorbell_, &hb_source_};
   source_->start(s);
@@ -91,7 +92,9 @@ void Daemon::stop() {
   doorbell_.ring();
   if (odometry_thread_.joinable()) odometry_thread_.join();
   keyframe_bell_.ring();
+  matcher_bell_.ring();
   if (keyframe_thread_.joinable()) keyframe_thread_.join();
+  if (matcher_thread_.joinable()) matcher_thread_.join();
   if (igtl_) igtl_->wake();
   if (publisher_thread_.joinable()) publisher_thread_.join();
   if (shm_) shm_->close();  // readers see writer_alive = 0; the name is unlinked
@@ -110,7 +113,8 @@ bool Daemon::healthy(int64_t max_age_ns, std::string* stale) const {
     return false;
   };
   return fresh(hb_source_, "source") && fresh(hb_odometry_, "odometry") &&
-         fresh(hb_keyframes_, "keyframes") && (!igtl_ || fresh(hb_publisher_, "publisher"));
+         fresh(hb_keyframes_, "keyframes") && fresh(hb_matcher_, "matcher") &&
+         (!igtl_ || fresh(hb_publisher_, "publisher"));
 }
 
 void Daemon::publish(const OdometryEstimate& e) {
@@ -175,10 +179,12 @@ void Daemon::odometryLoop() {
                            (source_->live() && monotonicNs() - f.t_ns > kImuWaitNs);
       if (ready || give_up) {
         if (!ready) without_imu_.fetch_add(1, std::memory_order_relaxed);
+        const int64_t t_begin = monotonicNs();
         const OdometryEstimate e = odometry_->track(f);
+        step_.add(monotonicNs() - t_begin);
         publish(e);
         if (e.keyframe) {
-          odometry_->completeKeyframe(f);
+          matcher_bell_.ring();  // the keyframe's stereo matching runs on the matcher thread
           KeyframeMsg k{kf_sent_.load(std::memory_order_relaxed), e.t_ns, e.T_w_c,
                         static_cast<int>(e.status), e.tracked, e.p_w_trocar};
           if (keyframes_->try_push(k)) kf_sent_.fetch_add(1, std::memory_order_relaxed);
@@ -195,6 +201,17 @@ void Daemon::odometryLoop() {
     doorbell_.wait(bell, have ? 2'000'000 : kIdleWaitNs);
   }
   drained_ = true;
+}
+
+void Daemon::matcherLoop() {
+  // Normal scheduling: new landmarks should not wait behind background work.
+  for (;;) {
+    const uint32_t bell = matcher_bell_.value();
+    hb_matcher_.store(monotonicNs(), std::memory_order_relaxed);
+    odometry_->runKeyframeJob();
+    if (drained_) break;
+    matcher_bell_.wait(bell, kIdleWaitNs);
+  }
 }
 
 void Daemon::keyframeLoop() {
@@ -257,6 +274,8 @@ DaemonStats Daemon::stats() const {
   s.latency_median_ms = latency_.quantileMs(0.5);
   s.latency_p99_ms = latency_.quantileMs(0.99);
   s.latency_max_ms = latency_.maxMs();
+  s.step_median_ms = step_.quantileMs(0.5);
+  s.step_p99_ms = step_.quantileMs(0.99);
   const int64_t now = monotonicNs();
   s.seconds = t_start_ ? (now - t_start_) * 1e-9 : 0;
   // Rate over the interval since the previous call (at least 0.5 s).

@@ -1,9 +1,10 @@
 #pragma once
 // trocard's wiring (DESIGN.md §6): a source thread fills the frame pool / frame ring and the
 // sensor ring; the real-time odometry thread drains them, runs Odometry::track(), publishes the
-// pose (shared memory, UDP, the OpenIGTLink server's queue), then completes a keyframe and
-// hands it to the low-priority keyframe thread; a low-priority publisher thread serves the TCP
-// clients. Rings are the only coupling between threads; nothing on the odometry thread
+// pose (shared memory, UDP, the OpenIGTLink server's queue) and, on a keyframe, wakes the
+// matcher thread (the keyframe's ORB stereo matching, off the real-time path) and hands the
+// keyframe to the low-priority keyframe thread (the optimiser's seam); a low-priority publisher
+// thread serves the TCP clients. Rings are the only coupling between threads; nothing on the odometry thread
 // allocates, locks or blocks once warmed up (its waits are futex waits for new input).
 #include <atomic>
 #include <memory>
@@ -36,6 +37,7 @@ struct DaemonStats {
   uint64_t shm_published = 0, udp_sent = 0, udp_errors = 0, igtl_published = 0,
            igtl_queue_full = 0, igtl_clients = 0, igtl_refused = 0, igtl_dropped = 0;
   double latency_median_ms = 0, latency_p99_ms = 0, latency_max_ms = 0;
+  double step_median_ms = 0, step_p99_ms = 0;  ///< Odometry::track() alone
   double rate_hz = 0;  ///< poses per second over the last status interval
   int last_status = 0;
   double seconds = 0;  ///< since start
@@ -87,6 +89,7 @@ class Daemon {
   };
   void odometryLoop();
   void keyframeLoop();
+  void matcherLoop();
   void publisherLoop();
   void publish(const struct OdometryEstimate& e);
 
@@ -98,7 +101,7 @@ class Daemon {
   std::unique_ptr<KeyframeRing> keyframes_;
   CorrectionMailbox corrections_;
   KeyframeRecorder recorder_;
-  Doorbell doorbell_, keyframe_bell_;
+  Doorbell doorbell_, keyframe_bell_, matcher_bell_;
   std::unique_ptr<Odometry> odometry_;
   std::unique_ptr<PoseShmWriter> shm_;
   std::unique_ptr<UdpPublisher> udp_;
@@ -106,10 +109,11 @@ class Daemon {
   std::unique_ptr<IgtlClock> clock_;
   std::vector<PoseRecord> poses_;  ///< preallocated: the run's trajectory
   std::atomic<size_t> pose_count_{0};
-  LatencyHistogram latency_;
-  std::thread odometry_thread_, keyframe_thread_, publisher_thread_;
+  LatencyHistogram latency_, step_;
+  std::thread odometry_thread_, keyframe_thread_, matcher_thread_, publisher_thread_;
   std::atomic<bool> stop_{false}, running_{false}, drained_{false};
-  std::atomic<int64_t> hb_source_{0}, hb_odometry_{0}, hb_keyframes_{0}, hb_publisher_{0};
+  std::atomic<int64_t> hb_source_{0}, hb_odometry_{0}, hb_keyframes_{0}, hb_publisher_{0},
+      hb_matcher_{0};
   std::atomic<uint64_t> processed_{0}, without_imu_{0}, kf_sent_{0}, corrections_seen_{0};
   std::atomic<uint64_t> status_count_[4] = {};
   std::atomic<int> last_status_{0};

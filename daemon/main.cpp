@@ -62,6 +62,7 @@ void printSummary(const Daemon& d) {
               static_cast<unsigned long long>(s.status[3]));
   std::printf("  latency        frame stamp -> pose in shared memory: p50 %.2f, p99 %.2f, max %.2f ms\n",
               s.latency_median_ms, s.latency_p99_ms, s.latency_max_ms);
+  std::printf("  odometry step  track(): p50 %.2f, p99 %.2f ms\n", s.step_median_ms, s.step_p99_ms);
   std::printf("  published      shm %llu, udp %llu (errors %llu), igtl %llu (queue full %llu)\n",
               static_cast<unsigned long long>(s.shm_published),
               static_cast<unsigned long long>(s.udp_sent),

@@ -120,7 +120,8 @@ struct LkTracker::State {
     std::vector<Level> levels;   // [0] the tracked level
     std::vector<Level> skipped;  // full-resolution side of the tracked level (> 1 halving)
   };
-  Pyramid prev, cur;
+  Pyramid prev, cur, kf;
+  bool have_kf = false;
   int count = 0;
   int width = 0, height = 0;  // pushed image size
   int down = 0;               // halvings to the tracked level
@@ -158,7 +159,10 @@ ImageU8 LkTracker::trackedImage() const {
   return im;
 }
 
-void LkTracker::reset() { s_->count = 0; }
+void LkTracker::reset() {
+  s_->count = 0;
+  s_->have_kf = false;
+}
 
 bool LkTracker::push(const ImageU8& image) {
   if (image.empty()) return false;
@@ -299,13 +303,50 @@ constexpr auto kTrack = trackTable(std::make_integer_sequence<int, (kMaxWindow -
 
 }  // namespace
 
+void LkTracker::saveKeyframe() {
+  if (s_->count == 0) return;
+  s_->kf.levels = s_->cur.levels;  // same sizes after the first: buffers are reused
+  s_->have_kf = true;
+}
+
+bool LkTracker::hasKeyframe() const { return s_->have_kf; }
+
+ImageU8 LkTracker::keyframeImage() const {
+  ImageU8 im;
+  if (!s_->have_kf) return im;
+  Level& L = s_->kf.levels[0];
+  im.width = L.w;
+  im.height = L.h;
+  im.stride = L.stride;
+  im.data = L.row(0);
+  return im;
+}
+
 void LkTracker::track(const std::vector<Eigen::Vector2f>& pts_prev,
                       std::vector<Eigen::Vector2f>* pts_cur, std::vector<uint8_t>* status) {
+  if (pts_cur->size() != pts_prev.size()) *pts_cur = pts_prev;
+  status->assign(pts_prev.size(), 0);
+  if (s_->count < 2) return;
+  trackBetween(false, pts_prev, pts_cur, status);
+}
+
+void LkTracker::trackFromKeyframe(const std::vector<Eigen::Vector2f>& pts_kf,
+                                  std::vector<Eigen::Vector2f>* pts_cur,
+                                  std::vector<uint8_t>* status) {
+  if (pts_cur->size() != pts_kf.size()) *pts_cur = pts_kf;
+  status->assign(pts_kf.size(), 0);
+  if (!s_->have_kf || s_->count < 1 || s_->kf.levels[0].w != s_->cur.levels[0].w ||
+      s_->kf.levels[0].h != s_->cur.levels[0].h)
+    return;
+  trackBetween(true, pts_kf, pts_cur, status);
+}
+
+void LkTracker::trackBetween(bool from_keyframe, const std::vector<Eigen::Vector2f>& pts_prev,
+                             std::vector<Eigen::Vector2f>* pts_cur, std::vector<uint8_t>* status) {
   const size_t n = pts_prev.size();
-  if (pts_cur->size() != n) *pts_cur = pts_prev;
-  status->assign(n, 0);
-  if (n == 0 || s_->count < 2) return;
+  if (n == 0) return;
   const State& s = *s_;
+  const State::Pyramid& from = from_keyframe ? s.kf : s.prev;
   const TrackFn trackOne = kTrack[static_cast<size_t>((opt_.window - 5) / 2)];
   const TrackParams p{opt_.max_iterations, static_cast<float>(opt_.epsilon),
                       static_cast<float>(opt_.min_contrast), static_cast<float>(opt_.min_eig),
@@ -319,12 +360,12 @@ void LkTracker::track(const std::vector<Eigen::Vector2f>& pts_prev,
     const Eigen::Vector2f x0 = (pts_prev[i] + half) * inv_k - half;
     const Eigen::Vector2f pred = ((*pts_cur)[i] - pts_prev[i]) * inv_k;
     Eigen::Vector2f fwd = pred;
-    if (!trackOne(s.prev.levels, s.cur.levels, x0, &fwd, p)) continue;
+    if (!trackOne(from.levels, s.cur.levels, x0, &fwd, p)) continue;
     // Backward, started at the tracked position minus the *predicted* flow, so that it faces the
     // same prediction error as the forward pass. Started at pts_prev (tracked minus tracked flow)
     // it would begin at the answer, and a forward pass caught in a wrong minimum would pass.
     Eigen::Vector2f bwd = -pred;
-    if (!trackOne(s.cur.levels, s.prev.levels, x0 + fwd, &bwd, p)) continue;
+    if (!trackOne(s.cur.levels, from.levels, x0 + fwd, &bwd, p)) continue;
     const Eigen::Vector2f u = (x0 + fwd + half) * k - half;
     const bool inside = u.x() >= -0.5f && u.y() >= -0.5f && u.x() < xmax && u.y() < ymax;
     if (!inside || (fwd + bwd).squaredNorm() >= fb2) continue;

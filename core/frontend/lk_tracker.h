@@ -64,7 +64,17 @@ class LkTracker {
   void track(const std::vector<Eigen::Vector2f>& pts_prev, std::vector<Eigen::Vector2f>* pts_cur,
              std::vector<uint8_t>* status);
 
-  /// Forgets both images (e.g. after an occlusion); the next push starts a new sequence.
+  /// Keeps a copy of the current image's pyramid as the keyframe (allocates only the first
+  /// time): new landmarks found on it are tracked from it into a later image.
+  void saveKeyframe();
+  bool hasKeyframe() const;
+  /// The saved keyframe at the tracked level (valid until the next saveKeyframe or reset).
+  ImageU8 keyframeImage() const;
+  /// As track(), from the saved keyframe instead of the previous image (status 0 without one).
+  void trackFromKeyframe(const std::vector<Eigen::Vector2f>& pts_kf,
+                         std::vector<Eigen::Vector2f>* pts_cur, std::vector<uint8_t>* status);
+
+  /// Forgets the images and the keyframe; the next push starts a new sequence.
   void reset();
 
   /// Number of images held (0, 1 or 2).
@@ -80,6 +90,8 @@ class LkTracker {
 
  private:
   struct State;
+  void trackBetween(bool from_keyframe, const std::vector<Eigen::Vector2f>& pts_prev,
+                    std::vector<Eigen::Vector2f>* pts_cur, std::vector<uint8_t>* status);
   LkOptions opt_;
   std::unique_ptr<State> s_;
 };

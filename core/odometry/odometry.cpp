@@ -1,6 +1,7 @@
 #include "core/odometry/odometry.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 
@@ -59,11 +60,27 @@ struct Odometry::Scratch {
   std::vector<Eigen::Vector3d> p_w;
   std::vector<Eigen::Vector2d> x_n;
   std::vector<Observation> obs;
+  std::vector<Eigen::Vector2f> kf_u0, kf_u1, new_u0, new_u1;  // merging a keyframe
+  std::vector<uint8_t> new_st0, new_st1;
   explicit Scratch(size_t n) {
+    for (auto* v : {&kf_u0, &kf_u1, &new_u0, &new_u1}) v->reserve(n);
+    new_st0.reserve(n), new_st1.reserve(n);
     prev.reserve(n), cur.reserve(n), idx.reserve(n), pidx.reserve(n), who.reserve(2 * n);
     status.reserve(n), in.reserve(n), good.reserve(2 * n), keep.reserve(n);
     p_w.reserve(n), x_n.reserve(n), obs.reserve(2 * n);
   }
+};
+
+// A keyframe's stereo matching, handed from track() to runKeyframeJob() (possibly another
+// thread) and back. The state is the only shared word: the odometry thread writes the job and
+// the LK keyframe pyramids only while kIdle, the matcher only while kRunning.
+struct Odometry::KeyframeJob {
+  enum State { kIdle, kRequested, kRunning, kDone };
+  std::atomic<int> state{kIdle};
+  int64_t t_ns = 0;
+  SE3d T_c_w;
+  std::vector<Eigen::Vector2d> occupied;  // live landmarks, tracked-level pixels
+  std::vector<StereoPoint> points;        // written by the matcher
 };
 
 // General PnP-RANSAC (OpenCV; allocates) for the frames without a gyro rotation. Fills
@@ -106,7 +123,10 @@ Odometry::Odometry(const SequenceCalibration& calib, const OdometryOptions& o)
       refiner_(calib.rig, o.refine),
       trocar_est_(calib.constraint, o.trocar),
       pnp_({.iterations = o.ransac_iterations, .threshold = o.ransac_px / calib.rig.cam0.fx}),
-      scratch_(std::make_unique<Scratch>(static_cast<size_t>(std::max(o.max_landmarks, 1)))) {
+      scratch_(std::make_unique<Scratch>(
+          static_cast<size_t>(std::max({o.max_landmarks, o.stereo.max_features, 1})))),
+      job_(std::make_unique<KeyframeJob>()) {
+  job_->occupied.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
   gyro_.setMaxExtrapolation(o.max_gyro_extrapolation_ns);
   lms_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
   pnp_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
@@ -182,16 +202,26 @@ bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
 
 OdometryEstimate Odometry::process(const StereoFrame& f) {
   const OdometryEstimate e = track(f);
-  if (e.keyframe) completeKeyframe(f);
+  if (e.keyframe) runKeyframeJob();
   return e;
 }
 
-void Odometry::completeKeyframe(const StereoFrame& f) {
-  if (!pending_kf_ || f.t_ns != pending_kf_t_) return;
-  pending_kf_ = false;
-  if (usesVision()) addKeyframe(f, pending_kf_T_);  // also when degraded: new landmarks let
-                                                      // vision take over again
-  if (pending_kf_line_) trocar_est_.add(pending_kf_T_.inverse());
+bool Odometry::keyframeJobRequested() const {
+  return job_->state.load(std::memory_order_acquire) == KeyframeJob::kRequested;
+}
+
+bool Odometry::runKeyframeJob() {
+  int expected = KeyframeJob::kRequested;
+  if (!job_->state.compare_exchange_strong(expected, KeyframeJob::kRunning,
+                                           std::memory_order_acq_rel))
+    return false;
+  // Matched on the level LK tracks (at 1080p the half-resolution images its pyramid holds): a
+  // quarter of the pixels for FAST and ORB; the sub-pixel stereo refinement keeps the depth
+  // error within what the tracking level can use anyway.
+  job_->points = matcher_->match(lk_[0]->keyframeImage(), lk_[1]->keyframeImage(),
+                                 job_->occupied);
+  job_->state.store(KeyframeJob::kDone, std::memory_order_release);
+  return true;
 }
 
 OdometryEstimate Odometry::track(const StereoFrame& f) {
@@ -276,6 +306,8 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
     lms_.erase(std::remove_if(lms_.begin(), lms_.end(),
                               [](const Landmark& l) { return !l.seen[0] && !l.seen[1]; }),
                lms_.end());
+    if (ok0 && ok1 && job_->state.load(std::memory_order_acquire) == KeyframeJob::kDone)
+      mergeKeyframe(T_pred);
     // 3. PnP in RANSAC on the left eye. With the gyro, the rotation is the prediction's and
     // RANSAC searches the translation only (KnownRotationPnp); without it (V2, a gyro gap),
     // OpenCV's general PnP-RANSAC, initialised by the previous pose.
@@ -350,9 +382,12 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
   // 4. Keyframes.
   const double since_kf = (t - t_kf_) * 1e-9;
   const double rot_kf = (T.so3() * T_c_w_kf_.so3().inverse()).log().norm();
-  out.keyframe = usesVision() && (static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
-                                  since_kf > opt_.keyframe_max_interval_s ||
-                                  rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
+  // One keyframe at a time: the next is decided once the last one's landmarks are in.
+  out.keyframe = usesVision() &&
+                 job_->state.load(std::memory_order_acquire) == KeyframeJob::kIdle &&
+                 (static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
+                  since_kf > opt_.keyframe_max_interval_s ||
+                  rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
   if (out.keyframe)
     deferKeyframe(t, T, opt_.variant == Variant::kV4 && status == TrackingStatus::kTracking);
 
@@ -371,43 +406,69 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
 }
 
 void Odometry::deferKeyframe(int64_t t, const SE3d& T_c_w, bool shaft_line) {
-  pending_kf_ = true;
-  pending_kf_t_ = t;
-  pending_kf_T_ = T_c_w;
-  pending_kf_line_ = shaft_line;
-  // The keyframe policy's clocks start now, whether or not completeKeyframe() follows.
+  // The keyframe policy's clocks start now.
   t_kf_ = t;
   T_c_w_kf_ = T_c_w;
+  if (shaft_line) trocar_est_.add(T_c_w.inverse());
+  if (!usesVision()) return;
+  lk_[0]->saveKeyframe();
+  lk_[1]->saveKeyframe();
+  KeyframeJob& j = *job_;
+  j.t_ns = t;
+  j.T_c_w = T_c_w;
+  j.occupied.clear();
+  const float inv_k = 1.0f / static_cast<float>(1 << down_);
+  for (const Landmark& l : lms_)
+    if (l.seen[0]) j.occupied.push_back(((l.u[0].array() + 0.5f) * inv_k - 0.5f).cast<double>());
+  j.state.store(KeyframeJob::kRequested, std::memory_order_release);
 }
 
-void Odometry::addKeyframe(const StereoFrame& f, const SE3d& T_c_w) {
-  // Keyframes are matched on the level LK tracks (at 1080p the half-resolution images its
-  // pyramid already holds): a quarter of the pixels for FAST and ORB, and the sub-pixel stereo
-  // refinement keeps the depth error within what the tracking level can use anyway.
-  const float k = static_cast<float>(1 << down_), inv_k = 1.0f / k;
-  const auto toLevel = [&](const Eigen::Vector2f& u) { return (u.array() + 0.5f) * inv_k - 0.5f; };
+void Odometry::mergeKeyframe(const SE3d& T_pred) {
+  // The keyframe's stereo points, tracked from the keyframe's images into the current ones
+  // (their predicted projections as the initial flow). In process() that is the next frame;
+  // in the daemon, whichever frame runs when the matching thread is done.
+  KeyframeJob& j = *job_;
+  Scratch& sc = *scratch_;
+  const SE3d T_w_kf = j.T_c_w.inverse();
+  const SE3d T_c1_w = calib_.rig.T_c0_c1.inverse() * T_pred;
+  const double k = static_cast<double>(1 << down_);
   const auto toFull = [&](const Eigen::Vector2d& x) {
-    return ((x.array() + 0.5) * static_cast<double>(k) - 0.5).matrix().cast<float>();
+    return ((x.array() + 0.5) * k - 0.5).matrix().cast<float>();
   };
-  std::vector<Eigen::Vector2d> occupied;
-  for (const Landmark& l : lms_)
-    if (l.seen[0]) occupied.push_back(toLevel(l.u[0]).matrix().cast<double>());
-  const ImageU8 left = down_ ? lk_[0]->trackedImage() : f.left;
-  const ImageU8 right = down_ ? lk_[1]->trackedImage() : f.right;
-  const std::vector<StereoPoint> pts = matcher_->match(left, right, occupied);
-  const SE3d T_w_c = T_c_w.inverse();
-  for (const StereoPoint& p : pts) {
-    if (static_cast<int>(lms_.size()) >= opt_.max_landmarks) break;
+  const size_t room = static_cast<size_t>(std::max(0, opt_.max_landmarks - static_cast<int>(lms_.size())));
+  const size_t n = std::min(j.points.size(), room);
+  for (int eye = 0; eye < 2; ++eye) {
+    std::vector<Eigen::Vector2f>& from = eye == 0 ? sc.kf_u0 : sc.kf_u1;
+    std::vector<Eigen::Vector2f>& to = eye == 0 ? sc.new_u0 : sc.new_u1;
+    std::vector<uint8_t>& st = eye == 0 ? sc.new_st0 : sc.new_st1;
+    const PinholeRadtan& cam = eye == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
+    const SE3d& Tk = eye == 0 ? T_pred : T_c1_w;
+    from.clear();
+    to.clear();
+    for (size_t i = 0; i < n; ++i) {
+      const StereoPoint& p = j.points[i];
+      from.push_back(toFull(eye == 0 ? p.u0 : p.u1));
+      Eigen::Vector2d u;
+      if (!cam.project(Tk * (T_w_kf * p.p_c0), &u, nullptr)) u = from.back().cast<double>();
+      to.push_back(u.cast<float>());
+    }
+    lk_[eye]->trackFromKeyframe(from, &to, &st);
+  }
+  for (size_t i = 0; i < n; ++i) {
+    if (!sc.new_st0[i] && !sc.new_st1[i]) continue;
+    const StereoPoint& p = j.points[i];
     Landmark l;
     l.x_c = p.p_c0;
-    l.p_w = T_w_c * p.p_c0;
+    l.p_w = T_w_kf * p.p_c0;
     l.anchor = keyframes_;
-    l.u[0] = toFull(p.u0);
-    l.u[1] = toFull(p.u1);
-    l.seen[0] = l.seen[1] = true;
+    l.u[0] = sc.new_u0[i];
+    l.u[1] = sc.new_u1[i];
+    l.seen[0] = sc.new_st0[i] != 0;
+    l.seen[1] = sc.new_st1[i] != 0;
     lms_.push_back(l);
   }
   ++keyframes_;
+  j.state.store(KeyframeJob::kIdle, std::memory_order_release);
 }
 
 }  // namespace trocar

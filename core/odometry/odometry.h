@@ -86,16 +86,18 @@ class Odometry {
   /// True when the data frame t_ns needs has arrived: IMU samples up to t_ns (true time) for the
   /// variants that use them, and before initialisation the IR pose of t_ns if one is expected.
   bool ready(int64_t t_ns) const;
-  /// track(frame), then completeKeyframe(frame) if it asked for one.
+  /// track(frame), then runKeyframeJob() if it asked for a keyframe: everything synchronous.
   OdometryEstimate process(const StereoFrame& frame);
-  /// The per-frame step (Algorithm 1 lines 2-5): the pose of `frame`. When the estimate says
-  /// `keyframe`, the keyframe's work (stereo matching, new landmarks, V4's shaft line) is left
-  /// to completeKeyframe(frame), so a real-time caller can publish the pose first. Skipping
-  /// completeKeyframe() skips that keyframe's new landmarks, nothing else.
+  /// The per-frame step (Algorithm 1 lines 2-5): the pose of `frame`. On a keyframe it keeps
+  /// the frame's LK pyramids and requests the keyframe's stereo matching (Algorithm 1 lines
+  /// 6-7), which runKeyframeJob() does — on another thread in the daemon, so the real-time
+  /// path never waits for ORB. A later track() tracks the new points from the keyframe into
+  /// its frame and adds them as landmarks; until then no further keyframe is requested.
   OdometryEstimate track(const StereoFrame& frame);
-  /// Completes the keyframe the last track() decided on; `frame` must be that frame, still
-  /// valid (at resolutions LK downsamples, only its pyramid is used). No-op otherwise.
-  void completeKeyframe(const StereoFrame& frame);
+  /// Runs a requested keyframe's stereo matching. Safe to call from one other thread while
+  /// track() runs; returns false if nothing was requested.
+  bool runKeyframeJob();
+  bool keyframeJobRequested() const;
 
  private:
   struct Landmark {
@@ -108,8 +110,9 @@ class Odometry {
   struct Scratch;
   bool initialise(int64_t t, SE3d* T_c_w);
   bool generalPnp(const SE3d& T_init, SE3d* T_pnp);
-  void addKeyframe(const StereoFrame& f, const SE3d& T_c_w);
+  struct KeyframeJob;
   void deferKeyframe(int64_t t, const SE3d& T_c_w, bool shaft_line);
+  void mergeKeyframe(const SE3d& T_pred);
   bool usesImu() const { return opt_.variant != Variant::kV2; }
   bool usesVision() const { return opt_.variant != Variant::kV1; }
   bool trocarKnown() const;
@@ -133,9 +136,7 @@ class Odometry {
   SE3d T_c_w_prev_, T_c_w_kf_;
   SO3d R_att_c_w_;  ///< gyro-only attitude since initialisation (variant V1's rotation)
   int keyframes_ = 0;
-  bool pending_kf_ = false, pending_kf_line_ = false;
-  int64_t pending_kf_t_ = 0;
-  SE3d pending_kf_T_;
+  std::unique_ptr<KeyframeJob> job_;
 };
 
 }  // namespace trocar
