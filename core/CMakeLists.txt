@@ -34,5 +34,11 @@ target_sources(trocar_core PRIVATE ${TROCAR_SCENARIOS_CPP})
 # patch sums may be reassociated (vectorised reductions; same binary, same result).
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/sim/renderer.cpp PROPERTIES
   COMPILE_OPTIONS "-O3;-fno-math-errno;-fno-trapping-math")
+set(TROCAR_LK_FLAGS -O3 -fno-math-errno -fno-trapping-math -fno-signed-zeros -fassociative-math)
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/frontend/lk_tracker.cpp PROPERTIES
-  COMPILE_OPTIONS "-O3;-fno-math-errno;-fno-trapping-math;-fno-signed-zeros;-fassociative-math")
+  COMPILE_OPTIONS "${TROCAR_LK_FLAGS}")
+# The same kernel for AVX2+FMA, picked at run time by CPUID (the baseline build stays x86-64).
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/frontend/lk_tracker_avx2.cpp PROPERTIES
+    COMPILE_OPTIONS "${TROCAR_LK_FLAGS};-mavx2;-mfma")
+endif()

@@ -1,5 +1,7 @@
 #include "core/frontend/lk_tracker.h"
 
+#include "core/frontend/lk_kernels.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -16,7 +18,7 @@ namespace trocar {
 
 namespace {
 
-constexpr int kMaxWindow = 31;
+using lk::kMaxWindow;
 
 // One pyramid level with a replicated border, so that patches near the edge sample unchecked.
 struct Level {
@@ -80,39 +82,6 @@ void halve(const uint8_t* src, ptrdiff_t src_stride, int src_w, int src_h, Level
   }
 }
 
-// Bilinear samples of the n x n patch whose top-left sample is at (x, y), level coordinates.
-// One sub-pixel offset for the whole patch, so the four weights are constant. False if the
-// patch leaves the padded level.
-template <int n>
-bool sample(const Level& L, float x, float y, float* __restrict out) {
-  const float fx = std::floor(x), fy = std::floor(y);
-  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
-  if (ix < -L.pad || iy < -L.pad || ix + n + 1 > L.w + L.pad || iy + n + 1 > L.h + L.pad)
-    return false;
-  const float ax = x - fx, ay = y - fy;
-  const float w00 = (1 - ax) * (1 - ay), w01 = ax * (1 - ay), w10 = (1 - ax) * ay, w11 = ax * ay;
-  for (int r = 0; r < n; ++r) {
-    const uint8_t* a = L.row(iy + r) + ix;
-    const uint8_t* b = a + L.stride;
-    float* __restrict o = out + r * n;
-    for (int c = 0; c < n; ++c)
-      o[c] = w00 * a[c] + w01 * a[c + 1] + w10 * b[c] + w11 * b[c + 1];
-  }
-  return true;
-}
-
-// Mean and 1 / standard deviation of n values; the standard deviation itself in *sd.
-template <int n>
-void moments(const float* __restrict v, float* mean, float* sd) {
-  float s = 0;
-  for (int i = 0; i < n; ++i) s += v[i];
-  const float m = s / static_cast<float>(n);
-  float q = 0;
-  for (int i = 0; i < n; ++i) q += (v[i] - m) * (v[i] - m);
-  *mean = m;
-  *sd = std::sqrt(q / static_cast<float>(n));
-}
-
 }  // namespace
 
 struct LkTracker::State {
@@ -126,6 +95,26 @@ struct LkTracker::State {
   int width = 0, height = 0;  // pushed image size
   int down = 0;               // halvings to the tracked level
 };
+
+namespace {
+
+// The ISA this machine runs the kernel with: AVX2+FMA where the CPU has it and the build made
+// the kernel (x86-64), the baseline otherwise.
+const lk::TrackFn* kernelTable(bool allow_avx2, const char** name) {
+#if defined(__x86_64__) || defined(__i386__)
+  static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+  static const bool avx2 = false;
+#endif
+  if (allow_avx2 && avx2 && lk::trackTableAvx2()) {
+    if (name) *name = "avx2";
+    return lk::trackTableAvx2();
+  }
+  if (name) *name = "baseline";
+  return lk::trackTableBaseline();
+}
+
+}  // namespace
 
 LkTracker::LkTracker(const LkOptions& o) : opt_(o), s_(std::make_unique<State>()) {
   if (opt_.window < 5 || opt_.window > kMaxWindow || opt_.window % 2 == 0)
@@ -141,6 +130,12 @@ LkTracker::~LkTracker() = default;
 
 int LkTracker::imageCount() const { return s_->count; }
 int LkTracker::trackedLevel() const { return s_->down; }
+
+const char* LkTracker::kernel() const {
+  const char* name = "";
+  kernelTable(opt_.allow_avx2, &name);
+  return name;
+}
 
 int LkTracker::trackedLevelFor(int width, int max_width) {
   int down = 0;
@@ -207,102 +202,6 @@ bool LkTracker::push(const ImageU8& image) {
   return true;
 }
 
-namespace {
-
-struct TrackParams {
-  int iterations;
-  float epsilon, min_contrast, min_eig, min_ncc;
-};
-
-// Tracks the point x0 (tracked-level coordinates) of pyramid `from` into `to`; *flow (same
-// coordinates) is the initial flow on input and the result on output. Inverse compositional:
-// the normalised template T and its gradients g are fixed per level; each iteration samples the
-// current patch I at x + h, normalises it, and h -= H^-1 sum g (I - T).
-template <int W>
-bool trackPoint(const std::vector<Level>& from, const std::vector<Level>& to,
-                const Eigen::Vector2f& x0, Eigen::Vector2f* flow, const TrackParams& p) {
-  constexpr int n = W * W, S = W + 2;
-  const float r = static_cast<float>(W / 2);
-  alignas(32) float T2[S * S], T[n], Gx[n], Gy[n], I[n];
-  const int top = static_cast<int>(from.size()) - 1;
-  Eigen::Vector2f h = *flow / static_cast<float>(1 << top);
-  for (int l = top; l >= 0; --l) {
-    const float s = 1.0f / static_cast<float>(1 << l);
-    const float xl = (x0.x() + 0.5f) * s - 0.5f, yl = (x0.y() + 0.5f) * s - 0.5f;
-    if (!sample<S>(from[static_cast<size_t>(l)], xl - r - 1, yl - r - 1, T2)) return false;
-    for (int y = 0; y < W; ++y) {
-      const float* c = T2 + (y + 1) * S + 1;
-      for (int x = 0; x < W; ++x) {
-        T[y * W + x] = c[x];
-        Gx[y * W + x] = 0.5f * (c[x + 1] - c[x - 1]);
-        Gy[y * W + x] = 0.5f * (c[x + S] - c[x - S]);
-      }
-    }
-    float mt, sdt;
-    moments<n>(T, &mt, &sdt);
-    const bool finest = l == 0;
-    if (sdt < (finest ? p.min_contrast : 1e-3f)) {
-      if (finest) return false;
-      h *= 2.0f;  // a flat coarse patch says nothing: keep the guess
-      continue;
-    }
-    const float inv = 1.0f / sdt;
-    float hxx = 0, hxy = 0, hyy = 0;
-    for (int i = 0; i < n; ++i) {
-      T[i] = (T[i] - mt) * inv;
-      Gx[i] *= inv;
-      Gy[i] *= inv;
-      hxx += Gx[i] * Gx[i];
-      hxy += Gx[i] * Gy[i];
-      hyy += Gy[i] * Gy[i];
-    }
-    const float tr = 0.5f * (hxx + hyy);
-    const float lmin = tr - std::sqrt(std::max(0.0f, tr * tr - (hxx * hyy - hxy * hxy)));
-    if (lmin / static_cast<float>(n) < (finest ? p.min_eig : 1e-6f)) {
-      if (finest) return false;
-      h *= 2.0f;
-      continue;
-    }
-    const float det = hxx * hyy - hxy * hxy;
-    float ncc = 0;
-    for (int it = 0; it < p.iterations; ++it) {
-      if (!sample<W>(to[static_cast<size_t>(l)], xl + h.x() - r, yl + h.y() - r, I)) return false;
-      float mi, sdi;
-      moments<n>(I, &mi, &sdi);
-      if (sdi < 1e-3f) return false;
-      const float invi = 1.0f / sdi;
-      float bx = 0, by = 0, ee = 0;
-      for (int i = 0; i < n; ++i) {
-        const float e = (I[i] - mi) * invi - T[i];
-        bx += Gx[i] * e;
-        by += Gy[i] * e;
-        ee += e * e;
-      }
-      ncc = 1.0f - 0.5f * ee / static_cast<float>(n);  // |a - b|^2 = 2 n (1 - ncc), unit patches
-      const Eigen::Vector2f d((hyy * bx - hxy * by) / det, (hxx * by - hxy * bx) / det);
-      h -= d;
-      if (d.squaredNorm() < p.epsilon * p.epsilon) break;
-    }
-    if (finest && ncc < p.min_ncc) return false;  // converged, but to a different patch
-    if (l > 0) h *= 2.0f;
-  }
-  *flow = h;
-  return true;
-}
-
-using TrackFn = bool (*)(const std::vector<Level>&, const std::vector<Level>&,
-                        const Eigen::Vector2f&, Eigen::Vector2f*, const TrackParams&);
-
-// The window is a compile-time constant in the inner loops (they unroll and vectorise); one
-// instantiation per odd window 5..31, chosen once per track() call.
-template <int... k>
-constexpr std::array<TrackFn, sizeof...(k)> trackTable(std::integer_sequence<int, k...>) {
-  return {&trackPoint<2 * k + 5>...};
-}
-constexpr auto kTrack = trackTable(std::make_integer_sequence<int, (kMaxWindow - 5) / 2 + 1>());
-
-}  // namespace
-
 void LkTracker::saveKeyframe() {
   if (s_->count == 0) return;
   s_->kf.levels = s_->cur.levels;  // same sizes after the first: buffers are reused
@@ -347,8 +246,15 @@ void LkTracker::trackBetween(bool from_keyframe, const std::vector<Eigen::Vector
   if (n == 0) return;
   const State& s = *s_;
   const State::Pyramid& from = from_keyframe ? s.kf : s.prev;
-  const TrackFn trackOne = kTrack[static_cast<size_t>((opt_.window - 5) / 2)];
-  const TrackParams p{opt_.max_iterations, static_cast<float>(opt_.epsilon),
+  const lk::TrackFn trackOne = kernelTable(opt_.allow_avx2, nullptr)[(opt_.window - 5) / 2];
+  const int top = static_cast<int>(s.cur.levels.size()) - 1;
+  lk::LevelView vf[lk::kMaxLevels], vc[lk::kMaxLevels];
+  for (int l = 0; l <= top; ++l) {
+    const Level &a = from.levels[static_cast<size_t>(l)], &b = s.cur.levels[static_cast<size_t>(l)];
+    vf[l] = {a.row(0), a.w, a.h, a.pad, a.stride};
+    vc[l] = {b.row(0), b.w, b.h, b.pad, b.stride};
+  }
+  const lk::TrackParams p{opt_.max_iterations, static_cast<float>(opt_.epsilon),
                       static_cast<float>(opt_.min_contrast), static_cast<float>(opt_.min_eig),
                       static_cast<float>(opt_.min_ncc)};
   // Full-resolution u <-> tracked level x: x = (u + 0.5) / 2^down - 0.5.
@@ -360,12 +266,13 @@ void LkTracker::trackBetween(bool from_keyframe, const std::vector<Eigen::Vector
     const Eigen::Vector2f x0 = (pts_prev[i] + half) * inv_k - half;
     const Eigen::Vector2f pred = ((*pts_cur)[i] - pts_prev[i]) * inv_k;
     Eigen::Vector2f fwd = pred;
-    if (!trackOne(from.levels, s.cur.levels, x0, &fwd, p)) continue;
+    if (!trackOne(vf, vc, top, x0.x(), x0.y(), &fwd.x(), &fwd.y(), p)) continue;
     // Backward, started at the tracked position minus the *predicted* flow, so that it faces the
     // same prediction error as the forward pass. Started at pts_prev (tracked minus tracked flow)
     // it would begin at the answer, and a forward pass caught in a wrong minimum would pass.
     Eigen::Vector2f bwd = -pred;
-    if (!trackOne(s.cur.levels, from.levels, x0 + fwd, &bwd, p)) continue;
+    const Eigen::Vector2f x1 = x0 + fwd;
+    if (!trackOne(vc, vf, top, x1.x(), x1.y(), &bwd.x(), &bwd.y(), p)) continue;
     const Eigen::Vector2f u = (x0 + fwd + half) * k - half;
     const bool inside = u.x() >= -0.5f && u.y() >= -0.5f && u.x() < xmax && u.y() < ymax;
     if (!inside || (fwd + bwd).squaredNorm() >= fb2) continue;
@@ -373,5 +280,15 @@ void LkTracker::trackBetween(bool from_keyframe, const std::vector<Eigen::Vector
     (*status)[i] = 1;
   }
 }
+
+namespace lk {
+namespace {
+template <int... k>
+using Seq = std::integer_sequence<int, k...>;
+#include "core/frontend/lk_kernels.inc"
+constexpr TrackTable kTable = makeTable(std::make_integer_sequence<int, kWindows>());
+}  // namespace
+const TrackFn* trackTableBaseline() { return kTable.f; }
+}  // namespace lk
 
 }  // namespace trocar

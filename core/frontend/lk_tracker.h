@@ -23,6 +23,7 @@ struct LkOptions {
   double min_contrast = 2.0;  ///< grey-level standard deviation of a patch, at least
   double min_eig = 2e-3;      ///< smallest eigenvalue of the normalised structure tensor / area
   double min_ncc = 0.6;       ///< normalised cross-correlation of the tracked patch, at least
+  bool allow_avx2 = true;     ///< use the AVX2+FMA kernel where the CPU has it
 };
 
 /// Per point, LK finds the displacement h minimising
@@ -79,6 +80,8 @@ class LkTracker {
 
   /// Number of images held (0, 1 or 2).
   int imageCount() const;
+  /// The kernel the CPU runs: "avx2" or "baseline".
+  const char* kernel() const;
   /// Halvings from the pushed images to the tracked level (0 up to max_width).
   int trackedLevel() const;
   /// The halvings an image `width` px wide is tracked at, for max_width.

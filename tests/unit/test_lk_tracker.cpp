@@ -233,3 +233,37 @@ TEST(LkTracker, NeedsTwoImagesOfOneSize) {
 
 }  // namespace
 }  // namespace trocar
+
+namespace trocar {
+namespace {
+
+TEST(LkTracker, Avx2AndBaselineKernelsAgree) {
+  Simulator sim(loadScenario("fast-lateral", {"camera.width=640", "camera.height=360"}));
+  StereoFrame f0, f1;
+  sim.renderFrame(192, f0);
+  sim.renderFrame(193, f1);
+  const std::vector<Eigen::Vector2f> pts = corners(f0.left, 300);
+  LkOptions base_opt;
+  base_opt.allow_avx2 = false;
+  LkTracker fast, base(base_opt);
+  std::printf("kernel on this CPU: %s\n", fast.kernel());
+  EXPECT_STREQ(base.kernel(), "baseline");
+  for (LkTracker* lk : {&fast, &base}) lk->push(f0.left), lk->push(f1.left);
+  std::vector<Eigen::Vector2f> a = pts, b = pts;
+  std::vector<uint8_t> sa, sb;
+  fast.track(pts, &a, &sa);
+  base.track(pts, &b, &sb);
+  int same = 0, both = 0;
+  double worst = 0;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    same += sa[i] == sb[i];
+    if (sa[i] && sb[i]) ++both, worst = std::max(worst, static_cast<double>((a[i] - b[i]).norm()));
+  }
+  // Only rounding differs (FMA, vector reductions): the same tracks, to a thousandth of a pixel.
+  EXPECT_GE(same, static_cast<int>(pts.size()) - 2);
+  EXPECT_GT(both, 250);
+  EXPECT_LT(worst, 1e-3);
+}
+
+}  // namespace
+}  // namespace trocar
