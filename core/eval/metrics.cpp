@@ -1,5 +1,9 @@
 #include "core/eval/metrics.h"
 
+#include <filesystem>
+
+#include "core/sim/scenario.h"
+
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
@@ -147,6 +151,18 @@ EvalResult evaluate(const Trajectory& gt, const Trajectory& est,
       tracking += s.status == "tracking";
     }
     r.tracked_fraction = status->empty() ? -1.0 : static_cast<double>(tracking) / status->size();
+    int visible = 0, visible_tracking = 0;
+    for (const FrameStatus& s : *status) {
+      bool occluded = false;
+      for (const auto& [b, e] : options.occluded_ns) occluded |= s.t_ns >= b && s.t_ns <= e;
+      if (occluded) {
+        ++r.occluded_frames;
+        continue;
+      }
+      ++visible;
+      visible_tracking += s.status == "tracking";
+    }
+    r.tracked_fraction_visible = visible == 0 ? -1.0 : static_cast<double>(visible_tracking) / visible;
     for (size_t i = 0; i < r.t_ns.size(); ++i) {
       const long k = nearest(st, r.t_ns[i], kAssociationToleranceNs);
       if (k >= 0 && (*status)[static_cast<size_t>(k)].status == "tracking") {
@@ -155,6 +171,18 @@ EvalResult evaluate(const Trajectory& gt, const Trajectory& est,
     }
   }
   return r;
+}
+
+std::vector<std::pair<int64_t, int64_t>> occlusionsOf(const std::string& dir) {
+  std::vector<std::pair<int64_t, int64_t>> out;
+  const std::string path = dir + "/scenario.yaml";
+  if (!std::filesystem::exists(path)) return out;
+  const Scenario sc = loadScenario(path, {});
+  for (const Interval& iv : sc.disturbances.occlusions) {
+    const int64_t b = sc.start_time_ns + static_cast<int64_t>(iv.start_s * 1e9);
+    out.emplace_back(b, b + static_cast<int64_t>(iv.duration_s * 1e9));
+  }
+  return out;
 }
 
 std::string toJson(const EvalResult& r) {
@@ -177,6 +205,8 @@ std::string toJson(const EvalResult& r) {
   add("rpe_rot_deg", r.rpe_rot_deg);
   add("status_rows", r.status_rows);
   add("tracked_fraction", r.tracked_fraction);
+  add("tracked_fraction_visible", r.tracked_fraction_visible);
+  add("occluded_frames", r.occluded_frames);
   add("max_tracking_error_mm", r.max_tracking_error_mm);
   return s + "}";
 }

@@ -55,7 +55,14 @@ SE3d umeyamaAlignment(const std::vector<Eigen::Vector3d>& src,
 
 struct EvalOptions {
   double rpe_delta_s = 1.0;  ///< Δ of the RPE pairs
+  /// [begin, end] stamps of full occlusions (a fogged or wiped lens), e.g. from the sequence's
+  /// scenario (occlusionsOf): no pose can be supported by vision there, so
+  /// tracked_fraction_visible leaves those frames out.
+  std::vector<std::pair<int64_t, int64_t>> occluded_ns;
 };
+
+/// The full occlusions of a simulated sequence (its scenario.yaml), empty if it has none.
+std::vector<std::pair<int64_t, int64_t>> occlusionsOf(const std::string& sequence_dir);
 
 /// Metrics (see the header comment). NaN where undefined (no pairs; no RPE pair); -1 for the
 /// status figures when there is no status (or, for max_tracking_error_mm, no "tracking" pair).
@@ -71,6 +78,8 @@ struct EvalResult {
   double rot_rmse_deg = 0;
   double rpe_trans_mm = 0, rpe_rot_deg = 0;
   double tracked_fraction = -1;
+  double tracked_fraction_visible = -1;  ///< among status rows outside occluded_ns
+  int occluded_frames = 0;               ///< status rows inside occluded_ns
   double max_tracking_error_mm = -1;
   SE3d T_gt_est;  ///< the alignment behind ate_aligned_rmse_mm (p_gt ≈ T_gt_est p_est)
   // Per pair, in est stamp order.

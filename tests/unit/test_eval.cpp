@@ -146,7 +146,7 @@ TEST(Metrics, LinearDriftGivesRpeOfDriftTimesDelta) {
   EXPECT_NEAR(r.rpe_trans_mm, 2.5, 1e-6);
   EXPECT_NEAR(r.rpe_rot_deg, 0, 1e-6);
   EXPECT_EQ(r.rpe_pairs, static_cast<int>(gt.size()) - 30);  // 30 Hz: none past the end
-  const EvalResult r2 = evaluate(gt, est, nullptr, {.rpe_delta_s = 2.0});
+  const EvalResult r2 = evaluate(gt, est, nullptr, {.rpe_delta_s = 2.0, .occluded_ns = {}});
   EXPECT_NEAR(r2.rpe_trans_mm, 5.0, 1e-6);
   EXPECT_EQ(r2.rpe_delta_s, 2.0);
   EXPECT_EQ(r2.rpe_pairs, static_cast<int>(gt.size()) - 60);
@@ -179,6 +179,24 @@ TEST(Metrics, TrackedFractionAndMaxTrackingError) {
   const std::string j = toJson(r);
   EXPECT_NEAR(jsonNumber(j, "tracked_fraction"), 17.0 / 30.0, 1e-12) << j;
   EXPECT_NEAR(jsonNumber(j, "max_tracking_error_mm"), 1.9, 1e-9) << j;
+}
+
+TEST(Metrics, TrackedFractionLeavesFullOcclusionsOut) {
+  const Trajectory gt = pivoting(1);  // 30 frames
+  std::vector<FrameStatus> st;
+  for (size_t i = 0; i < gt.size(); ++i) {
+    FrameStatus s;
+    s.t_ns = gt.t_ns[i];
+    s.status = i >= 10 && i < 16 ? "degraded" : "tracking";  // frames 10-15 fogged
+    st.push_back(s);
+  }
+  EvalOptions o;
+  o.occluded_ns = {{gt.t_ns[10], gt.t_ns[14]}};  // the occlusion; frame 15 is recovery
+  const EvalResult r = evaluate(gt, gt, &st, o);
+  EXPECT_DOUBLE_EQ(r.tracked_fraction, 24.0 / 30.0);
+  EXPECT_EQ(r.occluded_frames, 5);
+  EXPECT_DOUBLE_EQ(r.tracked_fraction_visible, 24.0 / 25.0);
+  EXPECT_NEAR(jsonNumber(toJson(r), "tracked_fraction_visible"), 24.0 / 25.0, 1e-12);
 }
 
 TEST(Metrics, JsonHasEveryScalarAndNullForUndefined) {

@@ -49,6 +49,7 @@ int eval(int argc, char** argv) {
   if (!a.has("est")) throw InputError("--est TRAJ.tum is required");
   EvalOptions options;
   options.rpe_delta_s = a.number("rpe-delta", options.rpe_delta_s);
+  options.occluded_ns = occlusionsOf(a.get("gt"));
   if (!(options.rpe_delta_s > 0) || !std::isfinite(options.rpe_delta_s)) {
     throw InputError("--rpe-delta: must be a positive number of seconds");
   }
@@ -100,6 +101,10 @@ int eval(int argc, char** argv) {
                 num(r.tracked_fraction * 100, "%.1f").c_str(), r.status_rows,
                 r.max_tracking_error_mm < 0 ? "n/a (no tracking frame)"
                                             : (num(r.max_tracking_error_mm) + " mm").c_str());
+    if (r.occluded_frames > 0)
+      std::printf("             %s %% of the %d frames outside full occlusions\n",
+                  num(r.tracked_fraction_visible * 100, "%.1f").c_str(),
+                  r.status_rows - r.occluded_frames);
   }
   if (a.has("plot"))
     std::printf("plots        %s/{trajectory,errors}.png\n", a.get("plot").c_str());

@@ -60,7 +60,9 @@ int study(int argc, char** argv) {
     const ReplaySummary r = replaySequence(seq, o, out + "/" + name + ".tum");
     const Trajectory est = readTum(r.tum_path);
     const std::vector<FrameStatus> status = readStatus(r.status_path);
-    results.push_back(evaluate(gt, est, &status));
+    EvalOptions eo;
+    eo.occluded_ns = occlusionsOf(seq);
+    results.push_back(evaluate(gt, est, &status, eo));
     names.push_back(name);
     writePlots(out + "/" + name, gt, est, results.back(), &status, sc.name + " " + name);
   }
@@ -79,12 +81,14 @@ int study(int argc, char** argv) {
       sc.name.c_str(), static_cast<unsigned long long>(sc.seed), sc.duration_s, sc.camera.width,
       sc.camera.height);
   std::printf(
-      "  variant  ATE mm  aligned mm  rot deg  RPE/1s mm  RPE deg  tracked  worst tracking mm\n");
+      "  variant  ATE mm  aligned mm  rot deg  RPE/1s mm  RPE deg  tracked  (visible)  worst "
+      "tracking mm\n");
   for (size_t k = 0; k < names.size(); ++k) {
     const EvalResult& r = results[k];
-    std::printf("  %-7s %7.2f %11.2f %8.2f %10.2f %8.2f %8.3f %18.2f\n", names[k].c_str(),
-                r.ate_rmse_mm, r.ate_aligned_rmse_mm, r.rot_rmse_deg, r.rpe_trans_mm, r.rpe_rot_deg,
-                r.tracked_fraction, r.max_tracking_error_mm);
+    std::printf("  %-7s %7.2f %11.2f %8.2f %10.2f %8.2f %8.3f %10.3f %19.2f\n",
+                names[k].c_str(), r.ate_rmse_mm, r.ate_aligned_rmse_mm, r.rot_rmse_deg,
+                r.rpe_trans_mm, r.rpe_rot_deg, r.tracked_fraction, r.tracked_fraction_visible,
+                r.max_tracking_error_mm);
   }
   std::printf("\n  plots: %s/variants.png and %s/V*/{trajectory,errors}.png\n", out.c_str(),
               out.c_str());
