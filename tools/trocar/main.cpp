@@ -1,4 +1,4 @@
-// trocar: the command-line tool (simulate, info, replay, eval, study, listen).
+// trocar: the command-line tool (simulate, info, replay, eval, study, listen, record).
 // Exit codes: 0 success, 2 bad input or usage, 1 anything else.
 #include <cstdio>
 #include <cstring>
@@ -18,7 +18,8 @@ void usage(FILE* f) {
                "  eval      compare an estimated trajectory with a sequence's ground truth\n"
                "  replay    run the odometry over a sequence, write a TUM trajectory\n"
                "  study     the paper's studies on simulated sequences (variants)\n"
-               "  listen    receive the daemon's poses (shm, UDP, OpenIGTLink) and check them\n\n"
+               "  listen    receive the daemon's poses (shm, UDP, OpenIGTLink) and check them\n"
+               "  record    write trocard's live inputs as a sequence (EuRoC layout)\n\n"
                "`trocar <command> --help` shows a command's options.\n");
 }
 }  // namespace
@@ -36,6 +37,7 @@ int main(int argc, char** argv) {
     if (cmd == "replay") return trocar::cli::replay(argc, argv);
     if (cmd == "study") return trocar::cli::study(argc, argv);
     if (cmd == "listen") return trocar::cli::listen(argc, argv);
+    if (cmd == "record") return trocar::cli::record(argc, argv);
     std::fprintf(stderr, "trocar: unknown command '%s'\n", cmd.c_str());
     usage(stderr);
     return 2;
