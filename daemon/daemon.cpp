@@ -60,6 +60,7 @@ Daemon::Daemon(const DaemonConfig& c) : config_(c) {
     io.client_buffer_bytes = static_cast<size_t>(p.igtl.client_buffer_kb) * 1024;
     igtl_ = std::make_unique<IgtlServer>(io);
   }
+  udp_live_ = udp_.get();
   clock_ = std::make_unique<IgtlClock>();
   // The run's trajectory, preallocated (an hour at the camera rate unless the run is shorter).
   const double rate = source_->calibration().camera_rate_hz;
@@ -124,13 +125,17 @@ void Daemon::publish(const OdometryEstimate& e) {
                   e.trocar_trusted);
   latency_.add(monotonicNs() - e.t_ns);  // the pose is readable in shared memory now
   // OpenIGTLink receivers get every pose once there is one (not while initialising).
-  if ((udp_ || igtl_) && e.status != TrackingStatus::kInitialising) {
+  if ((udp_live_.load(std::memory_order_relaxed) || igtl_) && e.status != TrackingStatus::kInitialising) {
     IgtlTransformBuffer buf;
     const size_t n =
         encodeIgtlTransform(config_.publish.device_name, clock_->toIgtl(e.t_ns), e.T_w_c, &buf);
     if (n > 0) {
       const std::span<const uint8_t> msg(buf.data(), n);
-      if (udp_) udp_->publish(msg);
+      // Dekker with reload(): announce, then load the publisher; reload() frees an old one
+      // only once no publish is announced.
+      in_udp_.store(true, std::memory_order_seq_cst);
+      if (UdpPublisher* u = udp_live_.load(std::memory_order_seq_cst)) u->publish(msg);
+      in_udp_.store(false, std::memory_order_release);
       if (igtl_) igtl_->publish(msg);
     }
   }
@@ -256,7 +261,7 @@ DaemonStats Daemon::stats() const {
   for (int i = 0; i < 4; ++i) s.status[i] = status_count_[i].load();
   s.last_status = last_status_.load();
   if (shm_) s.shm_published = shm_->published();
-  if (udp_) {
+  if (udp_) {  // (the current publisher's counters; reload() starts new ones)
     for (size_t i = 0; i < udp_->destinationCount(); ++i) {
       const auto c = udp_->counters(i);
       s.udp_sent += c.sent;
@@ -270,6 +275,7 @@ DaemonStats Daemon::stats() const {
     s.igtl_clients = static_cast<uint64_t>(c.clients);
     s.igtl_refused = c.refused_allowlist + c.refused_limit;
     s.igtl_dropped = c.dropped_slow;
+    s.igtl_port = igtl_->port();
   }
   s.latency_median_ms = latency_.quantileMs(0.5);
   s.latency_p99_ms = latency_.quantileMs(0.99);
@@ -353,6 +359,24 @@ std::vector<std::string> Daemon::reload(const DaemonConfig& fresh) {
   std::vector<std::string> restart = reloadableDiff(config_, fresh);
   config_.log_level = fresh.log_level;
   spdlog::set_level(spdlog::level::from_str(fresh.log_level));
+  const UdpPublishConfig& u = fresh.publish.udp;
+  if (u.destinations != config_.publish.udp.destinations) {
+    // Built (and validated) before the swap: a bad destination keeps the running ones.
+    std::unique_ptr<UdpPublisher> next;
+    if (u.enabled && !u.destinations.empty())
+      next = std::make_unique<UdpPublisher>(UdpPublisherOptions{
+          u.destinations, u.multicast_ttl, u.multicast_loopback, u.multicast_interface});
+    udp_live_.store(next.get(), std::memory_order_seq_cst);
+    while (in_udp_.load(std::memory_order_seq_cst)) std::this_thread::yield();
+    udp_ = std::move(next);  // the old publisher is no longer in use
+    config_.publish.udp.destinations = u.destinations;
+    spdlog::info("SIGHUP: UDP destinations now {}", u.destinations.size());
+  }
+  if (igtl_ && fresh.publish.igtl.allowlist != config_.publish.igtl.allowlist) {
+    igtl_->setAllowlist(fresh.publish.igtl.allowlist);
+    config_.publish.igtl.allowlist = fresh.publish.igtl.allowlist;
+    spdlog::info("SIGHUP: OpenIGTLink allowlist replaced");
+  }
   clock_->resample();  // the wall clock may have been stepped (NTP)
   return restart;
 }

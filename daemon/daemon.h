@@ -36,6 +36,7 @@ struct DaemonStats {
   uint64_t status[4] = {0, 0, 0, 0};   ///< by TrackingStatus
   uint64_t shm_published = 0, udp_sent = 0, udp_errors = 0, igtl_published = 0,
            igtl_queue_full = 0, igtl_clients = 0, igtl_refused = 0, igtl_dropped = 0;
+  uint16_t igtl_port = 0;  ///< the port the OpenIGTLink server listens on (0 when disabled)
   double latency_median_ms = 0, latency_p99_ms = 0, latency_max_ms = 0;
   double step_median_ms = 0, step_p99_ms = 0;  ///< Odometry::track() alone
   double rate_hz = 0;  ///< poses per second over the last status interval
@@ -74,7 +75,9 @@ class Daemon {
   DaemonAccuracy accuracy() const;
   /// Writes the published poses (TUM) to path; false if there are none.
   bool writeTrajectory(const std::string& path) const;
-  /// SIGHUP: applies what may change at run time, returns the keys that need a restart.
+  /// SIGHUP: applies what may change at run time (log level, UDP destinations, the
+  /// OpenIGTLink allowlist, the wall-clock offset of OpenIGTLink stamps) and returns the keys
+  /// that need a restart. Throws, changing nothing more, if a new destination is invalid.
   std::vector<std::string> reload(const DaemonConfig& fresh);
 
   Source& source() { return *source_; }
@@ -104,7 +107,9 @@ class Daemon {
   Doorbell doorbell_, keyframe_bell_, matcher_bell_;
   std::unique_ptr<Odometry> odometry_;
   std::unique_ptr<PoseShmWriter> shm_;
-  std::unique_ptr<UdpPublisher> udp_;
+  std::unique_ptr<UdpPublisher> udp_;          ///< owned; replaced by reload()
+  std::atomic<UdpPublisher*> udp_live_{nullptr};  ///< what the odometry thread publishes to
+  std::atomic<bool> in_udp_{false};
   std::unique_ptr<IgtlServer> igtl_;
   std::unique_ptr<IgtlClock> clock_;
   std::vector<PoseRecord> poses_;  ///< preallocated: the run's trajectory

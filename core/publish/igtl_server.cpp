@@ -1,5 +1,7 @@
 #include "core/publish/igtl_server.h"
 
+#include <mutex>
+
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
@@ -25,12 +27,9 @@ constexpr int kMaxReadsPerService = 16;  // a chatty client cannot starve the ot
 
 }  // namespace
 
-IgtlServer::IgtlServer(const IgtlServerOptions& o) : options_(o), ring_(o.queue_messages) {
-  const std::string where = o.bind_address + ":" + std::to_string(o.port);
-  if (o.max_clients < 1) fail("max_clients must be >= 1");
-  if (o.client_buffer_bytes < SpscMessageRing::kSlotBytes)
-    fail("client_buffer_bytes must be >= " + std::to_string(SpscMessageRing::kSlotBytes));
-  for (const std::string& entry : o.allowlist) {
+std::vector<IgtlServer::Cidr> IgtlServer::parseAllowlist(const std::vector<std::string>& list) {
+  std::vector<Cidr> out;
+  for (const std::string& entry : list) {
     const size_t slash = entry.find('/');
     const std::string ip = entry.substr(0, slash);
     int bits = 32;
@@ -45,8 +44,24 @@ IgtlServer::IgtlServer(const IgtlServerOptions& o) : options_(o), ring_(o.queue_
     if (inet_pton(AF_INET, ip.c_str(), &a) != 1)
       fail("allowlist entry '" + entry + "' is not an IPv4 address or CIDR");
     const uint32_t mask = bits == 0 ? 0 : ~uint32_t(0) << (32 - bits);
-    allowlist_.push_back({ntohl(a.s_addr) & mask, mask});
+    out.push_back({ntohl(a.s_addr) & mask, mask});
   }
+  return out;
+}
+
+void IgtlServer::setAllowlist(const std::vector<std::string>& allowlist) {
+  std::vector<Cidr> parsed = parseAllowlist(allowlist);  // throws before anything changes
+  std::lock_guard<std::mutex> lock(allow_mutex_);
+  allowlist_.swap(parsed);
+  recheck_.store(true, std::memory_order_release);
+}
+
+IgtlServer::IgtlServer(const IgtlServerOptions& o) : options_(o), ring_(o.queue_messages) {
+  const std::string where = o.bind_address + ":" + std::to_string(o.port);
+  if (o.max_clients < 1) fail("max_clients must be >= 1");
+  if (o.client_buffer_bytes < SpscMessageRing::kSlotBytes)
+    fail("client_buffer_bytes must be >= " + std::to_string(SpscMessageRing::kSlotBytes));
+  allowlist_ = parseAllowlist(o.allowlist);
 
   sockaddr_in addr{};
   addr.sin_family = AF_INET;
@@ -104,6 +119,15 @@ void IgtlServer::wake() noexcept {
 }
 
 void IgtlServer::service(int timeout_ms) {
+  // A new allowlist also applies to the clients already connected.
+  if (recheck_.exchange(false, std::memory_order_acq_rel)) {
+    for (Client& c : clients_) {
+      if (c.fd >= 0 && !allowed(c.addr)) {
+        refused_allowlist_.fetch_add(1, std::memory_order_relaxed);
+        closeClient(c);
+      }
+    }
+  }
   size_t n = 0;
   pollfds_[n++] = {listen_fd_, POLLIN, 0};
   pollfds_[n++] = {wake_fd_, POLLIN, 0};
@@ -180,6 +204,7 @@ void IgtlServer::acceptAll() {
     if (options_.socket_send_buffer_bytes > 0)
       setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &options_.socket_send_buffer_bytes, sizeof(int));
     slot->fd = fd;
+    slot->addr = ntohl(peer.sin_addr.s_addr);
     slot->begin = slot->end = 0;
     // clients before accepted (release; counters() loads accepted first, acquire): whoever
     // sees the admission counted also sees the client in `clients`.
@@ -189,6 +214,7 @@ void IgtlServer::acceptAll() {
 }
 
 bool IgtlServer::allowed(uint32_t addr) const {
+  std::lock_guard<std::mutex> lock(allow_mutex_);  // service thread vs setAllowlist only
   for (const Cidr& c : allowlist_)
     if ((addr & c.mask) == c.net) return true;
   return false;

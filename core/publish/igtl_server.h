@@ -22,6 +22,7 @@
 #include <poll.h>
 
 #include <atomic>
+#include <mutex>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -75,11 +76,15 @@ class IgtlServer {
   void wake() noexcept;
 
   uint16_t port() const { return port_; }
+  /// SIGHUP: a new allowlist (std::runtime_error on a bad entry, nothing changed). Connected
+  /// clients it no longer admits are closed by the next service(). Any thread.
+  void setAllowlist(const std::vector<std::string>& allowlist);
   Counters counters() const;
 
  private:
   struct Client {
     int fd = -1;
+    uint32_t addr = 0;               ///< peer IPv4, host byte order
     std::unique_ptr<uint8_t[]> buf;  ///< client_buffer_bytes, allocated once
     size_t begin = 0;                ///< unsent bytes are buf[begin, end)
     size_t end = 0;
@@ -91,13 +96,16 @@ class IgtlServer {
 
   void acceptAll();
   bool allowed(uint32_t addr_host_order) const;
+  static std::vector<Cidr> parseAllowlist(const std::vector<std::string>& list);
   bool enqueue(Client& c, std::span<const uint8_t> message);
   bool flush(Client& c);  ///< false if the client must be closed
   void drainIncoming(Client& c);
   void closeClient(Client& c);
 
   IgtlServerOptions options_;
-  std::vector<Cidr> allowlist_;
+  std::vector<Cidr> allowlist_;     ///< guarded by allow_mutex_ (never the odometry's lock)
+  mutable std::mutex allow_mutex_;
+  std::atomic<bool> recheck_{false};
   int listen_fd_ = -1;
   int wake_fd_ = -1;
   uint16_t port_ = 0;

@@ -1,6 +1,9 @@
 // trocard in-process: the live simulator through the rings and the real-time odometry thread to
 // shared memory, UDP and OpenIGTLink, and the faults the daemon must survive.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -106,6 +109,61 @@ TEST(Daemon, SurvivesACameraStallAndAnImuLoss) {
   EXPECT_LE(back.processed_without_imu - lost.processed_without_imu, 3u);
   EXPECT_EQ(back.last_status, static_cast<int>(TrackingStatus::kTracking));
   d.stop();
+}
+
+}  // namespace
+
+namespace {
+
+int udpSocket(uint16_t* port) {
+  const int fd = socket(AF_INET, SOCK_DGRAM | SOCK_NONBLOCK, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a));
+  socklen_t len = sizeof(a);
+  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  *port = ntohs(a.sin_port);
+  return fd;
+}
+
+int drainCount(int fd) {
+  char buf[512];
+  int n = 0;
+  while (recv(fd, buf, sizeof(buf), 0) > 0) ++n;
+  return n;
+}
+
+TEST(Daemon, SighupMovesUdpDestinationsAndAppliesTheAllowlistToConnectedClients) {
+  uint16_t pa = 0, pb = 0;
+  const int a = udpSocket(&pa), b = udpSocket(&pb);
+  DaemonConfig c = smallConfig("reload");
+  c.publish.udp.destinations = {"127.0.0.1:" + std::to_string(pa)};
+  Daemon d(c);
+  d.start();
+  runFor(1.5);
+  EXPECT_GT(drainCount(a), 20);
+  // A TCP client, admitted by the loopback allowlist.
+  const int tcp = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in s{};
+  s.sin_family = AF_INET;
+  s.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  s.sin_port = htons(d.stats().igtl_port);
+  ASSERT_EQ(connect(tcp, reinterpret_cast<sockaddr*>(&s), sizeof(s)), 0);
+  runFor(0.3);
+  EXPECT_EQ(d.stats().igtl_clients, 1u);
+
+  DaemonConfig fresh = c;
+  fresh.publish.udp.destinations = {"127.0.0.1:" + std::to_string(pb)};
+  fresh.publish.igtl.allowlist = {"127.0.0.2/32"};  // no longer this client
+  EXPECT_TRUE(d.reload(fresh).empty());
+  drainCount(a);
+  runFor(1.0);
+  EXPECT_EQ(drainCount(a), 0) << "the old destination gets nothing after the reload";
+  EXPECT_GT(drainCount(b), 20);
+  EXPECT_EQ(d.stats().igtl_clients, 0u) << "a client the new allowlist refuses is closed";
+  d.stop();
+  close(tcp), close(a), close(b);
 }
 
 }  // namespace
