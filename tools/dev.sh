@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The README's two commands, and what CI runs:
-#   tools/dev.sh demo   install, build, run the main job on the built-in default
+#   tools/dev.sh demo   install, build, run trocard on the built-in live simulator for 10 s
 #   tools/dev.sh test   install, build, run the whole test suite, then the real-time plumbing's
 #                       tests (tests/rt) again under ThreadSanitizer in a small second build
 # Works as root on a fresh Debian 12 machine (tools/install-deps.sh installs what is missing).
@@ -16,13 +16,10 @@ cmake --build "$build" -j"$(nproc)"
 
 case "$what" in
   demo)
-    # Simulate a short laparoscopy (instruments, a 1 s occlusion), run the odometry (V4) over
-    # it and print its accuracy against the exact ground truth.
-    seq="$build"/demo-sequence
-    "$build"/bin/trocar simulate --scenario occlusion --seconds 5 --resolution 960x540 \
-      --out "$seq" --force
-    "$build"/bin/trocar replay "$seq" --variant V4 --out "$build"/demo-v4.tum
-    "$build"/bin/trocar eval --gt "$seq" --est "$build"/demo-v4.tum --plot "$build"/demo-plots
+    # The daemon on its built-in source, the live simulator (960x540, a 2 s clip played back
+    # and forth, 10 s): poses to shared memory and OpenIGTLink, then the summary with the
+    # accuracy against the simulator's exact ground truth.
+    "$build"/bin/trocard --config config/trocard-demo.yaml --trajectory "$build"/demo-trocard.tum
     ;;
   test)
     ctest --test-dir "$build" --output-on-failure -j"$(nproc)" --timeout 900
