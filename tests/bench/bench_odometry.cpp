@@ -1,5 +1,9 @@
 // One odometry step on 1080p stereo pairs (images preloaded: rendering and decoding are not
-// the odometry's cost). Prints the median and p99 of all steps and of keyframe steps.
+// the odometry's cost), on one core. Prints, in ms:
+//   step_*      Odometry::track(), every frame: what the daemon's real-time thread runs
+//               (frames that merge a keyframe's new landmarks included)
+//   keyframe_*  track() + runKeyframeJob() of keyframe frames: the whole synchronous cost,
+//               as process() pays it (the daemon runs the job on its matcher thread)
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -22,15 +26,15 @@ double pct(std::vector<double> v, double p) {
 }
 
 void BM_OdometryStep1080p(benchmark::State& state) {
-  constexpr int kFrames = 90;  // 1.5 s of sweep, ~2 MB per image
-  Simulator sim(loadScenario("sweep", {"duration_s=3"}));
+  constexpr int kFrames = 180;  // 3 s of sweep, ~2 MB per image
+  Simulator sim(loadScenario("sweep", {"duration_s=4"}));
   std::vector<StereoFrame> frames(kFrames);
   for (int k = 0; k < kFrames; ++k) sim.renderFrame(k, frames[k]);
   std::vector<SimEvent> imu;
   SimEvent e;
   while (sim.next(e))
     if (e.kind != SimEvent::Kind::kFrame) imu.push_back(e);
-  std::vector<double> all, key, other, inliers;
+  std::vector<double> all, key, inliers;
   for (auto _ : state) {
     Odometry odo(calibrationOf(sim), OdometryOptions{});
     odo.expectIr(true);
@@ -41,18 +45,19 @@ void BM_OdometryStep1080p(benchmark::State& state) {
     }
     for (const StereoFrame& f : frames) {
       const auto t0 = std::chrono::steady_clock::now();
-      const OdometryEstimate est = odo.process(f);
-      const double ms =
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      const OdometryEstimate est = odo.track(f);
+      const auto t1 = std::chrono::steady_clock::now();
+      if (est.keyframe) odo.runKeyframeJob();
+      const auto t2 = std::chrono::steady_clock::now();
       if (est.status == TrackingStatus::kInitialising) continue;
-      all.push_back(ms);
+      all.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
       inliers.push_back(est.tracked);
-      (est.keyframe ? key : other).push_back(ms);
+      if (est.keyframe) key.push_back(std::chrono::duration<double, std::milli>(t2 - t0).count());
     }
   }
-  state.counters["median_ms"] = pct(all, 0.5);
-  state.counters["p99_ms"] = pct(all, 0.99);
-  state.counters["tracking_median_ms"] = pct(other, 0.5);
+  state.counters["step_median_ms"] = pct(all, 0.5);
+  state.counters["step_p99_ms"] = pct(all, 0.99);
+  state.counters["step_max_ms"] = pct(all, 1.0);
   state.counters["keyframe_median_ms"] = pct(key, 0.5);
   state.counters["keyframe_p99_ms"] = pct(key, 0.99);
   state.counters["keyframes"] = static_cast<double>(key.size());
