@@ -175,6 +175,9 @@ bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
   for (const PoseStamped& p : ir_) {
     if (std::llabs(p.t_ns - t) <= opt_.ir_match_ns) {
       *T_c_w = p.T_w_c.inverse();
+      // The tracker's rotation (~0.1 deg) is trusted as much as the steady state of the
+      // attitude filter: no fast averaging of early vision rotations.
+      attitude_updates_ = static_cast<int>(1.0 / opt_.attitude_gain);
       return true;
     }
   }
@@ -354,9 +357,11 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
         }
         T = have_gyro ? T_pred : T_pnp;
         const bool prior = usesImu() && trocarKnown();
-        // Rotation prior: the prediction, pulled slowly towards the gyro-only attitude so
-        // rotation errors of the landmark map do not accumulate (a complementary filter).
-        const SO3d R_pred = SO3d::interpolate(T_pred.so3(), R_att_c_w_, opt_.attitude_blend);
+        // Rotation prior: the prediction (with gyro_attitude that is the fused attitude
+        // propagated by the gyro; without, pulled towards the gyro-only attitude).
+        const SO3d R_pred =
+            opt_.gyro_attitude ? T_pred.so3()
+                               : SO3d::interpolate(T_pred.so3(), R_att_c_w_, opt_.attitude_blend);
         rms = refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(),
                               have_gyro ? &R_pred : nullptr, &T, &sc.good);
         // Keep only landmarks consistent with the refined pose.
@@ -370,6 +375,21 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
         accepted = inliers >= opt_.min_inliers && rms <= opt_.max_rms_px &&
                    (!have_gyro || (T.so3() * T_pred.so3().inverse()).log().norm() <
                                       opt_.sanity_rotation_deg * kDeg);
+        if (accepted && have_gyro && opt_.gyro_attitude) {
+          // The attitude is the gyro's, corrected towards vision's with a small gain (a
+          // complementary filter, time constant 1 / (gain * rate)): tissue that moves (breathing)
+          // or a slowly biased landmark map cannot turn it, only a persistent disagreement can.
+          // Averaging from the start: the gain begins at 1/2 and decays to attitude_gain.
+          ++attitude_updates_;
+          const double gain = std::max(opt_.attitude_gain, 1.0 / (1.0 + attitude_updates_));
+          R_att_c_w_ = SO3d::interpolate(R_att_c_w_, T.so3(), gain);
+          // The translation again, with the rotation held there (same camera centre to start).
+          const Eigen::Vector3d c_w = -(T.so3().inverse() * T.translation());
+          SE3d T_att(R_att_c_w_, -(R_att_c_w_ * c_w));
+          rms = refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(),
+                                &R_att_c_w_, &T_att, &sc.good, 1e-7);
+          T = T_att;
+        }
       }
     }
     if (accepted) {

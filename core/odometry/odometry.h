@@ -52,6 +52,11 @@ struct OdometryOptions {
   /// attitude (0: never; 0.1: a time constant of ~10 frames). Chosen on simulated data, whose
   /// gyro calibration is exact: real gyro bias drift may want less.
   double attitude_blend = 0.1;
+  /// With the gyro: the pose's rotation is the gyro-propagated attitude, pulled towards the
+  /// vision rotation by attitude_gain per frame (10 s at 60 Hz); vision then fixes the
+  /// translation (the insertion depth, with the pivot prior). false: the refined rotation as is.
+  bool gyro_attitude = true;
+  double attitude_gain = 1.0 / 600;
   double initial_insertion_m = 0.085;  ///< without an IR tracker: nominal depth at start
   int64_t ir_match_ns = 5'000'000;     ///< IR pose this close to the first frame initialises
   /// How far past the last gyro sample a frame may be (the last rate is held). 0 for recorded
@@ -134,7 +139,9 @@ class Odometry {
   bool initialised_ = false, expect_ir_ = false;
   int64_t t_prev_ = 0, t_kf_ = 0;
   SE3d T_c_w_prev_, T_c_w_kf_;
-  SO3d R_att_c_w_;  ///< gyro-only attitude since initialisation (variant V1's rotation)
+  SO3d R_att_c_w_;  ///< the gyro-propagated attitude (V1's rotation; fused with vision's by
+                    ///< attitude_gain when gyro_attitude)
+  int attitude_updates_ = 0;
   int keyframes_ = 0;
   std::unique_ptr<KeyframeJob> job_;
 };

@@ -10,7 +10,8 @@ PoseRefiner::PoseRefiner(const StereoRig& rig, const PoseRefinerOptions& o)
 
 double PoseRefiner::refine(const std::vector<Observation>& obs, const TrocarConstraint* cs,
                            const Eigen::Vector3d& p_w_trocar, const SO3d* R_pred, SE3d* T_c_w,
-                           std::vector<uint8_t>* inlier) const {
+                           std::vector<uint8_t>* inlier, double sigma_rot_rad) const {
+  const double sigma_rot = sigma_rot_rad > 0 ? sigma_rot_rad : opt_.sigma_rot_rad;
   const SE3d T_w_t(SO3d(), p_w_trocar);  // trocar frame: the world moved to the trocar
   using Mat6 = Eigen::Matrix<double, 6, 6>;
   using Vec6 = Eigen::Matrix<double, 6, 1>;
@@ -51,9 +52,9 @@ double PoseRefiner::refine(const std::vector<Observation>& obs, const TrocarCons
       g += J.transpose() * r;
     }
     if (R_pred) {
-      const Eigen::Vector3d r = (T.so3() * R_pred->inverse()).log() / opt_.sigma_rot_rad;
+      const Eigen::Vector3d r = (T.so3() * R_pred->inverse()).log() / sigma_rot;
       const Eigen::Matrix3d J =
-          SO3d::leftJacobianInverse(r * opt_.sigma_rot_rad) / opt_.sigma_rot_rad;
+          SO3d::leftJacobianInverse(r * sigma_rot) / sigma_rot;
       H.topLeftCorner<3, 3>() += J.transpose() * J;
       g.head<3>() += J.transpose() * r;
     }

@@ -36,9 +36,10 @@ class PoseRefiner {
   /// Refines T_c_w in place. `constraint` (with the trocar at p_w_trocar) and `R_pred` may be
   /// null. Returns the final RMS reprojection error (px) of the observations, and fills
   /// `inlier` (normalised error below the Huber threshold).
+  /// sigma_rot_rad > 0 overrides the options' (a tiny one holds the rotation at R_pred).
   double refine(const std::vector<Observation>& obs, const TrocarConstraint* constraint,
                 const Eigen::Vector3d& p_w_trocar, const SO3d* R_pred, SE3d* T_c_w,
-                std::vector<uint8_t>* inlier) const;
+                std::vector<uint8_t>* inlier, double sigma_rot_rad = 0) const;
 
  private:
   StereoRig rig_;
