@@ -35,7 +35,9 @@ odometry:
   sanity_rotation_deg: 1.5         # refined rotation vs gyro prediction, larger: rejected
   sanity_pivot_m: 0.003            # PnP translation vs the trocar constraint, larger: rejected
   max_rms_px: 1.5                  # reprojection RMS above this: degraded
-  attitude_blend: 0.1              # pull of the vision attitude on the gyro attitude (0: never)
+  gyro_attitude: true              # rotation from the gyro, corrected slowly by vision
+  attitude_gain: 0.0016666666666666668  # per frame, pull of vision on that attitude (10 s at 60 Hz)
+  attitude_blend: 0.1              # gyro_attitude false: pull of the gyro attitude on the prior
   initial_insertion_m: 0.085       # without an IR tracker: nominal insertion depth at start
   lk.window: 15                    # LK patch side, pixels of the tracked level (odd, 5..31)
   lk.levels: 3                     # LK pyramid levels above the tracked one

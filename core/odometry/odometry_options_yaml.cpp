@@ -19,6 +19,7 @@ std::vector<std::pair<const char*, D*>> numberFields(O* o) {
       {"sanity_pivot_m", &o->sanity_pivot_m},
       {"max_rms_px", &o->max_rms_px},
       {"attitude_blend", &o->attitude_blend},
+      {"attitude_gain", &o->attitude_gain},
       {"initial_insertion_m", &o->initial_insertion_m},
       {"lk.fb_max_px", &o->lk.fb_max_px},
       {"stereo.epipolar_max", &o->stereo.epipolar_max},
@@ -47,6 +48,13 @@ std::vector<std::pair<const char*, I*>> intFields(O* o) {
   };
 }
 
+template <class O, class B = std::conditional_t<std::is_const_v<O>, const bool, bool>>
+std::vector<std::pair<const char*, B*>> boolFields(O* o) {
+  return {
+      {"gyro_attitude", &o->gyro_attitude},
+  };
+}
+
 template <class T>
 T* find(const std::vector<std::pair<const char*, T*>>& table, const std::string& key) {
   for (const auto& [k, p] : table)
@@ -67,6 +75,7 @@ void applyOdometryOptions(const YAML::Node& map, const std::string& file,
   }
   const auto num = numberFields(o);
   const auto ints = intFields(o);
+  const auto bools = boolFields(o);
   for (const auto& kv : map) {
     const int line = kv.first.Mark().line + 1;
     std::string key;
@@ -86,6 +95,8 @@ void applyOdometryOptions(const YAML::Node& map, const std::string& file,
         *d = kv.second.as<double>();
       } else if (int* i = find(ints, key)) {
         *i = kv.second.as<int>();
+      } else if (bool* b = find(bools, key)) {
+        *b = kv.second.as<bool>();
       } else {
         throw InputError(where(file, line, key_prefix + key) + ": unknown option");
       }
@@ -104,6 +115,9 @@ std::vector<std::string> odometryOptionsDiff(const OdometryOptions& a, const Odo
   const auto ia = intFields(&a), ib = intFields(&b);
   for (size_t k = 0; k < ia.size(); ++k)
     if (*ia[k].second != *ib[k].second) out.push_back(ia[k].first);
+  const auto ba = boolFields(&a), bb = boolFields(&b);
+  for (size_t k = 0; k < ba.size(); ++k)
+    if (*ba[k].second != *bb[k].second) out.push_back(ba[k].first);
   return out;
 }
 
@@ -112,6 +126,7 @@ std::vector<std::string> odometryOptionKeys() {
   std::vector<std::string> keys = {"variant"};
   for (const auto& [k, p] : numberFields(&o)) keys.push_back(k);
   for (const auto& [k, p] : intFields(&o)) keys.push_back(k);
+  for (const auto& [k, p] : boolFields(&o)) keys.push_back(k);
   return keys;
 }
 

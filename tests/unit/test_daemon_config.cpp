@@ -93,6 +93,8 @@ odometry:
   sanity_pivot_m: 0.004
   max_rms_px: 2
   attitude_blend: 0.2
+  gyro_attitude: false
+  attitude_gain: 0.01
   initial_insertion_m: 0.09
   lk.window: 21
   lk.levels: 2
