@@ -26,6 +26,8 @@ SequenceCalibration calibrationOf(const Simulator& sim) {
     ic.rate_hz = sim.scenario().imu.rate_hz;
     ic.mag_rate_hz = sim.scenario().imu.mag_rate_hz;
     ic.intrinsics = m.intrinsics;
+    const auto& e = sim.scenario().imu.calibration_gyro_bias_error_dps;
+    ic.intrinsics.b_g += Eigen::Vector3d(e[0], e[1], e[2]) * (M_PI / 180.0);
     ic.noise = m.noise;
     c.imus.push_back(ic);
   }

@@ -69,6 +69,7 @@ template <class V> void visit(V& v, ImuBoardOptions& b) {
 template <class V> void visit(V& v, ImuOptions& i) {
   v("rate_hz", i.rate_hz);
   v("mag_rate_hz", i.mag_rate_hz);
+  v("calibration_gyro_bias_error_dps", i.calibration_gyro_bias_error_dps);
   v("boards", i.boards);
 }
 template <class V> void visit(V& v, IrOptions& i) {

@@ -73,6 +73,9 @@ struct ImuBoardOptions {
 struct ImuOptions {
   double rate_hz = 220.0;
   double mag_rate_hz = 25.0;
+  /// Added to every board's gyro bias in the *calibration* written with the sequence (the
+  /// data keep the true bias): how the odometry copes with an imperfect bias calibration.
+  std::array<double, 3> calibration_gyro_bias_error_dps{0.0, 0.0, 0.0};
   std::vector<ImuBoardOptions> boards{ImuBoardOptions{},
                                       ImuBoardOptions{{-0.025, 0.02, 0.27},
                                                       {-90.0, 0.0, 180.0},
