@@ -389,6 +389,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
           rms = refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(),
                                 &R_att_c_w_, &T_att, &sc.good, 1e-7);
           T = T_att;
+          accepted = rms <= opt_.max_rms_px;  // vision must support the held attitude too
         }
       }
     }
@@ -397,6 +398,12 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
     } else {
       T = T_pred;
     }
+  }
+  if (usesImu() && !have_gyro) {
+    // The gyro missed this frame (a gap): its attitude restarts from the pose, and is averaged
+    // with vision's quickly again, as after an initialisation without the IR tracker.
+    R_att_c_w_ = T.so3();
+    attitude_updates_ = 0;
   }
 
   // 4. Keyframes.

@@ -4,6 +4,7 @@
 
 #include <cstdio>
 #include <deque>
+#include <limits>
 #include <map>
 
 #include "core/odometry/odometry.h"
@@ -100,4 +101,62 @@ TEST(Odometry, VariantsOrderAsInThePaper) {
   EXPECT_LE(
       v1.counts.count(TrackingStatus::kTracking) ? v1.counts.at(TrackingStatus::kTracking) : 0, 1);
   std::printf("insertion V1: %s\ninsertion V3: %s\n", describe(v1).c_str(), describe(v3).c_str());
+}
+
+TEST(Odometry, AnImuGapAndNanSamplesDegradeNeverCrash) {
+  Simulator sim(loadScenario("sweep", {"camera.width=640", "camera.height=360", "duration_s=4"}));
+  Odometry odo(calibrationOf(sim), OdometryOptions{});
+  odo.expectIr(true);
+  const int64_t t0 = sim.scenario().start_time_ns;
+  const auto in_gap = [&](int64_t t) { return t > t0 + 2'000'000'000 && t < t0 + 2'300'000'000; };
+  std::map<TrackingStatus, int> during, after;
+  double worst_after_mm = 0;
+  StereoFrame frame;
+  std::deque<int64_t> queue;
+  auto process = [&](int64_t k) {
+    sim.renderFrame(k, frame);
+    const OdometryEstimate e = odo.process(frame);
+    const int64_t t = frame.t_ns;
+    if (in_gap(t)) ++during[e.status];
+    if (t > t0 + 2'600'000'000) {
+      ++after[e.status];
+      worst_after_mm = std::max(
+          worst_after_mm, (e.T_w_c.translation() - sim.T_w_c(t).translation()).norm() * 1e3);
+    }
+  };
+  SimEvent ev;
+  int nan_sent = 0;
+  while (sim.next(ev)) {
+    if (ev.kind == SimEvent::Kind::kImu) {
+      if (in_gap(ev.t_ns)) continue;  // 300 ms without IMU
+      if (nan_sent < 20 && ev.t_ns > t0 + 1'000'000'000) {
+        ImuSample bad = ev.imu;
+        bad.gyro_i.x() = std::numeric_limits<double>::quiet_NaN();
+        odo.addImu(bad);  // dropped and counted, the good one follows
+        ++nan_sent;
+      }
+      odo.addImu(ev.imu);
+    }
+    if (ev.kind == SimEvent::Kind::kMag) odo.addMag(ev.mag);
+    if (ev.kind == SimEvent::Kind::kIr) odo.addIr(ev.ir);
+    if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
+    // A frame in the gap never becomes ready: a live caller gives up waiting (the daemon does
+    // after 30 ms); here, once the next IMU sample after it has been seen.
+    while (!queue.empty() && (odo.ready(sim.frameTime(queue.front())) ||
+                              (in_gap(sim.frameTime(queue.front())) && ev.t_ns > sim.frameTime(queue.front()))))
+      process(queue.front()), queue.pop_front();
+  }
+  for (int64_t k : queue) process(k);
+  int gap_frames = 0;
+  for (const auto& [s, n] : during) gap_frames += n;
+  std::printf("IMU gap: %d frames (tracking %d, degraded %d, lost %d); after: tracking %d of "
+              "%d, worst %.2f mm\n",
+              gap_frames, during[TrackingStatus::kTracking], during[TrackingStatus::kDegraded],
+              during[TrackingStatus::kLost], after[TrackingStatus::kTracking],
+              after[TrackingStatus::kTracking] + after[TrackingStatus::kDegraded] +
+                  after[TrackingStatus::kLost],
+              worst_after_mm);
+  EXPECT_GT(gap_frames, 15);
+  EXPECT_EQ(after[TrackingStatus::kDegraded] + after[TrackingStatus::kLost], 0);
+  EXPECT_LT(worst_after_mm, 3.0);
 }
