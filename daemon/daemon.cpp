@@ -81,7 +81,8 @@ void Daemon::start() {
   keyframe_thread_ = std::thread([this] { keyframeLoop(); });
   matcher_thread_ = std::thread([this] { matcherLoop(); });
   if (igtl_) publisher_thread_ = std::thread([this] { publisherLoop(); });
-  SourceSinks s{pool_.get(), frames_.get(), sensors_.get(), &doorbell_, &hb_source_};
+  SourceSinks s{pool_.get(), frames_.get(), sensors_.get(), &doorbell_, &hb_source_,
+                std::max(0, config_.threads.odometry_priority - 1)};
   source_->start(s);
   spdlog::info("source: {}", source_->describe());
 }

@@ -1,9 +1,12 @@
 #include "daemon/replay_source.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 
 #include "core/util/error.h"
 #include "daemon/pacing.h"
+#include "daemon/realtime.h"
 
 namespace trocar {
 
@@ -39,7 +42,12 @@ bool ReplaySource::groundTruth(int64_t t_ns, SE3d* T_w_c) const {
 void ReplaySource::start(const SourceSinks& sinks) {
   stop_ = false;
   shift_ = monotonicNs() + 20'000'000 - first_stamp_;
-  thread_ = std::thread([this, sinks] { run(sinks); });
+  thread_ = std::thread([this, sinks] {
+    std::string why;
+    if (sinks.priority > 0 && !makeCurrentThreadRealtime(sinks.priority, -1, &why))
+      spdlog::debug("source thread: {}; normal scheduling", why);  // the odometry thread already said so
+    run(sinks);
+  });
 }
 
 void ReplaySource::stop() {

@@ -10,6 +10,7 @@
 #include "core/sim/simulator.h"
 #include "core/util/error.h"
 #include "daemon/pacing.h"
+#include "daemon/realtime.h"
 
 namespace trocar {
 
@@ -92,7 +93,12 @@ bool SimulatorSource::groundTruth(int64_t t_ns, SE3d* T_w_c) const {
 void SimulatorSource::start(const SourceSinks& sinks) {
   stop_ = false;
   t0_ = monotonicNs() + 20'000'000;
-  thread_ = std::thread([this, sinks] { run(sinks); });
+  thread_ = std::thread([this, sinks] {
+    std::string why;
+    if (sinks.priority > 0 && !makeCurrentThreadRealtime(sinks.priority, -1, &why))
+      spdlog::debug("source thread: {}; normal scheduling", why);  // the odometry thread already said so
+    run(sinks);
+  });
 }
 
 void SimulatorSource::stop() {

@@ -62,6 +62,9 @@ struct SourceSinks {
   SensorRing* sensors = nullptr;
   Doorbell* doorbell = nullptr;
   std::atomic<int64_t>* heartbeat_ns = nullptr;  ///< the source thread's, CLOCK_MONOTONIC
+  /// SCHED_FIFO priority for the source's thread (capture is on the real-time path: a late
+  /// delivery is latency); 0: normal scheduling.
+  int priority = 0;
 };
 
 /// Counters of a source, readable from any thread.
