@@ -188,6 +188,8 @@ void Daemon::odometryLoop() {
         const int64_t t_begin = monotonicNs();
         const OdometryEstimate e = odometry_->track(f);
         step_.add(monotonicNs() - t_begin);
+        before_step_.add(t_begin - f.t_ns);
+        rejection_count_[static_cast<int>(e.rejection)].fetch_add(1, std::memory_order_relaxed);
         publish(e);
         if (e.keyframe) {
           matcher_bell_.ring();  // the keyframe's stereo matching runs on the matcher thread
@@ -283,6 +285,10 @@ DaemonStats Daemon::stats() const {
   s.latency_max_ms = latency_.maxMs();
   s.step_median_ms = step_.quantileMs(0.5);
   s.step_p99_ms = step_.quantileMs(0.99);
+  s.step_max_ms = step_.maxMs();
+  s.before_step_median_ms = before_step_.quantileMs(0.5);
+  s.before_step_p99_ms = before_step_.quantileMs(0.99);
+  for (int i = 0; i < 9; ++i) s.rejections[i] = rejection_count_[i].load();
   const int64_t now = monotonicNs();
   s.seconds = t_start_ ? (now - t_start_) * 1e-9 : 0;
   // Rate over the interval since the previous call (at least 0.5 s).

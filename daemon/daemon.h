@@ -38,7 +38,10 @@ struct DaemonStats {
            igtl_queue_full = 0, igtl_clients = 0, igtl_refused = 0, igtl_dropped = 0;
   uint16_t igtl_port = 0;  ///< the port the OpenIGTLink server listens on (0 when disabled)
   double latency_median_ms = 0, latency_p99_ms = 0, latency_max_ms = 0;
-  double step_median_ms = 0, step_p99_ms = 0;  ///< Odometry::track() alone
+  double step_median_ms = 0, step_p99_ms = 0, step_max_ms = 0;  ///< Odometry::track() alone
+  /// Frame stamp -> start of its step: delivery, queueing, waiting for the gyro.
+  double before_step_median_ms = 0, before_step_p99_ms = 0;
+  uint64_t rejections[9] = {};  ///< frames not tracking, by Rejection (why vision said no)
   double rate_hz = 0;  ///< poses per second over the last status interval
   int last_status = 0;
   double seconds = 0;  ///< since start
@@ -114,13 +117,14 @@ class Daemon {
   std::unique_ptr<IgtlClock> clock_;
   std::vector<PoseRecord> poses_;  ///< preallocated: the run's trajectory
   std::atomic<size_t> pose_count_{0};
-  LatencyHistogram latency_, step_;
+  LatencyHistogram latency_, step_, before_step_;
   std::thread odometry_thread_, keyframe_thread_, matcher_thread_, publisher_thread_;
   std::atomic<bool> stop_{false}, running_{false}, drained_{false};
   std::atomic<int64_t> hb_source_{0}, hb_odometry_{0}, hb_keyframes_{0}, hb_publisher_{0},
       hb_matcher_{0};
   std::atomic<uint64_t> processed_{0}, without_imu_{0}, kf_sent_{0}, corrections_seen_{0};
   std::atomic<uint64_t> status_count_[4] = {};
+  std::atomic<uint64_t> rejection_count_[9] = {};
   std::atomic<int> last_status_{0};
   int64_t t_start_ = 0;
   mutable std::atomic<int64_t> rate_t_{0};

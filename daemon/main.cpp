@@ -13,6 +13,7 @@
 #include <cstring>
 #include <string>
 
+#include "core/odometry/odometry.h"
 #include "core/util/error.h"
 #include "daemon/config.h"
 #include "daemon/daemon.h"
@@ -62,7 +63,16 @@ void printSummary(const Daemon& d) {
               static_cast<unsigned long long>(s.status[3]));
   std::printf("  latency        frame stamp -> pose in shared memory: p50 %.2f, p99 %.2f, max %.2f ms\n",
               s.latency_median_ms, s.latency_p99_ms, s.latency_max_ms);
-  std::printf("  odometry step  track(): p50 %.2f, p99 %.2f ms\n", s.step_median_ms, s.step_p99_ms);
+  std::printf("  odometry step  track(): p50 %.2f, p99 %.2f, max %.2f ms; before it (delivery, "
+              "queue, gyro wait): p50 %.2f, p99 %.2f ms\n",
+              s.step_median_ms, s.step_p99_ms, s.step_max_ms, s.before_step_median_ms,
+              s.before_step_p99_ms);
+  std::string why;
+  for (int i = 1; i < 9; ++i)
+    if (s.rejections[i] > 0)
+      why += fmt::format("{}{} {}", why.empty() ? "" : ", ", toString(static_cast<Rejection>(i)),
+                         s.rejections[i]);
+  if (!why.empty()) std::printf("  not tracking   vision rejected: %s\n", why.c_str());
   std::printf("  published      shm %llu, udp %llu (errors %llu), igtl %llu (queue full %llu)\n",
               static_cast<unsigned long long>(s.shm_published),
               static_cast<unsigned long long>(s.udp_sent),

@@ -8,6 +8,7 @@
 
 #include "core/io/csv.h"
 #include "core/io/euroc.h"
+#include "core/odometry/odometry.h"
 #include "core/util/error.h"
 
 namespace trocar {
@@ -131,7 +132,7 @@ Trajectory readGroundTruth(const std::string& sequence_dir) {
 }
 
 std::vector<FrameStatus> readStatus(const std::string& path) {
-  CsvReader csv(path, 7);
+  CsvReader csv(path, 7, 8);  // 8th: why vision rejected the frame (newer files)
   std::vector<FrameStatus> out;
   int64_t t = 0;
   std::vector<std::string> f;
@@ -166,6 +167,17 @@ std::vector<FrameStatus> readStatus(const std::string& path) {
     s.tracked = tracked;
     s.p_w_trocar = Eigen::Vector3d(number(3, "p_w_trocar_x"), number(4, "p_w_trocar_y"),
                                    number(5, "p_w_trocar_z"));
+    if (f.size() > 6) {
+      s.rejection = f[6];
+      bool known = false;
+      for (int k = 0; k <= static_cast<int>(Rejection::kHeldRms); ++k)
+        known |= s.rejection == toString(static_cast<Rejection>(k));
+      if (!known) {
+        throw InputError(at + "field 8 (rejection) '" + s.rejection +
+                         "' is not one of images, few-tracks, pnp, pivot, inliers, rms, "
+                         "rotation, held-rms or empty");
+      }
+    }
     out.push_back(s);
   }
   return out;

@@ -45,9 +45,11 @@ struct FrameStatus {
   double quality = 0;  ///< the odometry's quality figure; NaN if it has none for this frame
   int tracked = 0;     ///< landmarks tracked in this frame
   Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();  ///< trocar estimate (NaN if none yet)
+  std::string rejection;  ///< why vision did not support the pose ("" if it did; 8th column)
 };
 
-/// Reads a status file. Errors (InputError, "file:line: ..."): not 7 fields, a stamp that is
+/// Reads a status file. Errors (InputError, "file:line: ..."): not 7 or 8 fields, an unknown
+/// rejection, a stamp that is
 /// not an integer or does not increase, an unknown status, `tracked` not a non-negative
 /// integer, a value that is not a number, or infinite (NaN is allowed for quality and
 /// p_w_trocar, which are unknown before the odometry has them).

@@ -12,6 +12,33 @@ namespace trocar {
 namespace {
 constexpr double kDeg = M_PI / 180.0;
 constexpr size_t kMagWindow = 64;  // magnetometer samples averaged for the initial heading
+// After a held attitude vision rejects, the attitude filter averages as if it had seen only this
+// many updates (gain 1/31: about half a second at 60 Hz), then decays to its steady gain again.
+constexpr int kAttitudeRecoverFrames = 30;
+}
+
+const char* toString(Rejection r) {
+  switch (r) {
+    case Rejection::kNone:
+      return "";
+    case Rejection::kImages:
+      return "images";
+    case Rejection::kFewTracks:
+      return "few-tracks";
+    case Rejection::kPnp:
+      return "pnp";
+    case Rejection::kPivot:
+      return "pivot";
+    case Rejection::kInliers:
+      return "inliers";
+    case Rejection::kRms:
+      return "rms";
+    case Rejection::kRotation:
+      return "rotation";
+    case Rejection::kHeldRms:
+      return "held-rms";
+  }
+  return "?";
 }
 
 const char* toString(TrackingStatus s) {
@@ -279,6 +306,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
   SE3d T = T_pred;
   double rms = 0;
   int inliers = 0;
+  Rejection why = Rejection::kNone;
 
   if (usesVision()) {
     Scratch& sc = *scratch_;
@@ -328,12 +356,17 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
     bool accepted = false;
     SE3d T_pnp;
     bool pnp = false;
-    if (static_cast<int>(sc.p_w.size()) >= opt_.min_inliers) {
+    if (!ok0 || !ok1) {
+      why = Rejection::kImages;
+    } else if (static_cast<int>(sc.p_w.size()) < opt_.min_inliers) {
+      why = Rejection::kFewTracks;
+    } else {
       if (have_gyro) {
         pnp = pnp_.solve(sc.p_w, sc.x_n, T_pred.so3(), &T_pnp, &sc.in) >= opt_.min_inliers;
       } else {
         pnp = generalPnp(T_pred, &T_pnp);
       }
+      if (!pnp) why = Rejection::kPnp;
     }
     if (pnp) {
       // Sanity checks (paper §IV-B): rotation against the gyro (here on the refined pose,
@@ -344,6 +377,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
         sane &= calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() <
                 opt_.sanity_pivot_m;
       }
+      if (!sane) why = Rejection::kPivot;
       if (sane) {
         sc.obs.clear();
         sc.who.clear();
@@ -372,9 +406,15 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
         for (size_t j = 0; j < lms_.size(); ++j)
           if (sc.keep[j] || !lms_[j].seen[0]) lms_[w++] = lms_[j];
         lms_.resize(w);
-        accepted = inliers >= opt_.min_inliers && rms <= opt_.max_rms_px &&
-                   (!have_gyro || (T.so3() * T_pred.so3().inverse()).log().norm() <
-                                      opt_.sanity_rotation_deg * kDeg);
+        if (inliers < opt_.min_inliers) {
+          why = Rejection::kInliers;
+        } else if (rms > opt_.max_rms_px) {
+          why = Rejection::kRms;
+        } else if (have_gyro && (T.so3() * T_pred.so3().inverse()).log().norm() >=
+                                    opt_.sanity_rotation_deg * kDeg) {
+          why = Rejection::kRotation;
+        }
+        accepted = why == Rejection::kNone;
         if (accepted && have_gyro && opt_.gyro_attitude) {
           // The attitude is the gyro's, corrected towards vision's with a small gain (a
           // complementary filter, time constant 1 / (gain * rate)): tissue that moves (breathing)
@@ -390,6 +430,14 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
                                 &R_att_c_w_, &T_att, &sc.good, 1e-7);
           T = T_att;
           accepted = rms <= opt_.max_rms_px;  // vision must support the held attitude too
+          if (!accepted) {
+            // Vision's own pose passed every check but the held attitude does not fit the
+            // scene: the attitude has drifted (gyro bias, the map's own drift), not the tissue.
+            // Re-converge within ~kAttitudeRecoverFrames instead of the filter's 10 s, which
+            // would leave the pose degraded all that time (seen in a 10-minute run: 16 s).
+            why = Rejection::kHeldRms;
+            attitude_updates_ = std::min(attitude_updates_, kAttitudeRecoverFrames);
+          }
         }
       }
     }
@@ -424,6 +472,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
   out.status = status;
   out.tracked = inliers;
   out.rms_px = rms;
+  out.rejection = status == TrackingStatus::kTracking ? Rejection::kNone : why;
   out.quality = status == TrackingStatus::kTracking
                     ? std::min(1.0, inliers / 100.0) * std::exp(-0.5 * rms * rms)
                     : 0.0;

@@ -28,6 +28,20 @@ namespace trocar {
 enum class Variant { kV1, kV2, kV3, kV4 };
 enum class TrackingStatus { kInitialising, kTracking, kDegraded, kLost };
 const char* toString(TrackingStatus s);
+/// Why vision did not support a frame's pose (kNone when it did, or the variant uses no vision).
+enum class Rejection {
+  kNone,
+  kImages,      ///< the images could not be tracked (LK pyramid refused them)
+  kFewTracks,   ///< fewer tracked landmarks than min_inliers
+  kPnp,         ///< PnP-RANSAC found no pose with min_inliers inliers
+  kPivot,       ///< PnP translation off the trocar constraint by more than sanity_pivot_m
+  kInliers,     ///< refined pose kept fewer than min_inliers landmarks
+  kRms,         ///< refined reprojection RMS above max_rms_px
+  kRotation,    ///< refined rotation off the gyro prediction by more than sanity_rotation_deg
+  kHeldRms,     ///< with the rotation held at the fused attitude, RMS above max_rms_px
+};
+/// "", "images", "few-tracks", "pnp", "pivot", "inliers", "rms", "rotation", "held-rms".
+const char* toString(Rejection r);
 /// "V1".."V4" (case-insensitive); throws InputError otherwise.
 Variant parseVariant(const std::string& s);
 const char* toString(Variant v);
@@ -72,6 +86,7 @@ struct OdometryEstimate {
   double quality = 0;  ///< 0 … 1: inlier support × reprojection quality
   int tracked = 0;     ///< landmarks supporting the pose
   double rms_px = 0;
+  Rejection rejection = Rejection::kNone;  ///< why the status is not tracking, if vision said no
   bool keyframe = false;
   Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();
   bool trocar_trusted = false;

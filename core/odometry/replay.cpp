@@ -32,7 +32,7 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
   std::ofstream tum(out + ".partial"), st(sum.status_path + ".partial");
   if (!tum || !st) throw InputError(out + ": cannot write");
   tum << "# trocar replay " << toString(opt.variant) << ": T_w_c0, t[s] tx ty tz qx qy qz qw\n";
-  st << "#t_ns,status,quality,tracked,p_w_trocar_x,p_w_trocar_y,p_w_trocar_z\n";
+  st << "#t_ns,status,quality,tracked,p_w_trocar_x,p_w_trocar_y,p_w_trocar_z,rejection\n";
   std::vector<double> ms;
   auto run = [&](const StereoFrame& f) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -43,7 +43,7 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
     if (e.status != TrackingStatus::kInitialising) tum << tumLine(e.t_ns, e.T_w_c);
     st << e.t_ns << "," << toString(e.status) << "," << formatDouble(e.quality) << "," << e.tracked
        << "," << formatDouble(e.p_w_trocar.x()) << "," << formatDouble(e.p_w_trocar.y()) << ","
-       << formatDouble(e.p_w_trocar.z()) << "\n";
+       << formatDouble(e.p_w_trocar.z()) << "," << toString(e.rejection) << "\n";
   };
   std::deque<StereoFrame> queue;
   SequenceEvent ev;

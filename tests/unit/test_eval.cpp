@@ -274,6 +274,13 @@ TEST(Status, ReadsRowsAndRejectsMalformedOnes) {
   EXPECT_EQ(s[1].tracked, 120);
   EXPECT_DOUBLE_EQ(s[1].quality, 0.9);
   EXPECT_EQ(s[1].p_w_trocar, Eigen::Vector3d(0.001, -0.002, 0));
+  EXPECT_EQ(s[1].rejection, "");
+  // Newer files say why vision rejected a frame in an 8th column.
+  write(p, header + "10,degraded,0,3,0,0,0,few-tracks\n20,tracking,1,90,0,0,0,\n");
+  const std::vector<FrameStatus> s8 = readStatus(p);
+  ASSERT_EQ(s8.size(), 2u);
+  EXPECT_EQ(s8[0].rejection, "few-tracks");
+  EXPECT_EQ(s8[1].rejection, "");
 
   const auto err = [&](const std::string& row) {
     write(p, header + "10,tracking,1,5,0,0,0\n" + row);
@@ -287,7 +294,9 @@ TEST(Status, ReadsRowsAndRejectsMalformedOnes) {
             std::string::npos);
   EXPECT_NE(err("20,lost,1,2,0,inf,0\n").find(".csv:3: field 6 (p_w_trocar_y) is infinite"),
             std::string::npos);
-  EXPECT_NE(err("20,lost,1,2,0,0\n").find(".csv:3: expected 7 fields"), std::string::npos);
+  EXPECT_NE(err("20,lost,1,2,0,0\n").find(".csv:3: expected 7-8 fields"), std::string::npos);
+  EXPECT_NE(err("20,lost,1,2,0,0,0,dark\n").find(".csv:3: field 8 (rejection) 'dark'"),
+            std::string::npos);
   EXPECT_NE(err("5,lost,1,2,0,0,0\n").find(".csv:3: timestamp 5 does not increase"),
             std::string::npos);
   fs::remove(p);

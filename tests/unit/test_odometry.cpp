@@ -18,6 +18,7 @@ namespace {
 struct RunResult {
   double ate_mm = 0, rot_deg = 0, max_tracking_err_mm = 0, tracked_fraction = 0;
   std::map<TrackingStatus, int> counts;
+  std::map<Rejection, int> rejections;  ///< of the frames not tracking, after initialisation
   Eigen::Vector3d trocar = Eigen::Vector3d::Zero();
   bool trocar_trusted = false;
 };
@@ -39,6 +40,11 @@ RunResult run(const std::string& scenario, Variant v, std::vector<std::string> o
     const OdometryEstimate e = odo.process(frame);
     ++r.counts[e.status];
     if (e.status == TrackingStatus::kInitialising) return;
+    if (e.status == TrackingStatus::kTracking) {
+      EXPECT_EQ(e.rejection, Rejection::kNone);
+    } else {
+      ++r.rejections[e.rejection];
+    }
     const SE3d truth = sim.T_w_c(frame.t_ns);
     const double err = (e.T_w_c.translation() - truth.translation()).norm() * 1e3;
     se += err * err;
@@ -87,6 +93,10 @@ TEST(Odometry, FullOcclusionIsBridgedByTheImuAndReportedDegraded) {
   // The 1 s occlusion (60 frames) cannot be tracked by vision.
   std::printf("occlusion V3: %s\n", describe(r).c_str());
   EXPECT_GE(r.counts.at(TrackingStatus::kDegraded), 40) << describe(r);
+  // Each says why: in the dark, too few landmarks are tracked (or too few agree on a pose).
+  const auto n = [&](Rejection k) { return r.rejections.count(k) ? r.rejections.at(k) : 0; };
+  EXPECT_EQ(n(Rejection::kNone), 0);
+  EXPECT_GE(n(Rejection::kFewTracks) + n(Rejection::kPnp), 40);
   EXPECT_LT(r.ate_mm, 2.0) << describe(r);
   EXPECT_LT(r.max_tracking_err_mm, 3.0) << describe(r);
 }

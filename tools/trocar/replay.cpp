@@ -34,7 +34,7 @@ int replay(int argc, char** argv) {
         "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant V1|V2|V3|V4] [--config FILE] "
         "[--quiet]\n\n"
         "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
-        "trajectory and, beside it, <out stem>.status.csv (t_ns,status,quality,tracked,trocar).\n",
+        "trajectory and, beside it, <out stem>.status.csv (t_ns,status,quality,tracked,trocar,rejection: why vision did not support the pose).\n",
         a.has("help") ? stdout : stderr);
     return a.has("help") ? 0 : 2;
   }
