@@ -15,6 +15,9 @@ constexpr size_t kMagWindow = 64;  // magnetometer samples averaged for the init
 // After a held attitude vision rejects, the attitude filter averages as if it had seen only this
 // many updates (gain 1/31: about half a second at 60 Hz), then decays to its steady gain again.
 constexpr int kAttitudeRecoverFrames = 30;
+// Frames in a row with enough tracked landmarks that fit no sane pose (rms, held-rms) before the
+// map is dropped and rebuilt at the IMU pose (a quarter of a second at 60 Hz).
+constexpr int kMapRefreshFrames = 15;
 }
 
 const char* toString(Rejection r) {
@@ -83,7 +86,7 @@ Variant parseVariant(const std::string& s) {
 struct Odometry::Scratch {
   std::vector<Eigen::Vector2f> prev, cur;
   std::vector<int> idx, pidx, who;
-  std::vector<uint8_t> status, in, good, keep;
+  std::vector<uint8_t> status, in, good, good_loose, keep;
   std::vector<Eigen::Vector3d> p_w;
   std::vector<Eigen::Vector2d> x_n;
   std::vector<Observation> obs;
@@ -93,7 +96,7 @@ struct Odometry::Scratch {
     for (auto* v : {&kf_u0, &kf_u1, &new_u0, &new_u1}) v->reserve(n);
     new_st0.reserve(n), new_st1.reserve(n);
     prev.reserve(n), cur.reserve(n), idx.reserve(n), pidx.reserve(n), who.reserve(2 * n);
-    status.reserve(n), in.reserve(n), good.reserve(2 * n), keep.reserve(n);
+    status.reserve(n), in.reserve(n), good.reserve(2 * n), good_loose.reserve(2 * n), keep.reserve(n);
     p_w.reserve(n), x_n.reserve(n), obs.reserve(2 * n);
   }
 };
@@ -398,6 +401,23 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
                                : SO3d::interpolate(T_pred.so3(), R_att_c_w_, opt_.attitude_blend);
         rms = refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(),
                               have_gyro ? &R_pred : nullptr, &T, &sc.good);
+        // The per-frame gyro prior is tight (refine.sigma_rot_rad): when the fused attitude has
+        // drifted from what the scene says, it holds the pose off the landmarks and every frame
+        // fails on RMS (a 10-minute run: 24 s degraded at a stretch). Vision's own rotation, as
+        // far as the rotation check allows, decides instead; the attitude then re-converges.
+        bool attitude_drift = false;
+        if (have_gyro && opt_.gyro_attitude && rms > opt_.max_rms_px) {
+          SE3d T_loose = T_pred;
+          const double rms_loose =
+              refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(), &R_pred,
+                              &T_loose, &sc.good_loose, opt_.sanity_rotation_deg * kDeg / 3);
+          if (rms_loose <= opt_.max_rms_px) {
+            T = T_loose;
+            rms = rms_loose;
+            sc.good.swap(sc.good_loose);
+            attitude_drift = true;
+          }
+        }
         // Keep only landmarks consistent with the refined pose.
         sc.keep.assign(lms_.size(), 0);
         for (size_t j = 0; j < sc.obs.size(); ++j)
@@ -420,6 +440,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
           // complementary filter, time constant 1 / (gain * rate)): tissue that moves (breathing)
           // or a slowly biased landmark map cannot turn it, only a persistent disagreement can.
           // Averaging from the start: the gain begins at 1/2 and decays to attitude_gain.
+          if (attitude_drift) attitude_updates_ = std::min(attitude_updates_, kAttitudeRecoverFrames);
           ++attitude_updates_;
           const double gain = std::max(opt_.attitude_gain, 1.0 / (1.0 + attitude_updates_));
           R_att_c_w_ = SO3d::interpolate(R_att_c_w_, T.so3(), gain);
@@ -457,10 +478,20 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
   // 4. Keyframes.
   const double since_kf = (t - t_kf_) * 1e-9;
   const double rot_kf = (T.so3() * T_c_w_kf_.so3().inverse()).log().norm();
+  const bool job_idle = job_->state.load(std::memory_order_acquire) == KeyframeJob::kIdle;
+  // Plenty of landmarks tracked, yet no sane pose fits them, frame after frame: the map has
+  // drifted from the pose (the constraint and the gyro hold the pose; nothing holds the map
+  // before the windowed optimisation). Rebuild it at the current pose, as after an occlusion,
+  // rather than stay degraded until the old landmarks die out (seen: 24 s in a 10-minute run).
+  map_conflicts_ = why == Rejection::kRms || why == Rejection::kHeldRms ? map_conflicts_ + 1 : 0;
+  const bool refresh = job_idle && map_conflicts_ >= kMapRefreshFrames;
+  if (refresh) {
+    lms_.clear();
+    map_conflicts_ = 0;
+  }
   // One keyframe at a time: the next is decided once the last one's landmarks are in.
-  out.keyframe = usesVision() &&
-                 job_->state.load(std::memory_order_acquire) == KeyframeJob::kIdle &&
-                 (static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
+  out.keyframe = usesVision() && job_idle &&
+                 (refresh || static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
                   since_kf > opt_.keyframe_max_interval_s ||
                   rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
   if (out.keyframe)

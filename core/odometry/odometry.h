@@ -157,6 +157,7 @@ class Odometry {
   SO3d R_att_c_w_;  ///< the gyro-propagated attitude (V1's rotation; fused with vision's by
                     ///< attitude_gain when gyro_attitude)
   int attitude_updates_ = 0;
+  int map_conflicts_ = 0;  ///< consecutive frames whose landmarks do not fit any sane pose
   int keyframes_ = 0;
   std::unique_ptr<KeyframeJob> job_;
 };
