@@ -20,6 +20,8 @@
 
 namespace trocar {
 
+static_assert(kDaemonRejections == kRejectionCount, "one counter per Rejection");
+
 namespace {
 // A live frame whose gyro samples have not arrived this long after its stamp is processed
 // without them (IMU loss): vision alone, reported degraded if vision fails too.
@@ -288,7 +290,7 @@ DaemonStats Daemon::stats() const {
   s.step_max_ms = step_.maxMs();
   s.before_step_median_ms = before_step_.quantileMs(0.5);
   s.before_step_p99_ms = before_step_.quantileMs(0.99);
-  for (int i = 0; i < 9; ++i) s.rejections[i] = rejection_count_[i].load();
+  for (int i = 0; i < kDaemonRejections; ++i) s.rejections[i] = rejection_count_[i].load();
   const int64_t now = monotonicNs();
   s.seconds = t_start_ ? (now - t_start_) * 1e-9 : 0;
   // Rate over the interval since the previous call (at least 0.5 s).

@@ -26,6 +26,9 @@ class IgtlServer;
 class IgtlClock;
 
 /// A snapshot of the daemon's counters (any thread).
+/// Rejection reasons counted (trocar::kRejectionCount; checked where both are known).
+inline constexpr int kDaemonRejections = 9;
+
 struct DaemonStats {
   uint64_t frames_delivered = 0, frames_processed = 0, frames_dropped_ring = 0,
            frames_no_slot = 0;
@@ -41,7 +44,8 @@ struct DaemonStats {
   double step_median_ms = 0, step_p99_ms = 0, step_max_ms = 0;  ///< Odometry::track() alone
   /// Frame stamp -> start of its step: delivery, queueing, waiting for the gyro.
   double before_step_median_ms = 0, before_step_p99_ms = 0;
-  uint64_t rejections[9] = {};  ///< frames not tracking, by Rejection (why vision said no)
+  /// Frames not tracking, by Rejection (why vision said no).
+  uint64_t rejections[kDaemonRejections] = {};
   double rate_hz = 0;  ///< poses per second over the last status interval
   int last_status = 0;
   double seconds = 0;  ///< since start
@@ -124,7 +128,7 @@ class Daemon {
       hb_matcher_{0};
   std::atomic<uint64_t> processed_{0}, without_imu_{0}, kf_sent_{0}, corrections_seen_{0};
   std::atomic<uint64_t> status_count_[4] = {};
-  std::atomic<uint64_t> rejection_count_[9] = {};
+  std::atomic<uint64_t> rejection_count_[kDaemonRejections] = {};
   std::atomic<int> last_status_{0};
   int64_t t_start_ = 0;
   mutable std::atomic<int64_t> rate_t_{0};

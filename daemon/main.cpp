@@ -68,7 +68,7 @@ void printSummary(const Daemon& d) {
               s.step_median_ms, s.step_p99_ms, s.step_max_ms, s.before_step_median_ms,
               s.before_step_p99_ms);
   std::string why;
-  for (int i = 1; i < 9; ++i)
+  for (int i = 1; i < kDaemonRejections; ++i)
     if (s.rejections[i] > 0)
       why += fmt::format("{}{} {}", why.empty() ? "" : ", ", toString(static_cast<Rejection>(i)),
                          s.rejections[i]);

@@ -45,7 +45,7 @@ void ReplaySource::start(const SourceSinks& sinks) {
   thread_ = std::thread([this, sinks] {
     std::string why;
     if (sinks.priority > 0 && !makeCurrentThreadRealtime(sinks.priority, -1, &why))
-      spdlog::debug("source thread: {}; normal scheduling", why);  // the odometry thread already said so
+      spdlog::debug("source thread: {}; normal scheduling", why);  // odometry's warning said so
     run(sinks);
   });
 }

@@ -170,7 +170,7 @@ std::vector<FrameStatus> readStatus(const std::string& path) {
     if (f.size() > 6) {
       s.rejection = f[6];
       bool known = false;
-      for (int k = 0; k <= static_cast<int>(Rejection::kHeldRms); ++k)
+      for (int k = 0; k < kRejectionCount; ++k)
         known |= s.rejection == toString(static_cast<Rejection>(k));
       if (!known) {
         throw InputError(at + "field 8 (rejection) '" + s.rejection +

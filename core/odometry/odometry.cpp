@@ -96,7 +96,8 @@ struct Odometry::Scratch {
     for (auto* v : {&kf_u0, &kf_u1, &new_u0, &new_u1}) v->reserve(n);
     new_st0.reserve(n), new_st1.reserve(n);
     prev.reserve(n), cur.reserve(n), idx.reserve(n), pidx.reserve(n), who.reserve(2 * n);
-    status.reserve(n), in.reserve(n), good.reserve(2 * n), good_loose.reserve(2 * n), keep.reserve(n);
+    status.reserve(n), in.reserve(n), keep.reserve(n);
+    good.reserve(2 * n), good_loose.reserve(2 * n);
     p_w.reserve(n), x_n.reserve(n), obs.reserve(2 * n);
   }
 };
@@ -440,7 +441,8 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
           // complementary filter, time constant 1 / (gain * rate)): tissue that moves (breathing)
           // or a slowly biased landmark map cannot turn it, only a persistent disagreement can.
           // Averaging from the start: the gain begins at 1/2 and decays to attitude_gain.
-          if (attitude_drift) attitude_updates_ = std::min(attitude_updates_, kAttitudeRecoverFrames);
+          if (attitude_drift)
+            attitude_updates_ = std::min(attitude_updates_, kAttitudeRecoverFrames);
           ++attitude_updates_;
           const double gain = std::max(opt_.attitude_gain, 1.0 / (1.0 + attitude_updates_));
           R_att_c_w_ = SO3d::interpolate(R_att_c_w_, T.so3(), gain);

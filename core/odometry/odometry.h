@@ -40,6 +40,7 @@ enum class Rejection {
   kRotation,    ///< refined rotation off the gyro prediction by more than sanity_rotation_deg
   kHeldRms,     ///< with the rotation held at the fused attitude, RMS above max_rms_px
 };
+constexpr int kRejectionCount = static_cast<int>(Rejection::kHeldRms) + 1;
 /// "", "images", "few-tracks", "pnp", "pivot", "inliers", "rms", "rotation", "held-rms".
 const char* toString(Rejection r);
 /// "V1".."V4" (case-insensitive); throws InputError otherwise.
