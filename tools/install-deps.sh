@@ -7,7 +7,7 @@ set -euo pipefail
 build_pkgs=(
   build-essential cmake ninja-build pkg-config ccache git
   libeigen3-dev libopencv-dev libceres-dev libspdlog-dev libfmt-dev libyaml-cpp-dev
-  libsdbus-c++-dev libusb-1.0-0-dev libsystemd-dev
+  libsdbus-c++-dev libusb-1.0-0-dev libsystemd-dev libjpeg-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 # Test-only peers and tools: the independent OpenIGTLink client, the BlueZ
