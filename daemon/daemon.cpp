@@ -13,7 +13,7 @@
 #include "core/publish/pose_shm_writer.h"
 #include "core/publish/udp_publisher.h"
 #include "core/util/error.h"
-#include "daemon/pacing.h"
+#include "core/rt/clock.h"
 #include "daemon/realtime.h"
 #include "daemon/replay_source.h"
 #include "daemon/simulator_source.h"

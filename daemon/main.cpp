@@ -17,7 +17,7 @@
 #include "core/util/error.h"
 #include "daemon/config.h"
 #include "daemon/daemon.h"
-#include "daemon/pacing.h"
+#include "core/rt/clock.h"
 #include "daemon/realtime.h"
 
 namespace {

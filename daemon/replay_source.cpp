@@ -5,7 +5,7 @@
 #include <algorithm>
 
 #include "core/util/error.h"
-#include "daemon/pacing.h"
+#include "core/rt/clock.h"
 #include "daemon/realtime.h"
 
 namespace trocar {

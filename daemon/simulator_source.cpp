@@ -5,38 +5,22 @@
 #include <algorithm>
 #include <cstring>
 
-#include "core/sim/export.h"
-#include "core/sim/scenario.h"
+#include "core/sim/clip.h"
 #include "core/sim/simulator.h"
 #include "core/util/error.h"
-#include "daemon/pacing.h"
+#include "core/rt/clock.h"
 #include "daemon/realtime.h"
 
 namespace trocar {
 
 SimulatorSource::SimulatorSource(const SimulatorSourceConfig& c) : config_(c) {
-  std::vector<std::string> o = c.overrides;
-  o.push_back("camera.width=" + std::to_string(c.width));
-  o.push_back("camera.height=" + std::to_string(c.height));
-  o.push_back("seed=" + std::to_string(c.seed));
-  Scenario sc = loadScenario(c.scenario, o);
-  // Only the clip is needed (plus a margin for the sensor events around its ends).
-  sc.duration_s = std::min(sc.duration_s, c.clip_seconds + 0.5);
-  sim_ = std::make_unique<Simulator>(sc);
-  calib_ = calibrationOf(*sim_);
+  SimClip clip = renderClip({c.scenario, c.overrides, c.width, c.height, c.seed, c.clip_seconds});
+  sim_ = std::move(clip.sim);
+  calib_ = clip.calib;
+  clip_ = std::move(clip.frames);
+  clip_tau_ = std::move(clip.tau);
   width_ = c.width;
   height_ = c.height;
-  const double rate = calib_.camera_rate_hz;
-  const int n = std::max(2, std::min(static_cast<int>(c.clip_seconds * rate),
-                                     static_cast<int>(sim_->frameCount())));
-  spdlog::info("simulator: rendering a {} s clip of '{}' at {}x{} ({} stereo frames)",
-               n / rate, sc.name, width_, height_, n);
-  clip_.resize(static_cast<size_t>(n));
-  clip_tau_.resize(static_cast<size_t>(n));
-  for (int k = 0; k < n; ++k) {
-    sim_->renderFrame(k, clip_[static_cast<size_t>(k)]);
-    clip_tau_[static_cast<size_t>(k)] = sim_->frameTime(k);
-  }
   tau0_ = clip_tau_.front();
   period_ = clip_tau_.back() - tau0_;
   std::vector<int64_t> imu_offset;

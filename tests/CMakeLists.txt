@@ -40,18 +40,23 @@ foreach(src ${TROCAR_UNIT_TESTS})
   if(name MATCHES "^test_daemon")
     target_link_libraries(${name} PRIVATE trocar_daemon)
   endif()
+  if(name MATCHES "^test_v4l2")
+    target_link_libraries(${name} PRIVATE trocar_v4l2)
+  endif()
   if(name MATCHES "^test_igtl_")
     target_include_directories(${name} SYSTEM PRIVATE ${OpenIGTLink_INCLUDE_DIRS})
     target_link_libraries(${name} PRIVATE ${OPENIGTLINK_LIBRARY})
   endif()
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  # A test that needs hardware this machine lacks calls GTEST_SKIP: reported as skipped.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
+                       SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
 endforeach()
 
 file(GLOB TROCAR_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
 add_executable(trocar-bench ${TROCAR_BENCH_SOURCES})
-target_link_libraries(trocar-bench PRIVATE trocar_core trocar_warnings benchmark::benchmark
-                      ${OpenCV_LIBS})
+target_link_libraries(trocar-bench PRIVATE trocar_core trocar_v4l2 trocar_warnings
+                      benchmark::benchmark ${OpenCV_LIBS})
 
 # The systemd unit: `systemd-analyze verify` on a copy whose ExecStart is the built trocard, or
 # /bin/true while daemon/main.cpp does not exist (verify needs an existing executable).

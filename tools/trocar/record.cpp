@@ -10,7 +10,7 @@
 #include "core/io/euroc.h"
 #include "core/util/error.h"
 #include "daemon/config.h"
-#include "daemon/pacing.h"
+#include "core/rt/clock.h"
 #include "daemon/replay_source.h"
 #include "daemon/simulator_source.h"
 #include "tools/trocar/args.h"

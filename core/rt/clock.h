@@ -1,6 +1,6 @@
 #pragma once
-// CLOCK_MONOTONIC in ns, and sleeping until an absolute time on it (sources pace their output
-// as a camera and an IMU would).
+// CLOCK_MONOTONIC in ns, and sleeping until an absolute time on it (sources and the V4L2
+// emulator pace their output as a camera and an IMU would; drivers stamp with it).
 #include <time.h>
 
 #include <cstdint>
