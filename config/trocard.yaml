@@ -7,7 +7,7 @@
 # publish.igtl.allowlist and log_level; other changed keys are logged as needing a restart.
 
 source:
-  kind: simulator            # simulator (built-in live simulator) | replay (recorded sequence)
+  kind: simulator            # simulator (built-in live simulator) | replay (recorded sequence) | live (V4L2)
   simulator:
     scenario: sweep          # built-in name (trocar simulate --list) or a scenario YAML file
     resolution: 1920x1080    # WxH of each camera, even, 64x64..7680x4320
@@ -18,6 +18,26 @@ source:
     path: ""                 # sequence directory in our EuRoC layout; required for kind: replay
     realtime: true           # pace at the recorded rate; false: as fast as the odometry runs
     loop: false              # start over at the end instead of stopping
+  live:                      # the laparoscope's video through V4L2 (docs/hardware.md)
+    calibration: ""          # trocar-calibration-1 or Kalibr camchain YAML of the rig; "" only with emulator: devices
+    camera:
+      layout: two-devices    # two-devices (a grabber per eye) | side-by-side | top-bottom | line-interleaved (one device)
+      left: ""               # device: a stable name (/dev/v4l/by-id/..., /dev/v4l/by-path/...), or emulator:NAME
+      right: ""              # the right eye's device, two-devices only
+      format: yuyv           # yuyv | uyvy | nv12 | grey | mjpeg (`trocar devices` lists what a device offers)
+      resolution: 1920x1080  # of each device's frame (both eyes' in the one-device layouts)
+      fps: 60                # asked for with VIDIOC_S_PARM (1..240)
+      buffers: 4             # MMAP buffers per device (2..32)
+      pair_tolerance_ms: 4.0 # left and right stamps this close make a stereo pair (0.01..50)
+      exposure_ms: 0         # known exposure: stamps moved to mid-exposure; 0: as the driver gives them (0..100)
+      timeout_ms: 500        # no pair this long: the stream has stalled and is reopened (50..10000)
+      reopen_interval_ms: 1000  # back-off between attempts to (re)open the devices (1000..60000)
+    imus: []                 # MetaMotion boards (not yet supported: leave empty); empty: vision only (V2)
+    emulator:                # serves the emulator:... devices, filming source.simulator's world
+      sequence: ""           # a recorded sequence to serve once instead (its frames held in memory)
+      stamp_jitter_us: 100   # ± on each buffer stamp (0..5000)
+      right_offset_us: 300   # the right grabber's stamps against the left's (-5000..5000)
+      exposure_ms: 8         # emulated exposure; stamps are the end of frame (0..8)
 
 variant: V4                  # V1 gyro only | V2 vision only | V3 both, trocar given | V4 both, trocar estimated
 max_imu_extrapolation_ms: 5.0  # live sources: how far past the last gyro sample a frame may be (0..100)

@@ -13,6 +13,7 @@
 #include <set>
 #include <utility>
 
+#include "core/io/calibration.h"
 #include "core/odometry/odometry_options_yaml.h"
 #include "core/sim/scenario.h"
 #include "core/util/error.h"
@@ -203,6 +204,23 @@ std::string leaf(const Field& section, const Field& f) {
   return section.path().empty() ? f.path() : f.path().substr(section.path().size() + 1);
 }
 
+// "WxH", both even, 64x64..7680x4320.
+void parseResolution(const Field& f, int* width, int* height) {
+  const std::string r = f.asString();
+  const size_t x = r.find('x');
+  const auto number = [](const std::string& t, int* v) {
+    const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), *v);
+    return !t.empty() && ec == std::errc() && end == t.data() + t.size();
+  };
+  int w = 0, h = 0;
+  if (x == std::string::npos || !number(r.substr(0, x), &w) || !number(r.substr(x + 1), &h))
+    f.fail("expected WxH, e.g. 1920x1080, got '" + r + "'");
+  if (w < 64 || h < 64 || w > 7680 || h > 4320 || w % 2 != 0 || h % 2 != 0)
+    f.fail("resolution " + r + ": width and height must be even, 64x64..7680x4320");
+  *width = w;
+  *height = h;
+}
+
 void readSimulator(const Field& section, const std::string& file, SimulatorSourceConfig* s) {
   std::optional<Field> scenario_at, overrides_at;
   section.forEachKey([&](const Field& f) {
@@ -211,19 +229,7 @@ void readSimulator(const Field& section, const std::string& file, SimulatorSourc
       s->scenario = f.asString();
       scenario_at.emplace(f);
     } else if (k == "resolution") {
-      const std::string r = f.asString();
-      const size_t x = r.find('x');
-      const auto number = [](const std::string& t, int* v) {
-        const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), *v);
-        return !t.empty() && ec == std::errc() && end == t.data() + t.size();
-      };
-      int w = 0, h = 0;
-      if (x == std::string::npos || !number(r.substr(0, x), &w) || !number(r.substr(x + 1), &h))
-        f.fail("expected WxH, e.g. 1920x1080, got '" + r + "'");
-      if (w < 64 || h < 64 || w > 7680 || h > 4320 || w % 2 != 0 || h % 2 != 0)
-        f.fail("resolution " + r + ": width and height must be even, 64x64..7680x4320");
-      s->width = w;
-      s->height = h;
+      parseResolution(f, &s->width, &s->height);
     } else if (k == "seed") {
       s->seed = static_cast<uint64_t>(f.asInt(0, INT64_MAX));
     } else if (k == "clip_seconds") {
@@ -272,8 +278,142 @@ void readReplay(const Field& section, const std::string& file, ReplaySourceConfi
   });
 }
 
+void readCamera(const Field& section, LiveCameraConfig* c) {
+  StereoCaptureConfig& k = c->capture;
+  section.forEachKey([&](const Field& f) {
+    const std::string key = leaf(section, f);
+    if (key == "layout") {
+      if (!parseStereoLayout(f.asString(), &k.layout))
+        f.fail("expected two-devices, side-by-side, top-bottom or line-interleaved, got '" +
+               f.asString() + "'");
+    } else if (key == "left" || key == "right") {
+      (key == "left" ? k.left : k.right) = f.asString(/*empty_ok=*/true);
+    } else if (key == "format") {
+      if (!parsePixelFormat(f.asString(), &k.format))
+        f.fail("expected yuyv, uyvy, nv12, grey or mjpeg, got '" + f.asString() + "'");
+    } else if (key == "resolution") {
+      parseResolution(f, &k.width, &k.height);
+    } else if (key == "fps") {
+      k.fps = f.asDouble(1, 240);
+    } else if (key == "buffers") {
+      k.buffers = static_cast<int>(f.asInt(2, 32));
+    } else if (key == "pair_tolerance_ms") {
+      k.pair_tolerance_ns = static_cast<int64_t>(f.asDouble(0.01, 50) * 1e6);
+    } else if (key == "exposure_ms") {
+      k.exposure_ns = static_cast<int64_t>(f.asDouble(0, 100) * 1e6);
+    } else if (key == "timeout_ms") {
+      c->timeout_ms = static_cast<int>(f.asInt(50, 10000));
+    } else if (key == "reopen_interval_ms") {
+      c->reopen_interval_ms = static_cast<int>(f.asInt(1000, 60000));  // at most once a second
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+void readEmulator(const Field& section, const std::string& file, LiveEmulatorConfig* e) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "sequence") {
+      e->sequence = f.asString(/*empty_ok=*/true);
+      if (e->sequence.empty()) return true;
+      e->sequence = besideConfig(file, e->sequence);
+      std::error_code ec;
+      if (!std::filesystem::is_directory(e->sequence, ec))
+        f.fail("no such sequence directory '" + e->sequence + "'");
+    } else if (k == "stamp_jitter_us") {
+      e->stamp_jitter_us = f.asDouble(0, 5000);
+    } else if (k == "right_offset_us") {
+      e->right_offset_us = f.asDouble(-5000, 5000);
+    } else if (k == "exposure_ms") {
+      e->exposure_ms = f.asDouble(0, 8);  // under half a 60 Hz frame period
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+void readLive(const Field& section, const std::string& file, LiveSourceConfig* l,
+              std::optional<Field>* calibration_at) {
+  section.forEachKey([&](const Field& f) {
+    const std::string k = leaf(section, f);
+    if (k == "calibration") {
+      l->calibration = f.asString(/*empty_ok=*/true);
+      if (!l->calibration.empty()) l->calibration = besideConfig(file, l->calibration);
+      calibration_at->emplace(f);
+    } else if (k == "camera") {
+      readCamera(f, &l->camera);
+    } else if (k == "emulator") {
+      readEmulator(f, file, &l->emulator);
+    } else if (k == "imus") {
+      l->imus = f.asStringList([](const Field&, const std::string&) {});
+      if (!l->imus.empty())
+        f.fail("MetaMotion boards are not supported yet (their driver is the IMU issue's); "
+               "leave the list empty to run vision only");
+    } else {
+      return false;
+    }
+    return true;
+  });
+}
+
+// A live source's devices and calibration must agree before anything starts.
+void checkLive(const Field& at, const Field* calibration_at, const SourceConfig& s) {
+  const LiveSourceConfig& l = s.live;
+  const StereoCaptureConfig& c = l.camera.capture;
+  const bool two = c.layout == StereoLayout::kTwoDevices;
+  if (c.left.empty()) at.fail("camera.left: required when source.kind is live");
+  if (two && c.right.empty())
+    at.fail("camera.right: required with layout two-devices");
+  if (!two && !c.right.empty())
+    at.fail(std::string("camera.right: must be empty with layout ") + toString(c.layout) +
+            " (one device holds both eyes)");
+  if (c.layout == StereoLayout::kSideBySide && c.width % 4 != 0)
+    at.fail("camera.resolution: side-by-side needs a width divisible by 4");
+  if ((c.layout == StereoLayout::kTopBottom || c.layout == StereoLayout::kLineInterleaved) &&
+      c.height % 4 != 0)
+    at.fail("camera.resolution: top-bottom and line-interleaved need a height "
+            "divisible by 4");
+  const auto emulatedPath = [](const std::string& p) { return p.rfind("emulator:", 0) == 0; };
+  if (emulatedPath(c.left) != (two ? emulatedPath(c.right) : emulatedPath(c.left)))
+    at.fail("camera: either every device is emulator:... or none is");
+  const int ew = eyeWidth(c), eh = eyeHeight(c);
+  const auto sizeCheck = [&](const Field& where_at, const std::string& what, int w, int h) {
+    if (w != ew || h != eh)
+      where_at.fail(what + " is " + std::to_string(w) + "x" + std::to_string(h) +
+                    ", but the rig's eyes are " + std::to_string(ew) + "x" + std::to_string(eh) +
+                    " (camera.resolution " + std::to_string(c.width) + "x" +
+                    std::to_string(c.height) + ", layout " + toString(c.layout) + ")");
+  };
+  if (!l.calibration.empty()) {
+    try {
+      const SequenceCalibration k = readRigCalibration(l.calibration);
+      sizeCheck(*calibration_at, "the calibration's image size", k.rig.cam0.width, k.rig.cam0.height);
+    } catch (const InputError& e) {
+      calibration_at->fail(e.what());
+    }
+  } else if (!l.emulated()) {
+    at.fail("calibration: required for real devices (a trocar-calibration-1 or "
+            "Kalibr camchain YAML)");
+  }
+  if (!l.emulated()) return;
+  if (!l.emulator.sequence.empty()) {
+    try {
+      const SequenceCalibration k = readCalibration(l.emulator.sequence + "/mav0/trocar.yaml");
+      sizeCheck(at, "the emulated sequence's image size", k.rig.cam0.width, k.rig.cam0.height);
+    } catch (const InputError& e) {
+      at.fail(e.what());
+    }
+  } else {
+    sizeCheck(at, "the emulated world (source.simulator.resolution)", s.simulator.width,
+              s.simulator.height);
+  }
+}
+
 void readSource(const Field& section, const std::string& file, SourceConfig* s) {
-  std::optional<Field> kind_at;
+  std::optional<Field> kind_at, live_at, calibration_at;
   section.forEachKey([&](const Field& f) {
     const std::string k = leaf(section, f);
     if (k == "kind") {
@@ -282,14 +422,19 @@ void readSource(const Field& section, const std::string& file, SourceConfig* s) 
         s->kind = SourceKind::kSimulator;
       } else if (v == "replay") {
         s->kind = SourceKind::kReplay;
+      } else if (v == "live") {
+        s->kind = SourceKind::kLive;
       } else {
-        f.fail("expected simulator or replay, got '" + v + "'");
+        f.fail("expected simulator, replay or live, got '" + v + "'");
       }
       kind_at.emplace(f);
     } else if (k == "simulator") {
       readSimulator(f, file, &s->simulator);
     } else if (k == "replay") {
       readReplay(f, file, &s->replay);
+    } else if (k == "live") {
+      readLive(f, file, &s->live, &calibration_at);
+      live_at.emplace(f);
     } else {
       return false;
     }
@@ -298,6 +443,10 @@ void readSource(const Field& section, const std::string& file, SourceConfig* s) 
   if (s->kind == SourceKind::kReplay && s->replay.path.empty()) {
     Field at(file, "source.replay.path", YAML::Node(), kind_at->node());
     at.fail("required when source.kind is replay");
+  }
+  if (s->kind == SourceKind::kLive) {
+    const Field& at = live_at ? *live_at : *kind_at;
+    checkLive(at, calibration_at ? &*calibration_at : nullptr, *s);
   }
 }
 
@@ -464,6 +613,10 @@ void readRun(const Field& section, RunConfig* r) {
 
 }  // namespace
 
+bool LiveSourceConfig::emulated() const {
+  return camera.capture.left.rfind("emulator:", 0) == 0;
+}
+
 DaemonConfig loadDaemonConfig(const std::string& path) {
   DaemonConfig c;
   c.path = path;
@@ -542,6 +695,28 @@ std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfi
   differs("source.replay.path", a.source.replay.path != b.source.replay.path);
   differs("source.replay.realtime", a.source.replay.realtime != b.source.replay.realtime);
   differs("source.replay.loop", a.source.replay.loop != b.source.replay.loop);
+  const LiveSourceConfig &la = a.source.live, &lb = b.source.live;
+  const StereoCaptureConfig &ca = la.camera.capture, &cb = lb.camera.capture;
+  differs("source.live.calibration", la.calibration != lb.calibration);
+  differs("source.live.camera.layout", ca.layout != cb.layout);
+  differs("source.live.camera.left", ca.left != cb.left);
+  differs("source.live.camera.right", ca.right != cb.right);
+  differs("source.live.camera.format", ca.format != cb.format);
+  differs("source.live.camera.resolution", ca.width != cb.width || ca.height != cb.height);
+  differs("source.live.camera.fps", ca.fps != cb.fps);
+  differs("source.live.camera.buffers", ca.buffers != cb.buffers);
+  differs("source.live.camera.pair_tolerance_ms", ca.pair_tolerance_ns != cb.pair_tolerance_ns);
+  differs("source.live.camera.exposure_ms", ca.exposure_ns != cb.exposure_ns);
+  differs("source.live.camera.timeout_ms", la.camera.timeout_ms != lb.camera.timeout_ms);
+  differs("source.live.camera.reopen_interval_ms",
+          la.camera.reopen_interval_ms != lb.camera.reopen_interval_ms);
+  differs("source.live.emulator.sequence", la.emulator.sequence != lb.emulator.sequence);
+  differs("source.live.emulator.stamp_jitter_us",
+          la.emulator.stamp_jitter_us != lb.emulator.stamp_jitter_us);
+  differs("source.live.emulator.right_offset_us",
+          la.emulator.right_offset_us != lb.emulator.right_offset_us);
+  differs("source.live.emulator.exposure_ms", la.emulator.exposure_ms != lb.emulator.exposure_ms);
+  differs("source.live.imus", la.imus != lb.imus);
   differs("variant", a.variant != b.variant);
   for (const std::string& k : odometryOptionsDiff(a.odometry, b.odometry))
     if (k != "variant") out.push_back("odometry." + k);  // the variant is reported above

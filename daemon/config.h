@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/odometry/odometry.h"
+#include "drivers/v4l2/stereo_capture.h"
 
 namespace trocar {
 
@@ -18,7 +19,7 @@ class ConfigError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-enum class SourceKind { kSimulator, kReplay };
+enum class SourceKind { kSimulator, kReplay, kLive };
 enum class RingOverflow { kDropOldest, kDropNewest };
 
 struct SimulatorSourceConfig {
@@ -35,10 +36,37 @@ struct ReplaySourceConfig {
   bool loop = false;
 };
 
+/// The laparoscope's video through V4L2 (drivers/v4l2).
+struct LiveCameraConfig {
+  StereoCaptureConfig capture;   ///< layout, devices, format, size, rate, buffers, pairing
+  int timeout_ms = 500;          ///< no stereo pair this long: the stream has stalled
+  int reopen_interval_ms = 1000; ///< back-off between attempts to (re)open the devices
+};
+
+/// Devices named "emulator:..." are served by the in-process V4L2 emulator, which films
+/// source.simulator's world (or a recorded sequence): the whole live path without hardware.
+struct LiveEmulatorConfig {
+  std::string sequence;           ///< a recorded sequence to serve once; "": the simulator's world
+  double stamp_jitter_us = 100;   ///< ± on each buffer stamp
+  double right_offset_us = 300;   ///< the right grabber's stamps against the left's
+  double exposure_ms = 8;         ///< the stamp is the end of the frame, the scene its middle
+};
+
+struct LiveSourceConfig {
+  std::string calibration;  ///< trocar-calibration-1 or Kalibr camchain; "": the emulator's
+  LiveCameraConfig camera;
+  LiveEmulatorConfig emulator;
+  /// MetaMotion boards (their driver is the IMU issue's); empty: vision only (V2).
+  std::vector<std::string> imus;
+  /// Every camera device is "emulator:...".
+  bool emulated() const;
+};
+
 struct SourceConfig {
   SourceKind kind = SourceKind::kSimulator;
   SimulatorSourceConfig simulator;
   ReplaySourceConfig replay;
+  LiveSourceConfig live;
 };
 
 struct ShmPublishConfig {

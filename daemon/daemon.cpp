@@ -15,6 +15,7 @@
 #include "core/util/error.h"
 #include "core/rt/clock.h"
 #include "daemon/realtime.h"
+#include "daemon/live_source.h"
 #include "daemon/replay_source.h"
 #include "daemon/simulator_source.h"
 
@@ -30,10 +31,16 @@ constexpr int64_t kIdleWaitNs = 100'000'000;  // heartbeat period of idle thread
 }  // namespace
 
 Daemon::Daemon(const DaemonConfig& c) : config_(c) {
-  if (c.source.kind == SourceKind::kSimulator) {
-    source_ = std::make_unique<SimulatorSource>(c.source.simulator);
-  } else {
-    source_ = std::make_unique<ReplaySource>(c.source.replay);
+  switch (c.source.kind) {
+    case SourceKind::kSimulator:
+      source_ = std::make_unique<SimulatorSource>(c.source.simulator);
+      break;
+    case SourceKind::kReplay:
+      source_ = std::make_unique<ReplaySource>(c.source.replay);
+      break;
+    case SourceKind::kLive:
+      source_ = std::make_unique<LiveSource>(c.source.live, c.source.simulator);
+      break;
   }
   pool_ = std::make_unique<FramePool>(c.rings.frames, source_->width(), source_->height());
   frames_ = std::make_unique<FrameRing>(c.rings.frames);
@@ -41,6 +48,12 @@ Daemon::Daemon(const DaemonConfig& c) : config_(c) {
   keyframes_ = std::make_unique<KeyframeRing>(c.rings.keyframes);
   OdometryOptions o = c.odometry;
   o.variant = c.variant;
+  if (!source_->hasImu() && o.variant != Variant::kV2) {
+    spdlog::warn("the source has no IMU boards: running vision only (V2) instead of {}",
+                 toString(o.variant));
+    o.variant = Variant::kV2;
+  }
+  variant_ = o.variant;
   if (source_->live())
     o.max_gyro_extrapolation_ns = static_cast<int64_t>(c.max_imu_extrapolation_ms * 1e6);
   odometry_ = std::make_unique<Odometry>(source_->calibration(), o);
@@ -107,7 +120,7 @@ void Daemon::stop() {
 
 bool Daemon::finished() const { return source_->finished() && frames_->empty(); }
 
-bool Daemon::streaming() const { return source_->counters().frames.load() > 0; }
+bool Daemon::streaming() const { return source_->up(); }
 
 bool Daemon::healthy(int64_t max_age_ns, std::string* stale) const {
   const int64_t now = monotonicNs();
@@ -311,7 +324,7 @@ std::string Daemon::statusLine() const {
   const DaemonStats s = stats();
   static const char* names[] = {"initialising", "tracking", "degraded", "lost"};
   char buf[320];
-  std::snprintf(buf, sizeof(buf),
+  const int n = std::snprintf(buf, sizeof(buf),
                 "%s, %.1f Hz, latency p50 %.1f p99 %.1f ms, drops: frames %llu, samples %llu, "
                 "igtl clients %llu",
                 s.frames_processed ? names[s.last_status] : "waiting for frames", s.rate_hz,
@@ -319,21 +332,35 @@ std::string Daemon::statusLine() const {
                 static_cast<unsigned long long>(s.frames_dropped_ring + s.frames_no_slot),
                 static_cast<unsigned long long>(s.sensors_dropped),
                 static_cast<unsigned long long>(s.igtl_clients));
-  return buf;
+  std::string line(buf, static_cast<size_t>(std::clamp(n, 0, static_cast<int>(sizeof(buf)) - 1)));
+  if (!source_->hasImu()) line += ", vision only (no IMU)";
+  const std::string h = source_->health();
+  if (!h.empty()) line += "; " + h;
+  return line;
 }
 
 DaemonAccuracy Daemon::accuracy() const {
   DaemonAccuracy a;
   double se = 0, sr = 0;
   const size_t n = pose_count_.load(std::memory_order_acquire);
+  // Vision alone (no IMU, no IR tracker) has no absolute frame: its world is where it started.
+  // Compare it after aligning its first pose with the truth of that frame.
+  a.aligned_first_pose = !source_->hasImu() && !source_->hasIr();
+  SE3d T_align;
+  bool have_align = !a.aligned_first_pose;
   for (size_t i = 0; i < n; ++i) {
     const PoseRecord& p = poses_[i];
     if (p.status == static_cast<int>(TrackingStatus::kInitialising)) continue;
     SE3d truth;
     if (!source_->groundTruth(p.t_ns, &truth)) continue;
-    const double e = (p.T_w_c.translation() - truth.translation()).norm() * 1e3;
+    if (!have_align) {
+      T_align = truth * p.T_w_c.inverse();
+      have_align = true;
+    }
+    const SE3d est = a.aligned_first_pose ? T_align * p.T_w_c : p.T_w_c;
+    const double e = (est.translation() - truth.translation()).norm() * 1e3;
     se += e * e;
-    sr += std::pow(ominus(truth.so3(), p.T_w_c.so3()).norm() * 180 / M_PI, 2);
+    sr += std::pow(ominus(truth.so3(), est.so3()).norm() * 180 / M_PI, 2);
     ++a.poses;
     if (p.status == static_cast<int>(TrackingStatus::kTracking)) {
       ++a.tracked;

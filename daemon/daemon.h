@@ -55,6 +55,7 @@ struct DaemonStats {
 struct DaemonAccuracy {
   size_t poses = 0, tracked = 0;
   double ate_rmse_mm = 0, rot_rmse_deg = 0, max_tracking_err_mm = 0;
+  bool aligned_first_pose = false;  ///< vision only: compared after aligning the first pose
 };
 
 class Daemon {
@@ -72,7 +73,8 @@ class Daemon {
   void stop();
   /// A finite source has ended and its samples are processed.
   bool finished() const;
-  /// The source has delivered its first frame (systemd's READY=1).
+  /// The source is up: it has delivered its first frame, or a live camera reports why it
+  /// cannot (systemd's READY=1; STATUS= says what is missing).
   bool streaming() const;
   /// Every thread's heartbeat is younger than max_age_ns.
   bool healthy(int64_t max_age_ns, std::string* stale = nullptr) const;
@@ -88,6 +90,9 @@ class Daemon {
   std::vector<std::string> reload(const DaemonConfig& fresh);
 
   Source& source() { return *source_; }
+  const Source& source() const { return *source_; }
+  /// The variant the odometry runs (V2 when the source has no IMU).
+  Variant variant() const { return variant_; }
   CorrectionMailbox& corrections() { return corrections_; }
   const KeyframeRecorder& keyframeRecorder() const { return recorder_; }
 
@@ -105,6 +110,7 @@ class Daemon {
 
   DaemonConfig config_;
   std::unique_ptr<Source> source_;
+  Variant variant_ = Variant::kV4;
   std::unique_ptr<FramePool> pool_;
   std::unique_ptr<FrameRing> frames_;
   std::unique_ptr<SensorRing> sensors_;

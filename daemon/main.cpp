@@ -79,13 +79,14 @@ void printSummary(const Daemon& d) {
               static_cast<unsigned long long>(s.udp_errors),
               static_cast<unsigned long long>(s.igtl_published),
               static_cast<unsigned long long>(s.igtl_queue_full));
+  std::printf("%s", d.source().summary().c_str());
   std::printf("  keyframes      %llu handed off, %llu received\n",
               static_cast<unsigned long long>(s.keyframes_sent),
               static_cast<unsigned long long>(s.keyframes_received));
   if (a.poses > 0) {
-    std::printf("  accuracy       %zu poses vs ground truth: ATE %.2f mm, rotation %.3f deg, "
+    std::printf("  accuracy       %zu poses vs ground truth%s: ATE %.2f mm, rotation %.3f deg, "
                 "tracked %.3f, worst tracking %.2f mm\n",
-                a.poses, a.ate_rmse_mm, a.rot_rmse_deg,
+                a.poses, a.aligned_first_pose ? " (vision only: first pose aligned)" : "", a.ate_rmse_mm, a.rot_rmse_deg,
                 static_cast<double>(a.tracked) / static_cast<double>(a.poses),
                 a.max_tracking_err_mm);
   }
@@ -206,7 +207,9 @@ int main(int argc, char** argv) {
     if (!ready && daemon->streaming()) {
       ready = true;
       sd_notify(0, "READY=1");
-      spdlog::info("streaming");
+      const std::string h = daemon->source().health();
+      spdlog::info("ready ({}, variant {}){}", daemon->source().describe(),
+                   toString(daemon->variant()), h.empty() ? "" : "; " + h);
     }
     // The watchdog is fed only while every thread shows it is alive.
     std::string stale;

@@ -78,6 +78,8 @@ class Source {
   virtual const SequenceCalibration& calibration() const = 0;
   /// An IR tracker's poses are part of the stream (they initialise V1-V3, and V4 when present).
   virtual bool hasIr() const = 0;
+  /// IMU samples are part of the stream (false: vision only).
+  virtual bool hasImu() const { return true; }
   /// Frame size, for the pool.
   virtual int width() const = 0;
   virtual int height() const = 0;
@@ -91,6 +93,15 @@ class Source {
   /// Live sources stamp with CLOCK_MONOTONIC now; recordings keep their own clock.
   virtual bool live() const = 0;
   virtual std::string describe() const = 0;
+  /// What is missing right now ("camera: /dev/video0: no such device, 3.2 s"), "" when every
+  /// input delivers. Any thread; for STATUS= and the log.
+  virtual std::string health() const { return {}; }
+  /// The source runs: it has delivered a frame, or (a live camera) tried to open its devices
+  /// and reports in health() why it cannot (systemd's READY=1: trocard is up, STATUS= says
+  /// what is missing).
+  virtual bool up() const { return counters_.frames.load() > 0; }
+  /// Lines for trocard's summary ("  camera   ..."), each ending in a newline.
+  virtual std::string summary() const { return {}; }
   const SourceCounters& counters() const { return counters_; }
 
  protected:

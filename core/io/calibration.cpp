@@ -225,4 +225,58 @@ SequenceCalibration readCalibration(const std::string& path) {
   return c;
 }
 
+namespace {
+
+// One camera of a Kalibr camchain: pinhole with radtan (k1 k2 r1 r2) or no distortion.
+PinholeRadtan kalibrCamera(const Fields& f, const YAML::Node& root, const std::string& key) {
+  const YAML::Node c = f.child(root, key, "");
+  const YAML::Node model = f.child(c, "camera_model", key);
+  if (model.as<std::string>("") != "pinhole")
+    f.fail(model, key + ".camera_model", "only pinhole cameras are supported, got '" + model.as<std::string>("") + "'");
+  PinholeRadtan cam;
+  const Eigen::VectorXd res = f.vec(c, "resolution", key, 2);
+  cam.width = static_cast<int>(res[0]), cam.height = static_cast<int>(res[1]);
+  if (cam.width <= 0 || cam.height <= 0) f.fail(c, key + ".resolution", "must be positive");
+  const Eigen::VectorXd k = f.vec(c, "intrinsics", key, 4);
+  cam.fx = k[0], cam.fy = k[1], cam.cx = k[2], cam.cy = k[3];
+  if (cam.fx <= 0 || cam.fy <= 0) f.fail(c, key + ".intrinsics", "focal lengths must be > 0");
+  const YAML::Node dm = c["distortion_model"];
+  const std::string model_name = dm ? dm.as<std::string>("") : "none";
+  if (model_name == "radtan") {
+    const Eigen::VectorXd d = f.vec(c, "distortion_coeffs", key, 4);
+    cam.k1 = d[0], cam.k2 = d[1], cam.p1 = d[2], cam.p2 = d[3];
+  } else if (model_name != "none") {
+    f.fail(dm, key + ".distortion_model", "only radtan (or none) is supported, got '" + model_name + "'");
+  }
+  cam.finalize();
+  return cam;
+}
+
+SequenceCalibration readKalibrCamchain(const std::string& path, const YAML::Node& root) {
+  const Fields f(path);
+  SequenceCalibration c;
+  c.rig.cam0 = kalibrCamera(f, root, "cam0");
+  c.rig.cam1 = kalibrCamera(f, root, "cam1");
+  c.rig.T_c0_c1 = f.pose(f.child(root, "cam1", ""), "T_cn_cnm1", "cam1").inverse();  // T_c1_c0
+  return c;
+}
+
+}  // namespace
+
+SequenceCalibration readRigCalibration(const std::string& path) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    throw InputError(path + ": missing calibration (cannot open)");
+  } catch (const YAML::ParserException& e) {
+    throw InputError(where(path, e.mark.line + 1) + ": " + e.msg);
+  }
+  if (root.IsMap() && root["format"]) return readCalibration(path);
+  if (root.IsMap() && root["cam0"] && root["cam0"].IsMap() && root["cam0"]["camera_model"])
+    return readKalibrCamchain(path, root);
+  throw InputError(path + ": neither a trocar-calibration-1 file (format:) nor a Kalibr camchain "
+                   "(cam0.camera_model:)");
+}
+
 }  // namespace trocar

@@ -38,5 +38,9 @@ struct SequenceCalibration {
 /// Writes / reads mav0/trocar.yaml.
 void writeCalibration(const std::string& path, const SequenceCalibration& calib);
 SequenceCalibration readCalibration(const std::string& path);
+/// A rig's calibration: our trocar-calibration-1 file, or a Kalibr camchain YAML (the cameras
+/// and T_c0_c1 only: cam1.T_cn_cnm1 is T_c1_c0; no shaft axis, so only vision-only odometry
+/// can run on it). Throws InputError naming the file, line and key.
+SequenceCalibration readRigCalibration(const std::string& path);
 
 }  // namespace trocar

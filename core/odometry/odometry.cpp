@@ -213,6 +213,14 @@ bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
     }
   }
   if (expect_ir_ || !ir_.empty()) return false;  // the IR pose of this frame is missing
+  // Vision alone, with neither a tracker nor an IMU (a live camera without boards): nothing
+  // fixes the world frame, so it is where the first frame is, on the shaft at the nominal
+  // depth with the camera's axes as the world's; poses are relative to it.
+  if (!usesImu() && mag_c_.empty() && gyro_.coveredUntil() <= 0) {
+    *T_c_w = calib_.constraint.pose(SO3d(), opt_.initial_insertion_m) *
+             SE3d(SO3d(), -calib_.p_w_trocar);
+    return true;
+  }
   // ... otherwise gravity and the magnetic field fix the rotation (TRIAD) and the constraint
   // with a nominal insertion depth fixes the position.
   Eigen::Vector3d f_c;

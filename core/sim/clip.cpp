@@ -27,8 +27,8 @@ SimClip renderClip(const ClipSpec& c) {
   clip.sim = std::make_unique<Simulator>(sc);
   clip.calib = calibrationOf(*clip.sim);
   const double rate = clip.calib.camera_rate_hz;
-  const int n = std::max(2, std::min(static_cast<int>(c.seconds * rate),
-                                     static_cast<int>(clip.sim->frameCount())));
+  const int n = std::max(
+      2, std::min(static_cast<int>(c.seconds * rate), static_cast<int>(clip.sim->frameCount())));
   spdlog::info("simulator: rendering a {} s clip of '{}' at {}x{} ({} stereo frames)", n / rate,
                sc.name, c.width, c.height, n);
   clip.frames.resize(static_cast<size_t>(n));

@@ -16,7 +16,8 @@ namespace trocar {
 namespace {
 
 std::string text(const uint8_t* s, size_t n) {
-  return std::string(reinterpret_cast<const char*>(s), strnlen(reinterpret_cast<const char*>(s), n));
+  return std::string(reinterpret_cast<const char*>(s),
+                     strnlen(reinterpret_cast<const char*>(s), n));
 }
 
 std::string jsonString(const std::string& s) {
@@ -97,7 +98,8 @@ DeviceListing probeDevice(V4l2Sys& sys, const std::string& path) {
   d.driver = text(cap.driver, sizeof(cap.driver));
   d.card = text(cap.card, sizeof(cap.card));
   d.bus = text(cap.bus_info, sizeof(cap.bus_info));
-  const uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
+  const uint32_t caps =
+      (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
   d.capture = (caps & V4L2_CAP_VIDEO_CAPTURE) != 0;
   d.streaming = (caps & V4L2_CAP_STREAMING) != 0;
   for (uint32_t i = 0; d.capture && i < 64; ++i) {
@@ -150,11 +152,10 @@ std::string describe(const DeviceListing& d) {
   for (const std::string& a : d.aliases) s += "\n  alias   " + a;
   if (!d.error.empty()) return s + "\n  error   " + d.error + "\n";
   s += "\n  card    " + d.card + " (driver " + d.driver + ", bus " + d.bus + ")";
-  s += std::string("\n  stream  ") +
-       (d.usable() ? "yes"
-        : !d.capture ? "no: not a video capture node"
-        : !d.streaming ? "no: no streaming I/O"
-                       : "no: no format trocar converts");
+  s += std::string("\n  stream  ") + (d.usable()     ? "yes"
+                                      : !d.capture   ? "no: not a video capture node"
+                                      : !d.streaming ? "no: no streaming I/O"
+                                                     : "no: no format trocar converts");
   for (const DeviceListing::Format& f : d.formats) {
     s += "\n  format  " + fourccString(f.fourcc) + " (" + f.description + ")" +
          (f.supported ? "" : " [not supported]");
@@ -183,7 +184,8 @@ std::string toJson(const DeviceListing& d) {
     for (size_t j = 0; j < f.sizes.size(); ++j) {
       s += std::string(j ? "," : "") + "{\"width\":" + std::to_string(f.sizes[j].width) +
            ",\"height\":" + std::to_string(f.sizes[j].height) + ",\"fps\":[";
-      for (size_t k = 0; k < f.sizes[j].fps.size(); ++k) s += (k ? "," : "") + rate(f.sizes[j].fps[k]);
+      for (size_t k = 0; k < f.sizes[j].fps.size(); ++k)
+        s += (k ? "," : "") + rate(f.sizes[j].fps[k]);
       s += "]}";
     }
     s += "]}";

@@ -17,7 +17,9 @@ class SimulatorFeed final : public EmulatorFeed {
   explicit SimulatorFeed(const ClipSpec& spec) : clip_(renderClip(spec)), name_(spec.scenario) {}
   const SequenceCalibration& calibration() const override { return clip_.calib; }
   int64_t indexAt(int64_t k) const override { return pingPongIndex(k, frames()); }
-  const StereoFrame& frame(int64_t i) const override { return clip_.frames[static_cast<size_t>(i)]; }
+  const StereoFrame& frame(int64_t i) const override {
+    return clip_.frames[static_cast<size_t>(i)];
+  }
   int64_t frames() const override { return static_cast<int64_t>(clip_.frames.size()); }
   bool truth(int64_t i, SE3d* T_w_c) const override {
     *T_w_c = clip_.sim->T_w_c(clip_.tau[static_cast<size_t>(i)]);
@@ -56,11 +58,13 @@ class SequenceFeed final : public EmulatorFeed {
   int64_t frames() const override { return static_cast<int64_t>(frames_.size()); }
   bool truth(int64_t i, SE3d* T_w_c) const override {
     const int64_t t = frames_[static_cast<size_t>(i)].t_ns;
-    const auto it = std::lower_bound(truth_.begin(), truth_.end(), t,
-                                     [](const GroundTruthSample& s, int64_t v) { return s.t_ns < v; });
+    const auto it =
+        std::lower_bound(truth_.begin(), truth_.end(), t,
+                         [](const GroundTruthSample& s, int64_t v) { return s.t_ns < v; });
     if (truth_.empty()) return false;
     auto best = it == truth_.end() ? std::prev(it) : it;
-    if (best != truth_.begin() && std::llabs(std::prev(best)->t_ns - t) < std::llabs(best->t_ns - t))
+    if (best != truth_.begin() &&
+        std::llabs(std::prev(best)->t_ns - t) < std::llabs(best->t_ns - t))
       --best;
     if (std::llabs(best->t_ns - t) > 3'000'000) return false;  // no truth within 3 ms
     *T_w_c = best->T_w_c0;

@@ -128,7 +128,8 @@ StereoCapture::Next StereoCapture::wait(int timeout_ms) {
     if (left <= 0) return Next::kTimeout;
     pollfd fds[2];
     for (int i = 0; i < n; ++i) fds[i] = pollfd{dev_[i]->fd(), POLLIN, 0};
-    const int r = sys_.poll(fds, static_cast<nfds_t>(n), static_cast<int>((left + 999'999) / 1'000'000));
+    const int r =
+        sys_.poll(fds, static_cast<nfds_t>(n), static_cast<int>((left + 999'999) / 1'000'000));
     if (r < 0 && errno != EINTR) return faulted(0, "poll failed");
     for (int i = 0; r > 0 && i < n; ++i) {
       if (fds[i].revents & POLLIN) {

@@ -13,15 +13,16 @@
 namespace trocar {
 
 const char* toString(V4l2Fault f) {
-  static const char* names[] = {"none",         "missing", "permission", "busy", "not-capture",
-                                "format",       "unplugged", "stall",    "io"};
+  static const char* names[] = {"none",   "missing",   "permission", "busy", "not-capture",
+                                "format", "unplugged", "stall",      "io"};
   return names[static_cast<int>(f)];
 }
 
 namespace {
 
 std::string cstr(const uint8_t* s, size_t n) {
-  return std::string(reinterpret_cast<const char*>(s), strnlen(reinterpret_cast<const char*>(s), n));
+  return std::string(reinterpret_cast<const char*>(s),
+                     strnlen(reinterpret_cast<const char*>(s), n));
 }
 
 V4l2Fault faultOfOpen(int err) {
@@ -64,10 +65,12 @@ void V4l2Device::open(const V4l2Request& r) {
     const int e = errno;
     const V4l2Fault f = faultOfOpen(e);
     fail(f,
-         f == V4l2Fault::kMissing      ? "cannot open: no such device (plugged in? `trocar devices` lists them)"
-         : f == V4l2Fault::kPermission ? "cannot open: permission denied (add the user to group video)"
-         : f == V4l2Fault::kBusy       ? "cannot open: busy (another process uses it)"
-                                       : "cannot open",
+         f == V4l2Fault::kMissing
+             ? "cannot open: no such device (plugged in? `trocar devices` lists them)"
+         : f == V4l2Fault::kPermission
+             ? "cannot open: permission denied (add the user to group video)"
+         : f == V4l2Fault::kBusy ? "cannot open: busy (another process uses it)"
+                                 : "cannot open",
          e);
   }
   queryCapabilities();
@@ -87,17 +90,23 @@ void V4l2Device::queryCapabilities() {
   neg_.driver = cstr(cap.driver, sizeof(cap.driver));
   neg_.card = cstr(cap.card, sizeof(cap.card));
   neg_.bus = cstr(cap.bus_info, sizeof(cap.bus_info));
-  const uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
+  const uint32_t caps =
+      (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
   if (!(caps & V4L2_CAP_VIDEO_CAPTURE)) {
     fail(V4l2Fault::kNotCapture,
          (caps & V4L2_CAP_VIDEO_CAPTURE_MPLANE)
-             ? "'" + neg_.card + "' captures multi-planar only (V4L2_CAP_VIDEO_CAPTURE_MPLANE), not supported"
-             : "'" + neg_.card + "' is not a video capture device (no V4L2_CAP_VIDEO_CAPTURE; a metadata or output node?)",
+             ? "'" + neg_.card +
+                   "' captures multi-planar only (V4L2_CAP_VIDEO_CAPTURE_MPLANE), not supported"
+             : "'" + neg_.card +
+                   "' is not a video capture device (no V4L2_CAP_VIDEO_CAPTURE; a metadata or "
+                   "output node?)",
          0);
   }
   if (!(caps & V4L2_CAP_STREAMING))
-    fail(V4l2Fault::kNotCapture,
-         "'" + neg_.card + "' has no streaming I/O (V4L2_CAP_STREAMING; read() only), not supported", 0);
+    fail(
+        V4l2Fault::kNotCapture,
+        "'" + neg_.card + "' has no streaming I/O (V4L2_CAP_STREAMING; read() only), not supported",
+        0);
 }
 
 void V4l2Device::checkFormatOffered() {
@@ -112,8 +121,8 @@ void V4l2Device::checkFormatOffered() {
     offered += (offered.empty() ? "" : ", ") + fourccString(d.pixelformat);
   }
   fail(V4l2Fault::kFormat,
-       std::string("format ") + toString(req_.format) + " not offered (offers: " +
-           (offered.empty() ? "none" : offered) + ")",
+       std::string("format ") + toString(req_.format) +
+           " not offered (offers: " + (offered.empty() ? "none" : offered) + ")",
        0);
 }
 
@@ -126,8 +135,10 @@ void V4l2Device::setFormat() {
   fmt.fmt.pix.field = V4L2_FIELD_NONE;
   if (xioctl(sys_, fd_, VIDIOC_S_FMT, &fmt) < 0) {
     const int e = errno;
-    fail(e == EBUSY ? V4l2Fault::kBusy : V4l2Fault::kFormat,
-         e == EBUSY ? "VIDIOC_S_FMT: busy (another process streams from it)" : "VIDIOC_S_FMT failed", e);
+    fail(
+        e == EBUSY ? V4l2Fault::kBusy : V4l2Fault::kFormat,
+        e == EBUSY ? "VIDIOC_S_FMT: busy (another process streams from it)" : "VIDIOC_S_FMT failed",
+        e);
   }
   // The driver may have changed anything: use what it returned, refuse what we cannot.
   const v4l2_pix_format& p = fmt.fmt.pix;
@@ -140,8 +151,10 @@ void V4l2Device::setFormat() {
              fourccString(p.pixelformat) + " (`trocar devices` lists what it offers)",
          0);
   if (p.field != V4L2_FIELD_NONE && p.field != V4L2_FIELD_ANY)
-    fail(V4l2Fault::kFormat, "the device delivers interlaced fields (field " + std::to_string(p.field) +
-                                 "); progressive frames are needed", 0);
+    fail(V4l2Fault::kFormat,
+         "the device delivers interlaced fields (field " + std::to_string(p.field) +
+             "); progressive frames are needed",
+         0);
   neg_.format = got;
   neg_.width = static_cast<int>(p.width);
   neg_.height = static_cast<int>(p.height);
@@ -152,7 +165,8 @@ void V4l2Device::setFormat() {
     fail(V4l2Fault::kFormat,
          "the driver reports " + std::to_string(p.bytesperline) + " bytes per line and " +
              std::to_string(p.sizeimage) + " bytes per image, too few for " +
-             sizeName(got, neg_.width, neg_.height), 0);
+             sizeName(got, neg_.width, neg_.height),
+         0);
 }
 
 void V4l2Device::setFrameRate() {
@@ -180,7 +194,8 @@ void V4l2Device::mapBuffers() {
     const int e = errno;
     fail(e == EBUSY ? V4l2Fault::kBusy : V4l2Fault::kNotCapture,
          e == EBUSY ? "VIDIOC_REQBUFS: busy (another process streams from it)"
-                    : "VIDIOC_REQBUFS: no MMAP streaming", e);
+                    : "VIDIOC_REQBUFS: no MMAP streaming",
+         e);
   }
   if (rb.count < 2)
     fail(V4l2Fault::kIo, "the driver granted " + std::to_string(rb.count) + " buffers (need 2)", 0);
@@ -191,9 +206,11 @@ void V4l2Device::mapBuffers() {
     b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     b.memory = V4L2_MEMORY_MMAP;
     b.index = i;
-    if (xioctl(sys_, fd_, VIDIOC_QUERYBUF, &b) < 0) fail(V4l2Fault::kIo, "VIDIOC_QUERYBUF failed", errno);
+    if (xioctl(sys_, fd_, VIDIOC_QUERYBUF, &b) < 0)
+      fail(V4l2Fault::kIo, "VIDIOC_QUERYBUF failed", errno);
     void* p = sys_.mmap(b.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, b.m.offset);
-    if (p == MAP_FAILED) fail(V4l2Fault::kIo, "mmap of buffer " + std::to_string(i) + " failed", errno);
+    if (p == MAP_FAILED)
+      fail(V4l2Fault::kIo, "mmap of buffer " + std::to_string(i) + " failed", errno);
     maps_[i] = {p, b.length};
   }
 }
@@ -212,8 +229,8 @@ void V4l2Device::start() {
   int type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   if (xioctl(sys_, fd_, VIDIOC_STREAMON, &type) < 0) {
     const int e = errno;
-    fail(e == ENODEV || e == EIO ? V4l2Fault::kUnplugged : V4l2Fault::kIo,
-         "VIDIOC_STREAMON failed", e);
+    fail(e == ENODEV || e == EIO ? V4l2Fault::kUnplugged : V4l2Fault::kIo, "VIDIOC_STREAMON failed",
+         e);
   }
   streaming_ = true;
 }

@@ -87,7 +87,8 @@ V4l2Emulator::~V4l2Emulator() {
 }
 
 void V4l2Emulator::addDevice(const EmulatedDeviceSpec& spec) {
-  if (spec.formats.empty()) throw std::invalid_argument("emulated device " + spec.path + ": no formats");
+  if (spec.formats.empty())
+    throw std::invalid_argument("emulated device " + spec.path + ": no formats");
   auto d = std::make_unique<Device>();
   d->spec = spec;
   int w = feed_->width(), h = feed_->height();
@@ -100,7 +101,8 @@ void V4l2Emulator::addDevice(const EmulatedDeviceSpec& spec) {
   d->height = h;
   d->fps = spec.rate_hz > 0 ? spec.rate_hz : feed_->rateHz();
   d->rng = std::hash<std::string>{}(spec.path);
-  if (spec.view != EmulatedView::kLeft && spec.view != EmulatedView::kRight) d->composite.allocate(w, h);
+  if (spec.view != EmulatedView::kLeft && spec.view != EmulatedView::kRight)
+    d->composite.allocate(w, h);
   Lock lk(mu_);
   devices_[spec.path] = std::move(d);
 }
@@ -287,7 +289,8 @@ int V4l2Emulator::dispatch(Lock& lk, int fd, File& f, unsigned long request, voi
     }
     case VIDIOC_ENUM_FMT: {
       auto* e = static_cast<v4l2_fmtdesc*>(arg);
-      if (e->type != V4L2_BUF_TYPE_VIDEO_CAPTURE || e->index >= d.spec.formats.size()) return -EINVAL;
+      if (e->type != V4L2_BUF_TYPE_VIDEO_CAPTURE || e->index >= d.spec.formats.size())
+        return -EINVAL;
       const PixelFormat p = d.spec.formats[e->index];
       e->pixelformat = fourcc(p);
       e->flags = p == PixelFormat::kMjpeg ? V4L2_FMT_FLAG_COMPRESSED : 0;
@@ -317,7 +320,8 @@ int V4l2Emulator::dispatch(Lock& lk, int fd, File& f, unsigned long request, voi
       const double rate = d.spec.rate_hz > 0 ? d.spec.rate_hz : feed_->rateHz();
       e->type = V4L2_FRMIVAL_TYPE_DISCRETE;
       e->discrete.numerator = 1000;
-      e->discrete.denominator = static_cast<uint32_t>(std::lround(rate * (e->index == 0 ? 1000 : 500)));
+      e->discrete.denominator =
+          static_cast<uint32_t>(std::lround(rate * (e->index == 0 ? 1000 : 500)));
       return 0;
     }
     case VIDIOC_G_FMT:
@@ -351,9 +355,11 @@ int V4l2Emulator::dispatch(Lock& lk, int fd, File& f, unsigned long request, voi
       b->memory = V4L2_MEMORY_MMAP;
       b->length = static_cast<uint32_t>(buf.mem.size());
       b->m.offset = buf.offset;
-      b->flags = (buf.maps ? V4L2_BUF_FLAG_MAPPED : 0) |
-                 (buf.state == Buffer::kQueued || buf.state == Buffer::kFilling ? V4L2_BUF_FLAG_QUEUED : 0) |
-                 (buf.state == Buffer::kDone ? V4L2_BUF_FLAG_DONE : 0);
+      b->flags =
+          (buf.maps ? V4L2_BUF_FLAG_MAPPED : 0) |
+          (buf.state == Buffer::kQueued || buf.state == Buffer::kFilling ? V4L2_BUF_FLAG_QUEUED
+                                                                         : 0) |
+          (buf.state == Buffer::kDone ? V4L2_BUF_FLAG_DONE : 0);
       return 0;
     }
     case VIDIOC_QBUF:
@@ -385,8 +391,10 @@ int V4l2Emulator::setFormat(Device& d, int, v4l2_format* fmt, bool apply) {
     f = asked;
   auto best = d.sizes.front();
   for (const auto& s : d.sizes)
-    if (std::abs(s.first - static_cast<int>(p.width)) + std::abs(s.second - static_cast<int>(p.height)) <
-        std::abs(best.first - static_cast<int>(p.width)) + std::abs(best.second - static_cast<int>(p.height)))
+    if (std::abs(s.first - static_cast<int>(p.width)) +
+            std::abs(s.second - static_cast<int>(p.height)) <
+        std::abs(best.first - static_cast<int>(p.width)) +
+            std::abs(best.second - static_cast<int>(p.height)))
       best = s;
   std::memset(&p, 0, sizeof(p));
   p.pixelformat = fourcc(f);
@@ -408,7 +416,8 @@ int V4l2Emulator::setParm(Device& d, bool apply, v4l2_streamparm* p) {
   if (apply) {  // the nearest of the two offered rates
     const v4l2_fract& tpf = p->parm.capture.timeperframe;
     const double rate = d.spec.rate_hz > 0 ? d.spec.rate_hz : feed_->rateHz();
-    const double want = tpf.numerator > 0 ? static_cast<double>(tpf.denominator) / tpf.numerator : rate;
+    const double want =
+        tpf.numerator > 0 ? static_cast<double>(tpf.denominator) / tpf.numerator : rate;
     d.fps = std::abs(want - rate) <= std::abs(want - rate / 2) ? rate : rate / 2;
   }
   std::memset(&p->parm, 0, sizeof(p->parm));
@@ -578,7 +587,8 @@ int V4l2Emulator::poll(pollfd* fds, nfds_t n, int timeout_ms) {
     int ready = 0;
     for (nfds_t i = 0; i < n; ++i) {
       const short r = revents(fds[i].fd);
-      fds[i].revents = r < 0 ? 0 : static_cast<short>(r & (fds[i].events | POLLERR | POLLHUP | POLLNVAL));
+      fds[i].revents =
+          r < 0 ? 0 : static_cast<short>(r & (fds[i].events | POLLERR | POLLHUP | POLLNVAL));
       if (fds[i].revents) ++ready;
     }
     return ready;
@@ -624,9 +634,10 @@ const ImageU8& V4l2Emulator::view(Device& d, int64_t index) {
   }
   if (src->width == d.width && src->height == d.height) return *src;
   d.resized.allocate(d.width, d.height);
-  cv::resize(cv::Mat(src->height, src->width, CV_8UC1, src->data, static_cast<size_t>(src->stride)),
-             cv::Mat(d.height, d.width, CV_8UC1, d.resized.data, static_cast<size_t>(d.resized.stride)),
-             cv::Size(d.width, d.height), 0, 0, cv::INTER_AREA);
+  cv::resize(
+      cv::Mat(src->height, src->width, CV_8UC1, src->data, static_cast<size_t>(src->stride)),
+      cv::Mat(d.height, d.width, CV_8UC1, d.resized.data, static_cast<size_t>(d.resized.stride)),
+      cv::Size(d.width, d.height), 0, 0, cv::INTER_AREA);
   return d.resized;
 }
 
@@ -637,8 +648,8 @@ void V4l2Emulator::encodeJpegs(Device& d) {
   d.jpegs.assign(static_cast<size_t>(feed_->frames()), {});
   std::vector<uint8_t> tmp(imageBytes(PixelFormat::kMjpeg, d.width, d.height));
   for (int64_t i = 0; i < feed_->frames(); ++i) {
-    const size_t n = greyToFormat(PixelFormat::kMjpeg, view(d, i), tmp.data(), tmp.size(),
-                                  d.spec.jpeg_quality);
+    const size_t n =
+        greyToFormat(PixelFormat::kMjpeg, view(d, i), tmp.data(), tmp.size(), d.spec.jpeg_quality);
     d.jpegs[static_cast<size_t>(i)].assign(tmp.begin(), tmp.begin() + static_cast<ptrdiff_t>(n));
   }
   d.jpeg_w = d.width;
@@ -700,7 +711,8 @@ void V4l2Emulator::dmaLoop(Device* dp) {
     }
     int64_t stamp = eof;
     if (d.spec.stamp_jitter_ns > 0)
-      stamp += static_cast<int64_t>(splitmix(&d.rng) % static_cast<uint64_t>(2 * d.spec.stamp_jitter_ns + 1)) -
+      stamp += static_cast<int64_t>(splitmix(&d.rng) %
+                                    static_cast<uint64_t>(2 * d.spec.stamp_jitter_ns + 1)) -
                d.spec.stamp_jitter_ns;
     b.ts.tv_sec = static_cast<time_t>(stamp / 1'000'000'000);
     b.ts.tv_usec = static_cast<suseconds_t>((stamp % 1'000'000'000) / 1000);

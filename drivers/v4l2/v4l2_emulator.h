@@ -51,8 +51,8 @@ struct EmulatedDeviceSpec {
   double rate_hz = 0;  ///< 0: the feed's rate. Offered: this rate and half of it.
   std::string driver = "trocar-emu", card = "trocar emulated camera", bus = "emulator";
   uint32_t capabilities = V4L2_CAP_VIDEO_CAPTURE | V4L2_CAP_STREAMING;
-  int64_t stamp_offset_ns = 0;  ///< this device's end of frame against the rig's frame clock
-  int64_t stamp_jitter_ns = 0;  ///< uniform ± on each stamp
+  int64_t stamp_offset_ns = 0;   ///< this device's end of frame against the rig's frame clock
+  int64_t stamp_jitter_ns = 0;   ///< uniform ± on each stamp
   bool monotonic_stamps = true;  ///< false: V4L2_BUF_FLAG_TIMESTAMP_UNKNOWN
   /// The stamp is the end of the frame; the scene is shown as at mid-exposure, exposure/2
   /// before it.

@@ -11,7 +11,7 @@
 
 #include "core/publish/pose_shm.h"
 #include "daemon/daemon.h"
-#include "daemon/pacing.h"
+#include "core/rt/clock.h"
 #include "daemon/simulator_source.h"
 
 using namespace trocar;

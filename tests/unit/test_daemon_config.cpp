@@ -79,6 +79,26 @@ source:
     path: seq
     realtime: false
     loop: true
+  live:
+    calibration: rig.yaml
+    camera:
+      layout: side-by-side
+      left: /dev/v4l/by-id/usb-grabber-video-index0
+      right: /dev/video5
+      format: mjpeg
+      resolution: 3840x1080
+      fps: 50
+      buffers: 6
+      pair_tolerance_ms: 2
+      exposure_ms: 10
+      timeout_ms: 800
+      reopen_interval_ms: 2000
+    imus: []
+    emulator:
+      sequence: seq
+      stamp_jitter_us: 50
+      right_offset_us: -200
+      exposure_ms: 4
 variant: V3
 max_imu_extrapolation_ms: 2.5
 odometry:
@@ -150,6 +170,8 @@ log_level: debug
 
 const std::set<std::string> kReloadable = {"publish.udp.destinations", "publish.igtl.allowlist",
                                            "log_level"};
+// Documented but not yet settable to anything but its default (the IMU issue fills it).
+const std::set<std::string> kNotYetSettable = {"source.live.imus"};
 
 TEST(DaemonConfig, ShippedFileLoadsToExactlyTheDefaults) {
   const std::string path = kSource + "/config/trocard.yaml";
@@ -215,7 +237,7 @@ TEST(DaemonConfig, ReloadableDiffReportsEveryRestartOnlyKey) {
   EXPECT_EQ(reported.size(), diff.size()) << "a key reported twice";
   std::set<std::string> expected;
   for (const std::string& k : documented)
-    if (!kReloadable.count(k)) expected.insert(k);
+    if (!kReloadable.count(k) && !kNotYetSettable.count(k)) expected.insert(k);
   EXPECT_EQ(reported, expected);
 
   // The reloadable keys changed too, and are not reported.
@@ -311,7 +333,7 @@ TEST(DaemonConfig, BadFormatsNameTheirLine) {
   expectError("rings:\n  frames_overflow: drop-middle\n", 2, "rings.frames_overflow",
               "drop-oldest or drop-newest");
   expectError("\nvariant: V5\n", 2, "variant", "V1, V2, V3 or V4");
-  expectError("source:\n  kind: camera\n", 2, "source.kind", "simulator or replay");
+  expectError("source:\n  kind: camera\n", 2, "source.kind", "simulator, replay or live");
   expectError("log_level: verbose\n", 1, "log_level", "trace, debug, info, warn or error");
   expectError("publish:\n  device_name: ThisNameIsFarTooLongForIgtl\n", 2, "publish.device_name",
               "20-byte");

@@ -77,7 +77,8 @@ int64_t whichFrame(const ImageU8& img, bool right = false) {
 
 TEST(PixelFormat, RawFormatsRoundTripTheLumaExactly) {
   const ImageU8& g = feed()->frame(0).left;
-  for (PixelFormat f : {PixelFormat::kYuyv, PixelFormat::kUyvy, PixelFormat::kNv12, PixelFormat::kGrey}) {
+  for (PixelFormat f :
+       {PixelFormat::kYuyv, PixelFormat::kUyvy, PixelFormat::kNv12, PixelFormat::kGrey}) {
     std::vector<uint8_t> buf(imageBytes(f, kW, kH));
     ASSERT_EQ(greyToFormat(f, g, buf.data(), buf.size()), buf.size()) << toString(f);
     ImageU8 out = image(kW, kH);
@@ -489,7 +490,8 @@ TEST_P(Layouts, EachEyeIsTheFeedsEye) {
     EXPECT_TRUE(same(r, feed()->frame(i).right)) << "right is not the left's partner";
     SE3d exact;
     ASSERT_TRUE(feed()->truth(i, &exact));
-    EXPECT_LT((truth.translation() - exact.translation()).norm(), 1e-12) << "truth of another frame";
+    EXPECT_LT((truth.translation() - exact.translation()).norm(), 1e-12)
+        << "truth of another frame";
   }
   EXPECT_EQ(rig.cap->counters().damaged.load(), 0u);
 }

@@ -1,0 +1,263 @@
+// trocard's live source: its configuration, and the whole live path (V4L2 driver, capture
+// thread, rings, odometry, publishers) on the in-process V4L2 emulator, with the faults the
+// daemon must survive: a device missing at start, unplugged mid-stream, a stalled stream.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "core/io/calibration.h"
+#include "core/rt/clock.h"
+#include "core/sim/export.h"
+#include "core/sim/scenario.h"
+#include "core/util/error.h"
+#include "daemon/config.h"
+#include "daemon/daemon.h"
+#include "daemon/live_source.h"
+#include "drivers/v4l2/v4l2_emulator.h"
+
+namespace trocar {
+namespace {
+
+std::filesystem::path tempDir(const std::string& tag) {
+  static int n = 0;
+  const auto d = std::filesystem::path(testing::TempDir()) /
+                 ("live_" + tag + "_" + std::to_string(getpid()) + "_" + std::to_string(n++));
+  std::filesystem::create_directories(d);
+  return d;
+}
+
+std::string writeFile(const std::filesystem::path& p, const std::string& text) {
+  std::ofstream(p) << text;
+  return p.string();
+}
+
+std::string configError(const std::string& text, const std::filesystem::path& dir) {
+  try {
+    loadDaemonConfig(writeFile(dir / "trocard.yaml", text));
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+const char* kEmulated = R"(source:
+  kind: live
+  live:
+    camera: {left: "emulator:left", right: "emulator:right", resolution: 640x360}
+  simulator: {resolution: 640x360}
+)";
+
+TEST(LiveConfig, TheShippedEmulatedConfigLoads) {
+  const DaemonConfig c =
+      loadDaemonConfig(std::string(TROCAR_SOURCE_DIR) + "/config/trocard-live-emulated.yaml");
+  EXPECT_EQ(c.source.kind, SourceKind::kLive);
+  EXPECT_TRUE(c.source.live.emulated());
+  EXPECT_EQ(c.source.live.camera.capture.format, PixelFormat::kYuyv);
+  EXPECT_EQ(c.source.live.camera.capture.exposure_ns, 8'000'000);
+}
+
+TEST(LiveConfig, ValuesAndTheirErrors) {
+  const auto dir = tempDir("cfg");
+  const DaemonConfig c = loadDaemonConfig(writeFile(dir / "ok.yaml", kEmulated));
+  EXPECT_EQ(c.source.live.camera.capture.width, 640);
+  EXPECT_EQ(c.source.live.camera.capture.layout, StereoLayout::kTwoDevices);
+  const auto has = [&](const std::string& text, const std::string& what) {
+    const std::string e = configError(text, dir);
+    EXPECT_NE(e.find(what), std::string::npos) << e;
+    EXPECT_NE(e.find("trocard.yaml:"), std::string::npos) << e;
+  };
+  has("source:\n  kind: live\n", "camera.left: required");
+  has("source:\n  kind: live\n  live:\n    camera: {left: /dev/video0}\n",
+      "camera.right: required");
+  has("source:\n  kind: live\n  live:\n    camera: {layout: side-by-side, left: /dev/video0, "
+      "right: /dev/video1}\n",
+      "must be empty with layout side-by-side");
+  has("source:\n  kind: live\n  live:\n    camera: {left: \"emulator:left\", right: /dev/video1}\n",
+      "either every device is emulator");
+  has("source:\n  kind: live\n  live:\n    camera: {left: /dev/video0, right: /dev/video1}\n",
+      "calibration: required for real devices");
+  has("source:\n  kind: live\n  live:\n    camera: {layout: diagonal}\n", "expected two-devices");
+  has("source:\n  kind: live\n  live:\n    camera: {format: rgb24}\n", "expected yuyv, uyvy");
+  has("source:\n  kind: live\n  live:\n    camera: {fps: 1000}\n", "out of range");
+  has("source:\n  kind: live\n  live:\n    camera: {reopen_interval_ms: 10}\n", "out of range");
+  has("source:\n  kind: live\n  live:\n    imus: [\"C8:4B:AA:01:02:03\"]\n", "not supported yet");
+  has("source:\n  kind: live\n  live:\n    camera: {left: \"emulator:l\", right: \"emulator:r\"}\n "
+      " "
+      "simulator: {resolution: 640x360}\n",
+      "the emulated world (source.simulator.resolution) is 640x360, but the rig's eyes are "
+      "1920x1080");
+  has("source:\n  kind: live\n  live:\n    calibration: nowhere.yaml\n    camera: {left: "
+      "/dev/video0, right: /dev/video1}\n",
+      "nowhere.yaml: missing calibration");
+}
+
+TEST(LiveConfig, ARigWhoseSizeDiffersFromItsCalibrationIsRefusedNamingBoth) {
+  const auto dir = tempDir("size");
+  SequenceCalibration k;
+  k.rig.cam0.width = k.rig.cam1.width = 1280;
+  k.rig.cam0.height = k.rig.cam1.height = 720;
+  k.rig.cam0.fx = k.rig.cam0.fy = k.rig.cam1.fx = k.rig.cam1.fy = 800;
+  writeCalibration((dir / "rig.yaml").string(), k);
+  const std::string e = configError(
+      "source:\n  kind: live\n  live:\n    calibration: rig.yaml\n    camera:\n      layout: "
+      "side-by-side\n"
+      "      left: /dev/video0\n      resolution: 1920x1080\n",
+      dir);
+  EXPECT_NE(e.find(":4: source.live.calibration: the calibration's image size is 1280x720, but the "
+                   "rig's eyes are 960x1080 (camera.resolution 1920x1080, layout side-by-side)"),
+            std::string::npos)
+      << e;
+}
+
+// Our sequences carry a Kalibr camchain beside trocar.yaml: read as a rig calibration it gives
+// the same cameras and baseline.
+TEST(LiveConfig, AKalibrCamchainReadsBackTheRig) {
+  const auto dir = tempDir("kalibr");
+  Scenario sc = loadScenario("sweep", {"camera.width=320", "camera.height=180"});
+  sc.duration_s = 0.1;
+  simulateToEuroc(sc, (dir / "seq").string(), false);
+  const SequenceCalibration ours = readRigCalibration((dir / "seq/mav0/trocar.yaml").string());
+  const SequenceCalibration kalibr =
+      readRigCalibration((dir / "seq/camchain-imucam.yaml").string());
+  for (const auto& [a, b] : {std::make_pair(ours.rig.cam0, kalibr.rig.cam0),
+                             std::make_pair(ours.rig.cam1, kalibr.rig.cam1)}) {
+    EXPECT_EQ(a.width, b.width);
+    EXPECT_NEAR(a.fx, b.fx, 1e-9);
+    EXPECT_NEAR(a.cy, b.cy, 1e-9);
+    EXPECT_NEAR(a.k1, b.k1, 1e-12);
+    EXPECT_NEAR(a.p2, b.p2, 1e-12);
+  }
+  EXPECT_LT((ours.rig.T_c0_c1.translation() - kalibr.rig.T_c0_c1.translation()).norm(), 1e-9);
+  EXPECT_THROW(readRigCalibration(writeFile(dir / "other.yaml", "cameras: []\n")), InputError);
+}
+
+// ---- the live path on the emulator ---------------------------------------------------------
+
+DaemonConfig liveConfig(const std::string& tag) {
+  DaemonConfig c;
+  c.source.kind = SourceKind::kLive;
+  c.variant = Variant::kV4;  // no IMU boards: the daemon runs V2 and says so
+  c.source.simulator.width = 640;
+  c.source.simulator.height = 360;
+  c.source.simulator.clip_seconds = 1.0;
+  StereoCaptureConfig& k = c.source.live.camera.capture;
+  k.left = "emulator:left";
+  k.right = "emulator:right";
+  k.width = 640;
+  k.height = 360;
+  c.source.live.camera.timeout_ms = 300;
+  c.publish.shm.name = "/trocar-live-" + tag + "-" + std::to_string(getpid());
+  c.publish.igtl.enabled = false;
+  c.threads.odometry_priority = 0;
+  c.threads.mlockall = false;
+  c.threads.background_nice = 0;
+  return c;
+}
+
+void runFor(double s) {
+  std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(s * 1000)));
+}
+
+// Frames processed within `seconds` from now.
+uint64_t framesWithin(const Daemon& d, double seconds) {
+  const uint64_t n0 = d.stats().frames_processed;
+  runFor(seconds);
+  return d.stats().frames_processed - n0;
+}
+
+TEST(LiveSource, TracksThroughTheDriverAndSurvivesUnplugAndStall) {
+  Daemon d(liveConfig("faults"));
+  EXPECT_EQ(d.variant(), Variant::kV2);
+  auto* live = dynamic_cast<LiveSource*>(&d.source());
+  ASSERT_NE(live, nullptr);
+  V4l2Emulator* emu = live->emulator();
+  ASSERT_NE(emu, nullptr);
+  d.start();
+  runFor(2.0);
+  EXPECT_TRUE(d.streaming());
+  EXPECT_TRUE(d.source().health().empty()) << d.source().health();
+  EXPECT_NE(d.statusLine().find("vision only"), std::string::npos);
+  EXPECT_GT(framesWithin(d, 0.5), 20u);
+
+  // Unplugged: the fault is reported, the daemon and its threads stay alive, frames stop.
+  emu->unplug("emulator:right");
+  runFor(0.5);
+  const std::string h = d.source().health();
+  EXPECT_NE(h.find("camera: emulator:"), std::string::npos) << h;
+  EXPECT_NE(d.statusLine().find("camera:"), std::string::npos);
+  EXPECT_TRUE(d.healthy(1'000'000'000));
+  EXPECT_LE(framesWithin(d, 0.5), 1u);
+  // Back within the back-off (1 s) of the device's return.
+  emu->replug("emulator:right");
+  const int64_t back = monotonicNs();
+  while (d.source().health().size() && monotonicNs() - back < 3'000'000'000) runFor(0.05);
+  EXPECT_LT((monotonicNs() - back) * 1e-9, 1.5);
+  EXPECT_GT(framesWithin(d, 0.5), 20u);
+
+  // Stalled (no signal): after timeout_ms a stall fault, reopened when frames come again.
+  emu->setStalled("emulator:left", true);
+  runFor(0.8);
+  EXPECT_NE(d.source().health().find("no frame for 300 ms"), std::string::npos)
+      << d.source().health();
+  emu->setStalled("emulator:left", false);
+  runFor(1.5);
+  EXPECT_TRUE(d.source().health().empty()) << d.source().health();
+  EXPECT_GT(framesWithin(d, 0.5), 20u);
+
+  // A damaged buffer and a sequence gap are counted, never tracked.
+  emu->damageNext("emulator:left", 1);
+  emu->skipNext("emulator:right", 3);
+  runFor(0.5);
+  d.stop();
+  const CameraCounters& cc = live->cameraCounters();
+  const CaptureCounters& c = live->captureCounters();
+  EXPECT_EQ(cc.stalls.load(), 1u);
+  EXPECT_GE(cc.faults.load(), 2u);
+  EXPECT_GE(cc.opens.load(), 3u);
+  EXPECT_GE(c.damaged.load(), 1u);
+  EXPECT_GE(c.sequence_gaps.load(), 3u);
+  const std::string summary = d.source().summary();
+  EXPECT_NE(summary.find("stalls 1"), std::string::npos) << summary;
+  const DaemonAccuracy a = d.accuracy();
+  EXPECT_TRUE(a.aligned_first_pose);
+  EXPECT_GT(a.poses, 200u);
+  EXPECT_LT(a.ate_rmse_mm, 3.0);
+  std::printf("live: %zu poses, ATE %.2f mm (first pose aligned), rotation %.3f deg\n%s", a.poses,
+              a.ate_rmse_mm, a.rot_rmse_deg, summary.c_str());
+}
+
+TEST(LiveSource, ADeviceMissingAtStartKeepsTheDaemonUpAndSaysSo) {
+  const auto dir = tempDir("missing");
+  SequenceCalibration k;
+  k.rig.cam0.width = k.rig.cam1.width = 640;
+  k.rig.cam0.height = k.rig.cam1.height = 360;
+  k.rig.cam0.fx = k.rig.cam0.fy = k.rig.cam1.fx = k.rig.cam1.fy = 500;
+  k.rig.T_c0_c1 = SE3d(SO3d(), Eigen::Vector3d(-0.0045, 0, 0));
+  writeCalibration((dir / "rig.yaml").string(), k);
+  DaemonConfig c = liveConfig("missing");
+  c.source.live.calibration = (dir / "rig.yaml").string();
+  c.source.live.camera.capture.left = (dir / "video-left").string();  // no such node
+  c.source.live.camera.capture.right = (dir / "video-right").string();
+  Daemon d(c);
+  d.start();
+  runFor(1.5);
+  EXPECT_TRUE(d.streaming()) << "READY=1: trocard is up, STATUS= says what is missing";
+  EXPECT_TRUE(d.healthy(1'000'000'000));
+  const std::string h = d.source().health();
+  EXPECT_NE(h.find("video-left: cannot open: no such device"), std::string::npos) << h;
+  EXPECT_EQ(d.stats().frames_processed, 0u);
+  const auto t0 = std::chrono::steady_clock::now();
+  d.stop();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
+  const auto* live = dynamic_cast<const LiveSource*>(&d.source());
+  EXPECT_GE(live->cameraCounters().attempts.load(), 2u);  // retried, at most once a second
+  EXPECT_LE(live->cameraCounters().attempts.load(), 3u);
+  EXPECT_FALSE(d.accuracy().poses);
+}
+
+}  // namespace
+}  // namespace trocar
