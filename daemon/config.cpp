@@ -350,8 +350,9 @@ void readLive(const Field& section, const std::string& file, LiveSourceConfig* l
     } else if (k == "imus") {
       l->imus = f.asStringList([](const Field&, const std::string&) {});
       if (!l->imus.empty())
-        f.fail("MetaMotion boards are not supported yet (their driver is the IMU issue's); "
-               "leave the list empty to run vision only");
+        f.fail(
+            "MetaMotion boards are not supported yet (their driver is the IMU issue's); "
+            "leave the list empty to run vision only");
     } else {
       return false;
     }
@@ -365,8 +366,7 @@ void checkLive(const Field& at, const Field* calibration_at, const SourceConfig&
   const StereoCaptureConfig& c = l.camera.capture;
   const bool two = c.layout == StereoLayout::kTwoDevices;
   if (c.left.empty()) at.fail("camera.left: required when source.kind is live");
-  if (two && c.right.empty())
-    at.fail("camera.right: required with layout two-devices");
+  if (two && c.right.empty()) at.fail("camera.right: required with layout two-devices");
   if (!two && !c.right.empty())
     at.fail(std::string("camera.right: must be empty with layout ") + toString(c.layout) +
             " (one device holds both eyes)");
@@ -374,8 +374,9 @@ void checkLive(const Field& at, const Field* calibration_at, const SourceConfig&
     at.fail("camera.resolution: side-by-side needs a width divisible by 4");
   if ((c.layout == StereoLayout::kTopBottom || c.layout == StereoLayout::kLineInterleaved) &&
       c.height % 4 != 0)
-    at.fail("camera.resolution: top-bottom and line-interleaved need a height "
-            "divisible by 4");
+    at.fail(
+        "camera.resolution: top-bottom and line-interleaved need a height "
+        "divisible by 4");
   const auto emulatedPath = [](const std::string& p) { return p.rfind("emulator:", 0) == 0; };
   if (emulatedPath(c.left) != (two ? emulatedPath(c.right) : emulatedPath(c.left)))
     at.fail("camera: either every device is emulator:... or none is");
@@ -390,13 +391,15 @@ void checkLive(const Field& at, const Field* calibration_at, const SourceConfig&
   if (!l.calibration.empty()) {
     try {
       const SequenceCalibration k = readRigCalibration(l.calibration);
-      sizeCheck(*calibration_at, "the calibration's image size", k.rig.cam0.width, k.rig.cam0.height);
+      sizeCheck(*calibration_at, "the calibration's image size", k.rig.cam0.width,
+                k.rig.cam0.height);
     } catch (const InputError& e) {
       calibration_at->fail(e.what());
     }
   } else if (!l.emulated()) {
-    at.fail("calibration: required for real devices (a trocar-calibration-1 or "
-            "Kalibr camchain YAML)");
+    at.fail(
+        "calibration: required for real devices (a trocar-calibration-1 or "
+        "Kalibr camchain YAML)");
   }
   if (!l.emulated()) return;
   if (!l.emulator.sequence.empty()) {
@@ -613,9 +616,7 @@ void readRun(const Field& section, RunConfig* r) {
 
 }  // namespace
 
-bool LiveSourceConfig::emulated() const {
-  return camera.capture.left.rfind("emulator:", 0) == 0;
-}
+bool LiveSourceConfig::emulated() const { return camera.capture.left.rfind("emulator:", 0) == 0; }
 
 DaemonConfig loadDaemonConfig(const std::string& path) {
   DaemonConfig c;

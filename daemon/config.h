@@ -23,33 +23,33 @@ enum class SourceKind { kSimulator, kReplay, kLive };
 enum class RingOverflow { kDropOldest, kDropNewest };
 
 struct SimulatorSourceConfig {
-  std::string scenario = "sweep";       ///< built-in name or a scenario YAML file
-  int width = 1920, height = 1080;      ///< "resolution: 1920x1080"
+  std::string scenario = "sweep";   ///< built-in name or a scenario YAML file
+  int width = 1920, height = 1080;  ///< "resolution: 1920x1080"
   uint64_t seed = 1;
-  double clip_seconds = 4.0;            ///< pre-rendered, held in memory, played back and forth
-  std::vector<std::string> overrides;   ///< scenario overrides, as `trocar simulate --set`
+  double clip_seconds = 4.0;           ///< pre-rendered, held in memory, played back and forth
+  std::vector<std::string> overrides;  ///< scenario overrides, as `trocar simulate --set`
 };
 
 struct ReplaySourceConfig {
-  std::string path;        ///< a sequence in our EuRoC layout (required for kind: replay)
-  bool realtime = true;    ///< pace at the recorded rate (false: as fast as the odometry runs)
+  std::string path;      ///< a sequence in our EuRoC layout (required for kind: replay)
+  bool realtime = true;  ///< pace at the recorded rate (false: as fast as the odometry runs)
   bool loop = false;
 };
 
 /// The laparoscope's video through V4L2 (drivers/v4l2).
 struct LiveCameraConfig {
-  StereoCaptureConfig capture;   ///< layout, devices, format, size, rate, buffers, pairing
-  int timeout_ms = 500;          ///< no stereo pair this long: the stream has stalled
-  int reopen_interval_ms = 1000; ///< back-off between attempts to (re)open the devices
+  StereoCaptureConfig capture;    ///< layout, devices, format, size, rate, buffers, pairing
+  int timeout_ms = 500;           ///< no stereo pair this long: the stream has stalled
+  int reopen_interval_ms = 1000;  ///< back-off between attempts to (re)open the devices
 };
 
 /// Devices named "emulator:..." are served by the in-process V4L2 emulator, which films
 /// source.simulator's world (or a recorded sequence): the whole live path without hardware.
 struct LiveEmulatorConfig {
-  std::string sequence;           ///< a recorded sequence to serve once; "": the simulator's world
-  double stamp_jitter_us = 100;   ///< ± on each buffer stamp
-  double right_offset_us = 300;   ///< the right grabber's stamps against the left's
-  double exposure_ms = 8;         ///< the stamp is the end of the frame, the scene its middle
+  std::string sequence;          ///< a recorded sequence to serve once; "": the simulator's world
+  double stamp_jitter_us = 100;  ///< ± on each buffer stamp
+  double right_offset_us = 300;  ///< the right grabber's stamps against the left's
+  double exposure_ms = 8;        ///< the stamp is the end of the frame, the scene its middle
 };
 
 struct LiveSourceConfig {
@@ -72,9 +72,9 @@ struct SourceConfig {
 struct ShmPublishConfig {
   bool enabled = true;
   std::string name = "/trocar-poses";
-  uint32_t slots = 256;   ///< power of two
-  uint32_t mode = 0640;   ///< octal in YAML ("0640")
-  std::string group;      ///< empty: the daemon's group
+  uint32_t slots = 256;  ///< power of two
+  uint32_t mode = 0640;  ///< octal in YAML ("0640")
+  std::string group;     ///< empty: the daemon's group
 };
 
 struct UdpPublishConfig {
@@ -82,7 +82,7 @@ struct UdpPublishConfig {
   std::vector<std::string> destinations;  ///< "host:port", unicast or multicast IPv4
   int multicast_ttl = 1;                  ///< 0..255
   bool multicast_loopback = true;
-  std::string multicast_interface;        ///< IPv4 address of the interface, empty: default
+  std::string multicast_interface;  ///< IPv4 address of the interface, empty: default
 };
 
 struct IgtlPublishConfig {
@@ -105,7 +105,7 @@ struct ThreadConfig {
   int odometry_priority = 50;  ///< SCHED_FIFO 1..99; 0: normal scheduling
   int odometry_cpu = -1;       ///< CPU to pin the odometry thread to; -1: no affinity
   bool mlockall = true;
-  int background_nice = 10;    ///< keyframe consumer, publisher service, recording: 0..19
+  int background_nice = 10;  ///< keyframe consumer, publisher service, recording: 0..19
 };
 
 struct RingConfig {
@@ -116,8 +116,8 @@ struct RingConfig {
 };
 
 struct RunConfig {
-  double seconds = 0;    ///< stop after this long (0: until SIGTERM/SIGINT)
-  bool summary = true;   ///< at exit: rates, drops, latency, accuracy vs ground truth if known
+  double seconds = 0;      ///< stop after this long (0: until SIGTERM/SIGINT)
+  bool summary = true;     ///< at exit: rates, drops, latency, accuracy vs ground truth if known
   std::string trajectory;  ///< TUM file written at exit (empty: none)
 };
 
@@ -125,7 +125,7 @@ struct DaemonConfig {
   std::string path;  ///< the file this came from ("" for built-in defaults)
   SourceConfig source;
   Variant variant = Variant::kV4;
-  OdometryOptions odometry;          ///< "odometry:" map, same keys as `trocar replay --config`
+  OdometryOptions odometry;  ///< "odometry:" map, same keys as `trocar replay --config`
   double max_imu_extrapolation_ms = 5.0;  ///< live sources: how far the gyro may be extrapolated
   PublishConfig publish;
   ThreadConfig threads;

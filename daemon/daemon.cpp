@@ -12,12 +12,9 @@
 #include "core/publish/igtl_server.h"
 #include "core/publish/pose_shm_writer.h"
 #include "core/publish/udp_publisher.h"
-#include "core/util/error.h"
 #include "core/rt/clock.h"
+#include "core/util/error.h"
 #include "daemon/realtime.h"
-#include "daemon/live_source.h"
-#include "daemon/replay_source.h"
-#include "daemon/simulator_source.h"
 
 namespace trocar {
 
@@ -31,17 +28,7 @@ constexpr int64_t kIdleWaitNs = 100'000'000;  // heartbeat period of idle thread
 }  // namespace
 
 Daemon::Daemon(const DaemonConfig& c) : config_(c) {
-  switch (c.source.kind) {
-    case SourceKind::kSimulator:
-      source_ = std::make_unique<SimulatorSource>(c.source.simulator);
-      break;
-    case SourceKind::kReplay:
-      source_ = std::make_unique<ReplaySource>(c.source.replay);
-      break;
-    case SourceKind::kLive:
-      source_ = std::make_unique<LiveSource>(c.source.live, c.source.simulator);
-      break;
-  }
+  source_ = makeSource(c.source);
   pool_ = std::make_unique<FramePool>(c.rings.frames, source_->width(), source_->height());
   frames_ = std::make_unique<FrameRing>(c.rings.frames);
   sensors_ = std::make_unique<SensorRing>(c.rings.imu);
@@ -63,9 +50,9 @@ Daemon::Daemon(const DaemonConfig& c) : config_(c) {
     shm_ = std::make_unique<PoseShmWriter>(
         PoseShmOptions{p.shm.name, p.shm.slots, p.shm.mode, p.shm.group});
   if (p.udp.enabled && !p.udp.destinations.empty())
-    udp_ = std::make_unique<UdpPublisher>(UdpPublisherOptions{
-        p.udp.destinations, p.udp.multicast_ttl, p.udp.multicast_loopback,
-        p.udp.multicast_interface});
+    udp_ = std::make_unique<UdpPublisher>(
+        UdpPublisherOptions{p.udp.destinations, p.udp.multicast_ttl, p.udp.multicast_loopback,
+                            p.udp.multicast_interface});
   if (p.igtl.enabled) {
     IgtlServerOptions io;
     io.bind_address = p.igtl.bind;
@@ -96,8 +83,8 @@ void Daemon::start() {
   keyframe_thread_ = std::thread([this] { keyframeLoop(); });
   matcher_thread_ = std::thread([this] { matcherLoop(); });
   if (igtl_) publisher_thread_ = std::thread([this] { publisherLoop(); });
-  SourceSinks s{pool_.get(), frames_.get(), sensors_.get(), &doorbell_, &hb_source_,
-                std::max(0, config_.threads.odometry_priority - 1)};
+  SourceSinks s{pool_.get(), frames_.get(), sensors_.get(),
+                &doorbell_,  &hb_source_,   std::max(0, config_.threads.odometry_priority - 1)};
   source_->start(s);
   spdlog::info("source: {}", source_->describe());
 }
@@ -141,7 +128,8 @@ void Daemon::publish(const OdometryEstimate& e) {
                   e.trocar_trusted);
   latency_.add(monotonicNs() - e.t_ns);  // the pose is readable in shared memory now
   // OpenIGTLink receivers get every pose once there is one (not while initialising).
-  if ((udp_live_.load(std::memory_order_relaxed) || igtl_) && e.status != TrackingStatus::kInitialising) {
+  if ((udp_live_.load(std::memory_order_relaxed) || igtl_) &&
+      e.status != TrackingStatus::kInitialising) {
     IgtlTransformBuffer buf;
     const size_t n =
         encodeIgtlTransform(config_.publish.device_name, clock_->toIgtl(e.t_ns), e.T_w_c, &buf);
@@ -196,8 +184,8 @@ void Daemon::odometryLoop() {
     if (have) {
       const StereoFrame& f = pool_->frame(idx);
       const bool ready = odometry_->ready(f.t_ns);
-      const bool give_up = stop_ || source_->finished() ||
-                           (source_->live() && monotonicNs() - f.t_ns > kImuWaitNs);
+      const bool give_up =
+          stop_ || source_->finished() || (source_->live() && monotonicNs() - f.t_ns > kImuWaitNs);
       if (ready || give_up) {
         if (!ready) without_imu_.fetch_add(1, std::memory_order_relaxed);
         const int64_t t_begin = monotonicNs();
@@ -208,8 +196,12 @@ void Daemon::odometryLoop() {
         publish(e);
         if (e.keyframe) {
           matcher_bell_.ring();  // the keyframe's stereo matching runs on the matcher thread
-          KeyframeMsg k{kf_sent_.load(std::memory_order_relaxed), e.t_ns, e.T_w_c,
-                        static_cast<int>(e.status), e.tracked, e.p_w_trocar};
+          KeyframeMsg k{kf_sent_.load(std::memory_order_relaxed),
+                        e.t_ns,
+                        e.T_w_c,
+                        static_cast<int>(e.status),
+                        e.tracked,
+                        e.p_w_trocar};
           if (keyframes_->try_push(k)) kf_sent_.fetch_add(1, std::memory_order_relaxed);
           keyframe_bell_.ring();
         }
@@ -324,14 +316,15 @@ std::string Daemon::statusLine() const {
   const DaemonStats s = stats();
   static const char* names[] = {"initialising", "tracking", "degraded", "lost"};
   char buf[320];
-  const int n = std::snprintf(buf, sizeof(buf),
-                "%s, %.1f Hz, latency p50 %.1f p99 %.1f ms, drops: frames %llu, samples %llu, "
-                "igtl clients %llu",
-                s.frames_processed ? names[s.last_status] : "waiting for frames", s.rate_hz,
-                s.latency_median_ms, s.latency_p99_ms,
-                static_cast<unsigned long long>(s.frames_dropped_ring + s.frames_no_slot),
-                static_cast<unsigned long long>(s.sensors_dropped),
-                static_cast<unsigned long long>(s.igtl_clients));
+  const int n =
+      std::snprintf(buf, sizeof(buf),
+                    "%s, %.1f Hz, latency p50 %.1f p99 %.1f ms, drops: frames %llu, samples %llu, "
+                    "igtl clients %llu",
+                    s.frames_processed ? names[s.last_status] : "waiting for frames", s.rate_hz,
+                    s.latency_median_ms, s.latency_p99_ms,
+                    static_cast<unsigned long long>(s.frames_dropped_ring + s.frames_no_slot),
+                    static_cast<unsigned long long>(s.sensors_dropped),
+                    static_cast<unsigned long long>(s.igtl_clients));
   std::string line(buf, static_cast<size_t>(std::clamp(n, 0, static_cast<int>(sizeof(buf)) - 1)));
   if (!source_->hasImu()) line += ", vision only (no IMU)";
   const std::string h = source_->health();

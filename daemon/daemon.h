@@ -4,8 +4,9 @@
 // pose (shared memory, UDP, the OpenIGTLink server's queue) and, on a keyframe, wakes the
 // matcher thread (the keyframe's ORB stereo matching, off the real-time path) and hands the
 // keyframe to the low-priority keyframe thread (the optimiser's seam); a low-priority publisher
-// thread serves the TCP clients. Rings are the only coupling between threads; nothing on the odometry thread
-// allocates, locks or blocks once warmed up (its waits are futex waits for new input).
+// thread serves the TCP clients. Rings are the only coupling between threads; nothing on the
+// odometry thread allocates, locks or blocks once warmed up (its waits are futex waits for new
+// input).
 #include <atomic>
 #include <memory>
 #include <string>
@@ -30,15 +31,14 @@ class IgtlClock;
 inline constexpr int kDaemonRejections = 9;
 
 struct DaemonStats {
-  uint64_t frames_delivered = 0, frames_processed = 0, frames_dropped_ring = 0,
-           frames_no_slot = 0;
+  uint64_t frames_delivered = 0, frames_processed = 0, frames_dropped_ring = 0, frames_no_slot = 0;
   uint64_t sensors_delivered = 0, sensors_dropped = 0;
   uint64_t keyframes_sent = 0, keyframes_dropped = 0, keyframes_received = 0;
   uint64_t corrections_received = 0;
   uint64_t processed_without_imu = 0;  ///< frames the gyro did not reach in time (IMU loss)
   uint64_t status[4] = {0, 0, 0, 0};   ///< by TrackingStatus
-  uint64_t shm_published = 0, udp_sent = 0, udp_errors = 0, igtl_published = 0,
-           igtl_queue_full = 0, igtl_clients = 0, igtl_refused = 0, igtl_dropped = 0;
+  uint64_t shm_published = 0, udp_sent = 0, udp_errors = 0, igtl_published = 0, igtl_queue_full = 0,
+           igtl_clients = 0, igtl_refused = 0, igtl_dropped = 0;
   uint16_t igtl_port = 0;  ///< the port the OpenIGTLink server listens on (0 when disabled)
   double latency_median_ms = 0, latency_p99_ms = 0, latency_max_ms = 0;
   double step_median_ms = 0, step_p99_ms = 0, step_max_ms = 0;  ///< Odometry::track() alone
@@ -120,7 +120,7 @@ class Daemon {
   Doorbell doorbell_, keyframe_bell_, matcher_bell_;
   std::unique_ptr<Odometry> odometry_;
   std::unique_ptr<PoseShmWriter> shm_;
-  std::unique_ptr<UdpPublisher> udp_;          ///< owned; replaced by reload()
+  std::unique_ptr<UdpPublisher> udp_;             ///< owned; replaced by reload()
   std::atomic<UdpPublisher*> udp_live_{nullptr};  ///< what the odometry thread publishes to
   std::atomic<bool> in_udp_{false};
   std::unique_ptr<IgtlServer> igtl_;

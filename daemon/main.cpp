@@ -14,10 +14,10 @@
 #include <string>
 
 #include "core/odometry/odometry.h"
+#include "core/rt/clock.h"
 #include "core/util/error.h"
 #include "daemon/config.h"
 #include "daemon/daemon.h"
-#include "core/rt/clock.h"
 #include "daemon/realtime.h"
 
 namespace {
@@ -56,17 +56,18 @@ void printSummary(const Daemon& d) {
               static_cast<unsigned long long>(s.frames_no_slot),
               static_cast<unsigned long long>(s.sensors_dropped),
               static_cast<unsigned long long>(s.keyframes_dropped));
-  std::printf("  status         initialising %llu, tracking %llu, degraded %llu, lost %llu\n",
-              static_cast<unsigned long long>(s.status[0]),
-              static_cast<unsigned long long>(s.status[1]),
-              static_cast<unsigned long long>(s.status[2]),
-              static_cast<unsigned long long>(s.status[3]));
-  std::printf("  latency        frame stamp -> pose in shared memory: p50 %.2f, p99 %.2f, max %.2f ms\n",
-              s.latency_median_ms, s.latency_p99_ms, s.latency_max_ms);
-  std::printf("  odometry step  track(): p50 %.2f, p99 %.2f, max %.2f ms; before it (delivery, "
-              "queue, gyro wait): p50 %.2f, p99 %.2f ms\n",
-              s.step_median_ms, s.step_p99_ms, s.step_max_ms, s.before_step_median_ms,
-              s.before_step_p99_ms);
+  std::printf(
+      "  status         initialising %llu, tracking %llu, degraded %llu, lost %llu\n",
+      static_cast<unsigned long long>(s.status[0]), static_cast<unsigned long long>(s.status[1]),
+      static_cast<unsigned long long>(s.status[2]), static_cast<unsigned long long>(s.status[3]));
+  std::printf(
+      "  latency        frame stamp -> pose in shared memory: p50 %.2f, p99 %.2f, max %.2f ms\n",
+      s.latency_median_ms, s.latency_p99_ms, s.latency_max_ms);
+  std::printf(
+      "  odometry step  track(): p50 %.2f, p99 %.2f, max %.2f ms; before it (delivery, "
+      "queue, gyro wait): p50 %.2f, p99 %.2f ms\n",
+      s.step_median_ms, s.step_p99_ms, s.step_max_ms, s.before_step_median_ms,
+      s.before_step_p99_ms);
   std::string why;
   for (int i = 1; i < kDaemonRejections; ++i)
     if (s.rejections[i] > 0)
@@ -84,11 +85,12 @@ void printSummary(const Daemon& d) {
               static_cast<unsigned long long>(s.keyframes_sent),
               static_cast<unsigned long long>(s.keyframes_received));
   if (a.poses > 0) {
-    std::printf("  accuracy       %zu poses vs ground truth%s: ATE %.2f mm, rotation %.3f deg, "
-                "tracked %.3f, worst tracking %.2f mm\n",
-                a.poses, a.aligned_first_pose ? " (vision only: first pose aligned)" : "", a.ate_rmse_mm, a.rot_rmse_deg,
-                static_cast<double>(a.tracked) / static_cast<double>(a.poses),
-                a.max_tracking_err_mm);
+    std::printf(
+        "  accuracy       %zu poses vs ground truth%s: ATE %.2f mm, rotation %.3f deg, "
+        "tracked %.3f, worst tracking %.2f mm\n",
+        a.poses, a.aligned_first_pose ? " (vision only: first pose aligned)" : "", a.ate_rmse_mm,
+        a.rot_rmse_deg, static_cast<double>(a.tracked) / static_cast<double>(a.poses),
+        a.max_tracking_err_mm);
   }
   std::fflush(stdout);
 }

@@ -4,8 +4,8 @@
 
 #include <algorithm>
 
-#include "core/util/error.h"
 #include "core/rt/clock.h"
+#include "core/util/error.h"
 #include "daemon/realtime.h"
 
 namespace trocar {
@@ -24,7 +24,8 @@ ReplaySource::ReplaySource(const ReplaySourceConfig& c) : config_(c) {
 ReplaySource::~ReplaySource() { stop(); }
 
 std::string ReplaySource::describe() const {
-  return "replay of " + config_.path + (config_.realtime ? " (real time)" : " (as fast as possible)");
+  return "replay of " + config_.path +
+         (config_.realtime ? " (real time)" : " (as fast as possible)");
 }
 
 bool ReplaySource::groundTruth(int64_t t_ns, SE3d* T_w_c) const {
@@ -68,8 +69,8 @@ void ReplaySource::run(SourceSinks s) {
       // Again from the start, one camera period after the last stamp (the pose jumps: the
       // odometry notices and recovers as from any loss of track).
       reader_ = std::make_unique<EurocReader>(config_.path);
-      shift_ += e.t_ns - first_stamp_ +
-                static_cast<int64_t>(1e9 / reader_->calibration().camera_rate_hz);
+      shift_ +=
+          e.t_ns - first_stamp_ + static_cast<int64_t>(1e9 / reader_->calibration().camera_rate_hz);
       continue;
     }
     const int64_t t = e.t_ns + shift_.load(std::memory_order_relaxed);
@@ -127,7 +128,8 @@ void ReplaySource::run(SourceSinks s) {
         sleepUntil(monotonicNs() + 1'000'000);
         pushed = s.sensors->try_push(m);
       }
-      (pushed ? counters_.sensors : counters_.sensors_dropped).fetch_add(1, std::memory_order_relaxed);
+      (pushed ? counters_.sensors : counters_.sensors_dropped)
+          .fetch_add(1, std::memory_order_relaxed);
     }
     s.doorbell->ring();
   }

@@ -5,10 +5,10 @@
 #include <algorithm>
 #include <cstring>
 
+#include "core/rt/clock.h"
 #include "core/sim/clip.h"
 #include "core/sim/simulator.h"
 #include "core/util/error.h"
-#include "core/rt/clock.h"
 #include "daemon/realtime.h"
 
 namespace trocar {
@@ -119,7 +119,9 @@ void SimulatorSource::run(SourceSinks s) {
     const bool forward = cycle % 2 == 0;
     const int64_t base = t0_ + cycle * period_;
     // Output time of clip time tau in this cycle.
-    const auto out = [&](int64_t tau) { return base + (forward ? tau - tau0_ : tau0_ + period_ - tau); };
+    const auto out = [&](int64_t tau) {
+      return base + (forward ? tau - tau0_ : tau0_ + period_ - tau);
+    };
     int fi = cycle == 0 ? 0 : 1;  // a reversal's first frame is the previous cycle's last
     const size_t ne = events_.size();
     size_t ei = 0;

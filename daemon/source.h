@@ -51,7 +51,9 @@ class Doorbell {
   }
 
  private:
-  uint32_t* word() const { return reinterpret_cast<uint32_t*>(const_cast<std::atomic<uint32_t>*>(&seq_)); }
+  uint32_t* word() const {
+    return reinterpret_cast<uint32_t*>(const_cast<std::atomic<uint32_t>*>(&seq_));
+  }
   static_assert(sizeof(std::atomic<uint32_t>) == sizeof(uint32_t));
   std::atomic<uint32_t> seq_{0};
 };
@@ -107,5 +109,10 @@ class Source {
  protected:
   SourceCounters counters_;
 };
+
+struct SourceConfig;
+/// The configured source: the live simulator, a recorded sequence or the live V4L2 rig.
+/// Throws InputError (a bad scenario or sequence, a calibration that does not fit).
+std::unique_ptr<Source> makeSource(const SourceConfig& config);
 
 }  // namespace trocar

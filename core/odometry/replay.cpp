@@ -20,10 +20,10 @@ double percentile(std::vector<double> v, double p) {
 }  // namespace
 
 ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
-                             const std::string& out) {
+                             const std::string& out, bool frames_only) {
   EurocReader reader(dir);
   Odometry odo(reader.calibration(), opt);
-  odo.expectIr(reader.hasIr());
+  odo.expectIr(reader.hasIr() && !frames_only);
   ReplaySummary sum;
   sum.tum_path = out;
   std::string stem = out;
@@ -48,6 +48,7 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
   std::deque<StereoFrame> queue;
   SequenceEvent ev;
   while (reader.next(&ev)) {
+    if (frames_only && ev.kind != SequenceEvent::Kind::kFrame) continue;
     switch (ev.kind) {
       case SequenceEvent::Kind::kImu:
         odo.addImu(ev.imu);

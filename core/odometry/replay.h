@@ -18,8 +18,10 @@ struct ReplaySummary {
 };
 
 /// `tum_path` ".tum" → status beside it as ".status.csv". Both are written as *.partial and
-/// renamed when complete. Throws InputError on bad input.
+/// renamed when complete. `frames_only`: the IMU, magnetometer and IR streams are left out, as
+/// a live rig of cameras alone sees it (trocard's live source without IMU boards). Throws
+/// InputError on bad input.
 ReplaySummary replaySequence(const std::string& sequence_dir, const OdometryOptions& options,
-                             const std::string& tum_path);
+                             const std::string& tum_path, bool frames_only = false);
 
 }  // namespace trocar

@@ -76,8 +76,7 @@ void copyName(uint8_t* dst, size_t n, const std::string& s) {
 
 }  // namespace
 
-V4l2Emulator::V4l2Emulator(std::shared_ptr<const EmulatorFeed> feed)
-    : feed_(std::move(feed)), t0_(monotonicNs()) {}
+V4l2Emulator::V4l2Emulator(std::shared_ptr<const EmulatorFeed> feed) : feed_(std::move(feed)) {}
 
 V4l2Emulator::~V4l2Emulator() {
   Lock lk(mu_);
@@ -193,7 +192,7 @@ bool V4l2Emulator::groundTruth(const std::string& path, int64_t t_ns, SE3d* T_w_
   // The driver's stamp is the end of the frame or (exposure known) its middle: both round to
   // the same feed frame while exposure / 2 stays under half a frame period.
   const int64_t tau = t_ns - t0_ - d.spec.stamp_offset_ns;
-  if (tau <= 0) return false;
+  if (t0_ == 0 || tau <= 0) return false;
   const int64_t index = feedIndex(tau);
   return index >= 0 && feed_->truth(index, T_w_c);
 }
@@ -496,6 +495,9 @@ int V4l2Emulator::streamOn(Lock& lk, Device& d, int fd) {
     unplugLocked(lk, d);
     return -ENODEV;
   }
+  // The rig's clock starts with the first stream (a recording plays from its first frame);
+  // every later stream, of this device or the other eye's, runs on the same clock.
+  if (t0_ == 0) t0_ = monotonicNs();
   d.owner = fd;
   d.streaming = true;
   d.dma_stop = false;

@@ -129,7 +129,7 @@ class V4l2Emulator final : public V4l2Sys {
   void signal(Device& d, int fd);
 
   std::shared_ptr<const EmulatorFeed> feed_;
-  int64_t t0_ = 0;  ///< the rig's frame clock: frame k ends at t0_ + (k + 1) * period
+  int64_t t0_ = 0;  ///< the rig's frame clock (from the first STREAMON): frame k ends at t0_ + (k + 1) * period
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::map<std::string, std::unique_ptr<Device>> devices_;

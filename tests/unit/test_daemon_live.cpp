@@ -5,11 +5,15 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <thread>
 
+#include "core/eval/trajectory.h"
 #include "core/io/calibration.h"
+#include "core/odometry/replay.h"
 #include "core/rt/clock.h"
 #include "core/sim/export.h"
 #include "core/sim/scenario.h"
@@ -257,6 +261,79 @@ TEST(LiveSource, ADeviceMissingAtStartKeepsTheDaemonUpAndSaysSo) {
   EXPECT_GE(live->cameraCounters().attempts.load(), 2u);  // retried, at most once a second
   EXPECT_LE(live->cameraCounters().attempts.load(), 3u);
   EXPECT_FALSE(d.accuracy().poses);
+}
+
+// ATE of `est` against `gt` after aligning the first associated pose (vision only has no
+// absolute frame), poses associated by equal stamps.
+double firstPoseAlignedAte(const Trajectory& gt, const Trajectory& est) {
+  double se = 0;
+  size_t n = 0;
+  bool have = false;
+  SE3d T_align;
+  for (size_t i = 0, j = 0; i < est.size(); ++i) {
+    while (j < gt.size() && gt.t_ns[j] < est.t_ns[i]) ++j;
+    if (j == gt.size() || gt.t_ns[j] != est.t_ns[i]) continue;
+    if (!have) {
+      T_align = gt.T_w_c[j] * est.T_w_c[i].inverse();
+      have = true;
+    }
+    se += ((T_align * est.T_w_c[i]).translation() - gt.T_w_c[j].translation()).squaredNorm();
+    ++n;
+  }
+  return n ? std::sqrt(se / n) * 1e3 : -1;
+}
+
+// Through the live path (emulated grabbers serving a recorded sequence) the accuracy is
+// replay's on the same data (`trocar replay --frames-only`: the frames alone, as the rig).
+// TROCAR_LIVE_EQ_RESOLUTION and TROCAR_LIVE_EQ_SECONDS make it a 1080p check for the closing note.
+TEST(LiveSource, AccuracyThroughTheLivePathEqualsReplaysOnTheSameData) {
+  const char* res = std::getenv("TROCAR_LIVE_EQ_RESOLUTION");
+  const char* secs = std::getenv("TROCAR_LIVE_EQ_SECONDS");
+  const std::string resolution = res ? res : "640x360";
+  const double seconds = secs ? std::atof(secs) : 4.0;
+  const int w = std::stoi(resolution.substr(0, resolution.find('x')));
+  const int h = std::stoi(resolution.substr(resolution.find('x') + 1));
+  const auto dir = tempDir("equal");
+  const std::string seq = (dir / "seq").string();
+  Scenario sc = loadScenario("sweep", {"camera.width=" + std::to_string(w),
+                                       "camera.height=" + std::to_string(h), "seed=21"});
+  sc.duration_s = seconds;
+  simulateToEuroc(sc, seq, false);
+
+  OdometryOptions o;
+  o.variant = Variant::kV2;
+  // What the live rig has: the frames (no IR tracker, no IMU), so both start alike.
+  replaySequence(seq, o, (dir / "replay.tum").string(), /*frames_only=*/true);
+  const Trajectory gt = readGroundTruth(seq);
+  const double replay_ate = firstPoseAlignedAte(gt, readTum((dir / "replay.tum").string()));
+
+  DaemonConfig c = liveConfig("equal");
+  c.source.live.emulator.sequence = seq;
+  c.source.live.camera.capture.width = w;
+  c.source.live.camera.capture.height = h;
+  Daemon d(c);
+  d.start();
+  const uint64_t frames = static_cast<uint64_t>(seconds * 60) - 1;
+  const int64_t until = monotonicNs() + static_cast<int64_t>((seconds + 30) * 1e9);
+  while (d.stats().frames_processed < frames && monotonicNs() < until) runFor(0.1);
+  runFor(0.3);
+  d.stop();
+  const DaemonStats st = d.stats();
+  const DaemonAccuracy a = d.accuracy();
+  std::printf(
+      "%s %.0f s: replay V2 ATE %.3f mm; live V2 ATE %.3f mm over %zu poses (%llu frames "
+      "processed, %llu dropped)\n",
+      resolution.c_str(), seconds, replay_ate, a.ate_rmse_mm, a.poses,
+      static_cast<unsigned long long>(st.frames_processed),
+      static_cast<unsigned long long>(st.frames_dropped_ring + st.frames_no_slot));
+  ASSERT_GT(replay_ate, 0);
+  EXPECT_GE(a.poses, frames - 5);
+  // Replay is deterministic; the daemon is not: a keyframe's stereo matching runs on the
+  // matcher thread and its landmarks join at whichever frame finds the job done, and vision
+  // alone drifts differently from there (640x360, 4 s: replay 0.79 mm, five live runs
+  // 0.53-1.22 mm). One run is held to that spread; the 10 % figure is for the median of
+  // several (docs/hardware.md).
+  EXPECT_LE(a.ate_rmse_mm, 1.7 * replay_ate + 0.3);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <linux/videodev2.h>
 #include <sys/mman.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -501,7 +502,12 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Combine(::testing::Values(StereoLayout::kTwoDevices, StereoLayout::kSideBySide,
                                          StereoLayout::kTopBottom, StereoLayout::kLineInterleaved),
                        ::testing::Values(PixelFormat::kYuyv, PixelFormat::kUyvy, PixelFormat::kNv12,
-                                         PixelFormat::kGrey, PixelFormat::kMjpeg)));
+                                         PixelFormat::kGrey, PixelFormat::kMjpeg)),
+    [](const ::testing::TestParamInfo<Layouts::ParamType>& p) {
+      std::string n = std::string(toString(std::get<0>(p.param))) + "_" + toString(std::get<1>(p.param));
+      std::replace(n.begin(), n.end(), '-', '_');
+      return n;
+    });
 
 // ---- faults --------------------------------------------------------------------------------
 

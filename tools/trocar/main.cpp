@@ -1,4 +1,4 @@
-// trocar: the command-line tool (simulate, info, replay, eval, study, listen, record).
+// trocar: the command-line tool (simulate, info, replay, eval, study, listen, record, devices).
 // Exit codes: 0 success, 2 bad input or usage, 1 anything else.
 #include <cstdio>
 #include <cstring>
@@ -19,7 +19,8 @@ void usage(FILE* f) {
                "  replay    run the odometry over a sequence, write a TUM trajectory\n"
                "  study     the paper's studies on simulated sequences (variants)\n"
                "  listen    receive the daemon's poses (shm, UDP, OpenIGTLink) and check them\n"
-               "  record    write trocard's live inputs as a sequence (EuRoC layout)\n\n"
+               "  record    write trocard's live inputs as a sequence (EuRoC layout)\n"
+               "  devices   list the V4L2 capture devices: formats, sizes, rates, usable\n\n"
                "`trocar <command> --help` shows a command's options.\n");
 }
 }  // namespace
@@ -38,6 +39,7 @@ int main(int argc, char** argv) {
     if (cmd == "study") return trocar::cli::study(argc, argv);
     if (cmd == "listen") return trocar::cli::listen(argc, argv);
     if (cmd == "record") return trocar::cli::record(argc, argv);
+    if (cmd == "devices") return trocar::cli::devices(argc, argv);
     std::fprintf(stderr, "trocar: unknown command '%s'\n", cmd.c_str());
     usage(stderr);
     return 2;

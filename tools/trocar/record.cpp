@@ -1,18 +1,17 @@
-// trocar record: the daemon's live inputs (the configured source: the live simulator now,
-// grabbers and IMU boards with the drivers) written as a sequence in our EuRoC layout, for
-// replay, for other VIO systems, or to file a bug with. Everything the source delivers is
-// written; PNG encoding that cannot keep up drops frames (counted, never samples).
+// trocar record: the daemon's live inputs (the configured source: the live simulator, a
+// recording, or the V4L2 rig; IMU boards with their driver) written as a sequence in our EuRoC
+// layout, for replay, for other VIO systems, or to file a bug with. Everything the source delivers
+// is written; PNG encoding that cannot keep up drops frames (counted, never samples).
 #include <csignal>
 #include <cstdio>
 #include <memory>
 #include <thread>
 
 #include "core/io/euroc.h"
+#include "core/rt/clock.h"
 #include "core/util/error.h"
 #include "daemon/config.h"
-#include "core/rt/clock.h"
-#include "daemon/replay_source.h"
-#include "daemon/simulator_source.h"
+#include "daemon/source.h"
 #include "tools/trocar/args.h"
 #include "tools/trocar/commands.h"
 
@@ -50,11 +49,7 @@ int record(int argc, char** argv) {
       throw InputError(e.what());
     }
   }
-  std::unique_ptr<Source> source;
-  if (config.source.kind == SourceKind::kSimulator)
-    source = std::make_unique<SimulatorSource>(config.source.simulator);
-  else
-    source = std::make_unique<ReplaySource>(config.source.replay);
+  const std::unique_ptr<Source> source = makeSource(config.source);
 
   EurocWriter writer(a.get("out"), source->calibration(), a.has("force"));
   FramePool pool(8, source->width(), source->height());
@@ -103,12 +98,13 @@ int record(int argc, char** argv) {
   while (!frames.empty() || !sensors.empty()) drain();
   writer.commit();
   const SourceCounters& c = source->counters();
-  std::printf("recorded %s: %llu frames (%llu dropped: the writer fell behind), %llu samples "
-              "(%llu dropped)\n",
-              a.get("out").c_str(), static_cast<unsigned long long>(written),
-              static_cast<unsigned long long>(frames.dropped() + c.frames_no_slot.load()),
-              static_cast<unsigned long long>(samples),
-              static_cast<unsigned long long>(c.sensors_dropped.load()));
+  std::printf(
+      "recorded %s: %llu frames (%llu dropped: the writer fell behind), %llu samples "
+      "(%llu dropped)\n",
+      a.get("out").c_str(), static_cast<unsigned long long>(written),
+      static_cast<unsigned long long>(frames.dropped() + c.frames_no_slot.load()),
+      static_cast<unsigned long long>(samples),
+      static_cast<unsigned long long>(c.sensors_dropped.load()));
   return 0;
 }
 

@@ -28,20 +28,24 @@ void loadOdometryOptions(const std::string& path, OdometryOptions* o) {
 }
 
 int replay(int argc, char** argv) {
-  const Args a(argc, argv, 2, {"out", "variant", "config"}, {"quiet", "help"});
+  const Args a(argc, argv, 2, {"out", "variant", "config"}, {"quiet", "help", "frames-only"});
   if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
     std::fputs(
         "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant V1|V2|V3|V4] [--config FILE] "
-        "[--quiet]\n\n"
+        "[--frames-only] [--quiet]\n\n"
         "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
-        "trajectory and, beside it, <out stem>.status.csv (t_ns,status,quality,tracked,trocar,rejection: why vision did not support the pose).\n",
+        "trajectory and, beside it, <out stem>.status.csv "
+        "(t_ns,status,quality,tracked,trocar,rejection: why vision did not support the pose).\n"
+        "--frames-only: leave out the IMU, magnetometer and IR streams, as trocard's live source\n"
+        "sees a rig of cameras alone (with V2: the same estimates as trocard on that rig).\n",
         a.has("help") ? stdout : stderr);
     return a.has("help") ? 0 : 2;
   }
   OdometryOptions opt;
   if (a.has("config")) loadOdometryOptions(a.get("config"), &opt);
   if (a.has("variant")) opt.variant = parseVariant(a.get("variant"));
-  const ReplaySummary r = replaySequence(a.positional()[0], opt, a.get("out"));
+  const ReplaySummary r =
+      replaySequence(a.positional()[0], opt, a.get("out"), a.has("frames-only"));
   if (!a.has("quiet")) {
     std::printf("replay %s: %lld frames (", toString(opt.variant),
                 static_cast<long long>(r.frames));
