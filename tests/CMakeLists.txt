@@ -20,15 +20,24 @@ endif()
 
 # Debian's libopenigtlink (1.11) is the independent oracle for our OpenIGTLink encoder; test
 # only, never linked into trocar. Its old-style config sets variables, no imported target.
-find_package(OpenIGTLink REQUIRED CONFIG HINTS /usr/lib/openigtlink)
-find_library(OPENIGTLINK_LIBRARY NAMES ${OpenIGTLink_LIBRARIES}
-             HINTS ${OpenIGTLink_LIBRARY_DIRS} REQUIRED)
+# Required by default (tools/dev.sh test, CI); a build of the programs alone (the Dockerfile,
+# tools/install-deps.sh --build-only) passes -DTROCAR_IGTL_ORACLE=OFF and skips test_igtl_*,
+# so the image's build stage needs no test-only package.
+option(TROCAR_IGTL_ORACLE "Build the test_igtl_* tests against libopenigtlink (required)" ON)
+if(TROCAR_IGTL_ORACLE)
+  find_package(OpenIGTLink REQUIRED CONFIG HINTS /usr/lib/openigtlink)
+  find_library(OPENIGTLINK_LIBRARY NAMES ${OpenIGTLink_LIBRARIES}
+               HINTS ${OpenIGTLink_LIBRARY_DIRS} REQUIRED)
+endif()
 # One gtest executable per unit-test file: tests/unit/test_<name>.cpp -> test_<name>.
 file(GLOB TROCAR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
 foreach(src ${TROCAR_UNIT_TESTS})
   get_filename_component(name ${src} NAME_WE)
   # test_daemon*: the daemon's parts, in trocar_daemon (absent while daemon/ has no sources).
   if(name MATCHES "^test_daemon" AND NOT TARGET trocar_daemon)
+    continue()
+  endif()
+  if(name MATCHES "^test_igtl_" AND NOT TROCAR_IGTL_ORACLE)
     continue()
   endif()
   add_executable(${name} ${src})

@@ -1,13 +1,112 @@
 #!/usr/bin/env bash
-# The README's two commands, and what CI runs:
+# The README's commands, and what CI runs:
 #   tools/dev.sh demo   install, build, run trocard on the built-in live simulator for 10 s
 #   tools/dev.sh test   install, build, run the whole test suite, then the real-time plumbing's
 #                       tests (tests/rt) again under ThreadSanitizer in a small second build
+#   tools/dev.sh image  build the Dockerfile with podman (no Docker daemon needed), then run the
+#                       demo and the config checks in the image (docs/container.md)
 # Works as root on a fresh Debian 12 machine (tools/install-deps.sh installs what is missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 what="${1:-}"
-case "$what" in demo|test) ;; *) echo "usage: tools/dev.sh demo|test" >&2; exit 2 ;; esac
+case "$what" in demo|test|image) ;; *) echo "usage: tools/dev.sh demo|test|image" >&2; exit 2 ;; esac
+
+# ---- tools/dev.sh image ------------------------------------------------------------------
+# podman + buildah as root, overlay storage, runc; settings in tools/container/ (not /etc).
+# The base image `debian:12` is made here once with mmdebstrap from the host's own Debian
+# mirror (no registry is reachable) and imported as docker.io/library/debian:12, which is what
+# `FROM debian:12` resolves to; builds never pull. It, the layer cache and the build's cache
+# mounts (apt, ccache; /var/tmp/buildah-cache-0) stay in podman's storage across runs and clones.
+image_tag="${TROCAR_IMAGE:-localhost/trocar:latest}"
+image_base=docker.io/library/debian:12
+
+# Configs that `trocard --check-config` must accept in the image (the Dockerfile copies every
+# config/*.yaml to /etc/trocar/).
+# >>> MERGE: add trocard-live-emulated.yaml to this list once config/ has it. <<<
+image_check_configs=(trocard.yaml)
+
+image_step() {  # print, then run; a failure fails the script (set -e)
+  echo "image: $*" >&2
+  "$@"
+}
+
+image_run() {  # a command in a throwaway container of the image: no network but loopback
+  image_step podman run --rm --network none "$image_tag" "$@"
+}
+
+image_tools() {
+  local p missing=()
+  for p in podman buildah runc mmdebstrap; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+  done
+  [ ${#missing[@]} -eq 0 ] && return 0
+  echo "image: installing ${missing[*]}" >&2
+  local SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+}
+
+# The host's Debian sources (the only mirror reachable), one file per argument for mmdebstrap;
+# other vendors' repositories (e.g. a cloud SDK) are left out. TROCAR_IMAGE_MIRROR overrides.
+image_sources() {
+  if [ -n "${TROCAR_IMAGE_MIRROR:-}" ]; then echo "$TROCAR_IMAGE_MIRROR"; return; fi
+  local f
+  for f in /etc/apt/sources.list /etc/apt/sources.list.d/*.list /etc/apt/sources.list.d/*.sources; do
+    [ -s "$f" ] || continue
+    case "$f" in
+      *.sources) grep -Eq '^URIs:.*debian' "$f" && grep -Eq '^Suites:.*bookworm' "$f" && echo "$f" ;;
+      *) grep -Eq '^[[:space:]]*deb[[:space:]].*debian.*[[:space:]]bookworm' "$f" && echo "$f" ;;
+    esac
+  done
+}
+
+image_base_create() {
+  podman image exists "$image_base" && return 0
+  local sources=() opts=() f
+  mapfile -t sources < <(image_sources)
+  [ ${#sources[@]} -gt 0 ] || { echo "image: no Debian bookworm source in /etc/apt" >&2; exit 1; }
+  # The host's Acquire:: settings (a proxy, or Check-Valid-Until for a snapshot mirror) apply in
+  # the base image too, so apt inside the build reaches the same mirror the same way.
+  for f in /etc/apt/apt.conf /etc/apt/apt.conf.d/*; do
+    [ -f "$f" ] && grep -q '^[[:space:]]*Acquire::' "$f" && opts+=(--aptopt="$f")
+  done
+  grep -hq 'https://' "${sources[@]}" 2>/dev/null && opts+=(--include=ca-certificates)
+  echo "image: base image $image_base from ${sources[*]} (mmdebstrap --variant=minbase)" >&2
+  local tar; tar="$(mktemp --suffix=.tar)"
+  image_step mmdebstrap --variant=minbase --format=tar "${opts[@]}" bookworm "$tar" "${sources[@]}"
+  image_step podman import --change 'CMD ["bash"]' "$tar" "$image_base"
+  rm -f "$tar"
+}
+
+image_main() {
+  image_tools
+  export CONTAINERS_CONF="$PWD/tools/container/containers.conf"
+  export CONTAINERS_STORAGE_CONF="$PWD/tools/container/storage.conf"
+  local t0 t1; t0=$(date +%s)
+  image_base_create
+  t1=$(date +%s)
+  image_step podman build --pull=never --network host --layers -t "$image_tag" -f Dockerfile .
+  echo "image: base $(( t1 - t0 )) s, build $(( $(date +%s) - t1 )) s" >&2
+
+  # (1) The demo (the image's CMD): 10 s on the built-in live simulator, exit 0, a summary.
+  local out; out="$(mktemp)"
+  image_run trocard --config /etc/trocar/trocard-demo.yaml 2>&1 | tee "$out"
+  grep -q '^trocard summary' "$out" || { echo "image: the demo printed no summary" >&2; exit 1; }
+  rm -f "$out"
+  # (2), (3) Configs the daemon must accept (image_check_configs above).
+  local c
+  for c in "${image_check_configs[@]}"; do
+    image_run trocard --check-config "/etc/trocar/$c"
+  done
+  echo "image: $image_tag built and checked in $(( $(date +%s) - t0 )) s" >&2
+}
+
+if [ "$what" = image ]; then
+  image_main
+  exit 0
+fi
+# ---- end of tools/dev.sh image -----------------------------------------------------------
 
 bash tools/install-deps.sh
 build="${TROCAR_BUILD_DIR:-build}"
