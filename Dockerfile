@@ -38,8 +38,8 @@ FROM debian:12 AS build
 RUN rm -f /etc/apt/apt.conf.d/docker-clean \
  && echo 'Binary::apt::APT::Keep-Downloaded-Packages "true";' >/etc/apt/apt.conf.d/keep-cache
 COPY tools/install-deps.sh /src/tools/install-deps.sh
-RUN --mount=type=cache,id=trocar-apt-cache,target=/var/cache/apt,sharing=locked \
-    --mount=type=cache,id=trocar-apt-lists,target=/var/lib/apt/lists,sharing=locked \
+RUN --mount=type=cache,id=trocar-apt-cache,target=/var/cache/apt \
+    --mount=type=cache,id=trocar-apt-lists,target=/var/lib/apt/lists \
     bash /src/tools/install-deps.sh --build-only
 COPY . /src
 # The programs only: no test is built, so the test-only OpenIGTLink oracle (libopenigtlink-dev,
@@ -60,8 +60,8 @@ FROM debian:12
 # libceres3 when core/optimization does.
 RUN rm -f /etc/apt/apt.conf.d/docker-clean \
  && echo 'Binary::apt::APT::Keep-Downloaded-Packages "true";' >/etc/apt/apt.conf.d/keep-cache
-RUN --mount=type=cache,id=trocar-apt-cache,target=/var/cache/apt,sharing=locked \
-    --mount=type=cache,id=trocar-apt-lists,target=/var/lib/apt/lists,sharing=locked \
+RUN --mount=type=cache,id=trocar-apt-cache,target=/var/cache/apt \
+    --mount=type=cache,id=trocar-apt-lists,target=/var/lib/apt/lists \
     apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 libopencv-video406 \

@@ -30,8 +30,9 @@ image_step() {  # print, then run; a failure fails the script (set -e)
   "$@"
 }
 
+image_id=""     # set by image_main from the build's --iidfile: exactly the image just built
 image_run() {  # a command in a throwaway container of the image: no network but loopback
-  image_step podman run --rm --network none "$image_tag" "$@"
+  image_step podman run --rm --pull=never --network none "$image_id" "$@"
 }
 
 image_tools() {
@@ -66,10 +67,11 @@ image_base_create() {
   local sources=() opts=() f
   mapfile -t sources < <(image_sources)
   [ ${#sources[@]} -gt 0 ] || { echo "image: no Debian bookworm source in /etc/apt" >&2; exit 1; }
-  # The host's Acquire:: settings (a proxy, or Check-Valid-Until for a snapshot mirror) apply in
-  # the base image too, so apt inside the build reaches the same mirror the same way.
+  # The host's way to its mirror (a proxy; Check-Valid-Until/Check-Date off for a snapshot
+  # mirror) applies in the base image too, so apt inside the build reaches it the same way.
   for f in /etc/apt/apt.conf /etc/apt/apt.conf.d/*; do
-    [ -f "$f" ] && grep -q '^[[:space:]]*Acquire::' "$f" && opts+=(--aptopt="$f")
+    [ -f "$f" ] && grep -Eq '^[[:space:]]*Acquire::(.*Proxy|Check-Valid-Until|Check-Date)' "$f" \
+      && opts+=(--aptopt="$f")
   done
   grep -hq 'https://' "${sources[@]}" 2>/dev/null && opts+=(--include=ca-certificates)
   echo "image: base image $image_base from ${sources[*]} (mmdebstrap --variant=minbase)" >&2
@@ -86,7 +88,12 @@ image_main() {
   local t0 t1; t0=$(date +%s)
   image_base_create
   t1=$(date +%s)
-  image_step podman build --pull=never --network host --layers -t "$image_tag" -f Dockerfile .
+  # podman build can exit 0 when killed: the image to check is the one its --iidfile names.
+  local iid; iid="$(mktemp)"
+  image_step podman build --pull=never --network host --layers --iidfile "$iid" \
+    -t "$image_tag" -f Dockerfile .
+  image_id="$(cat "$iid")"; rm -f "$iid"
+  [ -n "$image_id" ] || { echo "image: podman build wrote no image id" >&2; exit 1; }
   echo "image: base $(( t1 - t0 )) s, build $(( $(date +%s) - t1 )) s" >&2
 
   # (1) The demo (the image's CMD): 10 s on the built-in live simulator, exit 0, a summary.
