@@ -18,6 +18,7 @@ case "$what" in demo|test|image) ;; *) echo "usage: tools/dev.sh demo|test|image
 # `FROM debian:12` resolves to; builds never pull. It, the layer cache and the build's cache
 # mounts (apt, ccache; /var/tmp/buildah-cache-0) stay in podman's storage across runs and clones.
 image_tag="${TROCAR_IMAGE:-localhost/trocar:latest}"
+image_build_tag="${TROCAR_IMAGE_BUILD:-localhost/trocar-build:latest}"  # the build stage, kept
 image_base=docker.io/library/debian:12
 
 # Configs that `trocard --check-config` must accept in the image (the Dockerfile copies every
@@ -88,12 +89,16 @@ image_main() {
   local t0 t1; t0=$(date +%s)
   image_base_create
   t1=$(date +%s)
+  # The build stage gets a tag of its own, so that pruning untagged images (each source change
+  # leaves a 1.7 GB build stage behind) never drops the cached package-install layers.
+  local build=(podman build --pull=never --network host --layers -f Dockerfile)
+  image_step "${build[@]}" --target build -t "$image_build_tag" .
   # podman build can exit 0 when killed: the image to check is the one its --iidfile names.
   local iid; iid="$(mktemp)"
-  image_step podman build --pull=never --network host --layers --iidfile "$iid" \
-    -t "$image_tag" -f Dockerfile .
+  image_step "${build[@]}" --iidfile "$iid" -t "$image_tag" .
   image_id="$(cat "$iid")"; rm -f "$iid"
   [ -n "$image_id" ] || { echo "image: podman build wrote no image id" >&2; exit 1; }
+  image_step podman image prune -f >/dev/null
   echo "image: base $(( t1 - t0 )) s, build $(( $(date +%s) - t1 )) s" >&2
 
   # (1) The demo (the image's CMD): 10 s on the built-in live simulator, exit 0, a summary.
