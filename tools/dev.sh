@@ -16,7 +16,7 @@ case "$what" in demo|test|image) ;; *) echo "usage: tools/dev.sh demo|test|image
 # The base image `debian:12` is made here once with mmdebstrap from the host's own Debian
 # mirror (no registry is reachable) and imported as docker.io/library/debian:12, which is what
 # `FROM debian:12` resolves to; builds never pull. It, the layer cache and the build's cache
-# mounts (apt, ccache; /var/tmp/buildah-cache-0) stay in podman's storage across runs and clones.
+# mounts (apt, ccache; /var/tmp/buildah-cache/) stay in podman's storage across runs and clones.
 image_tag="${TROCAR_IMAGE:-localhost/trocar:latest}"
 image_build_tag="${TROCAR_IMAGE_BUILD:-localhost/trocar-build:latest}"  # the build stage, kept
 image_base=docker.io/library/debian:12
