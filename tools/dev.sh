@@ -21,9 +21,12 @@ image_tag="${TROCAR_IMAGE:-localhost/trocar:latest}"
 image_build_tag="${TROCAR_IMAGE_BUILD:-localhost/trocar-build:latest}"  # the build stage, kept
 image_base=docker.io/library/debian:12
 
-# Configs that `trocard --check-config` must accept in the image (the Dockerfile copies every
-# config/*.yaml to /etc/trocar/).
-# >>> MERGE: add trocard-live-emulated.yaml to this list once config/ has it. <<<
+# What is checked in the image (the Dockerfile copies every config/*.yaml to /etc/trocar/):
+# configs trocard runs for their run.seconds, each to exit 0 with a summary, and configs
+# `trocard --check-config` must accept (exit 0).
+# >>> MERGE: add trocard-live-emulated.yaml (the emulated live source) to image_check_configs,
+#     and to image_run_configs to run it too (tried on a merge with main: 19 s, summary). <<<
+image_run_configs=(trocard-demo.yaml)
 image_check_configs=(trocard.yaml)
 
 image_step() {  # print, then run; a failure fails the script (set -e)
@@ -101,13 +104,15 @@ image_main() {
   image_step podman image prune -f >/dev/null
   echo "image: base $(( t1 - t0 )) s, build $(( $(date +%s) - t1 )) s" >&2
 
-  # (1) The demo (the image's CMD): 10 s on the built-in live simulator, exit 0, a summary.
-  local out; out="$(mktemp)"
-  image_run trocard --config /etc/trocar/trocard-demo.yaml 2>&1 | tee "$out"
-  grep -q '^trocard summary' "$out" || { echo "image: the demo printed no summary" >&2; exit 1; }
+  # (1) The demo (the image's CMD: 10 s on the built-in live simulator) and any other config in
+  # image_run_configs: exit 0 and a summary.
+  local c out; out="$(mktemp)"
+  for c in "${image_run_configs[@]}"; do
+    image_run trocard --config "/etc/trocar/$c" 2>&1 | tee "$out"
+    grep -q '^trocard summary' "$out" || { echo "image: $c: no summary" >&2; exit 1; }
+  done
   rm -f "$out"
   # (2), (3) Configs the daemon must accept (image_check_configs above).
-  local c
   for c in "${image_check_configs[@]}"; do
     image_run trocard --check-config "/etc/trocar/$c"
   done
