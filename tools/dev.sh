@@ -24,10 +24,8 @@ image_base=docker.io/library/debian:12
 # What is checked in the image (the Dockerfile copies every config/*.yaml to /etc/trocar/):
 # configs trocard runs for their run.seconds, each to exit 0 with a summary, and configs
 # `trocard --check-config` must accept (exit 0).
-# >>> MERGE: add trocard-live-emulated.yaml (the emulated live source) to image_check_configs,
-#     and to image_run_configs to run it too (tried on a merge with main: 19 s, summary). <<<
-image_run_configs=(trocard-demo.yaml)
-image_check_configs=(trocard.yaml)
+image_run_configs=(trocard-demo.yaml trocard-live-emulated.yaml)
+image_check_configs=(trocard.yaml trocard-live-emulated.yaml)
 
 image_step() {  # print, then run; a failure fails the script (set -e)
   echo "image: $*" >&2
