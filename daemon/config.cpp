@@ -7,6 +7,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <functional>
 #include <optional>
@@ -360,6 +361,12 @@ void readLive(const Field& section, const std::string& file, LiveSourceConfig* l
   });
 }
 
+std::string fmtMs(double v) {
+  char b[32];
+  std::snprintf(b, sizeof(b), "%g", v);
+  return b;
+}
+
 // A live source's devices and calibration must agree before anything starts.
 void checkLive(const Field& at, const Field* calibration_at, const SourceConfig& s) {
   const LiveSourceConfig& l = s.live;
@@ -377,6 +384,27 @@ void checkLive(const Field& at, const Field* calibration_at, const SourceConfig&
     at.fail(
         "camera.resolution: top-bottom and line-interleaved need a height "
         "divisible by 4");
+  if (two && c.left == c.right)
+    at.fail("camera.left and camera.right are the same device '" + c.left + "'");
+  std::error_code ec;
+  if (two && !l.emulated() &&
+      std::filesystem::equivalent(c.left, c.right, ec))  // /dev/v4l/by-id/... -> /dev/videoN
+    at.fail("camera.left '" + c.left + "' and camera.right '" + c.right + "' are the same device");
+  // The pairing tolerance must stay under half a frame period, or eyes pair across frames.
+  const double period_ms = 1000.0 / c.fps;
+  if (two && c.pair_tolerance_ns * 1e-6 >= 0.5 * period_ms)
+    at.fail("camera.pair_tolerance_ms " + fmtMs(c.pair_tolerance_ns * 1e-6) +
+            " must be under half the frame period (" + fmtMs(0.5 * period_ms) + " ms at " +
+            fmtMs(c.fps) + " Hz)");
+  if (l.camera.timeout_ms < 3 * period_ms || l.camera.timeout_ms < 100)
+    at.fail("camera.timeout_ms " + std::to_string(l.camera.timeout_ms) +
+            " must be at least 3 frame periods (" + fmtMs(3 * period_ms) + " ms) and 100 ms");
+  if (two && l.emulated() &&
+      std::abs(l.emulator.right_offset_us) + l.emulator.stamp_jitter_us >=
+          c.pair_tolerance_ns * 1e-3)
+    at.fail(
+        "emulator.right_offset_us + stamp_jitter_us must stay under camera.pair_tolerance_ms, "
+        "or the emulated eyes never pair");
   const auto emulatedPath = [](const std::string& p) { return p.rfind("emulator:", 0) == 0; };
   if (emulatedPath(c.left) != (two ? emulatedPath(c.right) : emulatedPath(c.left)))
     at.fail("camera: either every device is emulator:... or none is");

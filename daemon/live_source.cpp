@@ -114,12 +114,7 @@ std::string LiveSource::summary() const {
 
 void LiveSource::start(const SourceSinks& sinks) {
   stop_ = false;
-  thread_ = std::thread([this, sinks] {
-    std::string why;
-    if (sinks.priority > 0 && !makeCurrentThreadRealtime(sinks.priority, -1, &why))
-      spdlog::debug("capture thread: {}; normal scheduling", why);  // odometry's warning said so
-    run(sinks);
-  });
+  thread_ = startSourceThread(sinks, [this](const SourceSinks& s) { run(s); });
 }
 
 void LiveSource::stop() {
@@ -218,8 +213,11 @@ void LiveSource::run(SourceSinks s) {
   constexpr int64_t kPollNs = 100'000'000;  // wakes to serve stop() and the heartbeat
   const int64_t reopen_ns = static_cast<int64_t>(config_.camera.reopen_interval_ms) * 1'000'000;
   const int64_t stall_ns = static_cast<int64_t>(config_.camera.timeout_ms) * 1'000'000;
-  uint64_t seq = 0;
+  constexpr int64_t kOpenGraceNs = 10'000'000'000;
+  constexpr int64_t kFirstFrameNs = 2'000'000'000;
+  uint64_t seq = 0, unpaired_at_pair = 0;
   int64_t next_open = 0, last_pair = 0;
+  bool first_pair = true;
   while (!stop_) {
     const int64_t now = monotonicNs();
     if (s.heartbeat_ns) s.heartbeat_ns->store(now, std::memory_order_relaxed);
@@ -229,12 +227,21 @@ void LiveSource::run(SourceSinks s) {
         continue;
       }
       next_open = now + reopen_ns;  // at most one attempt per interval
-      if (!tryOpen(now)) continue;
+      // Opening may take seconds (uvcvideo's probe/commit transfers, the emulator encoding
+      // its MJPEG clip): a bounded grace for the watchdog, not a thread that looks dead.
+      if (s.heartbeat_ns) s.heartbeat_ns->store(now + kOpenGraceNs, std::memory_order_relaxed);
+      const bool opened = tryOpen(now);
+      if (s.heartbeat_ns) s.heartbeat_ns->store(monotonicNs(), std::memory_order_relaxed);
+      if (!opened) continue;
       last_pair = monotonicNs();
+      first_pair = true;
+      unpaired_at_pair = capture_->counters().unpaired.load(std::memory_order_relaxed);
     }
     switch (capture_->wait(static_cast<int>(kPollNs / 1'000'000))) {
       case StereoCapture::Next::kPair:
         last_pair = monotonicNs();
+        first_pair = false;
+        unpaired_at_pair = capture_->counters().unpaired.load(std::memory_order_relaxed);
         if (pending_fault_) {
           stall_fault_ = false;
           recovered(last_pair);
@@ -242,13 +249,24 @@ void LiveSource::run(SourceSinks s) {
         deliver(s, &seq);
         break;
       case StereoCapture::Next::kTimeout:
-        if (monotonicNs() - last_pair > stall_ns) {
+        // Grabbers take a while for their first frame after STREAMON (signal lock, exposure).
+        if (monotonicNs() - last_pair >
+            (first_pair ? std::max(stall_ns, kFirstFrameNs) : stall_ns)) {
           if (stall_fault_ == false) camera_.stalls.fetch_add(1, std::memory_order_relaxed);
           stall_fault_ = true;
-          fault(V4l2Fault::kStall,
-                fmt::format("{}: no frame for {} ms (signal lost, cable, or the grabber hung)",
-                            config_.camera.capture.left, config_.camera.timeout_ms),
-                monotonicNs());
+          const bool frames_came =
+              capture_->counters().unpaired.load(std::memory_order_relaxed) > unpaired_at_pair;
+          fault(
+              V4l2Fault::kStall,
+              frames_came
+                  ? fmt::format("{} + {}: frames arrive but no pair within {:g} ms for {} ms "
+                                "(eyes at different rates, or their stamps further apart)",
+                                config_.camera.capture.left, config_.camera.capture.right,
+                                config_.camera.capture.pair_tolerance_ns * 1e-6,
+                                config_.camera.timeout_ms)
+                  : fmt::format("{}: no frame for {} ms (signal lost, cable, or the grabber hung)",
+                                config_.camera.capture.left, config_.camera.timeout_ms),
+              monotonicNs());
           capture_->close();
         }
         break;

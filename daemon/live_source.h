@@ -74,7 +74,7 @@ class LiveSource : public Source {
   V4l2Fault fault_kind_ = V4l2Fault::kNone;
   int64_t fault_since_ns_ = 0;
   bool ever_streamed_ = false, warned_stamps_ = false;
-  bool pending_fault_ = true;  ///< source thread: health() still names a fault (or "starting")
+  bool pending_fault_ = true;  ///< source thread: no pair since start or the last fault
   bool stall_fault_ = false;   ///< source thread: that fault is a stall
 };
 

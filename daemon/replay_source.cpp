@@ -43,12 +43,7 @@ bool ReplaySource::groundTruth(int64_t t_ns, SE3d* T_w_c) const {
 void ReplaySource::start(const SourceSinks& sinks) {
   stop_ = false;
   shift_ = monotonicNs() + 20'000'000 - first_stamp_;
-  thread_ = std::thread([this, sinks] {
-    std::string why;
-    if (sinks.priority > 0 && !makeCurrentThreadRealtime(sinks.priority, -1, &why))
-      spdlog::debug("source thread: {}; normal scheduling", why);  // odometry's warning said so
-    run(sinks);
-  });
+  thread_ = startSourceThread(sinks, [this](const SourceSinks& s) { run(s); });
 }
 
 void ReplaySource::stop() {

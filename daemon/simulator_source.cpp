@@ -77,12 +77,7 @@ bool SimulatorSource::groundTruth(int64_t t_ns, SE3d* T_w_c) const {
 void SimulatorSource::start(const SourceSinks& sinks) {
   stop_ = false;
   t0_ = monotonicNs() + 20'000'000;
-  thread_ = std::thread([this, sinks] {
-    std::string why;
-    if (sinks.priority > 0 && !makeCurrentThreadRealtime(sinks.priority, -1, &why))
-      spdlog::debug("source thread: {}; normal scheduling", why);  // odometry's warning said so
-    run(sinks);
-  });
+  thread_ = startSourceThread(sinks, [this](const SourceSinks& s) { run(s); });
 }
 
 void SimulatorSource::stop() {

@@ -11,8 +11,10 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
+#include <thread>
 
 #include "core/io/calibration.h"
 #include "core/rt/frame_pool.h"
@@ -109,6 +111,11 @@ class Source {
  protected:
   SourceCounters counters_;
 };
+
+/// Starts a source's thread: SCHED_FIFO at sinks.priority when permitted (capture is on the
+/// real-time path; the odometry thread's warning already says when it is not), then `run`.
+std::thread startSourceThread(const SourceSinks& sinks,
+                              std::function<void(const SourceSinks&)> run);
 
 struct SourceConfig;
 /// The configured source: the live simulator, a recorded sequence or the live V4L2 rig.

@@ -171,7 +171,12 @@ struct MjpegDecoder::Impl {
     Err* e = reinterpret_cast<Err*>(c->err);
     std::longjmp(e->jump, 1);
   }
-  static void onMessage(j_common_ptr, int) {}  // corrupt-data warnings: counted by the caller
+  // Warnings (level < 0) are corrupt data: with a memory source libjpeg never suspends on a
+  // short frame, it warns (JWRN_JPEG_EOF), pads with an EOI and fills the rest with zero
+  // coefficients. Counted here; decode() refuses a frame that had any.
+  static void onMessage(j_common_ptr c, int level) {
+    if (level < 0) ++c->err->num_warnings;
+  }
 
   void remember() { (*cinfo.err->format_message)(reinterpret_cast<j_common_ptr>(&cinfo), message); }
 };
@@ -188,6 +193,18 @@ MjpegDecoder::~MjpegDecoder() { jpeg_destroy_decompress(&impl_->cinfo); }
 const char* MjpegDecoder::error() const { return impl_->message; }
 
 bool MjpegDecoder::peekSize(const uint8_t* data, size_t bytes, int* width, int* height) {
+  return decode(data, bytes, nullptr, width, height);
+}
+
+bool MjpegDecoder::decodeGrey(const uint8_t* data, size_t bytes, ImageU8& dst) {
+  int w = 0, h = 0;
+  return decode(data, bytes, &dst, &w, &h);
+}
+
+// The header, then (dst given) the luma. setjmp lives here, in the frame that stays alive while
+// libjpeg may jump back.
+bool MjpegDecoder::decode(const uint8_t* data, size_t bytes, ImageU8* dst, int* width,
+                          int* height) {
   jpeg_decompress_struct& c = impl_->cinfo;
   if (bytes < 4 || data[0] != 0xff || data[1] != 0xd8) {
     std::snprintf(impl_->message, sizeof(impl_->message), "not a JPEG (no SOI marker)");
@@ -202,47 +219,34 @@ bool MjpegDecoder::peekSize(const uint8_t* data, size_t bytes, int* width, int* 
   jpeg_read_header(&c, TRUE);
   *width = static_cast<int>(c.image_width);
   *height = static_cast<int>(c.image_height);
-  jpeg_abort_decompress(&c);
-  return true;
-}
-
-bool MjpegDecoder::decodeGrey(const uint8_t* data, size_t bytes, ImageU8& dst) {
-  jpeg_decompress_struct& c = impl_->cinfo;
-  if (bytes < 4 || data[0] != 0xff || data[1] != 0xd8) {
-    std::snprintf(impl_->message, sizeof(impl_->message), "not a JPEG (no SOI marker)");
-    return false;
-  }
-  if (setjmp(impl_->err.jump)) {
-    impl_->remember();
+  if (!dst) {
     jpeg_abort_decompress(&c);
-    return false;
+    return true;
   }
-  jpeg_mem_src(&c, const_cast<unsigned char*>(data), static_cast<unsigned long>(bytes));
-  jpeg_read_header(&c, TRUE);
-  if (static_cast<int>(c.image_width) != dst.width ||
-      static_cast<int>(c.image_height) != dst.height) {
-    std::snprintf(impl_->message, sizeof(impl_->message), "JPEG is %ux%u, expected %dx%d",
-                  c.image_width, c.image_height, dst.width, dst.height);
+  if (*width != dst->width || *height != dst->height) {
+    std::snprintf(impl_->message, sizeof(impl_->message), "JPEG is %dx%d, expected %dx%d", *width,
+                  *height, dst->width, dst->height);
     jpeg_abort_decompress(&c);
     return false;
   }
   c.out_color_space = JCS_GRAYSCALE;  // luma only: no chroma IDCT, no colour conversion
-  c.dct_method = JDCT_ISLOW;
+  c.dct_method = JDCT_ISLOW;          // (IFAST is no faster here: Huffman decoding dominates)
   jpeg_start_decompress(&c);
   JSAMPROW rows[16];
   while (c.output_scanline < c.output_height) {
     const JDIMENSION n = std::min<JDIMENSION>(16, c.output_height - c.output_scanline);
-    for (JDIMENSION i = 0; i < n; ++i) rows[i] = dst.row(static_cast<int>(c.output_scanline + i));
+    for (JDIMENSION i = 0; i < n; ++i) rows[i] = dst->row(static_cast<int>(c.output_scanline + i));
     if (jpeg_read_scanlines(&c, rows, n) == 0) break;  // suspended: truncated data
   }
-  const bool complete = c.output_scanline == c.output_height;
-  if (complete) {
+  bool ok = c.output_scanline == c.output_height;
+  if (ok) {
     jpeg_finish_decompress(&c);
+    ok = c.err->num_warnings == 0;  // reset by jpeg_read_header for each image
   } else {
-    std::snprintf(impl_->message, sizeof(impl_->message), "truncated JPEG");
     jpeg_abort_decompress(&c);
   }
-  return complete;
+  if (!ok) std::snprintf(impl_->message, sizeof(impl_->message), "truncated or corrupt JPEG");
+  return ok;
 }
 
 // ---- colour and the inverse ----------------------------------------------------------------

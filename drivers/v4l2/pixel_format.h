@@ -63,6 +63,7 @@ class MjpegDecoder {
   const char* error() const;
 
  private:
+  bool decode(const uint8_t* data, size_t bytes, ImageU8* dst, int* width, int* height);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

@@ -69,6 +69,11 @@ void StereoCapture::open() {
     fault_ = e.fault();
     std::snprintf(fault_message_, sizeof(fault_message_), "%s", e.what());
     throw;
+  } catch (const std::exception& e) {  // bad_alloc, system_error: a fault like any other
+    close();
+    fault_ = V4l2Fault::kIo;
+    std::snprintf(fault_message_, sizeof(fault_message_), "%s: %s", config_.left.c_str(), e.what());
+    throw V4l2Error(fault_, fault_message_);
   }
 }
 
@@ -82,8 +87,8 @@ bool StereoCapture::stampedAtDequeue() const {
   return dev_[0]->stampedAtDequeue() || dev_[1]->stampedAtDequeue();
 }
 
-StereoCapture::Next StereoCapture::faulted(int i, const char* what) {
-  const int e = dev_[i]->lastErrno();
+StereoCapture::Next StereoCapture::faulted(int i, const char* what, int e) {
+  // POLLERR/POLLHUP (e == 0) and ENODEV/EIO: the device went away or stopped streaming.
   fault_ = (e == ENODEV || e == EIO || e == 0) ? V4l2Fault::kUnplugged : V4l2Fault::kIo;
   std::snprintf(fault_message_, sizeof(fault_message_), "%s: %s%s%s%s", dev_[i]->path().c_str(),
                 what, e ? " (" : "", e ? std::strerror(e) : "", e ? ")" : "");
@@ -128,10 +133,14 @@ StereoCapture::Next StereoCapture::wait(int timeout_ms) {
     if (left <= 0) return Next::kTimeout;
     pollfd fds[2];
     for (int i = 0; i < n; ++i) fds[i] = pollfd{dev_[i]->fd(), POLLIN, 0};
-    const int r =
-        sys_.poll(fds, static_cast<nfds_t>(n), static_cast<int>((left + 999'999) / 1'000'000));
-    if (r < 0 && errno != EINTR) return faulted(0, "poll failed");
-    for (int i = 0; r > 0 && i < n; ++i) {
+    int r = sys_.poll(fds, static_cast<nfds_t>(n), static_cast<int>((left + 999'999) / 1'000'000));
+    if (r < 0 && errno != EINTR) return faulted(0, "poll failed", errno);
+    // An eye without a held frame first: its frame may be the held one's partner, which a
+    // newer frame of the held eye would otherwise make us drop.
+    const int order[2] = {n == 2 && has_[0] && !has_[1] ? 1 : 0,
+                          n == 2 && has_[0] && !has_[1] ? 0 : 1};
+    for (int o = 0; r > 0 && o < n; ++o) {
+      const int i = order[o];
       if (fds[i].revents & POLLIN) {
         V4l2Buffer b;
         switch (dev_[i]->dequeue(&b)) {
@@ -139,17 +148,18 @@ StereoCapture::Next StereoCapture::wait(int timeout_ms) {
             if (has_[i]) drop(i);  // a newer frame from the same eye: the older had no partner
             held_[i] = b;
             has_[i] = true;
+            if (n == 2 && has_[0] && has_[1]) r = 0;  // pair (or drop) before taking more
             break;
           case V4l2Device::Dq::kNone:
           case V4l2Device::Dq::kDamaged:
             break;
           case V4l2Device::Dq::kFault:
             syncCounters();
-            return faulted(i, "VIDIOC_DQBUF failed");
+            return faulted(i, "VIDIOC_DQBUF failed", dev_[i]->lastErrno());
         }
       } else if (fds[i].revents & (POLLERR | POLLHUP | POLLNVAL)) {
         syncCounters();
-        return faulted(i, "the device stopped streaming (poll: POLLERR)");
+        return faulted(i, "the device stopped streaming (poll: POLLERR)", 0);
       }
     }
     syncCounters();

@@ -76,7 +76,7 @@ class StereoCapture {
 
  private:
   int devices() const { return config_.layout == StereoLayout::kTwoDevices ? 2 : 1; }
-  Next faulted(int device, const char* what);
+  Next faulted(int device, const char* what, int err);
   void drop(int device);
   void syncCounters();
   bool convertEye(int eye, ImageU8& dst);

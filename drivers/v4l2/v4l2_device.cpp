@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 
 #include "core/rt/clock.h"
@@ -59,7 +60,10 @@ void V4l2Device::open(const V4l2Request& r) {
   req_ = r;
   neg_ = {};
   gaps_ = damaged_ = 0;
-  have_sequence_ = stamped_at_dequeue_ = false;
+  errno_ = 0;
+  fourcc_ = fourcc(r.format);
+  have_sequence_ = false;
+  stamped_at_dequeue_ = false;
   fd_ = sys_.open(r.path.c_str(), O_RDWR | O_NONBLOCK);
   if (fd_ < 0) {
     const int e = errno;
@@ -115,9 +119,16 @@ void V4l2Device::checkFormatOffered() {
     v4l2_fmtdesc d{};
     d.index = i;
     d.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    if (xioctl(sys_, fd_, VIDIOC_ENUM_FMT, &d) < 0) break;  // EINVAL: past the last
+    if (xioctl(sys_, fd_, VIDIOC_ENUM_FMT, &d) < 0) {
+      if (errno == EINVAL) break;  // past the last
+      const int e = errno;
+      fail(e == ENODEV ? V4l2Fault::kUnplugged : V4l2Fault::kIo, "VIDIOC_ENUM_FMT failed", e);
+    }
     PixelFormat f;
-    if (fromFourcc(d.pixelformat, &f) && f == req_.format) return;
+    if (fromFourcc(d.pixelformat, &f) && f == req_.format) {
+      fourcc_ = d.pixelformat;  // as the device names it (MJPG or JPEG)
+      return;
+    }
     offered += (offered.empty() ? "" : ", ") + fourccString(d.pixelformat);
   }
   fail(V4l2Fault::kFormat,
@@ -131,7 +142,7 @@ void V4l2Device::setFormat() {
   fmt.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   fmt.fmt.pix.width = static_cast<uint32_t>(req_.width);
   fmt.fmt.pix.height = static_cast<uint32_t>(req_.height);
-  fmt.fmt.pix.pixelformat = fourcc(req_.format);
+  fmt.fmt.pix.pixelformat = fourcc_;
   fmt.fmt.pix.field = V4L2_FIELD_NONE;
   if (xioctl(sys_, fd_, VIDIOC_S_FMT, &fmt) < 0) {
     const int e = errno;
@@ -183,6 +194,13 @@ void V4l2Device::setFrameRate() {
     fail(e == EBUSY ? V4l2Fault::kBusy : V4l2Fault::kFormat, "VIDIOC_S_PARM failed", e);
   }
   if (tpf.numerator > 0) neg_.fps = static_cast<double>(tpf.denominator) / tpf.numerator;
+  // The odometry and the calibration assume the configured rate.
+  if (neg_.fps > 0 && std::abs(neg_.fps - req_.fps) > 0.01 * req_.fps) {
+    char m[128];
+    std::snprintf(m, sizeof(m), "asked for %g Hz, the device gives %g Hz at this size and format",
+                  req_.fps, neg_.fps);
+    fail(V4l2Fault::kFormat, std::string(m) + " (`trocar devices` lists its rates)", 0);
+  }
 }
 
 void V4l2Device::mapBuffers() {
@@ -258,7 +276,10 @@ V4l2Device::Dq V4l2Device::dequeue(V4l2Buffer* out) {
     errno_ = EINVAL;
     return Dq::kFault;
   }
-  if (have_sequence_ && b.sequence > last_sequence_ + 1) gaps_ += b.sequence - last_sequence_ - 1;
+  // Frames skipped since the last (unsigned arithmetic: right across the 32-bit wrap; a
+  // counter that went backwards, a restart, is no gap).
+  const uint32_t step = b.sequence - last_sequence_;
+  if (have_sequence_ && step - 1 < 0x80000000u) gaps_ += step - 1;
   have_sequence_ = true;
   last_sequence_ = b.sequence;
   const bool raw = neg_.format != PixelFormat::kMjpeg;

@@ -10,6 +10,7 @@
 // throw or allocate.
 #include <linux/videodev2.h>
 
+#include <atomic>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -104,7 +105,7 @@ class V4l2Device {
   uint64_t sequenceGaps() const { return gaps_; }
   uint64_t damaged() const { return damaged_; }
   /// The driver's stamps are not CLOCK_MONOTONIC: buffers are stamped at DQBUF instead.
-  bool stampedAtDequeue() const { return stamped_at_dequeue_; }
+  bool stampedAtDequeue() const { return stamped_at_dequeue_.load(std::memory_order_relaxed); }
 
  private:
   [[noreturn]] void fail(V4l2Fault f, const std::string& what, int err);
@@ -126,7 +127,9 @@ class V4l2Device {
   };
   std::vector<Mapped> maps_;
   int errno_ = 0;
-  bool have_sequence_ = false, stamped_at_dequeue_ = false;
+  uint32_t fourcc_ = 0;  ///< the requested format's fourcc as the device lists it
+  bool have_sequence_ = false;
+  std::atomic<bool> stamped_at_dequeue_{false};  ///< read by other threads (the summary)
   uint32_t last_sequence_ = 0;
   uint64_t gaps_ = 0, damaged_ = 0;
 };

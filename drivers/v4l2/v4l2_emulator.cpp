@@ -44,7 +44,8 @@ struct V4l2Emulator::Device {
   std::deque<int> incoming, done;
   int filling = 0;
   int owner = -1;
-  bool streaming = false, dma_stop = false;
+  bool streaming = false, dma_stop = false, stopping = false;
+  bool queued_since_streamon = false;  ///< vb2's !waiting_for_buffers
   std::thread dma;
   uint32_t sequence = 0;
   uint64_t rng = 0;
@@ -130,8 +131,7 @@ void V4l2Emulator::unplugLocked(Lock& lk, Device& d) {
   if (d.streaming) streamOff(lk, d);
   d.present = false;
   ++d.generation;  // every open file of the device is dead from now on
-  for (auto& b : d.buffers) d.orphans.push_back(std::move(b));  // the user may still map them
-  d.buffers.clear();
+  freeBuffers(d);  // mapped ones live on as orphans until the user unmaps them
   d.owner = -1;
   for (auto& [fd, f] : files_)
     if (f.dev == &d) signal(d, fd);  // wake pollers: they see POLLERR | POLLHUP
@@ -141,6 +141,7 @@ void V4l2Emulator::unplugLocked(Lock& lk, Device& d) {
 void V4l2Emulator::replug(const std::string& path) {
   Lock lk(mu_);
   Device& d = device(path);
+  if (d.present) return;  // not unplugged: nothing to do (its format stays what it is)
   d.present = true;
   d.format = d.spec.formats.front();
   d.width = d.sizes[0].first;
@@ -249,6 +250,7 @@ void V4l2Emulator::freeBuffers(Device& d) {
   d.buffers.clear();
   d.incoming.clear();
   d.done.clear();
+  d.queued_since_streamon = false;
 }
 
 int V4l2Emulator::ioctl(int fd, unsigned long request, void* arg) {
@@ -342,7 +344,7 @@ int V4l2Emulator::dispatch(Lock& lk, int fd, File& f, unsigned long request, voi
       auto* p = static_cast<v4l2_streamparm*>(arg);
       if (p->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return -EINVAL;
       if (request == VIDIOC_S_PARM && (foreign || d.streaming)) return -EBUSY;
-      return setParm(d, request == VIDIOC_S_PARM, p);
+      return setParm(d, request == VIDIOC_S_PARM && d.spec.rate_control, p);
     }
     case VIDIOC_REQBUFS:
       if (foreign) return -EBUSY;
@@ -420,7 +422,7 @@ int V4l2Emulator::setParm(Device& d, bool apply, v4l2_streamparm* p) {
     d.fps = std::abs(want - rate) <= std::abs(want - rate / 2) ? rate : rate / 2;
   }
   std::memset(&p->parm, 0, sizeof(p->parm));
-  p->parm.capture.capability = V4L2_CAP_TIMEPERFRAME;
+  p->parm.capture.capability = d.spec.rate_control ? V4L2_CAP_TIMEPERFRAME : 0;
   p->parm.capture.timeperframe = {1000, static_cast<uint32_t>(std::lround(d.fps * 1000))};
   return 0;
 }
@@ -433,6 +435,7 @@ int V4l2Emulator::requestBuffers(Lock&, Device& d, int fd, v4l2_requestbuffers* 
   d.buffers.clear();
   d.incoming.clear();
   d.done.clear();
+  d.queued_since_streamon = false;
   if (rb->count == 0) {
     d.owner = -1;
     return 0;
@@ -456,6 +459,7 @@ int V4l2Emulator::queue(Device& d, int, v4l2_buffer* b) {
     return -EINVAL;
   d.buffers[b->index]->state = Buffer::kQueued;
   d.incoming.push_back(static_cast<int>(b->index));
+  d.queued_since_streamon = true;
   b->flags = V4L2_BUF_FLAG_MAPPED | V4L2_BUF_FLAG_QUEUED;
   return 0;
 }
@@ -498,6 +502,9 @@ int V4l2Emulator::streamOn(Lock& lk, Device& d, int fd) {
   // The rig's clock starts with the first stream (a recording plays from its first frame);
   // every later stream, of this device or the other eye's, runs on the same clock.
   if (t0_ == 0) t0_ = monotonicNs();
+  uint64_t v;
+  while (::read(fd, &v, sizeof(v)) > 0) {  // a wake-up left by an earlier STREAMOFF
+  }
   d.owner = fd;
   d.streaming = true;
   d.dma_stop = false;
@@ -507,21 +514,30 @@ int V4l2Emulator::streamOn(Lock& lk, Device& d, int fd) {
 }
 
 void V4l2Emulator::streamOff(Lock& lk, Device& d) {
+  if (d.stopping) {  // another thread is stopping it (an unplug beside a close): wait for it
+    cv_.wait(lk, [&] { return !d.stopping; });
+    return;
+  }
   if (!d.streaming) return;
+  d.stopping = true;
   d.dma_stop = true;
+  std::thread dma = std::move(d.dma);
   cv_.notify_all();
   lk.unlock();
-  if (d.dma.joinable()) d.dma.join();
+  if (dma.joinable()) dma.join();
   lk.lock();
   d.streaming = false;
+  d.stopping = false;
   for (auto& b : d.buffers) b->state = Buffer::kDequeued;
   d.incoming.clear();
   d.done.clear();
   d.filling = 0;
+  d.queued_since_streamon = false;
   if (d.owner >= 0) {
     uint64_t v;
     while (::read(d.owner, &v, sizeof(v)) > 0) {
     }
+    signal(d, d.owner);  // wakes a poll() sleeping on it: it sees POLLERR (not streaming)
   }
   cv_.notify_all();
 }
@@ -558,12 +574,17 @@ void* V4l2Emulator::mmap(size_t length, int, int flags, int fd, off_t offset) {
 int V4l2Emulator::munmap(void* addr, size_t) {
   Lock lk(mu_);
   for (auto& [path, d] : devices_) {
-    for (auto* list : {&d->buffers, &d->orphans}) {
-      for (auto& b : *list) {
-        if (b && b->mem.data() == addr && b->maps > 0) {
-          --b->maps;
-          return 0;
-        }
+    for (auto& b : d->buffers) {
+      if (b->mem.data() == addr && b->maps > 0) {
+        --b->maps;
+        return 0;
+      }
+    }
+    for (auto it = d->orphans.begin(); it != d->orphans.end(); ++it) {
+      if ((*it)->mem.data() == addr && (*it)->maps > 0) {
+        if (--(*it)->maps == 0)
+          d->orphans.erase(it);  // the last mapping: freed, as the kernel does
+        return 0;
       }
     }
   }
@@ -579,7 +600,7 @@ short V4l2Emulator::revents(int fd) const {
   if (!d.present || it->second.generation != d.generation) return POLLERR | POLLHUP | POLLPRI;
   if (d.owner != fd || !d.streaming) return POLLERR;
   if (!d.done.empty()) return POLLIN | POLLRDNORM;
-  if (d.incoming.empty() && d.filling == 0) return POLLERR;  // nothing queued
+  if (!d.queued_since_streamon) return POLLERR;  // vb2: waiting_for_buffers
   return 0;
 }
 

@@ -11,7 +11,8 @@
 //   - MMAP buffers only (USERPTR/DMABUF: EINVAL); the buffer state machine: QBUF of a buffer
 //     that is queued or not dequeued, or a bad index: EINVAL; DQBUF before STREAMON: EINVAL,
 //     with nothing done on a non-blocking file: EAGAIN; STREAMOFF returns every buffer.
-//   - poll(): POLLIN when a buffer is done; POLLERR before STREAMON or with nothing queued;
+//   - poll(): POLLIN when a buffer is done; POLLERR before STREAMON or before the first QBUF
+//     after STREAMON/REQBUFS (vb2's waiting_for_buffers; an empty queue later just waits);
 //     POLLERR|POLLHUP|POLLPRI after an unplug, when every ioctl fails with ENODEV and the
 //     node is gone for open() (ENOENT) until replugged.
 //   - Frames come at the device's rate on a clock the whole rig shares (genlocked eyes), each
@@ -49,6 +50,8 @@ struct EmulatedDeviceSpec {
   /// Sizes offered besides the view's own (their content is resized).
   std::vector<std::pair<int, int>> extra_sizes;
   double rate_hz = 0;  ///< 0: the feed's rate. Offered: this rate and half of it.
+  /// V4L2_CAP_TIMEPERFRAME: the rate can be set (false: an HDMI grabber following its input).
+  bool rate_control = true;
   std::string driver = "trocar-emu", card = "trocar emulated camera", bus = "emulator";
   uint32_t capabilities = V4L2_CAP_VIDEO_CAPTURE | V4L2_CAP_STREAMING;
   int64_t stamp_offset_ns = 0;   ///< this device's end of frame against the rig's frame clock
@@ -129,7 +132,8 @@ class V4l2Emulator final : public V4l2Sys {
   void signal(Device& d, int fd);
 
   std::shared_ptr<const EmulatorFeed> feed_;
-  int64_t t0_ = 0;  ///< the rig's frame clock (from the first STREAMON): frame k ends at t0_ + (k + 1) * period
+  int64_t t0_ = 0;  ///< the rig's frame clock (from the first STREAMON): frame k ends at t0_ + (k +
+                    ///< 1) * period
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::map<std::string, std::unique_ptr<Device>> devices_;

@@ -10,8 +10,8 @@
 #include <thread>
 
 #include "core/publish/pose_shm.h"
-#include "daemon/daemon.h"
 #include "core/rt/clock.h"
+#include "daemon/daemon.h"
 #include "daemon/simulator_source.h"
 
 using namespace trocar;
@@ -28,7 +28,7 @@ DaemonConfig smallConfig(const std::string& tag) {
   c.publish.igtl.port = 0;  // ephemeral
   c.publish.udp.enabled = true;
   c.publish.udp.destinations = {"127.0.0.1:9"};  // nobody listens: ECONNREFUSED, counted
-  c.threads.odometry_priority = 0;  // tests share the machine
+  c.threads.odometry_priority = 0;               // tests share the machine
   c.threads.mlockall = false;
   c.threads.background_nice = 0;
   return c;
@@ -53,18 +53,20 @@ TEST(Daemon, StreamsPosesThroughEveryChannelAndStopsCleanly) {
   runFor(0.5);
   const auto t0 = std::chrono::steady_clock::now();
   d.stop();
-  const double stop_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double stop_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   trocar_pose_reader_close(&r);
 
   const DaemonStats s = d.stats();
   const DaemonAccuracy a = d.accuracy();
-  std::printf("daemon: %llu frames delivered, %llu processed, ring drops %llu, no slot %llu, "
-              "latency p50 %.2f p99 %.2f ms, ATE %.2f mm over %zu poses, stop %.3f s\n",
-              static_cast<unsigned long long>(s.frames_delivered),
-              static_cast<unsigned long long>(s.frames_processed),
-              static_cast<unsigned long long>(s.frames_dropped_ring),
-              static_cast<unsigned long long>(s.frames_no_slot), s.latency_median_ms,
-              s.latency_p99_ms, a.ate_rmse_mm, a.poses, stop_s);
+  std::printf(
+      "daemon: %llu frames delivered, %llu processed, ring drops %llu, no slot %llu, "
+      "latency p50 %.2f p99 %.2f ms, ATE %.2f mm over %zu poses, stop %.3f s\n",
+      static_cast<unsigned long long>(s.frames_delivered),
+      static_cast<unsigned long long>(s.frames_processed),
+      static_cast<unsigned long long>(s.frames_dropped_ring),
+      static_cast<unsigned long long>(s.frames_no_slot), s.latency_median_ms, s.latency_p99_ms,
+      a.ate_rmse_mm, a.poses, stop_s);
   EXPECT_GT(s.frames_processed, 150u);  // 3.5 s at 60 Hz
   EXPECT_EQ(s.frames_processed, s.frames_delivered - s.frames_dropped_ring);
   EXPECT_EQ(s.shm_published, s.frames_processed);

@@ -1,8 +1,8 @@
 // trocard and `trocar record` as a user runs them: exit codes, the summary, SIGTERM.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
-#include <fcntl.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -69,7 +69,7 @@ TEST(TrocardCli, CheckConfigAcceptsGoodAndRejectsBadFilesWith78) {
 TEST(TrocardCli, RunsForAWhileAndPrintsTheAccuracySummary) {
   const std::string d = tmpDir("run");
   const Result r = run(kBin + "/trocard --config " + writeConfig(d, "run:\n  seconds: 2\n") +
-                    " --trajectory " + d + "/poses.tum");
+                       " --trajectory " + d + "/poses.tum");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("trocard summary"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("accuracy"), std::string::npos) << r.out;
@@ -105,7 +105,7 @@ TEST(TrocardCli, SigtermStopsCleanly) {
 TEST(RecordCli, WritesTheLiveInputsAsASequence) {
   const std::string d = tmpDir("record");
   const Result r = run(kBin + "/trocar record --config " + writeConfig(d) + " --out " + d +
-                    "/seq --seconds 1.5");
+                       "/seq --seconds 1.5");
   ASSERT_EQ(r.code, 0) << r.out;
   const Result info = run(kBin + "/trocar info " + d + "/seq");
   EXPECT_EQ(info.code, 0) << info.out;

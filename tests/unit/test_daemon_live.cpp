@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -46,6 +47,16 @@ std::string configError(const std::string& text, const std::filesystem::path& di
     return e.what();
   }
   return "(no error)";
+}
+
+// A rig calibration of two w x h pinhole cameras 4.5 mm apart.
+void writeRig(const std::filesystem::path& p, int w, int h) {
+  SequenceCalibration k;
+  k.rig.cam0.width = k.rig.cam1.width = w;
+  k.rig.cam0.height = k.rig.cam1.height = h;
+  k.rig.cam0.fx = k.rig.cam0.fy = k.rig.cam1.fx = k.rig.cam1.fy = 0.8 * w;
+  k.rig.T_c0_c1 = SE3d(SO3d(), Eigen::Vector3d(-0.0045, 0, 0));
+  writeCalibration(p.string(), k);
 }
 
 const char* kEmulated = R"(source:
@@ -101,11 +112,7 @@ TEST(LiveConfig, ValuesAndTheirErrors) {
 
 TEST(LiveConfig, ARigWhoseSizeDiffersFromItsCalibrationIsRefusedNamingBoth) {
   const auto dir = tempDir("size");
-  SequenceCalibration k;
-  k.rig.cam0.width = k.rig.cam1.width = 1280;
-  k.rig.cam0.height = k.rig.cam1.height = 720;
-  k.rig.cam0.fx = k.rig.cam0.fy = k.rig.cam1.fx = k.rig.cam1.fy = 800;
-  writeCalibration((dir / "rig.yaml").string(), k);
+  writeRig(dir / "rig.yaml", 1280, 720);
   const std::string e = configError(
       "source:\n  kind: live\n  live:\n    calibration: rig.yaml\n    camera:\n      layout: "
       "side-by-side\n"
@@ -201,11 +208,17 @@ TEST(LiveSource, TracksThroughTheDriverAndSurvivesUnplugAndStall) {
   while (d.source().health().size() && monotonicNs() - back < 3'000'000'000) runFor(0.05);
   EXPECT_LT((monotonicNs() - back) * 1e-9, 1.5);
   EXPECT_GT(framesWithin(d, 0.5), 20u);
+  // Vision alone across the gap: the poses go on from where it was (no absolute reference).
+  const DaemonAccuracy a = d.accuracy();
+  EXPECT_TRUE(a.aligned_first_pose);
+  EXPECT_GT(a.poses, 150u);
+  EXPECT_LT(a.ate_rmse_mm, 1.0);
 
   // Stalled (no signal): after timeout_ms a stall fault, reopened when frames come again.
   emu->setStalled("emulator:left", true);
   runFor(0.8);
-  EXPECT_NE(d.source().health().find("no frame for 300 ms"), std::string::npos)
+  // One eye stalled, the other still delivering: its frames find no partner.
+  EXPECT_NE(d.source().health().find("no pair within 4 ms for 300 ms"), std::string::npos)
       << d.source().health();
   emu->setStalled("emulator:left", false);
   runFor(1.5);
@@ -226,22 +239,15 @@ TEST(LiveSource, TracksThroughTheDriverAndSurvivesUnplugAndStall) {
   EXPECT_GE(c.sequence_gaps.load(), 3u);
   const std::string summary = d.source().summary();
   EXPECT_NE(summary.find("stalls 1"), std::string::npos) << summary;
-  const DaemonAccuracy a = d.accuracy();
-  EXPECT_TRUE(a.aligned_first_pose);
-  EXPECT_GT(a.poses, 200u);
-  EXPECT_LT(a.ate_rmse_mm, 3.0);
-  std::printf("live: %zu poses, ATE %.2f mm (first pose aligned), rotation %.3f deg\n%s", a.poses,
-              a.ate_rmse_mm, a.rot_rmse_deg, summary.c_str());
+  // After a second without frames vision alone cannot know how far the scope moved: no
+  // accuracy is asserted past the stall, only that tracking resumed (above).
+  std::printf("live: %zu poses before the stall, ATE %.2f mm (first pose aligned)\n%s", a.poses,
+              a.ate_rmse_mm, summary.c_str());
 }
 
 TEST(LiveSource, ADeviceMissingAtStartKeepsTheDaemonUpAndSaysSo) {
   const auto dir = tempDir("missing");
-  SequenceCalibration k;
-  k.rig.cam0.width = k.rig.cam1.width = 640;
-  k.rig.cam0.height = k.rig.cam1.height = 360;
-  k.rig.cam0.fx = k.rig.cam0.fy = k.rig.cam1.fx = k.rig.cam1.fy = 500;
-  k.rig.T_c0_c1 = SE3d(SO3d(), Eigen::Vector3d(-0.0045, 0, 0));
-  writeCalibration((dir / "rig.yaml").string(), k);
+  writeRig(dir / "rig.yaml", 640, 360);
   DaemonConfig c = liveConfig("missing");
   c.source.live.calibration = (dir / "rig.yaml").string();
   c.source.live.camera.capture.left = (dir / "video-left").string();  // no such node
@@ -285,55 +291,62 @@ double firstPoseAlignedAte(const Trajectory& gt, const Trajectory& est) {
 
 // Through the live path (emulated grabbers serving a recorded sequence) the accuracy is
 // replay's on the same data (`trocar replay --frames-only`: the frames alone, as the rig).
-// TROCAR_LIVE_EQ_RESOLUTION and TROCAR_LIVE_EQ_SECONDS make it a 1080p check for the closing note.
-TEST(LiveSource, AccuracyThroughTheLivePathEqualsReplaysOnTheSameData) {
-  const char* res = std::getenv("TROCAR_LIVE_EQ_RESOLUTION");
-  const char* secs = std::getenv("TROCAR_LIVE_EQ_SECONDS");
-  const std::string resolution = res ? res : "640x360";
-  const double seconds = secs ? std::atof(secs) : 4.0;
-  const int w = std::stoi(resolution.substr(0, resolution.find('x')));
-  const int h = std::stoi(resolution.substr(resolution.find('x') + 1));
-  const auto dir = tempDir("equal");
-  const std::string seq = (dir / "seq").string();
-  Scenario sc = loadScenario("sweep", {"camera.width=" + std::to_string(w),
-                                       "camera.height=" + std::to_string(h), "seed=21"});
-  sc.duration_s = seconds;
-  simulateToEuroc(sc, seq, false);
-
-  OdometryOptions o;
-  o.variant = Variant::kV2;
-  // What the live rig has: the frames (no IR tracker, no IMU), so both start alike.
-  replaySequence(seq, o, (dir / "replay.tum").string(), /*frames_only=*/true);
-  const Trajectory gt = readGroundTruth(seq);
-  const double replay_ate = firstPoseAlignedAte(gt, readTum((dir / "replay.tum").string()));
-
+// For the closing note's figures: TROCAR_LIVE_EQ_SEQUENCE (a sequence to serve instead of a
+// fresh 640x360 one) and TROCAR_LIVE_EQ_RUNS (live runs, their median compared).
+double liveAte(const std::string& seq, int w, int h, uint64_t frames) {
   DaemonConfig c = liveConfig("equal");
   c.source.live.emulator.sequence = seq;
   c.source.live.camera.capture.width = w;
   c.source.live.camera.capture.height = h;
   Daemon d(c);
   d.start();
-  const uint64_t frames = static_cast<uint64_t>(seconds * 60) - 1;
-  const int64_t until = monotonicNs() + static_cast<int64_t>((seconds + 30) * 1e9);
+  const int64_t until = monotonicNs() + static_cast<int64_t>((frames / 60.0 + 30) * 1e9);
   while (d.stats().frames_processed < frames && monotonicNs() < until) runFor(0.1);
   runFor(0.3);
   d.stop();
   const DaemonStats st = d.stats();
   const DaemonAccuracy a = d.accuracy();
-  std::printf(
-      "%s %.0f s: replay V2 ATE %.3f mm; live V2 ATE %.3f mm over %zu poses (%llu frames "
-      "processed, %llu dropped)\n",
-      resolution.c_str(), seconds, replay_ate, a.ate_rmse_mm, a.poses,
-      static_cast<unsigned long long>(st.frames_processed),
-      static_cast<unsigned long long>(st.frames_dropped_ring + st.frames_no_slot));
-  ASSERT_GT(replay_ate, 0);
+  std::printf("  live V2: ATE %.3f mm over %zu poses (%llu frames processed, %llu dropped)\n",
+              a.ate_rmse_mm, a.poses, static_cast<unsigned long long>(st.frames_processed),
+              static_cast<unsigned long long>(st.frames_dropped_ring + st.frames_no_slot));
   EXPECT_GE(a.poses, frames - 5);
+  return a.ate_rmse_mm;
+}
+
+TEST(LiveSource, AccuracyThroughTheLivePathEqualsReplaysOnTheSameData) {
+  const char* given = std::getenv("TROCAR_LIVE_EQ_SEQUENCE");
+  const char* runs_env = std::getenv("TROCAR_LIVE_EQ_RUNS");
+  const int runs = runs_env ? std::max(1, std::atoi(runs_env)) : 1;
+  const auto dir = tempDir("equal");
+  std::string seq = given ? given : (dir / "seq").string();
+  if (!given) {
+    Scenario sc = loadScenario("sweep", {"camera.width=640", "camera.height=360", "seed=21"});
+    sc.duration_s = 4.0;
+    simulateToEuroc(sc, seq, false);
+  }
+  const SequenceCalibration k = readCalibration(seq + "/mav0/trocar.yaml");
+  OdometryOptions o;
+  o.variant = Variant::kV2;
+  const ReplaySummary r =
+      replaySequence(seq, o, (dir / "replay.tum").string(), /*frames_only=*/true);
+  const Trajectory gt = readGroundTruth(seq);
+  const double replay_ate = firstPoseAlignedAte(gt, readTum((dir / "replay.tum").string()));
+  std::printf("%dx%d, %lld frames: replay V2 --frames-only ATE %.3f mm\n", k.rig.cam0.width,
+              k.rig.cam0.height, static_cast<long long>(r.frames), replay_ate);
+  ASSERT_GT(replay_ate, 0);
+  std::vector<double> live;
+  for (int i = 0; i < runs; ++i)
+    live.push_back(
+        liveAte(seq, k.rig.cam0.width, k.rig.cam0.height, static_cast<uint64_t>(r.frames) - 1));
+  std::sort(live.begin(), live.end());
+  const double median = live[live.size() / 2];
+  std::printf("  live median of %d: %.3f mm (%+.1f %% of replay)\n", runs, median,
+              100 * (median - replay_ate) / replay_ate);
   // Replay is deterministic; the daemon is not: a keyframe's stereo matching runs on the
   // matcher thread and its landmarks join at whichever frame finds the job done, and vision
   // alone drifts differently from there (640x360, 4 s: replay 0.79 mm, five live runs
-  // 0.53-1.22 mm). One run is held to that spread; the 10 % figure is for the median of
-  // several (docs/hardware.md).
-  EXPECT_LE(a.ate_rmse_mm, 1.7 * replay_ate + 0.3);
+  // 0.53-1.22 mm). One run is held to that spread (docs/hardware.md has the 1080p figures).
+  EXPECT_LE(median, 1.7 * replay_ate + 0.3);
 }
 
 }  // namespace

@@ -17,7 +17,8 @@ using namespace trocar;
 
 namespace {
 std::string tempPath(const std::string& name) {
-  return (fs::temp_directory_path() / ("trocar-io-" + name + "-" + std::to_string(::getpid()))).string();
+  return (fs::temp_directory_path() / ("trocar-io-" + name + "-" + std::to_string(::getpid())))
+      .string();
 }
 void write(const std::string& path, const std::string& text) {
   fs::create_directories(fs::path(path).parent_path());
@@ -80,7 +81,8 @@ TEST(Calibration, RoundTripsAndRejectsBadFields) {
   c.rig.cam0 = PinholeRadtan::fromHorizontalFov(640, 360, 1.3);
   c.rig.cam0.k1 = -0.2;
   c.rig.cam1 = c.rig.cam0;
-  c.rig.T_c0_c1 = SE3d(SO3d::exp(Eigen::Vector3d(0.001, 0.002, 0.0)), Eigen::Vector3d(0.0045, 0, 0));
+  c.rig.T_c0_c1 =
+      SE3d(SO3d::exp(Eigen::Vector3d(0.001, 0.002, 0.0)), Eigen::Vector3d(0.0045, 0, 0));
   c.constraint = TrocarConstraint::oblique(0.5, Eigen::Vector3d(0.002, 0, 0));
   ImuCalibration imu;
   imu.T_c_i = SE3d(SO3d::exp(Eigen::Vector3d(1.0, 0.2, -0.3)), Eigen::Vector3d(0.03, 0, -0.3));
@@ -117,8 +119,8 @@ TEST(Calibration, RoundTripsAndRejectsBadFields) {
 
 TEST(EurocReader, MissingCalibrationAndBrokenRowsAreClearErrors) {
   const std::string d = tempPath("seq");
-  const auto sc = loadScenario("sweep", {"duration_s=0.3", "camera.width=96", "camera.height=64",
-                                         "scene.texture_size=64"});
+  const auto sc = loadScenario(
+      "sweep", {"duration_s=0.3", "camera.width=96", "camera.height=64", "scene.texture_size=64"});
   simulateToEuroc(sc, d, false);
   {
     EurocReader ok(d);
@@ -166,7 +168,9 @@ TEST(Cli, BadInputExitsTwoAndWritesNothing) {
   EXPECT_FALSE(fs::exists(out));
   EXPECT_FALSE(fs::exists(out + ".partial"));
   EXPECT_EQ(run("simulate --scenario sweep --seconds 0.2 --resolution 96x64 --set "
-                "scene.texture_size=64 --quiet --out " + out), 0);
+                "scene.texture_size=64 --quiet --out " +
+                out),
+            0);
   EXPECT_TRUE(fs::exists(out + "/mav0/cam0/data.csv"));
   EXPECT_EQ(run("simulate --scenario sweep --seconds 0.2 --resolution 96x64 --out " + out), 2);
   EXPECT_EQ(run("info --check-images " + out), 0);

@@ -18,9 +18,9 @@ SO3d randomRotation(std::mt19937_64& rng) {
 
 TEST(TrocarConstraint, PoseDepthAndResidualAreConsistent) {
   std::mt19937_64 rng(3);
-  const TrocarConstraint cs[] = {TrocarConstraint::paperXAxis(),
-                                 TrocarConstraint::zeroDegree(Eigen::Vector3d(0.00225, 0, 0)),
-                                 TrocarConstraint::oblique(M_PI / 6, Eigen::Vector3d(0.00225, 0.001, 0))};
+  const TrocarConstraint cs[] = {
+      TrocarConstraint::paperXAxis(), TrocarConstraint::zeroDegree(Eigen::Vector3d(0.00225, 0, 0)),
+      TrocarConstraint::oblique(M_PI / 6, Eigen::Vector3d(0.00225, 0.001, 0))};
   for (const TrocarConstraint& c : cs) {
     EXPECT_NEAR(c.d_c().norm(), 1.0, 1e-15);
     EXPECT_NEAR(c.o_c().dot(c.d_c()), 0.0, 1e-15);
@@ -40,7 +40,8 @@ TEST(TrocarConstraint, PoseDepthAndResidualAreConsistent) {
       const Eigen::Vector3d e = B.transpose() * Eigen::Vector2d(0.003, -0.001);
       const SE3d off(R, T_c_w.translation() + e + 0.01 * c.d_c());
       EXPECT_LT((c.pivotResidual(off) - Eigen::Vector2d(0.003, -0.001)).norm(), 1e-14);
-      EXPECT_LT((c.project(off).translation() - (T_c_w.translation() + 0.01 * c.d_c())).norm(), 1e-14);
+      EXPECT_LT((c.project(off).translation() - (T_c_w.translation() + 0.01 * c.d_c())).norm(),
+                1e-14);
       // Gyro update (paper eq. update_imu): the camera rotates on the sphere about the trocar.
       const SO3d dR = SO3d::exp(Eigen::Vector3d(0.02, -0.01, 0.03));
       const SE3d T2 = c.propagate(T_c_w, dR);
@@ -69,7 +70,8 @@ TEST(ImuModel, CorrectionInvertsTheMeasurementModel) {
   EXPECT_LT((x.correctAccel(smp.accel_i) - f).norm(), 1e-12);
   EXPECT_LT((x.correctMag(s.sampleMag(0, 0, m).mag_i) - m).norm(), 1e-12);
   // At rest the corrected accelerometer measures |g| (the calibration's sphere, paper §V-B).
-  const Eigen::Vector3d f_rest = SO3d::exp(Eigen::Vector3d(0.3, 1.0, -2.0)).inverse() * -gravityWorld();
+  const Eigen::Vector3d f_rest =
+      SO3d::exp(Eigen::Vector3d(0.3, 1.0, -2.0)).inverse() * -gravityWorld();
   EXPECT_NEAR(x.correctAccel(s.sample(1.0, 0, 0, Eigen::Vector3d::Zero(), f_rest).accel_i).norm(),
               kGravityNorm, 1e-12);
 }

@@ -101,9 +101,8 @@ TEST(NoAlloc, CounterSeesAllocations) {
 
 void runAndCount(const char* width, const char* height) {
   cv::setNumThreads(1);  // as in the daemon's odometry thread
-  Simulator sim(loadScenario(
-      "sweep", {std::string("camera.width=") + width, std::string("camera.height=") + height,
-                "duration_s=2.5"}));
+  Simulator sim(loadScenario("sweep", {std::string("camera.width=") + width,
+                                       std::string("camera.height=") + height, "duration_s=2.5"}));
   Odometry odo(calibrationOf(sim), OdometryOptions{});
   odo.expectIr(true);
   std::deque<int64_t> queue;

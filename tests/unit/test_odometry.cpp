@@ -130,8 +130,8 @@ TEST(Odometry, AnImuGapAndNanSamplesDegradeNeverCrash) {
     if (in_gap(t)) ++during[e.status];
     if (t > t0 + 2'600'000'000) {
       ++after[e.status];
-      worst_after_mm = std::max(
-          worst_after_mm, (e.T_w_c.translation() - sim.T_w_c(t).translation()).norm() * 1e3);
+      worst_after_mm = std::max(worst_after_mm,
+                                (e.T_w_c.translation() - sim.T_w_c(t).translation()).norm() * 1e3);
     }
   };
   SimEvent ev;
@@ -152,20 +152,22 @@ TEST(Odometry, AnImuGapAndNanSamplesDegradeNeverCrash) {
     if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
     // A frame in the gap never becomes ready: a live caller gives up waiting (the daemon does
     // after 30 ms); here, once the next IMU sample after it has been seen.
-    while (!queue.empty() && (odo.ready(sim.frameTime(queue.front())) ||
-                              (in_gap(sim.frameTime(queue.front())) && ev.t_ns > sim.frameTime(queue.front()))))
+    while (!queue.empty() &&
+           (odo.ready(sim.frameTime(queue.front())) ||
+            (in_gap(sim.frameTime(queue.front())) && ev.t_ns > sim.frameTime(queue.front()))))
       process(queue.front()), queue.pop_front();
   }
   for (int64_t k : queue) process(k);
   int gap_frames = 0;
   for (const auto& [s, n] : during) gap_frames += n;
-  std::printf("IMU gap: %d frames (tracking %d, degraded %d, lost %d); after: tracking %d of "
-              "%d, worst %.2f mm\n",
-              gap_frames, during[TrackingStatus::kTracking], during[TrackingStatus::kDegraded],
-              during[TrackingStatus::kLost], after[TrackingStatus::kTracking],
-              after[TrackingStatus::kTracking] + after[TrackingStatus::kDegraded] +
-                  after[TrackingStatus::kLost],
-              worst_after_mm);
+  std::printf(
+      "IMU gap: %d frames (tracking %d, degraded %d, lost %d); after: tracking %d of "
+      "%d, worst %.2f mm\n",
+      gap_frames, during[TrackingStatus::kTracking], during[TrackingStatus::kDegraded],
+      during[TrackingStatus::kLost], after[TrackingStatus::kTracking],
+      after[TrackingStatus::kTracking] + after[TrackingStatus::kDegraded] +
+          after[TrackingStatus::kLost],
+      worst_after_mm);
   EXPECT_GT(gap_frames, 15);
   EXPECT_EQ(after[TrackingStatus::kDegraded] + after[TrackingStatus::kLost], 0);
   EXPECT_LT(worst_after_mm, 3.0);

@@ -29,8 +29,8 @@ double ncc(const cv::Mat& a, const cv::Mat& b) {
 }  // namespace
 
 TEST(Renderer, StereoPairAgreesWithTheGeometry) {
-  const Scenario sc = loadScenario("sweep", {"camera.width=640", "camera.height=360",
-                                             "render.noise_sigma=1", "duration_s=2"});
+  const Scenario sc = loadScenario(
+      "sweep", {"camera.width=640", "camera.height=360", "render.noise_sigma=1", "duration_s=2"});
   Simulator sim(sc);
   StereoFrame f;
   sim.renderFrame(30, f);
@@ -54,9 +54,10 @@ TEST(Renderer, StereoPairAgreesWithTheGeometry) {
     Eigen::Vector2d u1;
     ASSERT_TRUE(sim.rig().cam1.project(T_c1_c0 * p_c0, &u1, nullptr));
     const int r = 7;
-    const cv::Rect a(static_cast<int>(u0.x()) - r, static_cast<int>(u0.y()) - r, 2 * r + 1, 2 * r + 1);
-    const cv::Rect b(static_cast<int>(std::round(u1.x())) - r, static_cast<int>(std::round(u1.y())) - r,
-                     2 * r + 1, 2 * r + 1);
+    const cv::Rect a(static_cast<int>(u0.x()) - r, static_cast<int>(u0.y()) - r, 2 * r + 1,
+                     2 * r + 1);
+    const cv::Rect b(static_cast<int>(std::round(u1.x())) - r,
+                     static_cast<int>(std::round(u1.y())) - r, 2 * r + 1, 2 * r + 1);
     const cv::Rect c = b + cv::Point(5, 0);
     const cv::Rect img(0, 0, R.cols, R.rows);
     if ((b & img) != b || (c & img) != c) continue;
@@ -75,8 +76,8 @@ TEST(Renderer, OcclusionAndSmokeDegradeTheImage) {
       loadScenario("occlusion", {"camera.width=320", "camera.height=180", "render.noise_sigma=0"});
   Simulator so(occ);
   StereoFrame clear, fogged;
-  so.renderFrame(60, clear);                                  // t = 1 s
-  so.renderFrame(static_cast<int64_t>(3.5 * 60), fogged);     // inside the 1 s occlusion at 3 s
+  so.renderFrame(60, clear);                               // t = 1 s
+  so.renderFrame(static_cast<int64_t>(3.5 * 60), fogged);  // inside the 1 s occlusion at 3 s
   EXPECT_GT(contrast(clear.left), 3 * contrast(fogged.left));
   const Scenario sm = loadScenario("smoke", {"camera.width=320", "camera.height=180"});
   Simulator ss(sm);
@@ -91,7 +92,8 @@ TEST(Renderer, OcclusionAndSmokeDegradeTheImage) {
 
 TEST(Renderer, InstrumentsAppearInTheirScenarios) {
   // Same motion and seed with and without instruments: the images differ only where one is.
-  const std::vector<std::string> o = {"camera.width=320", "camera.height=180", "render.noise_sigma=0"};
+  const std::vector<std::string> o = {"camera.width=320", "camera.height=180",
+                                      "render.noise_sigma=0"};
   Scenario with = loadScenario("occlusion", o), without = with;
   without.disturbances.instruments = 0;
   Simulator a(with), b(without);
@@ -111,8 +113,8 @@ TEST(Renderer, InstrumentsAppearInTheirScenarios) {
 
 TEST(Renderer, MotionBlurSmearsFastMotion) {
   // During the fast swing of fast-lateral, averaging the exposure blurs the image.
-  const std::vector<std::string> o = {"camera.width=320", "camera.height=180", "render.noise_sigma=0",
-                                      "camera.exposure_s=0.016"};
+  const std::vector<std::string> o = {"camera.width=320", "camera.height=180",
+                                      "render.noise_sigma=0", "camera.exposure_s=0.016"};
   Scenario sharp = loadScenario("fast-lateral", o), blurred = sharp;
   blurred.render.motion_blur_samples = 8;
   Simulator a(sharp), b(blurred);

@@ -56,8 +56,9 @@ TEST(Scenario, WrongTypeAndImpossibleValues) {
 }
 
 TEST(Scenario, OverridesApplyInOrderAndAreChecked) {
-  const Scenario s = parseScenario("name: x\n", "t.yaml", {"camera.width=640", "seed=7",
-                                                           "disturbances.occlusions=[{start_s: 1}]"});
+  const Scenario s =
+      parseScenario("name: x\n", "t.yaml",
+                    {"camera.width=640", "seed=7", "disturbances.occlusions=[{start_s: 1}]"});
   EXPECT_EQ(s.camera.width, 640);
   EXPECT_EQ(s.seed, 7u);
   ASSERT_EQ(s.disturbances.occlusions.size(), 1u);

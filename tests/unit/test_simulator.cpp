@@ -19,7 +19,8 @@ using namespace trocar;
 namespace {
 
 std::string tempDir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("trocar-test-" + name + "-" + std::to_string(::getpid()));
+  const fs::path p =
+      fs::temp_directory_path() / ("trocar-test-" + name + "-" + std::to_string(::getpid()));
   fs::remove_all(p);
   return p.string();
 }
@@ -45,8 +46,8 @@ class OcclusionSequence : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new std::string(tempDir("occlusion"));
-    sc_ = new Scenario(loadScenario("occlusion", {"duration_s=5", "camera.width=640",
-                                                  "camera.height=360", "seed=1"}));
+    sc_ = new Scenario(loadScenario(
+        "occlusion", {"duration_s=5", "camera.width=640", "camera.height=360", "seed=1"}));
     summary_ = simulateToEuroc(*sc_, *dir_, false);
   }
   static void TearDownTestSuite() {
@@ -84,9 +85,15 @@ TEST_F(OcclusionSequence, ReaderReadsBackEveryStreamAtItsRate) {
           EXPECT_EQ(frame.right.height, 360);
         }
         break;
-      case SequenceEvent::Kind::kImu: stamps[1 + e.imu.imu].push_back(e.t_ns); break;
-      case SequenceEvent::Kind::kMag: stamps[3 + e.mag.imu].push_back(e.t_ns); break;
-      case SequenceEvent::Kind::kIr: stamps[5].push_back(e.t_ns); break;
+      case SequenceEvent::Kind::kImu:
+        stamps[1 + e.imu.imu].push_back(e.t_ns);
+        break;
+      case SequenceEvent::Kind::kMag:
+        stamps[3 + e.mag.imu].push_back(e.t_ns);
+        break;
+      case SequenceEvent::Kind::kIr:
+        stamps[5].push_back(e.t_ns);
+        break;
     }
   }
   EXPECT_EQ(stamps[0].size(), 300u);
@@ -127,7 +134,8 @@ TEST_F(OcclusionSequence, ImuAgreesWithDifferentiatedGroundTruth) {
     // Second difference of the IMU's position at frames k-1..k+2, interpolated.
     const Eigen::Vector3d p_c = cal.imus[b].T_c_i.translation();
     auto acc = [&](int j) -> Eigen::Vector3d {
-      return (gt[j + 1].T_w_c0 * p_c - 2.0 * (gt[j].T_w_c0 * p_c) + gt[j - 1].T_w_c0 * p_c) / (dt * dt);
+      return (gt[j + 1].T_w_c0 * p_c - 2.0 * (gt[j].T_w_c0 * p_c) + gt[j - 1].T_w_c0 * p_c) /
+             (dt * dt);
     };
     *a_w = (1 - w) * acc(k) + w * acc(k + 1);
     return true;
@@ -207,8 +215,9 @@ TEST(Simulator, SameScenarioAndSeedGiveTheSameBytes) {
   EXPECT_GT(ta.size(), 60u);
   EXPECT_TRUE(ta == tb);
   // A different seed changes the images.
-  const auto sc2 = loadScenario("occlusion", {"duration_s=0.5", "camera.width=160",
-                                              "camera.height=96", "scene.texture_size=128", "seed=2"});
+  const auto sc2 =
+      loadScenario("occlusion", {"duration_s=0.5", "camera.width=160", "camera.height=96",
+                                 "scene.texture_size=128", "seed=2"});
   const std::string c = tempDir("det-c");
   simulateToEuroc(sc2, c, false);
   EXPECT_FALSE(tree(c) == ta);
@@ -216,8 +225,8 @@ TEST(Simulator, SameScenarioAndSeedGiveTheSameBytes) {
 }
 
 TEST(Simulator, ExistingOutputIsRefusedAndNothingPartialRemains) {
-  const auto sc = loadScenario("sweep", {"duration_s=0.2", "camera.width=96", "camera.height=64",
-                                         "scene.texture_size=64"});
+  const auto sc = loadScenario(
+      "sweep", {"duration_s=0.2", "camera.width=96", "camera.height=64", "scene.texture_size=64"});
   const std::string d = tempDir("exists");
   simulateToEuroc(sc, d, false);
   EXPECT_THROW(simulateToEuroc(sc, d, false), InputError);
@@ -236,7 +245,8 @@ TEST(Simulator, BuiltinScenariosStayWithinTheAbdomen) {
   const auto names = builtinScenarioNames();
   ASSERT_GE(names.size(), 7u);
   for (const std::string& n : names) {
-    const Scenario sc = loadScenario(n, {"camera.width=64", "camera.height=48", "scene.texture_size=64"});
+    const Scenario sc =
+        loadScenario(n, {"camera.width=64", "camera.height=48", "scene.texture_size=64"});
     Simulator sim(sc);
     double dmin = 1, dmax = 0, wmax = 0;
     for (int64_t k = 0; k < sim.frameCount(); k += 5) {

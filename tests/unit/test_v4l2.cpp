@@ -181,6 +181,10 @@ TEST(Mjpeg, CorruptTruncatedOrMisSizedDataFailsCleanly) {
   EXPECT_FALSE(dec.decodeGrey(garbage.data(), garbage.size(), out));
   std::vector<uint8_t> header_only(j.begin(), j.begin() + 200);
   EXPECT_FALSE(dec.decodeGrey(header_only.data(), header_only.size(), out));
+  // Cut inside the scan, as a USB transfer error leaves it: libjpeg pads and warns; refused.
+  std::vector<uint8_t> half(j.begin(), j.begin() + static_cast<ptrdiff_t>(j.size() / 2));
+  EXPECT_FALSE(dec.decodeGrey(half.data(), half.size(), out));
+  EXPECT_NE(std::string(dec.error()).find("truncated"), std::string::npos) << dec.error();
   ImageU8 wrong = image(kW / 2, kH);
   EXPECT_FALSE(dec.decodeGrey(j.data(), j.size(), wrong));
   EXPECT_NE(std::string(dec.error()).find("expected"), std::string::npos);
@@ -304,9 +308,8 @@ TEST(V4l2Emulator, BufferStateMachine) {
   EXPECT_EQ(b.index, 0u);
   EXPECT_EQ(b.bytesused, static_cast<uint32_t>(kW * kH));
   EXPECT_EQ(b.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK, V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC);
-  // With nothing queued any more: POLLERR, as vb2 says.
-  ASSERT_EQ(e.emu.poll(&p, 1, 0), 1);
-  EXPECT_TRUE(p.revents & POLLERR);
+  // Nothing queued any more: vb2 reports no error once a buffer was queued, the poll waits.
+  EXPECT_EQ(e.emu.poll(&p, 1, 50), 0);
   ASSERT_EQ(e.emu.ioctl(fd, VIDIOC_STREAMOFF, &type), 0);
   EXPECT_ERRNO(qbuf(e.emu, fd, 0, VIDIOC_DQBUF), EINVAL);
   EXPECT_EQ(e.emu.close(fd), 0);
@@ -429,6 +432,7 @@ struct Rig {
         b.view = EmulatedView::kRight;
         b.stamp_offset_ns = 300'000;
         b.rate_hz = right_rate;
+        b.rate_control = right_rate == 0;  // a grabber that follows its input's rate
         emu.addDevice(b);
         cfg.width = kW;
         cfg.height = kH;
@@ -504,7 +508,8 @@ INSTANTIATE_TEST_SUITE_P(
                        ::testing::Values(PixelFormat::kYuyv, PixelFormat::kUyvy, PixelFormat::kNv12,
                                          PixelFormat::kGrey, PixelFormat::kMjpeg)),
     [](const ::testing::TestParamInfo<Layouts::ParamType>& p) {
-      std::string n = std::string(toString(std::get<0>(p.param))) + "_" + toString(std::get<1>(p.param));
+      std::string n =
+          std::string(toString(std::get<0>(p.param))) + "_" + toString(std::get<1>(p.param));
       std::replace(n.begin(), n.end(), '-', '_');
       return n;
     });
@@ -555,6 +560,15 @@ TEST(StereoCapture, EyesAtDifferentRatesPairOnlyWithinTheTolerance) {
   EXPECT_GT(pairs, 10);
   EXPECT_LT(pairs, 24);
   EXPECT_GE(rig.cap->counters().unpaired.load(), static_cast<uint64_t>(pairs) - 2);
+}
+
+TEST(StereoCapture, ADeviceThatCannotGiveTheRateIsRefused) {
+  EmulatedDeviceSpec spec;
+  spec.rate_hz = 30;  // offers 30 and 15 Hz
+  Emu e(spec);
+  std::string what;
+  EXPECT_EQ(openFault(e.emu, request(), &what), V4l2Fault::kFormat);
+  EXPECT_NE(what.find("asked for 60"), std::string::npos) << what;
 }
 
 TEST(StereoCapture, UnplugMidStreamIsAFaultAndAReopenStreamsAgain) {
