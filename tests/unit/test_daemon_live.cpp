@@ -100,6 +100,15 @@ TEST(LiveConfig, ValuesAndTheirErrors) {
   has("source:\n  kind: live\n  live:\n    camera: {fps: 1000}\n", "out of range");
   has("source:\n  kind: live\n  live:\n    camera: {reopen_interval_ms: 10}\n", "out of range");
   has("source:\n  kind: live\n  live:\n    imus: [\"C8:4B:AA:01:02:03\"]\n", "not supported yet");
+  has("source:\n  kind: live\n  live:\n    camera: {left: /dev/video0, right: /dev/video0}\n",
+      "are the same device");
+  has("source:\n  kind: live\n  live:\n    camera: {left: \"emulator:l\", right: \"emulator:r\", "
+      "fps: 240}\n",
+      "must be under half the frame period (2.08333 ms at 240 Hz)");
+  has("source:\n  kind: live\n  live:\n    camera: {left: \"emulator:l\", right: \"emulator:r\", "
+      "fps: 5, "
+      "timeout_ms: 300}\n",
+      "must be at least 3 frame periods (600 ms)");
   has("source:\n  kind: live\n  live:\n    camera: {left: \"emulator:l\", right: \"emulator:r\"}\n "
       " "
       "simulator: {resolution: 640x360}\n",
