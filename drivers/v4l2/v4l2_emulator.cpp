@@ -1,6 +1,8 @@
 #include "drivers/v4l2/v4l2_emulator.h"
 
 #include <fcntl.h>
+#include <pthread.h>
+#include <sched.h>
 #include <sys/eventfd.h>
 #include <sys/mman.h>
 #include <unistd.h>
@@ -690,6 +692,11 @@ uint32_t V4l2Emulator::fill(Device& d, int64_t index, Buffer& b) {
 }
 
 void V4l2Emulator::dmaLoop(Device* dp) {
+  // A grabber's DMA costs the CPU nothing: the emulator's stand-in for it runs at normal
+  // priority, not at the real-time priority it would inherit from the capture thread that
+  // called STREAMON, so it never delays the real-time path it emulates (it fills ahead).
+  const sched_param normal{};
+  pthread_setschedparam(pthread_self(), SCHED_OTHER, &normal);
   Device& d = *dp;
   constexpr int64_t kLead = 6'000'000;  // filled this long before the frame ends
   Lock lk(mu_);
