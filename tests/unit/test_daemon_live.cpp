@@ -301,10 +301,12 @@ double firstPoseAlignedAte(const Trajectory& gt, const Trajectory& est) {
 // Through the live path (emulated grabbers serving a recorded sequence) the accuracy is
 // replay's on the same data (`trocar replay --frames-only`: the frames alone, as the rig).
 // For the closing note's figures: TROCAR_LIVE_EQ_SEQUENCE (a sequence to serve instead of a
-// fresh 640x360 one) and TROCAR_LIVE_EQ_RUNS (live runs, their median compared).
+// fresh 640x360 one), TROCAR_LIVE_EQ_RUNS (live runs, their median compared) and
+// TROCAR_LIVE_EQ_JITTER_US (the emulated stamps' jitter).
 double liveAte(const std::string& seq, int w, int h, uint64_t frames) {
   DaemonConfig c = liveConfig("equal");
   c.source.live.emulator.sequence = seq;
+  if (const char* j = std::getenv("TROCAR_LIVE_EQ_JITTER_US")) c.source.live.emulator.stamp_jitter_us = std::atof(j);
   c.source.live.camera.capture.width = w;
   c.source.live.camera.capture.height = h;
   Daemon d(c);
@@ -351,10 +353,12 @@ TEST(LiveSource, AccuracyThroughTheLivePathEqualsReplaysOnTheSameData) {
   const double median = live[live.size() / 2];
   std::printf("  live median of %d: %.3f mm (%+.1f %% of replay)\n", runs, median,
               100 * (median - replay_ate) / replay_ate);
-  // Replay is deterministic; the daemon is not: a keyframe's stereo matching runs on the
-  // matcher thread and its landmarks join at whichever frame finds the job done, and vision
-  // alone drifts differently from there (640x360, 4 s: replay 0.79 mm, five live runs
-  // 0.53-1.22 mm). One run is held to that spread (docs/hardware.md has the 1080p figures).
+  // The frames are the same to the bit (test_v4l2), but vision alone is chaotic in what is
+  // not: a keyframe's stereo matching runs on the matcher thread and its landmarks join at
+  // whichever frame finds the job done, and the keyframe interval is decided on stamps that
+  // jitter. From there V2 drifts differently: 640x360, 4 s: replay 0.79 mm, five live runs
+  // 0.53-1.22 mm; 1920x1080, 10 s: replay 0.44 mm, live 0.57-0.93 mm (and 0.60 mm, every
+  // time, with the matching made synchronous). One run is held to that spread.
   EXPECT_LE(median, 1.7 * replay_ate + 0.3);
 }
 
