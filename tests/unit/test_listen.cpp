@@ -358,8 +358,12 @@ struct CliRun {
 };
 
 CliRun runTrocar(const std::string& args) {
-  const std::string dir = ::testing::TempDir();
-  const std::string out = dir + "listen_out.txt", err = dir + "listen_err.txt";
+  // Names of this process's own: ctest runs this binary's tests in parallel processes.
+  static int n = 0;
+  const std::string dir = ::testing::TempDir(),
+                    tag = std::to_string(getpid()) + "_" + std::to_string(n++);
+  const std::string out = dir + "listen_out_" + tag + ".txt",
+                    err = dir + "listen_err_" + tag + ".txt";
   const std::string cmd =
       std::string(TROCAR_BIN_DIR) + "/trocar listen " + args + " >" + out + " 2>" + err;
   const int rc = std::system(cmd.c_str());
