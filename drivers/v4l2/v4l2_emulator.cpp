@@ -279,54 +279,11 @@ int V4l2Emulator::dispatch(Lock& lk, int fd, File& f, unsigned long request, voi
   Device& d = *f.dev;
   const bool foreign = d.busy || (d.owner != -1 && d.owner != fd);
   switch (request) {
-    case VIDIOC_QUERYCAP: {
-      auto* c = static_cast<v4l2_capability*>(arg);
-      std::memset(c, 0, sizeof(*c));
-      copyName(c->driver, sizeof(c->driver), d.spec.driver);
-      copyName(c->card, sizeof(c->card), d.spec.card);
-      copyName(c->bus_info, sizeof(c->bus_info), d.spec.bus);
-      c->version = (6u << 16) | (1u << 8);
-      c->device_caps = d.spec.capabilities;
-      c->capabilities = d.spec.capabilities | V4L2_CAP_DEVICE_CAPS;
-      return 0;
-    }
-    case VIDIOC_ENUM_FMT: {
-      auto* e = static_cast<v4l2_fmtdesc*>(arg);
-      if (e->type != V4L2_BUF_TYPE_VIDEO_CAPTURE || e->index >= d.spec.formats.size())
-        return -EINVAL;
-      const PixelFormat p = d.spec.formats[e->index];
-      e->pixelformat = fourcc(p);
-      e->flags = p == PixelFormat::kMjpeg ? V4L2_FMT_FLAG_COMPRESSED : 0;
-      copyName(e->description, sizeof(e->description), toString(p));
-      return 0;
-    }
-    case VIDIOC_ENUM_FRAMESIZES: {
-      auto* e = static_cast<v4l2_frmsizeenum*>(arg);
-      PixelFormat p;
-      if (!fromFourcc(e->pixel_format, &p) ||
-          std::find(d.spec.formats.begin(), d.spec.formats.end(), p) == d.spec.formats.end() ||
-          e->index >= d.sizes.size())
-        return -EINVAL;
-      e->type = V4L2_FRMSIZE_TYPE_DISCRETE;
-      e->discrete.width = static_cast<uint32_t>(d.sizes[e->index].first);
-      e->discrete.height = static_cast<uint32_t>(d.sizes[e->index].second);
-      return 0;
-    }
-    case VIDIOC_ENUM_FRAMEINTERVALS: {
-      auto* e = static_cast<v4l2_frmivalenum*>(arg);
-      PixelFormat p;
-      const auto size = std::make_pair(static_cast<int>(e->width), static_cast<int>(e->height));
-      if (!fromFourcc(e->pixel_format, &p) ||
-          std::find(d.spec.formats.begin(), d.spec.formats.end(), p) == d.spec.formats.end() ||
-          std::find(d.sizes.begin(), d.sizes.end(), size) == d.sizes.end() || e->index >= 2)
-        return -EINVAL;
-      const double rate = d.spec.rate_hz > 0 ? d.spec.rate_hz : feed_->rateHz();
-      e->type = V4L2_FRMIVAL_TYPE_DISCRETE;
-      e->discrete.numerator = 1000;
-      e->discrete.denominator =
-          static_cast<uint32_t>(std::lround(rate * (e->index == 0 ? 1000 : 500)));
-      return 0;
-    }
+    case VIDIOC_QUERYCAP:
+    case VIDIOC_ENUM_FMT:
+    case VIDIOC_ENUM_FRAMESIZES:
+    case VIDIOC_ENUM_FRAMEINTERVALS:
+      return describe(d, request, arg);
     case VIDIOC_G_FMT:
     case VIDIOC_TRY_FMT:
     case VIDIOC_S_FMT: {
@@ -377,6 +334,62 @@ int V4l2Emulator::dispatch(Lock& lk, int fd, File& f, unsigned long request, voi
       if (foreign) return -EBUSY;
       if (request == VIDIOC_STREAMON) return streamOn(lk, d, fd);
       streamOff(lk, d);
+      return 0;
+    }
+    default:
+      return -ENOTTY;
+  }
+}
+
+// What the device is and offers: QUERYCAP and the ENUM_* ioctls (any file may ask).
+int V4l2Emulator::describe(const Device& d, unsigned long request, void* arg) const {
+  switch (request) {
+    case VIDIOC_QUERYCAP: {
+      auto* c = static_cast<v4l2_capability*>(arg);
+      std::memset(c, 0, sizeof(*c));
+      copyName(c->driver, sizeof(c->driver), d.spec.driver);
+      copyName(c->card, sizeof(c->card), d.spec.card);
+      copyName(c->bus_info, sizeof(c->bus_info), d.spec.bus);
+      c->version = (6u << 16) | (1u << 8);
+      c->device_caps = d.spec.capabilities;
+      c->capabilities = d.spec.capabilities | V4L2_CAP_DEVICE_CAPS;
+      return 0;
+    }
+    case VIDIOC_ENUM_FMT: {
+      auto* e = static_cast<v4l2_fmtdesc*>(arg);
+      if (e->type != V4L2_BUF_TYPE_VIDEO_CAPTURE || e->index >= d.spec.formats.size())
+        return -EINVAL;
+      const PixelFormat p = d.spec.formats[e->index];
+      e->pixelformat = fourcc(p);
+      e->flags = p == PixelFormat::kMjpeg ? V4L2_FMT_FLAG_COMPRESSED : 0;
+      copyName(e->description, sizeof(e->description), toString(p));
+      return 0;
+    }
+    case VIDIOC_ENUM_FRAMESIZES: {
+      auto* e = static_cast<v4l2_frmsizeenum*>(arg);
+      PixelFormat p;
+      if (!fromFourcc(e->pixel_format, &p) ||
+          std::find(d.spec.formats.begin(), d.spec.formats.end(), p) == d.spec.formats.end() ||
+          e->index >= d.sizes.size())
+        return -EINVAL;
+      e->type = V4L2_FRMSIZE_TYPE_DISCRETE;
+      e->discrete.width = static_cast<uint32_t>(d.sizes[e->index].first);
+      e->discrete.height = static_cast<uint32_t>(d.sizes[e->index].second);
+      return 0;
+    }
+    case VIDIOC_ENUM_FRAMEINTERVALS: {
+      auto* e = static_cast<v4l2_frmivalenum*>(arg);
+      PixelFormat p;
+      const auto size = std::make_pair(static_cast<int>(e->width), static_cast<int>(e->height));
+      if (!fromFourcc(e->pixel_format, &p) ||
+          std::find(d.spec.formats.begin(), d.spec.formats.end(), p) == d.spec.formats.end() ||
+          std::find(d.sizes.begin(), d.sizes.end(), size) == d.sizes.end() || e->index >= 2)
+        return -EINVAL;
+      const double rate = d.spec.rate_hz > 0 ? d.spec.rate_hz : feed_->rateHz();
+      e->type = V4L2_FRMIVAL_TYPE_DISCRETE;
+      e->discrete.numerator = 1000;
+      e->discrete.denominator =
+          static_cast<uint32_t>(std::lround(rate * (e->index == 0 ? 1000 : 500)));
       return 0;
     }
     default:

@@ -114,6 +114,7 @@ class V4l2Emulator final : public V4l2Sys {
 
   Device& device(const std::string& path) const;
   int dispatch(Lock& lk, int fd, File& f, unsigned long request, void* arg);
+  int describe(const Device& d, unsigned long request, void* arg) const;
   int setFormat(Device& d, int fd, v4l2_format* fmt, bool apply);
   int setParm(Device& d, bool apply, v4l2_streamparm* p);
   int requestBuffers(Lock& lk, Device& d, int fd, v4l2_requestbuffers* rb);
