@@ -95,6 +95,70 @@ void printSummary(const Daemon& d) {
   std::fflush(stdout);
 }
 
+// The main thread's job while trocard runs: signals (SIGTERM/SIGINT stop, SIGHUP reloads),
+// READY=1, WATCHDOG=1 while every thread's heartbeat is fresh, STATUS= every 5 s; returns when
+// it is time to stop (a signal, run.seconds, or a finite source's end).
+void runUntilStopped(Daemon& daemon, const DaemonConfig& config, const std::string& config_path,
+                     const sigset_t& set) {
+  uint64_t watchdog_usec = 0;
+  const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
+  const int64_t t0 = monotonicNs();
+  int64_t next_status = t0;
+  bool ready = false;
+  for (;;) {
+    timespec timeout{0, 200'000'000};
+    siginfo_t info;
+    const int sig = sigtimedwait(&set, &info, &timeout);
+    if (sig == SIGTERM || sig == SIGINT) {
+      spdlog::info("{}: stopping", strsignal(sig));
+      break;
+    }
+    if (sig == SIGHUP) {
+      sd_notify(0, "RELOADING=1");
+      if (config_path.empty()) {
+        spdlog::info("SIGHUP: no configuration file to reload");
+      } else {
+        try {
+          for (const std::string& k : daemon.reload(loadDaemonConfig(config_path)))
+            spdlog::warn("SIGHUP: {} changed; it takes effect at the next restart", k);
+          spdlog::info("SIGHUP: configuration reloaded");
+        } catch (const std::exception& e) {
+          spdlog::error("SIGHUP: {}; keeping the running configuration", e.what());
+        }
+      }
+      sd_notify(0, "READY=1");
+    }
+    const int64_t now = monotonicNs();
+    if (!ready && daemon.streaming()) {
+      ready = true;
+      sd_notify(0, "READY=1");
+      const std::string h = daemon.source().health();
+      spdlog::info("ready ({}, variant {}){}", daemon.source().describe(),
+                   toString(daemon.variant()), h.empty() ? "" : "; " + h);
+    }
+    // The watchdog is fed only while every thread shows it is alive.
+    std::string stale;
+    if (watchdog) {
+      if (daemon.healthy(static_cast<int64_t>(watchdog_usec) * 500, &stale)) {
+        sd_notify(0, "WATCHDOG=1");
+      } else {
+        spdlog::warn("{} thread stalled: withholding the watchdog", stale);
+      }
+    }
+    if (now >= next_status) {
+      const std::string line = daemon.statusLine();
+      sd_notifyf(0, "STATUS=%s", line.c_str());
+      if (now > t0) spdlog::info("{}", line);
+      next_status = now + 5'000'000'000;
+    }
+    if (config.run.seconds > 0 && now - t0 >= static_cast<int64_t>(config.run.seconds * 1e9)) break;
+    if (daemon.finished()) {
+      spdlog::info("source finished");
+      break;
+    }
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -177,63 +241,7 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  uint64_t watchdog_usec = 0;
-  const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
-  const int64_t t0 = monotonicNs();
-  int64_t next_status = t0;
-  bool ready = false;
-  for (;;) {
-    timespec timeout{0, 200'000'000};
-    siginfo_t info;
-    const int sig = sigtimedwait(&set, &info, &timeout);
-    if (sig == SIGTERM || sig == SIGINT) {
-      spdlog::info("{}: stopping", strsignal(sig));
-      break;
-    }
-    if (sig == SIGHUP) {
-      sd_notify(0, "RELOADING=1");
-      if (config_path.empty()) {
-        spdlog::info("SIGHUP: no configuration file to reload");
-      } else {
-        try {
-          for (const std::string& k : daemon->reload(loadDaemonConfig(config_path)))
-            spdlog::warn("SIGHUP: {} changed; it takes effect at the next restart", k);
-          spdlog::info("SIGHUP: configuration reloaded");
-        } catch (const std::exception& e) {
-          spdlog::error("SIGHUP: {}; keeping the running configuration", e.what());
-        }
-      }
-      sd_notify(0, "READY=1");
-    }
-    const int64_t now = monotonicNs();
-    if (!ready && daemon->streaming()) {
-      ready = true;
-      sd_notify(0, "READY=1");
-      const std::string h = daemon->source().health();
-      spdlog::info("ready ({}, variant {}){}", daemon->source().describe(),
-                   toString(daemon->variant()), h.empty() ? "" : "; " + h);
-    }
-    // The watchdog is fed only while every thread shows it is alive.
-    std::string stale;
-    if (watchdog) {
-      if (daemon->healthy(static_cast<int64_t>(watchdog_usec) * 500, &stale)) {
-        sd_notify(0, "WATCHDOG=1");
-      } else {
-        spdlog::warn("{} thread stalled: withholding the watchdog", stale);
-      }
-    }
-    if (now >= next_status) {
-      const std::string line = daemon->statusLine();
-      sd_notifyf(0, "STATUS=%s", line.c_str());
-      if (now > t0) spdlog::info("{}", line);
-      next_status = now + 5'000'000'000;
-    }
-    if (config.run.seconds > 0 && now - t0 >= static_cast<int64_t>(config.run.seconds * 1e9)) break;
-    if (daemon->finished()) {
-      spdlog::info("source finished");
-      break;
-    }
-  }
+  runUntilStopped(*daemon, config, config_path, set);
   sd_notify(0, "STOPPING=1");
   daemon->stop();
   if (!config.run.trajectory.empty()) {
