@@ -31,8 +31,33 @@ if(TROCAR_IGTL_ORACLE)
 endif()
 # One gtest executable per unit-test file: tests/unit/test_<name>.cpp -> test_<name>.
 file(GLOB TROCAR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
+# The BlueZ look-alike and the USB board look-alike on a pty (tests/lookalike): both host the
+# MetaWear board model of drivers/metamotion/board_emulator.h.
+file(GLOB TROCAR_LOOKALIKE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lookalike/*.cpp)
+if(TROCAR_LOOKALIKE_SOURCES)
+  add_library(trocar_lookalike STATIC ${TROCAR_LOOKALIKE_SOURCES})
+  target_include_directories(trocar_lookalike PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(trocar_lookalike PUBLIC trocar_metawear SDBusCpp::sdbus-c++
+                        PRIVATE trocar_warnings spdlog::spdlog)
+endif()
 foreach(src ${TROCAR_UNIT_TESTS})
   get_filename_component(name ${src} NAME_WE)
+  # test_mw_*: the MetaWear protocol, links and look-alikes, without trocar_core.
+  if(name MATCHES "^test_mw_")
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE trocar_metawear trocar_warnings GTest::gtest_main
+                          spdlog::spdlog)
+    if(TARGET trocar_lookalike)
+      target_link_libraries(${name} PRIVATE trocar_lookalike)
+    endif()
+    target_compile_definitions(${name} PRIVATE
+      TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+      TROCAR_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+    set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
+                         SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
+    continue()
+  endif()
   # test_daemon*: the daemon's parts, in trocar_daemon (absent while daemon/ has no sources).
   if(name MATCHES "^test_daemon" AND NOT TARGET trocar_daemon)
     continue()
@@ -51,6 +76,9 @@ foreach(src ${TROCAR_UNIT_TESTS})
   endif()
   if(name MATCHES "^test_v4l2")
     target_link_libraries(${name} PRIVATE trocar_v4l2)
+  endif()
+  if(name MATCHES "^test_metamotion")
+    target_link_libraries(${name} PRIVATE trocar_metamotion trocar_lookalike)
   endif()
   if(name MATCHES "^test_igtl_")
     target_include_directories(${name} SYSTEM PRIVATE ${OpenIGTLink_INCLUDE_DIRS})
