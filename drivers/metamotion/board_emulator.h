@@ -63,26 +63,47 @@ struct BoardEmulatorCounters {
   uint64_t samples_encoded = 0;
 };
 
-class MetaWearBoardEmulator {
+/// What a transport look-alike (BlueZ on D-Bus, a pty, the in-process link) hosts: a board it
+/// hands commands to and takes notifications from, on the caller's clock. Thread-compatible:
+/// the host serialises calls.
+class EmulatedPeripheral {
+ public:
+  virtual ~EmulatedPeripheral() = default;
+  virtual void command(const uint8_t* data, size_t size, int64_t now_ns) = 0;
+  virtual void advance(int64_t now_ns, std::vector<MwPacket>* out) = 0;
+  virtual int64_t nextEventNs() const = 0;
+  virtual void disconnect() = 0;
+  /// Device Information (BLE 0x180A) / the USB "?\n" identity.
+  virtual std::string modelNumber() const = 0;
+  virtual std::string firmware() const = 0;
+  virtual std::string mac() const = 0;
+  virtual std::string name() const = 0;
+};
+
+class MetaWearBoardEmulator final : public EmulatedPeripheral {
  public:
   MetaWearBoardEmulator(EmulatedBoardSpec spec, std::shared_ptr<BoardFeed> feed,
                         DeliverySpec delivery = {});
 
   /// A command packet from the host, at now_ns. Replies (discovery, reads) are queued for the
   /// next connection event.
-  void command(const uint8_t* data, size_t size, int64_t now_ns);
+  void command(const uint8_t* data, size_t size, int64_t now_ns) override;
   /// Advances the board to now_ns: samples up to now are encoded and queued, connection events
   /// up to now deliver; the notifications due leave through *out (appended).
-  void advance(int64_t now_ns, std::vector<MwPacket>* out);
+  void advance(int64_t now_ns, std::vector<MwPacket>* out) override;
   /// When the next notification can leave (for a caller's sleep); INT64_MAX when idle.
-  int64_t nextEventNs() const;
+  int64_t nextEventNs() const override;
 
   /// Faults a test injects: stall delivery for ns from now; queue n packets of garbage.
   void stall(int64_t now_ns, int64_t ns);
   void injectGarbage(int n);
   /// Forget the connection: what a board does on disconnect (streams keep running on the
   /// board; the host must tear them down after reconnecting).
-  void disconnect();
+  void disconnect() override;
+  std::string modelNumber() const override { return spec_.model_number; }
+  std::string firmware() const override { return spec_.firmware; }
+  std::string mac() const override { return spec_.mac; }
+  std::string name() const override { return spec_.name; }
 
   bool streaming() const;
   const EmulatedBoardSpec& spec() const { return spec_; }
