@@ -138,11 +138,5 @@ class MetaWearCodec {
 /// The Device Information service's model number ("5": MetaMotion R/RL, "8": MetaMotion S;
 /// MetaWear-SDK-Cpp metawearboard.cpp) as a name; "model <n>" when unknown.
 std::string metaMotionModelName(const std::string& model_number);
-/// Parses the MetaMotion S's reply to "?\n" over USB (one line: manufacturer, model name,
-/// model number, hardware, firmware, serial). False when the line does not hold six fields.
-struct MwUsbIdentity {
-  std::string manufacturer, model_name, model_number, hardware, firmware, serial;
-};
-bool parseUsbIdentity(const std::string& line, MwUsbIdentity* out);
 
 }  // namespace trocar

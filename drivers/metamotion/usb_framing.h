@@ -7,6 +7,7 @@
 // above kMaxPacket is counted as malformed and skipped). No I/O.
 #include <cstddef>
 #include <cstdint>
+#include <string>
 
 #include "drivers/metamotion/metawear_link.h"
 
@@ -45,5 +46,13 @@ class UsbDeframer {
   size_t have_ = 0;
   UsbDeframerCounters counters_;
 };
+
+/// The MetaMotion S's reply to "?\n" over USB: one line of six comma-separated fields
+/// (manufacturer, model name, model number, hardware, firmware, serial).
+struct MwUsbIdentity {
+  std::string manufacturer, model_name, model_number, hardware, firmware, serial;
+};
+/// False when the line does not hold six fields.
+bool parseUsbIdentity(const std::string& line, MwUsbIdentity* out);
 
 }  // namespace trocar
