@@ -29,11 +29,19 @@ void GyroIntegrator::add(const ImuSample& s) {
                R_c_i * c.intrinsics.correctAccel(s.accel_i)});
 }
 
+// A board whose data lags the newest board's by more than board_lag_ns_ (out of range, a
+// stalled link) is not waited for: the others carry on, and integrate() takes it back as soon
+// as it covers an interval again.
 int64_t GyroIntegrator::coveredUntil() const {
+  constexpr int64_t kNone = std::numeric_limits<int64_t>::min();
+  int64_t newest = kNone;
+  for (const auto& q : q_)
+    if (!q.empty()) newest = std::max(newest, q.back().t);
+  if (newest == kNone) return kNone;
   int64_t t = std::numeric_limits<int64_t>::max();
   for (const auto& q : q_)
-    t = std::min(t, q.empty() ? std::numeric_limits<int64_t>::min() : q.back().t);
-  return q_.empty() ? std::numeric_limits<int64_t>::min() : t;
+    if (!q.empty() && q.back().t >= newest - board_lag_ns_) t = std::min(t, q.back().t);
+  return t;
 }
 
 bool GyroIntegrator::integrateBoard(const std::vector<Sample>& q, int64_t t1, int64_t t2,

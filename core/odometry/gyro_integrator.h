@@ -20,8 +20,11 @@ class GyroIntegrator {
   /// Adds a raw sample (stamp as reported). Non-finite and out-of-order samples are dropped and
   /// counted.
   void add(const ImuSample& s);
-  /// True time up to which every board has data (INT64_MIN if a board has none yet).
+  /// True time up to which every present board has data (INT64_MIN while no board has any):
+  /// a board lagging the newest by more than boardLag() is missing, not waited for.
   int64_t coveredUntil() const;
+  void setBoardLag(int64_t ns) { board_lag_ns_ = ns; }
+  int64_t boardLag() const { return board_lag_ns_; }
   /// ΔR_c over [t1, t2] (true times); false if a board lacks data over the interval.
   bool integrate(int64_t t1, int64_t t2, SO3d* dR_c) const;
   /// Mean corrected specific force in c (m/s²) over [t - window, t]; false without samples.
@@ -47,6 +50,9 @@ class GyroIntegrator {
   std::vector<std::vector<Sample>> q_;
   int64_t dropped_ = 0;
   int64_t max_extrapolation_ns_ = 0;
+  /// Two BLE boards' deliveries differ by up to a packed notification and a connection
+  /// interval (~25 ms); a stall of one is 50 ms or more.
+  int64_t board_lag_ns_ = 40'000'000;
 };
 
 }  // namespace trocar

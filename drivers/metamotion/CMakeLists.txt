@@ -17,15 +17,7 @@ target_link_libraries(trocar_metawear
   PUBLIC Threads::Threads
   PRIVATE trocar_warnings SDBusCpp::sdbus-c++ PkgConfig::LIBUSB spdlog::spdlog)
 
-set(TROCAR_METAMOTION_PRESENT)
-foreach(f ${TROCAR_METAMOTION_SESSION_SOURCES})
-  if(EXISTS ${f})
-    list(APPEND TROCAR_METAMOTION_PRESENT ${f})
-  endif()
-endforeach()
-if(TROCAR_METAMOTION_PRESENT)
-  add_library(trocar_metamotion STATIC ${TROCAR_METAMOTION_PRESENT})
-  target_link_libraries(trocar_metamotion
-    PUBLIC trocar_metawear trocar_core
-    PRIVATE trocar_warnings spdlog::spdlog)
-endif()
+add_library(trocar_metamotion STATIC ${TROCAR_METAMOTION_SESSION_SOURCES})
+target_link_libraries(trocar_metamotion
+  PUBLIC trocar_metawear trocar_core
+  PRIVATE trocar_warnings spdlog::spdlog)

@@ -14,7 +14,7 @@ namespace {
 
 class SimulatorFeed final : public EmulatorFeed {
  public:
-  explicit SimulatorFeed(const ClipSpec& spec) : clip_(renderClip(spec)), name_(spec.scenario) {}
+  SimulatorFeed(SimClip clip, std::string name) : clip_(std::move(clip)), name_(std::move(name)) {}
   const SequenceCalibration& calibration() const override { return clip_.calib; }
   int64_t indexAt(int64_t k) const override { return pingPongIndex(k, frames()); }
   const StereoFrame& frame(int64_t i) const override {
@@ -84,7 +84,11 @@ class SequenceFeed final : public EmulatorFeed {
 }  // namespace
 
 std::unique_ptr<EmulatorFeed> simulatorFeed(const ClipSpec& spec) {
-  return std::make_unique<SimulatorFeed>(spec);
+  return std::make_unique<SimulatorFeed>(renderClip(spec), spec.scenario);
+}
+
+std::unique_ptr<EmulatorFeed> simulatorFeed(SimClip clip, const std::string& scenario) {
+  return std::make_unique<SimulatorFeed>(std::move(clip), scenario);
 }
 
 std::unique_ptr<EmulatorFeed> sequenceFeed(const std::string& dir) {

@@ -32,6 +32,8 @@ class EmulatorFeed {
 
 /// A clip of the simulator, rendered now (seconds at 1080p). Throws InputError.
 std::unique_ptr<EmulatorFeed> simulatorFeed(const ClipSpec& spec);
+/// A clip rendered already (its sensor samples may have been taken for emulated IMU boards).
+std::unique_ptr<EmulatorFeed> simulatorFeed(SimClip clip, const std::string& scenario);
 /// A recorded sequence (our EuRoC layout), loaded into memory now: keep it short at 1080p.
 /// Throws InputError naming the file.
 std::unique_ptr<EmulatorFeed> sequenceFeed(const std::string& dir);

@@ -189,6 +189,11 @@ int64_t V4l2Emulator::feedIndex(int64_t tau_ns) const {
   return feed_->indexAt(std::llround(static_cast<double>(tau_ns) * feed_->rateHz() * 1e-9) - 1);
 }
 
+int64_t V4l2Emulator::rigStartNs() const {
+  Lock lk(mu_);
+  return t0_;
+}
+
 bool V4l2Emulator::groundTruth(const std::string& path, int64_t t_ns, SE3d* T_w_c) const {
   Lock lk(mu_);
   const Device& d = device(path);

@@ -93,6 +93,9 @@ class V4l2Emulator final : public V4l2Sys {
   /// The exact pose of the frame device `path` stamped t_ns (the driver's stamp, moved to
   /// mid-exposure or not: the frame is found by rounding to the device's frame clock).
   bool groundTruth(const std::string& path, int64_t t_ns, SE3d* T_w_c) const;
+  /// CLOCK_MONOTONIC of the rig's start (the first STREAMON), 0 before it: the emulated IMU
+  /// boards run their world on the same clock.
+  int64_t rigStartNs() const;
 
   // ---- V4l2Sys ----
   int open(const char* path, int flags) override;

@@ -208,3 +208,24 @@ TEST(GyroIntegrator, ExtrapolatesOnlyAsFarAsAllowed) {
   EXPECT_NEAR(dR.log().z(), 0.043, 1e-12);  // the last rate held to 43 ms
   EXPECT_FALSE(g.integrate(0, 46'000'000, &dR));
 }
+
+// Two boards; one goes quiet (its link stalled or dropped): frames are not held back for it,
+// the other board carries the rotation, and the quiet one counts again once it catches up.
+TEST(GyroIntegrator, CarriesOnWithTheBoardsThatDeliver) {
+  ImuCalibration c;
+  GyroIntegrator g({c, c});
+  const Eigen::Vector3d w(0, 0, 1.0), f(0, 0, 9.81);
+  for (int k = 0; k <= 10; ++k) g.add({k * 5'000'000, 0, w, f});
+  EXPECT_EQ(g.coveredUntil(), 50'000'000) << "board 1 has never delivered: not waited for";
+  for (int k = 0; k <= 10; ++k) g.add({k * 5'000'000, 1, w, f});
+  for (int k = 11; k <= 40; ++k) g.add({k * 5'000'000, 0, w, f});  // board 1 stalls at 50 ms
+  EXPECT_EQ(g.coveredUntil(), 200'000'000);
+  SO3d dR;
+  ASSERT_TRUE(g.integrate(100'000'000, 200'000'000, &dR));  // from board 0 alone
+  EXPECT_NEAR(dR.log().z(), 0.1, 1e-12);
+  // Within the lag, a board is waited for: the slower one bounds what is covered.
+  for (int k = 11; k <= 35; ++k) g.add({k * 5'000'000, 1, w, f});
+  EXPECT_EQ(g.coveredUntil(), 175'000'000);
+  g.setBoardLag(10'000'000);
+  EXPECT_EQ(g.coveredUntil(), 200'000'000);
+}
