@@ -8,7 +8,7 @@ endif()
 add_library(trocar_daemon STATIC ${TROCAR_DAEMON_SOURCES})
 target_include_directories(trocar_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(trocar_daemon
-  PUBLIC trocar_core trocar_v4l2 Threads::Threads
+  PUBLIC trocar_core trocar_v4l2 trocar_metamotion Threads::Threads
   PRIVATE trocar_warnings yaml-cpp spdlog::spdlog PkgConfig::SYSTEMD ${OpenCV_LIBS})
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
   add_executable(trocard main.cpp)

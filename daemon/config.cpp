@@ -12,6 +12,7 @@
 #include <functional>
 #include <optional>
 #include <set>
+#include <tuple>
 #include <utility>
 
 #include "core/io/calibration.h"
@@ -80,6 +81,14 @@ class Field {
         Field(file_, child.path(), kv.first, kv.first).fail("duplicate key");
       if (!handle(child)) Field(file_, child.path(), kv.first, kv.first).fail("unknown key");
     }
+  }
+
+  /// A sequence of maps (null: empty): handle(item, i) for each; errors name "path[i]".
+  void forEachItem(const std::function<void(const Field& item, size_t i)>& handle) const {
+    if (isNull()) return;
+    if (!value_.IsSequence()) fail("expected a list");
+    for (size_t i = 0; i < value_.size(); ++i)
+      handle(Field(file_, path_ + "[" + std::to_string(i) + "]", YAML::Node(), value_[i]), i);
   }
 
   /// A sequence of scalars (null: empty); items' errors name "path[i]" and the item's line.
@@ -329,11 +338,73 @@ void readEmulator(const Field& section, const std::string& file, LiveEmulatorCon
       e->right_offset_us = f.asDouble(-5000, 5000);
     } else if (k == "exposure_ms") {
       e->exposure_ms = f.asDouble(0, 8);  // under half a 60 Hz frame period
+    } else if (k == "board_interval_ms") {
+      e->board_interval_ms = f.asDouble(0, 100);  // 0: delivered at once, as over USB
+    } else if (k == "board_jitter_us") {
+      e->board_jitter_us = f.asDouble(0, 10000);
+    } else if (k == "board_stalls_per_min") {
+      e->board_stalls_per_min = f.asDouble(0, 600);
     } else {
       return false;
     }
     return true;
   });
+}
+
+std::string fmtMs(double v);
+
+// Rates and ranges every MetaMotion offers (BMI160 / BMI270, BMM150): the board's chip is
+// known only once connected, and the codec refuses there what this chip lacks.
+void checkOffered(const Field& f, double v, std::initializer_list<double> offered) {
+  std::string list;
+  for (double o : offered) {
+    if (std::abs(v - o) < 1e-9) return;
+    list += (list.empty() ? "" : ", ") + fmtMs(o);
+  }
+  f.fail("not offered: " + fmtMs(v) + " (expected one of " + list + ")");
+}
+
+LiveImuConfig readImu(const Field& item, size_t index) {
+  LiveImuConfig b;
+  b.name = "imu" + std::to_string(index);
+  int transports = 0;
+  item.forEachKey([&](const Field& f) {
+    const std::string k = leaf(item, f);
+    MwStreamConfig& st = b.stream;
+    if (k == "ble" || k == "usb" || k == "emulator") {
+      ++transports;
+      b.transport = k == "ble"   ? LiveImuConfig::Transport::kBle
+                    : k == "usb" ? LiveImuConfig::Transport::kUsb
+                                 : LiveImuConfig::Transport::kEmulator;
+      b.address = f.asString();
+    } else if (k == "name") {
+      b.name = f.asString();
+    } else if (k == "adapter") {
+      b.adapter = f.asString();
+    } else if (k == "scan_timeout_ms") {
+      b.scan_timeout_ms = static_cast<int>(f.asInt(1000, 120000));
+    } else if (k == "gyro_hz") {
+      st.gyro_hz = f.asDouble(25, 3200);
+      checkOffered(f, st.gyro_hz, {25, 50, 100, 200, 400, 800, 1600, 3200});
+    } else if (k == "accel_hz") {
+      st.accel_hz = f.asDouble(0, 1600);
+      if (st.accel_hz > 0) checkOffered(f, st.accel_hz, {12.5, 25, 50, 100, 200, 400, 800, 1600});
+    } else if (k == "mag_hz") {
+      st.mag_hz = f.asDouble(0, 30);
+      if (st.mag_hz > 0) checkOffered(f, st.mag_hz, {2, 6, 8, 10, 15, 20, 25, 30});
+    } else if (k == "gyro_range_dps") {
+      st.gyro_range_dps = f.asDouble(125, 2000);
+      checkOffered(f, st.gyro_range_dps, {125, 250, 500, 1000, 2000});
+    } else if (k == "accel_range_g") {
+      st.accel_range_g = f.asDouble(2, 16);
+      checkOffered(f, st.accel_range_g, {2, 4, 8, 16});
+    } else {
+      return false;
+    }
+    return true;
+  });
+  if (transports != 1) item.fail("exactly one of ble, usb or emulator: the board's address");
+  return b;
 }
 
 void readLive(const Field& section, const std::string& file, LiveSourceConfig* l,
@@ -349,11 +420,9 @@ void readLive(const Field& section, const std::string& file, LiveSourceConfig* l
     } else if (k == "emulator") {
       readEmulator(f, file, &l->emulator);
     } else if (k == "imus") {
-      l->imus = f.asStringList([](const Field&, const std::string&) {});
-      if (!l->imus.empty())
-        f.fail(
-            "MetaMotion boards are not supported yet (their driver is the IMU issue's); "
-            "leave the list empty to run vision only");
+      l->imus.clear();
+      f.forEachItem([&](const Field& item, size_t i) { l->imus.push_back(readImu(item, i)); });
+      if (l->imus.size() > 4) f.fail("at most 4 boards");
     } else {
       return false;
     }
@@ -365,6 +434,36 @@ std::string fmtMs(double v) {
   char b[32];
   std::snprintf(b, sizeof(b), "%g", v);
   return b;
+}
+
+// The boards: one calibrated IMU each (by index), emulated ones only in the emulated world.
+void checkImus(const Field& at, const SourceConfig& s) {
+  const LiveSourceConfig& l = s.live;
+  if (l.imus.empty()) return;
+  size_t calibrated = 0;
+  try {
+    if (!l.calibration.empty()) {
+      calibrated = readRigCalibration(l.calibration).imus.size();
+    } else if (l.emulated() && l.emulator.sequence.empty()) {
+      calibrated = loadScenario(s.simulator.scenario, s.simulator.overrides).imu.boards.size();
+    }
+  } catch (const std::exception& e) {
+    at.fail(e.what());
+  }
+  if (l.imus.size() > calibrated)
+    at.fail("imus: " + std::to_string(l.imus.size()) + " boards, but the calibration has " +
+            std::to_string(calibrated) +
+            " IMUs (board i is the calibration's IMU i; a Kalibr camchain has none)");
+  std::set<std::string> names;
+  for (size_t i = 0; i < l.imus.size(); ++i) {
+    const LiveImuConfig& b = l.imus[i];
+    const std::string where = "imus[" + std::to_string(i) + "]";
+    if (!names.insert(b.name).second) at.fail(where + ".name: '" + b.name + "' is used twice");
+    if (b.transport == LiveImuConfig::Transport::kEmulator &&
+        (!l.emulated() || !l.emulator.sequence.empty()))
+      at.fail(where + ".emulator: emulated boards live in the emulated camera's world "
+              "(emulator:... camera devices, no emulator.sequence)");
+  }
 }
 
 // A live source's devices and calibration must agree before anything starts.
@@ -429,6 +528,7 @@ void checkLive(const Field& at, const Field* calibration_at, const SourceConfig&
         "calibration: required for real devices (a trocar-calibration-1 or "
         "Kalibr camchain YAML)");
   }
+  checkImus(at, s);
   if (!l.emulated()) return;
   if (!l.emulator.sequence.empty()) {
     try {
@@ -706,6 +806,30 @@ DaemonConfig loadDaemonConfig(const std::string& path) {
   return c;
 }
 
+const char* toString(LiveImuConfig::Transport t) {
+  switch (t) {
+    case LiveImuConfig::Transport::kBle: return "ble";
+    case LiveImuConfig::Transport::kUsb: return "usb";
+    case LiveImuConfig::Transport::kEmulator: return "emulator";
+  }
+  return "?";
+}
+
+namespace {
+bool sameImus(const std::vector<LiveImuConfig>& a, const std::vector<LiveImuConfig>& b) {
+  const auto key = [](const LiveImuConfig& i) {
+    const MwStreamConfig& s = i.stream;
+    return std::make_tuple(i.transport, i.address, i.name, i.adapter, i.scan_timeout_ms,
+                           s.accel_hz, s.accel_range_g, s.gyro_hz, s.gyro_range_dps, s.mag_hz,
+                           s.mag_xy_reps, s.mag_z_reps, s.packed_from_hz);
+  };
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i)
+    if (key(a[i]) != key(b[i])) return false;
+  return true;
+}
+}  // namespace
+
 std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfig& b) {
   std::vector<std::string> out;
   const auto differs = [&](const char* key, bool d) {
@@ -745,7 +869,13 @@ std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfi
   differs("source.live.emulator.right_offset_us",
           la.emulator.right_offset_us != lb.emulator.right_offset_us);
   differs("source.live.emulator.exposure_ms", la.emulator.exposure_ms != lb.emulator.exposure_ms);
-  differs("source.live.imus", la.imus != lb.imus);
+  differs("source.live.emulator.board_interval_ms",
+          la.emulator.board_interval_ms != lb.emulator.board_interval_ms);
+  differs("source.live.emulator.board_jitter_us",
+          la.emulator.board_jitter_us != lb.emulator.board_jitter_us);
+  differs("source.live.emulator.board_stalls_per_min",
+          la.emulator.board_stalls_per_min != lb.emulator.board_stalls_per_min);
+  differs("source.live.imus", !sameImus(la.imus, lb.imus));
   differs("variant", a.variant != b.variant);
   for (const std::string& k : odometryOptionsDiff(a.odometry, b.odometry))
     if (k != "variant") out.push_back("odometry." + k);  // the variant is reported above

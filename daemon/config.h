@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/odometry/odometry.h"
+#include "drivers/metamotion/metawear_codec.h"
 #include "drivers/v4l2/stereo_capture.h"
 
 namespace trocar {
@@ -50,14 +51,32 @@ struct LiveEmulatorConfig {
   double stamp_jitter_us = 100;  ///< ± on each buffer stamp
   double right_offset_us = 300;  ///< the right grabber's stamps against the left's
   double exposure_ms = 8;        ///< the stamp is the end of the frame, the scene its middle
+  /// The emulated boards' BLE delivery: connection interval, its jitter, stalls of 50-100 ms.
+  double board_interval_ms = 7.5;
+  double board_jitter_us = 1000;
+  double board_stalls_per_min = 0;
 };
+
+/// One MetaMotion board (drivers/metamotion), the calibration's IMU of the same index.
+struct LiveImuConfig {
+  enum class Transport : uint8_t { kBle, kUsb, kEmulator };
+  Transport transport = Transport::kBle;
+  /// BLE: the board's MAC, or a name to scan for; USB: its serial (the MAC without colons) or
+  /// a tty path; emulator: a name (the emulated rig's board of this index).
+  std::string address;
+  std::string name;     ///< for the log, STATUS= and the summary; "": imu<index>
+  std::string adapter;  ///< BLE: "hci0"; "": the first adapter
+  int scan_timeout_ms = 10'000;
+  MwStreamConfig stream;
+};
+const char* toString(LiveImuConfig::Transport t);
 
 struct LiveSourceConfig {
   std::string calibration;  ///< trocar-calibration-1 or Kalibr camchain; "": the emulator's
   LiveCameraConfig camera;
   LiveEmulatorConfig emulator;
-  /// MetaMotion boards (their driver is the IMU issue's); empty: vision only (V2).
-  std::vector<std::string> imus;
+  /// MetaMotion boards; empty: vision only (V2).
+  std::vector<LiveImuConfig> imus;
   /// Every camera device is "emulator:...".
   bool emulated() const;
 };
