@@ -84,6 +84,10 @@ class MetaWearBoardEmulator final : public EmulatedPeripheral {
  public:
   MetaWearBoardEmulator(EmulatedBoardSpec spec, std::shared_ptr<BoardFeed> feed,
                         DeliverySpec delivery = {});
+  ~MetaWearBoardEmulator() override;
+  /// Not copyable or movable: the model refers back to its counters (hold it by pointer).
+  MetaWearBoardEmulator(const MetaWearBoardEmulator&) = delete;
+  MetaWearBoardEmulator& operator=(const MetaWearBoardEmulator&) = delete;
 
   /// A command packet from the host, at now_ns. Replies (discovery, reads) are queued for the
   /// next connection event.
@@ -114,7 +118,7 @@ class MetaWearBoardEmulator final : public EmulatedPeripheral {
 
  private:
   struct Impl;
-  std::shared_ptr<Impl> impl_;
+  std::unique_ptr<Impl> impl_;
   EmulatedBoardSpec spec_;
   BoardEmulatorCounters counters_;
   std::vector<BoardFeedSample> sent_;

@@ -54,13 +54,13 @@ struct MwBoardModules {
     bool present = false;
     uint8_t impl = 0, rev = 0;
   };
-  std::array<Info, 256> module{};  ///< by module id
-  bool known(MwModule m) const;     ///< a discovery reply for m arrived (present or absent)
+  std::array<Info, 256> module{};   ///< by module id
+  std::array<bool, 256> replied{};  ///< by module id: a discovery reply arrived
+  bool known(MwModule m) const;      ///< a discovery reply for m arrived (present or absent)
   const Info& of(MwModule m) const { return module[static_cast<uint8_t>(m)]; }
-  AccelChip accelChip() const;
+  AccelChip accelChip() const;  ///< kNone while absent, not yet known or another chip
   GyroChip gyroChip() const;
   bool hasMag() const;
-  std::array<bool, 256> replied{};
 };
 
 /// One decoded notification's samples: 1, or 3 for a packed one, oldest first.
