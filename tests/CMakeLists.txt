@@ -18,6 +18,14 @@ if(TROCAR_RT_ONLY)
   return()
 endif()
 
+# libFuzzer targets (tests/fuzz, clang; tests/fuzz/run.sh): a TROCAR_FUZZ build defines only
+# those among the tests.
+option(TROCAR_FUZZ "Build the libFuzzer targets of tests/fuzz (clang) instead of the tests" OFF)
+if(TROCAR_FUZZ)
+  add_subdirectory(fuzz)
+  return()
+endif()
+
 # Debian's libopenigtlink (1.11) is the independent oracle for our OpenIGTLink encoder; test
 # only, never linked into trocar. Its old-style config sets variables, no imported target.
 # Required by default (tools/dev.sh test, CI); a build of the programs alone (the Dockerfile,

@@ -14,7 +14,7 @@ build_pkgs=(
 # look-alike, plotting, systemd unit verification.
 test_pkgs=(
   libopenigtlink-dev python3 python3-numpy python3-matplotlib python3-dbusmock dbus
-  systemd
+  systemd clang libclang-rt-14-dev
 )
 
 want=("${build_pkgs[@]}")
