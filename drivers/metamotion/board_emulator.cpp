@@ -351,7 +351,10 @@ void MetaWearBoardEmulator::Impl::replyDiscovery(uint8_t mod) {
 bool MetaWearBoardEmulator::Impl::handle(const uint8_t* b, size_t n) {
   if (!b || n < 2 || n > 20) return false;
   const uint8_t mod = b[0], reg = b[1];
-  if (reg == kInfo && n == 2) return replyDiscovery(mod), true;
+  if (reg == kInfo && n == 2) {
+    replyDiscovery(mod);
+    return true;
+  }
   switch (mod) {
     case kAcc: return handleSensor(acc, b, n) || configureAccel(b, n);
     case kGyro: return handleSensor(gyro, b, n) || configureGyro(b, n);
@@ -373,9 +376,10 @@ bool MetaWearBoardEmulator::Impl::handle(const uint8_t* b, size_t n) {
       }
       return false;
     case kDebug:
-      if (reg == 0x01 && n == 2) return resetSensors(), forgetHost(), true;  // reset
-      if (reg == 0x06 && n == 2) return forgetHost(), true;                  // USB disconnect
-      return false;
+      if (n != 2 || (reg != 0x01 && reg != 0x06)) return false;
+      if (reg == 0x01) resetSensors();  // reset; 0x06: USB disconnect
+      forgetHost();
+      return true;
     default: return false;
   }
 }

@@ -7,10 +7,11 @@ set -eu
 secs=${1:?usage: tests/fuzz/run.sh SECONDS_EACH}
 root=$(cd "$(dirname "$0")/../.." && pwd)
 build=$root/build-fuzz
+mkdir -p "$build"
 CC=clang CXX=clang++ cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DTROCAR_FUZZ=ON -DTROCAR_IGTL_ORACLE=OFF \
-  -DTROCAR_SANITIZE=fuzzer-no-link,address,undefined >"$build.cmake.log" 2>&1 ||
-  { cat "$build.cmake.log"; exit 1; }
+  -DTROCAR_SANITIZE=fuzzer-no-link,address,undefined >"$build/cmake.log" 2>&1 ||
+  { cat "$build/cmake.log"; exit 1; }
 targets=
 for src in "$root"/tests/fuzz/fuzz_*.cpp; do
   [ -e "$src" ] && targets="$targets $(basename "$src" .cpp)"
