@@ -1,11 +1,17 @@
 #pragma once
 // The MetaMotion S over USB (the R and RL take only power through theirs): a CDC ACM serial
-// port, VID:PID 1915:D978, iSerial = the board's MAC without colons. Found with libusb (and
-// hot-plug where libusb offers it); data through the kernel's tty (/dev/ttyACM*, termios raw,
-// 1 000 000 baud 8N1), framed `0x1F len payload 0x0A` with no escaping (usb_framing.h).
+// port, VID:PID 1915:D978, iSerial = the board's MAC without colons (MetaWear-SDK-Python's
+// MetaWearUSB.scan greps for that VID:PID and reads the MAC from the serial number). Found
+// with libusb (sysfs `serial` where we may not open the device), mapped to its tty through
+// sysfs; data through the kernel's tty (/dev/ttyACM*, termios raw, 1 000 000 baud 8N1), framed
+// `0x1F len payload 0x0A` with no escaping (usb_framing.h). No hot-plug: after a loss the
+// session reconnects by the same name (a /dev/serial/by-id link or the serial survives a
+// re-plug; /dev/ttyACMn may not).
 // The tty rather than libusb bulk transfers: the kernel's cdc_acm driver owns the interface
-// (detaching it needs privileges and races with ModemManager), and a pty stands in for it in
-// tests. An unplug (read EOF / EIO, ENODEV) makes read() throw LinkError(kLost).
+// (detaching it needs privileges, races with ModemManager and leaves the port unusable to
+// everything else), the tty gives the same bytes with poll(), hang-up and permissions through
+// the dialout group, and a pty stands in for it in tests.
+// An unplug (read EOF / EIO / ENODEV, POLLHUP / POLLERR) makes read() throw LinkError(kLost).
 #include <memory>
 #include <string>
 #include <vector>
@@ -16,12 +22,18 @@ namespace trocar {
 
 struct UsbLinkOptions {
   /// A tty path ("/dev/ttyACM0", "/dev/serial/by-id/...", a pty in tests) or the board's serial
-  /// (its MAC without colons, any case), looked up with libusb and sysfs.
+  /// (its MAC without colons, any case; colons are ignored), looked up with libusb and sysfs.
   std::string device;
   int identify_timeout_ms = 1'000;  ///< for the "?\n" identity line
+  int write_timeout_ms = 1'000;     ///< a write the port does not take in this long: kTimeout
 };
 
-/// Opens the port and identifies the board. Throws LinkError.
+/// Opens the port and identifies the board. Throws LinkError: kNoService (no such port),
+/// kPermission (EACCES: the dialout group / the udev rule), kNotFound (no board with that
+/// serial; the message lists what was found), kTimeout (no identity line), kProtocol (not a
+/// tty, or a line that is not an identity).
+/// The link's read() waits forever for a negative timeout_ms; its write() throws
+/// std::invalid_argument for a size of 0 or above kMaxPacket.
 std::unique_ptr<MetaWearLink> connectUsb(const UsbLinkOptions& options);
 
 struct UsbBoardSighting {
