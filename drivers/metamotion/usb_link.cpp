@@ -234,12 +234,20 @@ class UsbLink final : public MetaWearLink {
 };
 
 void UsbLink::identify(int timeout_ms) {
+  // Asked again every kRetryMs: a board may miss a query that comes right after the open
+  // raised DTR (MetaWear-SDK-Python waits 100 ms before its one query). A second reply that
+  // comes late is skipped by the deframer as bytes outside frames.
   static const uint8_t kQuery[] = {'?', '\n'};
-  writeAll(kQuery, sizeof kQuery);
+  constexpr int64_t kRetryMs = 250;
   const int64_t deadline = monotonicMs() + timeout_ms;
+  int64_t next_query = 0;
   std::string rx, last_line;
   for (int64_t now = monotonicMs(); now < deadline; now = monotonicMs()) {
-    const size_t n = readSome(static_cast<int>(deadline - now));
+    if (now >= next_query) {
+      writeAll(kQuery, sizeof kQuery);
+      next_query = now + kRetryMs;
+    }
+    const size_t n = readSome(static_cast<int>(std::min(deadline, next_query) - now));
     rx.append(reinterpret_cast<const char*>(rx_), n);
     size_t end = 0;
     MwUsbIdentity id;
