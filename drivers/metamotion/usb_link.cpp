@@ -123,9 +123,8 @@ std::string resolveTty(const std::string& device) {
     }
     return b.tty;
   }
-  throw LinkError(LinkFault::kNotFound,
-                  "USB: no MetaMotion S with serial " + want + " (" + describeSightings(boards) +
-                      ")");
+  throw LinkError(LinkFault::kNotFound, "USB: no MetaMotion S with serial " + want + " (" +
+                                            describeSightings(boards) + ")");
 }
 
 int openTty(const std::string& path) {
@@ -143,7 +142,8 @@ int openTty(const std::string& path) {
                         "1915:d978, see docs/hardware.md)");
   }
   if (e == EBUSY) {
-    throw LinkError(LinkFault::kRefused, "USB: " + path + " is busy (opened exclusively by "
+    throw LinkError(LinkFault::kRefused, "USB: " + path +
+                                             " is busy (opened exclusively by "
                                              "another process: ModemManager, a second trocard?)");
   }
   throw LinkError(LinkFault::kNoService, "USB: cannot open " + path + ": " + errnoText(e));
@@ -252,8 +252,7 @@ void UsbLink::identify(int timeout_ms) {
     size_t end = 0;
     MwUsbIdentity id;
     if (findIdentityLine(rx, &end, &last_line, &id)) {
-      info_ = LinkDeviceInfo{id.manufacturer, id.model_number, id.hardware, id.firmware,
-                             id.serial};
+      info_ = LinkDeviceInfo{id.manufacturer, id.model_number, id.hardware, id.firmware, id.serial};
       // What followed the line is already the board's traffic.
       enqueue(reinterpret_cast<const uint8_t*>(rx.data()) + end, rx.size() - end, monotonicNs());
       return;
@@ -261,8 +260,8 @@ void UsbLink::identify(int timeout_ms) {
     if (rx.size() > 4096) rx.erase(0, rx.size() - 256);  // a board streaming, no line yet
   }
   if (!last_line.empty()) {
-    throw LinkError(LinkFault::kProtocol, "USB: " + path_ + " answered \"?\" with \"" +
-                                              last_line + "\", not a MetaWear identity "
+    throw LinkError(LinkFault::kProtocol, "USB: " + path_ + " answered \"?\" with \"" + last_line +
+                                              "\", not a MetaWear identity "
                                               "(not a MetaMotion S?)");
   }
   throw LinkError(LinkFault::kTimeout, "USB: no reply to \"?\" from " + path_ + " within " +
@@ -377,8 +376,7 @@ std::vector<UsbBoardSighting> listUsbBoards() {
       if (libusb_get_device_descriptor(list[i], &desc) != 0) continue;
       if (desc.idVendor != kVendorId || desc.idProduct != kProductId) continue;
       const std::string sysname = usbSysName(list[i]);
-      boards.push_back(UsbBoardSighting{usbSerial(list[i], desc, sysname),
-                                        ttyOfUsbDevice(sysname),
+      boards.push_back(UsbBoardSighting{usbSerial(list[i], desc, sysname), ttyOfUsbDevice(sysname),
                                         libusb_get_bus_number(list[i]),
                                         libusb_get_device_address(list[i])});
     }

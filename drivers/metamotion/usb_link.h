@@ -12,6 +12,9 @@
 // everything else), the tty gives the same bytes with poll(), hang-up and permissions through
 // the dialout group, and a pty stands in for it in tests.
 // An unplug (read EOF / EIO / ENODEV, POLLHUP / POLLERR) makes read() throw LinkError(kLost).
+// Access: the port belongs to group dialout; a udev rule names it and keeps ModemManager off:
+//   SUBSYSTEM=="tty", ATTRS{idVendor}=="1915", ATTRS{idProduct}=="d978", GROUP="dialout",
+//     MODE="0660", ENV{ID_MM_DEVICE_IGNORE}="1", SYMLINK+="metamotion-%s{serial}"
 #include <memory>
 #include <string>
 #include <vector>

@@ -176,7 +176,8 @@ void PtyBoard::run() {
     pollfd fds[2] = {{wake_fd_, POLLIN, 0}, {master_, POLLIN, 0}};
     if (!out_.empty() && split == 0) fds[1].events |= POLLOUT;
     const int64_t wait = pollTimeoutNs(monotonicNs(), split);
-    const timespec ts{static_cast<time_t>(wait / 1'000'000'000), static_cast<long>(wait % 1'000'000'000)};
+    const timespec ts{static_cast<time_t>(wait / 1'000'000'000),
+                      static_cast<long>(wait % 1'000'000'000)};
     ppoll(fds, master_ >= 0 ? 2 : 1, &ts, nullptr);
     if (fds[0].revents & POLLIN) {
       uint64_t v = 0;
@@ -213,7 +214,8 @@ void PtyBoard::onBytes(const uint8_t* bytes, size_t n, int64_t now_ns) {
       peripheral_->command(payload, size, now_ns);
       update([](PtyBoardCounters& c) { ++c.commands; });
     });
-    if (deframer_.counters().malformed != malformed) update([](PtyBoardCounters& c) { ++c.malformed; });
+    if (deframer_.counters().malformed != malformed)
+      update([](PtyBoardCounters& c) { ++c.malformed; });
   }
 }
 

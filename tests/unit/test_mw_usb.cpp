@@ -7,11 +7,11 @@
 #include <unistd.h>
 
 #include <climits>
-#include <functional>
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <future>
 #include <mutex>
 #include <random>
@@ -327,8 +327,7 @@ TEST(UsbLink, WritesReachThePeripheralByteExact) {
   }
   sent.push_back({'?', '\n'});  // a command that looks like the identity query
   link->write(sent.back().data(), 2);
-  ASSERT_TRUE(rig.board.waitFor([&](const PtyBoardCounters& c) { return c.commands >= 21; },
-                                2000));
+  ASSERT_TRUE(rig.board.waitFor([&](const PtyBoardCounters& c) { return c.commands >= 21; }, 2000));
   EXPECT_EQ(rig.peripheral->commands(), sent);
   EXPECT_EQ(rig.board.counters().identify_requests, 1u);
   EXPECT_EQ(rig.board.counters().malformed, 0u);
@@ -376,8 +375,8 @@ TEST(UsbLink, SurvivesGarbageAndFramesSplitAcrossWrites) {
 TEST(UsbLink, IdentifiesWhileTheBoardIsStillStreaming) {
   Rig rig;
   rig.peripheral->stream(1'000'000, 100'000);  // left running by an earlier session
-  ASSERT_TRUE(rig.board.waitFor([](const PtyBoardCounters& c) { return c.packets_sent > 50; },
-                                2000));
+  ASSERT_TRUE(
+      rig.board.waitFor([](const PtyBoardCounters& c) { return c.packets_sent > 50; }, 2000));
   auto link = rig.connect();
   EXPECT_EQ(link->deviceInfo().serial, "C84B00000001");
   LinkPacket p;
