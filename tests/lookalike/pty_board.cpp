@@ -6,6 +6,7 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <climits>
 #include <cstdlib>
@@ -150,7 +151,8 @@ void PtyBoard::handleRequest(Request r) {
 int64_t PtyBoard::pollTimeoutNs(int64_t now_ns, size_t split) const {
   constexpr int64_t kIdle = 20'000'000;
   if (master_ < 0) return kIdle;
-  if (!out_.empty() && split > 0) return 200'000;  // the pause between split writes
+  // The pause between split writes, or until the rate limit allows more.
+  if (!out_.empty() && (split > 0 || options_.bytes_per_s > 0)) return 200'000;
   const int64_t next = peripheral_->nextEventNs();
   if (next == INT64_MAX) return kIdle;
   return std::min(std::max<int64_t>(next - now_ns, 0), kIdle);
@@ -174,7 +176,7 @@ void PtyBoard::run() {
       continue;
     }
     pollfd fds[2] = {{wake_fd_, POLLIN, 0}, {master_, POLLIN, 0}};
-    if (!out_.empty() && split == 0) fds[1].events |= POLLOUT;
+    if (!out_.empty() && split == 0 && options_.bytes_per_s <= 0) fds[1].events |= POLLOUT;
     const int64_t wait = pollTimeoutNs(monotonicNs(), split);
     const timespec ts{static_cast<time_t>(wait / 1'000'000'000),
                       static_cast<long>(wait % 1'000'000'000)};
@@ -238,8 +240,18 @@ void PtyBoard::flush() {
     std::lock_guard<std::mutex> lock(mutex_);
     if (split_ > 0) chunk = std::min(chunk, split_);
   }
+  if (options_.bytes_per_s > 0) {
+    constexpr double kBurst = 64;  // one USB full-speed bulk packet
+    const int64_t now = monotonicNs();
+    if (credit_at_ns_ == 0) credit_at_ns_ = now;
+    credit_ = std::min(kBurst, credit_ + double(now - credit_at_ns_) * 1e-9 * options_.bytes_per_s);
+    credit_at_ns_ = now;
+    chunk = std::min(chunk, static_cast<size_t>(credit_));
+    if (chunk == 0) return;
+  }
   const ssize_t w = ::write(master_, out_.data(), chunk);
   if (w <= 0) return;  // full (the host is not reading): try again after the next poll
+  credit_ -= double(w);
   out_.erase(out_.begin(), out_.begin() + w);
   update([&](PtyBoardCounters& c) { c.bytes_written += static_cast<uint64_t>(w); });
 }

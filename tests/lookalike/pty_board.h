@@ -26,6 +26,9 @@ struct PtyBoardOptions {
   std::string hardware = "0.1";
   /// "" : "MbientLab MetaMotionS <model> <hardware> <firmware> <MAC without colons>".
   std::string identity_line;
+  /// Bytes per second the board sends at most (0: as fast as the pty takes them). 100 000 is
+  /// 1 000 000 baud 8N1; a real CDC ACM port is not held to its nominal baud.
+  double bytes_per_s = 0;
 };
 
 struct PtyBoardCounters {
@@ -88,6 +91,8 @@ class PtyBoard {
   std::vector<MwPacket> due_;
   UsbDeframer deframer_;
   uint8_t last_plain_ = 0;  ///< last byte seen between frames, for "?\n"
+  double credit_ = 0;       ///< bytes the rate limit allows now
+  int64_t credit_at_ns_ = 0;
 
   mutable std::mutex mutex_;
   mutable std::condition_variable changed_;

@@ -385,7 +385,9 @@ TEST(UsbLink, IdentifiesWhileTheBoardIsStillStreaming) {
 }
 
 TEST(UsbLink, ThousandPacketsPerSecondForTwoSecondsNoneLost) {
-  Rig rig;
+  PtyBoardOptions one_mbaud;
+  one_mbaud.bytes_per_s = 100'000;  // 1 000 000 baud 8N1
+  Rig rig(one_mbaud);
   auto link = rig.connect();
   constexpr uint32_t kCount = 2000;
   rig.peripheral->stream(1'000'000, kCount);
@@ -403,6 +405,26 @@ TEST(UsbLink, ThousandPacketsPerSecondForTwoSecondsNoneLost) {
   EXPECT_EQ(next, kCount);
   EXPECT_EQ(rig.board.counters().packets_sent, kCount);
   EXPECT_LT(seconds, 3.0);
+}
+
+TEST(UsbLink, TheLookAlikeHoldsToOneMbaud) {
+  // What the rate test leans on: a burst leaves no faster than 100 000 bytes/s.
+  PtyBoardOptions one_mbaud;
+  one_mbaud.bytes_per_s = 100'000;
+  Rig rig(one_mbaud);
+  auto link = rig.connect();
+  size_t bytes = 0;
+  for (uint64_t i = 0; i < 500; ++i) {
+    rig.peripheral->queue(TestPeripheral::numbered(i));
+    bytes += TestPeripheral::numbered(i).size + 3u;
+  }
+  const int64_t t0 = monoNs();
+  LinkPacket p;
+  uint32_t got = 0;
+  while (got < 500 && link->read(&p, 1000)) ++got;
+  const double seconds = double(monoNs() - t0) * 1e-9;
+  EXPECT_EQ(got, 500u);
+  EXPECT_GE(seconds, double(bytes) / 100'000 * 0.9) << bytes << " bytes";
 }
 
 TEST(UsbLink, UnplugIsLostWithinAHundredMilliseconds) {
