@@ -445,7 +445,19 @@ void checkImus(const Field& at, const SourceConfig& s) {
     if (!l.calibration.empty()) {
       calibrated = readRigCalibration(l.calibration).imus.size();
     } else if (l.emulated() && l.emulator.sequence.empty()) {
-      calibrated = loadScenario(s.simulator.scenario, s.simulator.overrides).imu.boards.size();
+      const Scenario sc = loadScenario(s.simulator.scenario, s.simulator.overrides);
+      calibrated = sc.imu.boards.size();
+      // The emulated boards stream the world's samples as they are (the look-alike holds the
+      // latest sample at its own rate otherwise, shifting them by up to a world period).
+      for (size_t i = 0; i < l.imus.size(); ++i)
+        if (l.imus[i].transport == LiveImuConfig::Transport::kEmulator &&
+            std::abs(l.imus[i].stream.gyro_hz - sc.imu.rate_hz) > 1e-6)
+          at.fail("imus[" + std::to_string(i) + "].gyro_hz " + fmtMs(l.imus[i].stream.gyro_hz) +
+                  " differs from the emulated world's IMU rate " + fmtMs(sc.imu.rate_hz) +
+                  " Hz: add \"imu.rate_hz=" + fmtMs(l.imus[i].stream.gyro_hz) +
+                  "\" to source.simulator.overrides");
+    } else if (l.emulated()) {
+      calibrated = readCalibration(l.emulator.sequence + "/mav0/trocar.yaml").imus.size();
     }
   } catch (const std::exception& e) {
     at.fail(e.what());
@@ -459,10 +471,9 @@ void checkImus(const Field& at, const SourceConfig& s) {
     const LiveImuConfig& b = l.imus[i];
     const std::string where = "imus[" + std::to_string(i) + "]";
     if (!names.insert(b.name).second) at.fail(where + ".name: '" + b.name + "' is used twice");
-    if (b.transport == LiveImuConfig::Transport::kEmulator &&
-        (!l.emulated() || !l.emulator.sequence.empty()))
+    if (b.transport == LiveImuConfig::Transport::kEmulator && !l.emulated())
       at.fail(where + ".emulator: emulated boards live in the emulated camera's world "
-              "(emulator:... camera devices, no emulator.sequence)");
+              "(emulator:... camera devices)");
   }
 }
 

@@ -32,6 +32,8 @@ Daemon::Daemon(const DaemonConfig& c) : config_(c) {
   pool_ = std::make_unique<FramePool>(c.rings.frames, source_->width(), source_->height());
   frames_ = std::make_unique<FrameRing>(c.rings.frames);
   sensors_ = std::make_unique<SensorRing>(c.rings.imu);
+  for (int i = 0; i < source_->boards(); ++i)
+    board_rings_.push_back(std::make_unique<SensorRing>(c.rings.imu));
   keyframes_ = std::make_unique<KeyframeRing>(c.rings.keyframes);
   OdometryOptions o = c.odometry;
   o.variant = c.variant;
@@ -83,8 +85,14 @@ void Daemon::start() {
   keyframe_thread_ = std::thread([this] { keyframeLoop(); });
   matcher_thread_ = std::thread([this] { matcherLoop(); });
   if (igtl_) publisher_thread_ = std::thread([this] { publisherLoop(); });
-  SourceSinks s{pool_.get(), frames_.get(), sensors_.get(),
-                &doorbell_,  &hb_source_,   std::max(0, config_.threads.odometry_priority - 1)};
+  SourceSinks s;
+  s.pool = pool_.get();
+  s.frames = frames_.get();
+  s.sensors = sensors_.get();
+  for (size_t i = 0; i < board_rings_.size(); ++i) s.boards[i] = board_rings_[i].get();
+  s.doorbell = &doorbell_;
+  s.heartbeat_ns = &hb_source_;
+  s.priority = std::max(0, config_.threads.odometry_priority - 1);
   source_->start(s);
   spdlog::info("source: {}", source_->describe());
 }
@@ -152,6 +160,30 @@ void Daemon::publish(const OdometryEstimate& e) {
   last_status_.store(st, std::memory_order_relaxed);
 }
 
+void Daemon::drainSensors(SensorRing& ring) {
+  SensorMsg m;
+  while (ring.try_pop(m)) {
+    switch (m.kind) {
+      case SensorMsg::Kind::kImu:
+        odometry_->addImu(m.imu);
+        break;
+      case SensorMsg::Kind::kMag:
+        odometry_->addMag(m.mag);
+        break;
+      case SensorMsg::Kind::kIr:
+        odometry_->addIr(m.ir);
+        break;
+    }
+  }
+}
+
+bool Daemon::sensorsEmpty() const {
+  if (!sensors_->empty()) return false;
+  for (const auto& r : board_rings_)
+    if (!r->empty()) return false;
+  return true;
+}
+
 void Daemon::odometryLoop() {
   const ThreadConfig& tc = config_.threads;
   std::string why;
@@ -164,20 +196,8 @@ void Daemon::odometryLoop() {
     const uint32_t bell = doorbell_.value();
     hb_odometry_.store(monotonicNs(), std::memory_order_relaxed);
     // Samples first: a frame needs the gyro up to its stamp.
-    SensorMsg m;
-    while (sensors_->try_pop(m)) {
-      switch (m.kind) {
-        case SensorMsg::Kind::kImu:
-          odometry_->addImu(m.imu);
-          break;
-        case SensorMsg::Kind::kMag:
-          odometry_->addMag(m.mag);
-          break;
-        case SensorMsg::Kind::kIr:
-          odometry_->addIr(m.ir);
-          break;
-      }
-    }
+    drainSensors(*sensors_);
+    for (auto& r : board_rings_) drainSensors(*r);
     // The optimiser's latest corrected window (the windowed-optimisation issue applies it).
     if (corrections_.take()) corrections_seen_.fetch_add(1, std::memory_order_relaxed);
     if (!have) have = frames_->try_pop(idx);
@@ -211,7 +231,7 @@ void Daemon::odometryLoop() {
         continue;
       }
     }
-    if (stop_ && !have && frames_->empty() && sensors_->empty()) break;
+    if (stop_ && !have && frames_->empty() && sensorsEmpty()) break;
     // Sleep until a producer rings; briefly while a frame waits for its gyro samples.
     doorbell_.wait(bell, have ? 2'000'000 : kIdleWaitNs);
   }

@@ -103,6 +103,8 @@ class Daemon {
     int status;
   };
   void odometryLoop();
+  void drainSensors(SensorRing& ring);  ///< into the odometry, on its thread
+  bool sensorsEmpty() const;
   void keyframeLoop();
   void matcherLoop();
   void publisherLoop();
@@ -114,6 +116,7 @@ class Daemon {
   std::unique_ptr<FramePool> pool_;
   std::unique_ptr<FrameRing> frames_;
   std::unique_ptr<SensorRing> sensors_;
+  std::vector<std::unique_ptr<SensorRing>> board_rings_;  ///< one per live IMU board
   std::unique_ptr<KeyframeRing> keyframes_;
   CorrectionMailbox corrections_;
   KeyframeRecorder recorder_;

@@ -9,18 +9,32 @@
 #include "core/util/error.h"
 #include "daemon/realtime.h"
 #include "drivers/v4l2/emulator_feed.h"
+#include "drivers/metamotion/sim_board_feed.h"
 #include "drivers/v4l2/v4l2_emulator.h"
+#include "core/sim/clip.h"
 
 namespace trocar {
 namespace {
 
+bool emulatedBoards(const LiveSourceConfig& c) {
+  for (const LiveImuConfig& b : c.imus)
+    if (b.transport == LiveImuConfig::Transport::kEmulator) return true;
+  return false;
+}
+
+// The emulated camera films the simulator's clip (or a sequence); emulated boards feel the
+// same clip's motion (*world).
 std::unique_ptr<V4l2Emulator> buildEmulator(const LiveSourceConfig& c,
-                                            const SimulatorSourceConfig& w) {
+                                            const SimulatorSourceConfig& w,
+                                            std::shared_ptr<const SimSensorClip>* world) {
   std::shared_ptr<const EmulatorFeed> feed;
   if (c.emulator.sequence.empty()) {
-    feed = simulatorFeed({w.scenario, w.overrides, w.width, w.height, w.seed, w.clip_seconds});
+    SimClip clip = renderClip({w.scenario, w.overrides, w.width, w.height, w.seed, w.clip_seconds});
+    if (emulatedBoards(c)) *world = std::make_shared<SimSensorClip>(clip);
+    feed = simulatorFeed(std::move(clip), w.scenario);
   } else {
     feed = sequenceFeed(c.emulator.sequence);
+    if (emulatedBoards(c)) *world = SimSensorClip::fromSequence(c.emulator.sequence);
   }
   auto emu = std::make_unique<V4l2Emulator>(feed);
   const StereoCaptureConfig& k = c.camera.capture;
@@ -58,12 +72,21 @@ std::unique_ptr<V4l2Emulator> buildEmulator(const LiveSourceConfig& c,
 
 LiveSource::LiveSource(const LiveSourceConfig& c, const SimulatorSourceConfig& world) : config_(c) {
   V4l2Sys* sys = &kernelV4l2();
+  std::shared_ptr<const SimSensorClip> sensors;
   if (c.emulated()) {
-    emulator_ = buildEmulator(c, world);
+    emulator_ = buildEmulator(c, world, &sensors);
     calib_ = emulator_->feed().calibration();
+    // The emulated boards deliver the world's samples at their true time (plus the link's
+    // latency, which the de-jittered stamps keep as their least value: about zero).
+    for (ImuCalibration& i : calib_.imus) i.time_offset_ns = 0;
     sys = emulator_.get();
   }
   if (!c.calibration.empty()) calib_ = readRigCalibration(c.calibration);
+  if (c.imus.size() > calib_.imus.size())
+    throw InputError("source.live.imus: " + std::to_string(c.imus.size()) +
+                     " boards, the calibration has " + std::to_string(calib_.imus.size()) +
+                     " IMUs");
+  imus_ = std::make_unique<LiveImus>(c, sensors, emulator_.get());
   if (calib_.rig.cam0.width != width() || calib_.rig.cam0.height != height())
     throw InputError("source.live: the calibration's image size is " +
                      std::to_string(calib_.rig.cam0.width) + "x" +
@@ -83,6 +106,8 @@ std::string LiveSource::describe() const {
                   fmt::format("{:g}", k.fps) + " Hz";
   if (emulator_) s += "; emulated, filming " + emulator_->feed().describe();
   if (!hasImu()) s += "; no IMU boards: vision only";
+  for (const LiveImuConfig& b : config_.imus)
+    s += fmt::format("; {} {} {}", b.name, toString(b.transport), b.address);
   return s;
 }
 
@@ -91,10 +116,16 @@ bool LiveSource::groundTruth(int64_t t_ns, SE3d* T_w_c) const {
 }
 
 std::string LiveSource::health() const {
-  std::lock_guard<std::mutex> lk(health_mu_);
-  if (fault_message_.empty()) return {};
-  return fmt::format("camera: {} ({:.1f} s)", fault_message_,
-                     (monotonicNs() - fault_since_ns_) * 1e-9);
+  std::string s;
+  {
+    std::lock_guard<std::mutex> lk(health_mu_);
+    if (!fault_message_.empty())
+      s = fmt::format("camera: {} ({:.1f} s)", fault_message_,
+                      (monotonicNs() - fault_since_ns_) * 1e-9);
+  }
+  const std::string imus = imus_->health();
+  if (!imus.empty()) s += (s.empty() ? "" : "; ") + imus;
+  return s;
 }
 
 std::string LiveSource::summary() const {
@@ -109,17 +140,20 @@ std::string LiveSource::summary() const {
   if (!h.empty()) s += "  camera now     " + h + "\n";
   if (capture_->stampedAtDequeue())
     s += "  camera stamps  the driver's are not CLOCK_MONOTONIC: stamped at DQBUF\n";
+  s += imus_->summary();
   return s;
 }
 
 void LiveSource::start(const SourceSinks& sinks) {
   stop_ = false;
   thread_ = startSourceThread(sinks, [this](const SourceSinks& s) { run(s); });
+  imus_->start(sinks.boards.data(), sinks.doorbell, &counters_);
 }
 
 void LiveSource::stop() {
   stop_ = true;
   if (thread_.joinable()) thread_.join();
+  if (imus_) imus_->stop();
 }
 
 void LiveSource::fault(V4l2Fault f, const std::string& what, int64_t now) {

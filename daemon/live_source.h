@@ -6,8 +6,8 @@
 // with back-off (at most once per reopen_interval_ms) while the daemon stays up. Devices named
 // "emulator:..." are served by the in-process V4L2 emulator filming source.simulator's world
 // (or a recorded sequence), which also gives the summary its ground truth.
-// The IMU boards plug in beside the camera (source.live.imus, the IMU issue); without them the
-// odometry runs vision only.
+// The MetaMotion boards (source.live.imus, LiveImus) stream beside the camera, each on its own
+// thread into its own ring; without them the odometry runs vision only.
 #include <atomic>
 #include <memory>
 #include <mutex>
@@ -15,12 +15,14 @@
 #include <thread>
 
 #include "daemon/config.h"
+#include "daemon/live_imus.h"
 #include "daemon/source.h"
 #include "drivers/v4l2/stereo_capture.h"
 
 namespace trocar {
 
 class V4l2Emulator;
+class LiveImus;
 
 struct CameraCounters {
   std::atomic<uint64_t> attempts{0}, opens{0}, faults{0}, stalls{0};
@@ -37,6 +39,7 @@ class LiveSource : public Source {
   const SequenceCalibration& calibration() const override { return calib_; }
   bool hasIr() const override { return false; }
   bool hasImu() const override { return !config_.imus.empty(); }
+  int boards() const override { return static_cast<int>(config_.imus.size()); }
   int width() const override { return eyeWidth(config_.camera.capture); }
   int height() const override { return eyeHeight(config_.camera.capture); }
   void start(const SourceSinks& sinks) override;
@@ -51,6 +54,7 @@ class LiveSource : public Source {
 
   /// The emulator behind "emulator:..." devices (null for real ones): tests inject faults.
   V4l2Emulator* emulator() { return emulator_.get(); }
+  LiveImus* imus() { return imus_.get(); }
   const CaptureCounters& captureCounters() const { return capture_->counters(); }
   const CameraCounters& cameraCounters() const { return camera_; }
 
@@ -65,6 +69,7 @@ class LiveSource : public Source {
   SequenceCalibration calib_;
   std::unique_ptr<V4l2Emulator> emulator_;
   std::unique_ptr<StereoCapture> capture_;
+  std::unique_ptr<LiveImus> imus_;
   std::thread thread_;
   std::atomic<bool> stop_{false};
   CameraCounters camera_;

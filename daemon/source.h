@@ -9,6 +9,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <functional>
@@ -60,10 +61,15 @@ class Doorbell {
   std::atomic<uint32_t> seq_{0};
 };
 
+/// IMU boards with a producer thread (and so a sensor ring) of their own, at most.
+constexpr int kMaxBoards = 4;
+
 struct SourceSinks {
   FramePool* pool = nullptr;
   FrameRing* frames = nullptr;
   SensorRing* sensors = nullptr;
+  /// One ring per board of boards(), each filled by that board's thread.
+  std::array<SensorRing*, kMaxBoards> boards{};
   Doorbell* doorbell = nullptr;
   std::atomic<int64_t>* heartbeat_ns = nullptr;  ///< the source thread's, CLOCK_MONOTONIC
   /// SCHED_FIFO priority for the source's thread (capture is on the real-time path: a late
@@ -84,6 +90,9 @@ class Source {
   virtual bool hasIr() const = 0;
   /// IMU samples are part of the stream (false: vision only).
   virtual bool hasImu() const { return true; }
+  /// IMU boards that deliver on threads of their own, each into SourceSinks::boards[i] (live
+  /// MetaMotion boards); the others deliver into SourceSinks::sensors.
+  virtual int boards() const { return 0; }
   /// Frame size, for the pool.
   virtual int width() const = 0;
   virtual int height() const = 0;

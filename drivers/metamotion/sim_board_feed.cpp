@@ -2,10 +2,35 @@
 
 #include <algorithm>
 
+#include "core/io/euroc.h"
 #include "core/sim/clip.h"
 #include "core/sim/simulator.h"
 
 namespace trocar {
+
+void SimSensorClip::add(int b, int64_t t_true, const ImuSample* imu, const MagSample* mag) {
+  if (b < 0 || b >= boards() || t_true < tau0_ || t_true > tau0_ + cycle_) return;
+  BoardFeedSample s;
+  s.t_ns = t_true;
+  if (imu) {
+    s.kind = BoardFeedSample::Kind::kImu;
+    for (int i = 0; i < 3; ++i) {
+      s.gyro[i] = imu->gyro_i[i];
+      s.accel[i] = imu->accel_i[i];
+    }
+  } else {
+    s.kind = BoardFeedSample::Kind::kMag;
+    for (int i = 0; i < 3; ++i) s.mag[i] = mag->mag_i[i];
+  }
+  imu_[static_cast<size_t>(b)].push_back(s);
+}
+
+void SimSensorClip::sortSamples() {
+  for (auto& v : imu_)
+    std::stable_sort(v.begin(), v.end(), [](const BoardFeedSample& a, const BoardFeedSample& b) {
+      return a.t_ns < b.t_ns;
+    });
+}
 
 SimSensorClip::SimSensorClip(SimClip& clip) {
   tau0_ = clip.tau.front();
@@ -14,28 +39,46 @@ SimSensorClip::SimSensorClip(SimClip& clip) {
   for (const ImuCalibration& c : clip.calib.imus) bias_.push_back(c.intrinsics.b_g);
   SimEvent e;
   while (clip.sim->next(e)) {
-    if (e.kind != SimEvent::Kind::kImu && e.kind != SimEvent::Kind::kMag) continue;
-    const int b = e.kind == SimEvent::Kind::kImu ? e.imu.imu : e.mag.imu;
-    if (b < 0 || b >= boards()) continue;
-    BoardFeedSample s;
-    s.t_ns = e.t_ns - clip.calib.imus[static_cast<size_t>(b)].time_offset_ns;  // true time
-    if (s.t_ns < tau0_ || s.t_ns > tau0_ + cycle_) continue;
     if (e.kind == SimEvent::Kind::kImu) {
-      s.kind = BoardFeedSample::Kind::kImu;
-      for (int i = 0; i < 3; ++i) {
-        s.gyro[i] = e.imu.gyro_i[i];
-        s.accel[i] = e.imu.accel_i[i];
-      }
-    } else {
-      s.kind = BoardFeedSample::Kind::kMag;
-      for (int i = 0; i < 3; ++i) s.mag[i] = e.mag.mag_i[i];
+      add(e.imu.imu, e.t_ns - clip.calib.imus[static_cast<size_t>(e.imu.imu)].time_offset_ns,
+          &e.imu, nullptr);
+    } else if (e.kind == SimEvent::Kind::kMag) {
+      add(e.mag.imu, e.t_ns - clip.calib.imus[static_cast<size_t>(e.mag.imu)].time_offset_ns,
+          nullptr, &e.mag);
     }
-    imu_[static_cast<size_t>(b)].push_back(s);
   }
-  for (auto& v : imu_)
-    std::stable_sort(v.begin(), v.end(), [](const BoardFeedSample& a, const BoardFeedSample& b) {
-      return a.t_ns < b.t_ns;
-    });
+  sortSamples();
+}
+
+std::shared_ptr<SimSensorClip> SimSensorClip::fromSequence(const std::string& dir) {
+  std::shared_ptr<SimSensorClip> c(new SimSensorClip());
+  EurocReader reader(dir);
+  const SequenceCalibration& k = reader.calibration();
+  c->imu_.resize(k.imus.size());
+  c->bias_.resize(k.imus.size(), Eigen::Vector3d::Zero());
+  c->once_ = true;
+  std::vector<SequenceEvent> sensors;
+  int64_t first = -1, last = 0;
+  SequenceEvent e;
+  while (reader.next(&e)) {
+    if (e.kind == SequenceEvent::Kind::kFrame) {
+      if (first < 0) first = e.t_ns;
+      last = e.t_ns;
+    } else if (e.kind == SequenceEvent::Kind::kImu || e.kind == SequenceEvent::Kind::kMag) {
+      sensors.push_back(e);
+    }
+  }
+  c->tau0_ = first;
+  c->cycle_ = last - first;
+  for (const SequenceEvent& s : sensors) {
+    const int b = s.kind == SequenceEvent::Kind::kImu ? s.imu.imu : s.mag.imu;
+    if (b < 0 || b >= c->boards()) continue;
+    const int64_t t = s.t_ns - k.imus[static_cast<size_t>(b)].time_offset_ns;
+    c->add(b, t, s.kind == SequenceEvent::Kind::kImu ? &s.imu : nullptr,
+           s.kind == SequenceEvent::Kind::kMag ? &s.mag : nullptr);
+  }
+  c->sortSamples();
+  return c;
 }
 
 // One cycle starting at output time `base`: forwards, clip time tau is shown at
@@ -79,6 +122,10 @@ void SimSensorClip::between(int board, int64_t frame0_ns, int64_t t0, int64_t t1
   if (board < 0 || board >= boards() || cycle_ <= 0 || t1 <= t0) return;
   t0 = std::max(t0, frame0_ns);
   if (t1 <= t0) return;
+  if (once_) {
+    cycle(board, frame0_ns, true, t0, t1, out);
+    return;
+  }
   for (int64_t c = (t0 - frame0_ns) / cycle_; frame0_ns + c * cycle_ < t1; ++c)
     cycle(board, frame0_ns + c * cycle_, c % 2 == 0, t0, t1, out);
 }

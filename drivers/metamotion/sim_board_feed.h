@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "core/io/calibration.h"
@@ -21,6 +22,9 @@ class SimSensorClip {
   /// Takes every sensor sample of the clip's world within the clip's frames (it runs the clip's
   /// simulator's event stream to its end; the clip's frames and ground truth are unaffected).
   explicit SimSensorClip(SimClip& clip);
+  /// A recorded sequence's samples (our EuRoC layout), played once from its first frame, as the
+  /// emulated camera plays its frames. Throws InputError naming the file.
+  static std::shared_ptr<SimSensorClip> fromSequence(const std::string& dir);
   int boards() const { return static_cast<int>(imu_.size()); }
   /// Samples of `board` whose output time is in [t0, t1), when the clip's first frame is shown
   /// at frame0_ns and the clip's frames are period_ns apart.
@@ -32,7 +36,12 @@ class SimSensorClip {
   void cycle(int board, int64_t base, bool forward, int64_t t0, int64_t t1,
              std::vector<BoardFeedSample>* out) const;
 
+  SimSensorClip() = default;
+  void add(int board, int64_t t_true, const ImuSample* imu, const MagSample* mag);
+  void sortSamples();
+
   int64_t tau0_ = 0, cycle_ = 0;  ///< the clip's first frame's true time; its duration
+  bool once_ = false;             ///< a recording: played forwards once
   std::vector<std::vector<BoardFeedSample>> imu_;  ///< per board, by true time (t_ns = tau)
   std::vector<Eigen::Vector3d> bias_;              ///< per board, the gyro bias for reversal
 };

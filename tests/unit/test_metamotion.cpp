@@ -1,0 +1,236 @@
+// The board session and its thread (drivers/metamotion/metamotion_board.h) against the
+// in-process board look-alike: what reaches the odometry (every sample, decoded to the range's
+// resolution, with regular stamps) and how a board that drops out comes back.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <mutex>
+#include <vector>
+
+#include "core/rt/clock.h"
+#include "drivers/metamotion/board_emulator.h"
+#include "drivers/metamotion/emulated_link.h"
+#include "drivers/metamotion/metamotion_board.h"
+
+namespace trocar {
+namespace {
+
+constexpr int64_t kPeriod = 5'000'000;  // 200 Hz
+constexpr double kStep = 0.002;         // rad/s per index step on gyro x: the sample's index
+
+// A world whose gyro x counts the sample's index (mod 256), so each received sample says which
+// one it is and so its true time.
+class CountingFeed final : public BoardFeed {
+ public:
+  explicit CountingFeed(int64_t epoch) : epoch_(epoch) {}
+  void between(int64_t t0, int64_t t1, std::vector<BoardFeedSample>* out) override {
+    for (int64_t k = std::max<int64_t>(0, (t0 - epoch_ + kPeriod - 1) / kPeriod);
+         epoch_ + k * kPeriod < t1; ++k) {
+      BoardFeedSample s;
+      s.t_ns = epoch_ + k * kPeriod;
+      s.gyro[0] = static_cast<double>(k % 256) * kStep;
+      s.gyro[1] = -0.3;
+      s.gyro[2] = 0.05;
+      s.accel[2] = 9.81;
+      out->push_back(s);
+      if (k % 8 == 0) {  // 25 Hz
+        BoardFeedSample m;
+        m.kind = BoardFeedSample::Kind::kMag;
+        m.t_ns = s.t_ns;
+        m.mag[0] = 48.6;
+        m.mag[2] = -20.0;
+        out->push_back(m);
+      }
+    }
+  }
+  int64_t epoch() const { return epoch_; }
+
+ private:
+  int64_t epoch_;
+};
+
+struct Received {
+  int64_t stamp, arrival;
+  ImuSample s;
+};
+
+class CollectingSink final : public BoardSampleSink {
+ public:
+  void imu(const ImuSample& s, int64_t arrival) override {
+    std::lock_guard<std::mutex> lk(mu_);
+    imu_.push_back({s.t_ns, arrival, s});
+  }
+  void mag(const MagSample& s, int64_t) override {
+    std::lock_guard<std::mutex> lk(mu_);
+    mag_.push_back(s);
+  }
+  std::vector<Received> imu() const {
+    std::lock_guard<std::mutex> lk(mu_);
+    return imu_;
+  }
+  size_t mags() const {
+    std::lock_guard<std::mutex> lk(mu_);
+    return mag_.size();
+  }
+  MagSample lastMag() const {
+    std::lock_guard<std::mutex> lk(mu_);
+    return mag_.back();
+  }
+
+ private:
+  mutable std::mutex mu_;
+  std::vector<Received> imu_;
+  std::vector<MagSample> mag_;
+};
+
+struct Rig {
+  explicit Rig(DeliverySpec d = {}, EmulatedBoardSpec spec = {}) {
+    feed = std::make_shared<CountingFeed>(monotonicNs());
+    board = std::make_shared<EmulatedBoard>(
+        std::make_shared<MetaWearBoardEmulator>(spec, feed, d), "emulator:test");
+    MetaMotionBoardConfig c;
+    c.name = "imu0";
+    c.stream.gyro_range_dps = 1000;
+    c.stream.accel_range_g = 4;
+    auto b = board;
+    session = std::make_unique<MetaMotionBoard>(c, [b] { return b->connect(); });
+  }
+  std::shared_ptr<CountingFeed> feed;
+  std::shared_ptr<EmulatedBoard> board;
+  std::unique_ptr<MetaMotionBoard> session;
+  CollectingSink sink;
+};
+
+void waitFor(const std::function<bool()>& done, double seconds) {
+  const int64_t until = monotonicNs() + static_cast<int64_t>(seconds * 1e9);
+  while (!done() && monotonicNs() < until) sleepUntil(monotonicNs() + 10'000'000);
+}
+
+// True time of a received sample: its index mod 256 from the value, the rest from its stamp.
+int64_t trueTime(const Received& r, int64_t epoch) {
+  const int64_t mod = std::llround(r.s.gyro_i.x() / kStep);
+  const int64_t approx = (r.stamp - epoch) / kPeriod;
+  int64_t k = approx - ((approx - mod) % 256 + 256) % 256;
+  if (approx - k > 128) k += 256;
+  return epoch + k * kPeriod;
+}
+
+double p99(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[static_cast<size_t>(0.99 * static_cast<double>(v.size() - 1))];
+}
+
+TEST(MetaMotionBoard, DeliversEverySampleDecodedWithRegularStamps) {
+  DeliverySpec d;
+  d.stall_per_s = 1.0;  // 50-100 ms stalls
+  Rig rig(d);
+  rig.session->start(&rig.sink);
+  waitFor([&] { return rig.session->streaming(); }, 3.0);
+  ASSERT_TRUE(rig.session->streaming()) << rig.session->health();
+  const int64_t t_stream = monotonicNs();
+  sleepUntil(t_stream + 4'000'000'000);
+  rig.session->stop();
+  const std::vector<Received> got = rig.sink.imu();
+  ASSERT_GT(got.size(), 600u);
+  // Every sample from the first received to the last, in order, once: none lost.
+  const int64_t epoch = rig.feed->epoch();
+  std::vector<double> err, raw;
+  int64_t prev_true = trueTime(got.front(), epoch) - kPeriod, prev_stamp = INT64_MIN;
+  size_t missing = 0;
+  for (const Received& r : got) {
+    const int64_t t = trueTime(r, epoch);
+    missing += static_cast<size_t>((t - prev_true) / kPeriod - 1);
+    prev_true = t;
+    EXPECT_GT(r.stamp, prev_stamp);
+    prev_stamp = r.stamp;
+    // Decoded to the range's resolution (1000 °/s: 32.8 LSB per °/s; ±4 g: 8192 LSB per g).
+    const double lsb = M_PI / 180 / 32.8;
+    EXPECT_NEAR(r.s.gyro_i.y(), -0.3, lsb);
+    EXPECT_NEAR(r.s.gyro_i.z(), 0.05, lsb);
+    if (r.s.accel_i.z() != 0) {
+      EXPECT_NEAR(r.s.accel_i.z(), 9.81, 9.80665 / 8192);
+    }
+    if (r.arrival - t_stream > 1'000'000'000) {  // locked
+      err.push_back(static_cast<double>(r.stamp - t) * 1e-6);
+      raw.push_back(static_cast<double>(r.arrival - t) * 1e-6);
+    }
+  }
+  EXPECT_EQ(missing, 0u);
+  EXPECT_EQ(rig.session->counters().lost.load(), 0u);
+  const auto centred = [](std::vector<double> v) {
+    std::vector<double> c = v;
+    std::nth_element(c.begin(), c.begin() + static_cast<long>(c.size() / 2), c.end());
+    const double m = c[c.size() / 2];
+    for (double& x : v) x = std::abs(x - m);
+    return v;
+  };
+  const double after = p99(centred(err)), before = p99(centred(raw));
+  std::printf("stamp error about the median, p99: %.2f ms arriving, %.2f ms de-jittered\n",
+              before, after);
+  EXPECT_LE(after, 1.0);
+  EXPECT_GT(before, 5.0);
+  EXPECT_GT(rig.sink.mags(), 60u);
+  EXPECT_NEAR(rig.sink.lastMag().mag_i.x(), 48.6, 1.0 / 16);
+}
+
+TEST(MetaMotionBoard, ADroppedConnectionStreamsAgainWithinThreeSeconds) {
+  Rig rig;
+  rig.session->start(&rig.sink);
+  waitFor([&] { return rig.session->streaming(); }, 3.0);
+  ASSERT_TRUE(rig.session->streaming());
+  sleepUntil(monotonicNs() + 500'000'000);
+  rig.board->dropConnection();
+  const int64_t t_drop = monotonicNs();
+  waitFor([&] { return !rig.session->streaming(); }, 1.0);
+  EXPECT_NE(rig.session->health().find("imu0: disconnected"), std::string::npos)
+      << rig.session->health();
+  waitFor([&] { return rig.session->streaming(); }, 5.0);
+  const double back_s = (monotonicNs() - t_drop) * 1e-9;
+  EXPECT_TRUE(rig.session->streaming());
+  EXPECT_LT(back_s, 3.0);
+  const size_t n = rig.sink.imu().size();
+  sleepUntil(monotonicNs() + 500'000'000);
+  EXPECT_GT(rig.sink.imu().size(), n + 80);
+  rig.session->stop();
+  const BoardCounters& c = rig.session->counters();
+  EXPECT_EQ(c.faults.load(), 1u);
+  EXPECT_EQ(c.connects.load(), 2u);
+  EXPECT_GT(c.reconnect_ms.load(), 0);
+  EXPECT_LT(c.reconnect_ms.load(), 3000);
+  EXPECT_NE(rig.session->summary().find("connected 2x"), std::string::npos)
+      << rig.session->summary();
+}
+
+TEST(MetaMotionBoard, OutOfRangeIsReportedAndRecoveredWithinThreeSecondsOfItsReturn) {
+  Rig rig;
+  rig.session->start(&rig.sink);
+  waitFor([&] { return rig.session->streaming(); }, 3.0);
+  rig.board->setInRange(false);
+  sleepUntil(monotonicNs() + 2'500'000'000);
+  const std::string h = rig.session->health();
+  EXPECT_NE(h.find("not found"), std::string::npos) << h;
+  EXPECT_FALSE(rig.session->streaming());
+  rig.board->setInRange(true);
+  const int64_t t_back = monotonicNs();
+  waitFor([&] { return rig.session->streaming(); }, 5.0);
+  EXPECT_TRUE(rig.session->streaming());
+  EXPECT_LT((monotonicNs() - t_back) * 1e-9, 3.0);
+  rig.session->stop();
+  EXPECT_GT(rig.session->counters().down_ns.load(), 2'000'000'000);
+}
+
+TEST(MetaMotionBoard, ABoardWithoutTheConfiguredSensorSaysWhich) {
+  EmulatedBoardSpec spec;
+  spec.has_mag = false;
+  Rig rig({}, spec);
+  rig.session->start(&rig.sink);
+  waitFor([&] { return rig.session->health().find("magnetometer") != std::string::npos; }, 3.0);
+  EXPECT_NE(rig.session->health().find("no magnetometer"), std::string::npos)
+      << rig.session->health();
+  rig.session->stop();
+  EXPECT_TRUE(rig.sink.imu().empty());
+}
+
+}  // namespace
+}  // namespace trocar
