@@ -1,6 +1,8 @@
 #include "drivers/metamotion/ble_link.h"
 
 #include <poll.h>
+#include <sdbus-c++/sdbus-c++.h>
+#include <spdlog/spdlog.h>
 #include <sys/eventfd.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -18,7 +20,6 @@
 #include <map>
 #include <mutex>
 #include <optional>
-#include <sdbus-c++/sdbus-c++.h>
 
 namespace trocar {
 namespace {
@@ -89,27 +90,33 @@ T prop(const Props& p, const char* name, T fallback = {}) {
 }
 
 bool isTimeout(const std::string& name) {
-  return name == "org.freedesktop.DBus.Error.Timeout" || name == "org.freedesktop.DBus.Error.NoReply" ||
+  return name == "org.freedesktop.DBus.Error.Timeout" ||
+         name == "org.freedesktop.DBus.Error.NoReply" ||
          name == "org.freedesktop.DBus.Error.TimedOut";
 }
 
 // The D-Bus-level faults every call can meet, as the LinkError naming what to do.
 LinkError fromDbus(const sdbus::Error& e, const std::string& doing) {
   const std::string& n = e.getName();
-  if (n == "org.freedesktop.DBus.Error.ServiceUnknown" || n == "org.freedesktop.DBus.Error.NameHasNoOwner") {
-    return LinkError(LinkFault::kNoService, "BlueZ is not running (nothing owns org.bluez on the system bus): "
-                                            "systemctl start bluetooth");
+  if (n == "org.freedesktop.DBus.Error.ServiceUnknown" ||
+      n == "org.freedesktop.DBus.Error.NameHasNoOwner") {
+    return LinkError(LinkFault::kNoService,
+                     "BlueZ is not running (nothing owns org.bluez on the system bus): "
+                     "systemctl start bluetooth");
   }
   if (n == "org.freedesktop.DBus.Error.AccessDenied") {
-    return LinkError(LinkFault::kPermission,
-                     "D-Bus policy refuses us access to BlueZ (" + doing + "): add this user to the bluetooth "
-                     "group (usermod -aG bluetooth $USER) or allow it in /etc/dbus-1/system.d/bluetooth.conf");
+    return LinkError(LinkFault::kPermission, "D-Bus policy refuses us access to BlueZ (" + doing +
+                                                 "): add this user to the bluetooth "
+                                                 "group (usermod -aG bluetooth $USER) or allow it "
+                                                 "in /etc/dbus-1/system.d/bluetooth.conf");
   }
   if (isTimeout(n)) {
-    return LinkError(LinkFault::kTimeout, "BlueZ did not answer " + doing +
-                                              " in time: check bluetoothd (journalctl -u bluetooth)");
+    return LinkError(
+        LinkFault::kTimeout,
+        "BlueZ did not answer " + doing + " in time: check bluetoothd (journalctl -u bluetooth)");
   }
-  return LinkError(LinkFault::kRefused, "BlueZ refused " + doing + ": " + oneLine(e.getMessage()) + " (" + n + ")");
+  return LinkError(LinkFault::kRefused,
+                   "BlueZ refused " + doing + ": " + oneLine(e.getMessage()) + " (" + n + ")");
 }
 
 /// What the link hears from the bus thread: notifications of its characteristic, the device
@@ -139,6 +146,11 @@ class BluezClient {
     std::lock_guard lock(m_);
     sink_ = sink;
   }
+  /// Runs fn under the lock the bus thread holds while it calls the sink.
+  void withSinkLocked(const std::function<void()>& fn) {
+    std::lock_guard lock(m_);
+    fn();
+  }
 
  private:
   void loadObjects();
@@ -160,17 +172,20 @@ BluezClient::BluezClient() {
   try {
     conn_ = sdbus::createSystemBusConnection();
   } catch (const sdbus::Error& e) {
-    throw LinkError(LinkFault::kNoService, "cannot reach the system D-Bus (" + oneLine(e.getMessage()) +
+    throw LinkError(LinkFault::kNoService, "cannot reach the system D-Bus (" +
+                                               oneLine(e.getMessage()) +
                                                "): is dbus running? (systemctl status dbus)");
   }
   const std::string from = "type='signal',sender='org.bluez',";
   matches_.push_back(conn_->addMatch(
       from + "interface='org.freedesktop.DBus.Properties',member='PropertiesChanged'",
       [this](sdbus::Message& m) { onPropertiesChanged(m); }));
-  matches_.push_back(conn_->addMatch(from + "interface='" + kObjectManager + "',member='InterfacesAdded'",
-                                     [this](sdbus::Message& m) { onInterfacesAdded(m); }));
-  matches_.push_back(conn_->addMatch(from + "interface='" + kObjectManager + "',member='InterfacesRemoved'",
-                                     [this](sdbus::Message& m) { onInterfacesRemoved(m); }));
+  matches_.push_back(
+      conn_->addMatch(from + "interface='" + kObjectManager + "',member='InterfacesAdded'",
+                      [this](sdbus::Message& m) { onInterfacesAdded(m); }));
+  matches_.push_back(
+      conn_->addMatch(from + "interface='" + kObjectManager + "',member='InterfacesRemoved'",
+                      [this](sdbus::Message& m) { onInterfacesRemoved(m); }));
   conn_->enterEventLoopAsync();
   loadObjects();
 }
@@ -189,31 +204,36 @@ BluezClient::~BluezClient() {
 void BluezClient::loadObjects() {
   std::optional<sdbus::Error> error;
   bool done = false;
-  auto pending = proxy("/").callMethodAsync("GetManagedObjects").onInterface(kObjectManager)
-      .withTimeout(kQueryTimeout)
-      .uponReplyInvoke([this, &error, &done](const sdbus::Error* e, const Objects& objects) {
-        std::lock_guard lock(m_);
-        if (e) {
-          error = *e;
-        } else {
-          objects_ = objects;
-        }
-        done = true;
-        cv_.notify_all();
-      });
+  auto pending =
+      proxy("/")
+          .callMethodAsync("GetManagedObjects")
+          .onInterface(kObjectManager)
+          .withTimeout(kQueryTimeout)
+          .uponReplyInvoke([this, &error, &done](const sdbus::Error* e, const Objects& objects) {
+            std::lock_guard lock(m_);
+            if (e) {
+              error = *e;
+            } else {
+              objects_ = objects;
+            }
+            done = true;
+            cv_.notify_all();
+          });
   std::unique_lock lock(m_);
   if (!cv_.wait_for(lock, kQueryTimeout + std::chrono::seconds(1), [&] { return done; })) {
     lock.unlock();
     pending.cancel();
-    throw LinkError(LinkFault::kTimeout, "BlueZ did not list its objects in time: check bluetoothd "
-                                         "(journalctl -u bluetooth)");
+    throw LinkError(LinkFault::kTimeout,
+                    "BlueZ did not list its objects in time: check bluetoothd "
+                    "(journalctl -u bluetooth)");
   }
   if (error) throw fromDbus(*error, "listing its objects");
 }
 
 bool BluezClient::waitFor(const std::function<bool(const Objects&)>& pred, int timeout_ms) {
   std::unique_lock lock(m_);
-  return cv_.wait_for(lock, std::chrono::milliseconds(std::max(timeout_ms, 0)), [&] { return pred(objects_); });
+  return cv_.wait_for(lock, std::chrono::milliseconds(std::max(timeout_ms, 0)),
+                      [&] { return pred(objects_); });
 }
 
 sdbus::IProxy& BluezClient::proxy(const std::string& path) {
@@ -238,7 +258,8 @@ void BluezClient::onPropertiesChanged(sdbus::Message& msg) {
       changed.erase(v);  // not cached: the queue holds it
     }
   }
-  if (sink_ && iface == kDeviceIf && path == sink_->device_path && !prop<bool>(changed, "Connected", true)) {
+  if (sink_ && iface == kDeviceIf && path == sink_->device_path &&
+      !prop<bool>(changed, "Connected", true)) {
     sink_->onDisconnected();
   }
   auto& props = objects_[sdbus::ObjectPath(path)][iface];
@@ -279,9 +300,10 @@ std::string pickAdapter(const Objects& objects, const std::string& wanted, bool 
     const Props* a = findIface(ifaces, kAdapterIf);
     if (!a || (!wanted.empty() && leaf(path) != wanted)) continue;
     if (need_power && !prop<bool>(*a, "Powered")) {
-      throw LinkError(LinkFault::kAdapterOff, "Bluetooth adapter " + leaf(path) +
-                                                  " is powered off: power it on: bluetoothctl power on "
-                                                  "(and rfkill unblock bluetooth if it is blocked)");
+      throw LinkError(LinkFault::kAdapterOff,
+                      "Bluetooth adapter " + leaf(path) +
+                          " is powered off: power it on: bluetoothctl power on "
+                          "(and rfkill unblock bluetooth if it is blocked)");
     }
     return path;
   }
@@ -289,23 +311,27 @@ std::string pickAdapter(const Objects& objects, const std::string& wanted, bool 
     throw LinkError(LinkFault::kNoAdapter, "BlueZ has no Bluetooth adapter " + wanted +
                                                ": check the adapter name with bluetoothctl list");
   }
-  throw LinkError(LinkFault::kNoAdapter, "BlueZ has no Bluetooth adapter: plug one in and check it "
-                                         "with bluetoothctl list");
+  throw LinkError(LinkFault::kNoAdapter,
+                  "BlueZ has no Bluetooth adapter: plug one in and check it "
+                  "with bluetoothctl list");
 }
 
 bool isUnder(const std::string& path, const std::string& parent) {
-  return path.size() > parent.size() && path.compare(0, parent.size(), parent) == 0 && path[parent.size()] == '/';
+  return path.size() > parent.size() && path.compare(0, parent.size(), parent) == 0 &&
+         path[parent.size()] == '/';
 }
 
 bool isMetaWear(const Props& dev) {
   const auto uuids = prop<std::vector<std::string>>(dev, "UUIDs");
   const std::string name = prop<std::string>(dev, "Name");
-  return std::any_of(uuids.begin(), uuids.end(), [](const std::string& u) { return lower(u) == kMwService; }) ||
+  return std::any_of(uuids.begin(), uuids.end(),
+                     [](const std::string& u) { return lower(u) == kMwService; }) ||
          name == "MetaWear" || name.rfind("MetaMotion", 0) == 0;
 }
 
 /// The device object BlueZ has for options.address (a MAC or a name), "" if none yet.
-std::string matchDevice(const Objects& objects, const std::string& adapter, const std::string& address) {
+std::string matchDevice(const Objects& objects, const std::string& adapter,
+                        const std::string& address) {
   if (isMac(address)) {
     std::string path = adapter + "/dev_" + upper(address);
     std::replace(path.begin() + static_cast<long>(adapter.size()), path.end(), ':', '_');
@@ -317,7 +343,8 @@ std::string matchDevice(const Objects& objects, const std::string& adapter, cons
   for (const auto& [path, ifaces] : objects) {
     const Props* d = findIface(ifaces, kDeviceIf);
     if (!d || !isUnder(path, adapter)) continue;
-    if (prop<std::string>(*d, "Name") != address && prop<std::string>(*d, "Alias") != address) continue;
+    if (prop<std::string>(*d, "Name") != address && prop<std::string>(*d, "Alias") != address)
+      continue;
     const auto rssi = prop<int16_t>(*d, "RSSI", INT16_MIN + 1);  // the strongest advertiser wins
     if (rssi > best_rssi) {
       best = path;
@@ -333,20 +360,26 @@ class Discovery {
   Discovery(BluezClient& bus, const std::string& adapter) : bus_(bus), adapter_(adapter) {
     try {
       auto& a = bus_.proxy(adapter_);
-      a.callMethod("SetDiscoveryFilter").onInterface(kAdapterIf).withTimeout(kQueryTimeout)
+      a.callMethod("SetDiscoveryFilter")
+          .onInterface(kAdapterIf)
+          .withTimeout(kQueryTimeout)
           .withArguments(Props{{"Transport", sdbus::Variant(std::string("le"))}});
       a.callMethod("StartDiscovery").onInterface(kAdapterIf).withTimeout(kQueryTimeout);
     } catch (const sdbus::Error& e) {
       if (e.getName() == "org.bluez.Error.NotReady") {
-        throw LinkError(LinkFault::kAdapterOff, "Bluetooth adapter " + leaf(adapter_) +
-                                                    " is not ready to scan: power it on: bluetoothctl power on");
+        throw LinkError(LinkFault::kAdapterOff,
+                        "Bluetooth adapter " + leaf(adapter_) +
+                            " is not ready to scan: power it on: bluetoothctl power on");
       }
       if (e.getName() != "org.bluez.Error.InProgress") throw fromDbus(e, "starting LE discovery");
     }
   }
   ~Discovery() {
     try {
-      bus_.proxy(adapter_).callMethod("StopDiscovery").onInterface(kAdapterIf).withTimeout(kTeardownTimeout);
+      bus_.proxy(adapter_)
+          .callMethod("StopDiscovery")
+          .onInterface(kAdapterIf)
+          .withTimeout(kTeardownTimeout);
     } catch (...) {  // best effort: BlueZ also ends our session when we leave the bus
     }
   }
@@ -359,18 +392,23 @@ class Discovery {
 };
 
 std::string findDevice(BluezClient& bus, const std::string& adapter, const BleLinkOptions& o) {
-  if (std::string known = matchDevice(bus.snapshot(), adapter, o.address); !known.empty()) return known;
+  if (std::string known = matchDevice(bus.snapshot(), adapter, o.address); !known.empty())
+    return known;
   std::string found;
   {
     Discovery scan(bus, adapter);
-    bus.waitFor([&](const Objects& objects) { return !(found = matchDevice(objects, adapter, o.address)).empty(); },
-                o.scan_timeout_ms);
+    bus.waitFor(
+        [&](const Objects& objects) {
+          return !(found = matchDevice(objects, adapter, o.address)).empty();
+        },
+        o.scan_timeout_ms);
   }
   if (found.empty()) {
     char secs[32];
     std::snprintf(secs, sizeof secs, "%.1f", o.scan_timeout_ms / 1000.0);
-    throw LinkError(LinkFault::kNotFound, "MetaWear board " + o.address + " not found on " + leaf(adapter) +
-                                              " after " + secs + " s of LE scanning: wake it (press its "
+    throw LinkError(LinkFault::kNotFound, "MetaWear board " + o.address + " not found on " +
+                                              leaf(adapter) + " after " + secs +
+                                              " s of LE scanning: wake it (press its "
                                               "button), bring it closer, or check the address");
   }
   return found;
@@ -404,15 +442,17 @@ GattPaths findGatt(const Objects& objects, const std::string& device) {
     if (!mw.empty() && service == mw && uuid == kMwCommand) g.command = path;
     if (!mw.empty() && service == mw && uuid == kMwNotify) {
       g.notify = path;
-      g.notify_acquirable = c->count("NotifyAcquired") > 0;  // BlueZ lists it where AcquireNotify works
+      g.notify_acquirable =
+          c->count("NotifyAcquired") > 0;  // BlueZ lists it where AcquireNotify works
     }
     if (!dis.empty() && service == dis) g.dis[uuid] = path;
   }
   if (g.command.empty() || g.notify.empty()) {
-    throw LinkError(LinkFault::kProtocol, leaf(device) + " has no MetaWear service (" + std::string(kMwService) +
-                                              " with its command and notify characteristics): not a "
-                                              "MetaWear board, or BlueZ's GATT cache is stale (bluetoothctl "
-                                              "remove the device and retry)");
+    throw LinkError(LinkFault::kProtocol,
+                    leaf(device) + " has no MetaWear service (" + std::string(kMwService) +
+                        " with its command and notify characteristics): not a "
+                        "MetaWear board, or BlueZ's GATT cache is stale (bluetoothctl "
+                        "remove the device and retry)");
   }
   return g;
 }
@@ -425,7 +465,8 @@ std::string macOf(const std::string& device_path) {
 
 class BleLink final : public MetaWearLink, private BusSink {
  public:
-  BleLink(std::unique_ptr<BluezClient> bus, std::string adapter, std::string device, BleLinkOptions o);
+  BleLink(std::unique_ptr<BluezClient> bus, std::string adapter, std::string device,
+          BleLinkOptions o);
   ~BleLink() override;
   void open();
   void write(const uint8_t* data, size_t size) override;
@@ -455,17 +496,23 @@ class BleLink final : public MetaWearLink, private BusSink {
   bool notifying_ = false;
   std::atomic<bool> lost_{false};
   std::mutex qm_;
-  std::array<LinkPacket, kQueueCapacity> queue_{};  ///< preallocated: the bus thread never allocates
+  std::array<LinkPacket, kQueueCapacity>
+      queue_{};  ///< preallocated: the bus thread never allocates
   size_t q_head_ = 0, q_size_ = 0;
-  uint64_t q_overflow_ = 0;
+  uint64_t q_overflow_ = 0, q_overflow_logged_ = 0;
   std::unique_ptr<BluezClient> bus_;  ///< last member: its event loop stops before the rest goes
 };
 
-BleLink::BleLink(std::unique_ptr<BluezClient> bus, std::string adapter, std::string device, BleLinkOptions o)
-    : opt_(std::move(o)), adapter_(std::move(adapter)), device_(std::move(device)), mac_(macOf(device_)),
+BleLink::BleLink(std::unique_ptr<BluezClient> bus, std::string adapter, std::string device,
+                 BleLinkOptions o)
+    : opt_(std::move(o)),
+      adapter_(std::move(adapter)),
+      device_(std::move(device)),
+      mac_(macOf(device_)),
       bus_(std::move(bus)) {
   event_fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
-  if (event_fd_ < 0) throw LinkError(LinkFault::kProtocol, std::string("eventfd: ") + std::strerror(errno));
+  if (event_fd_ < 0)
+    throw LinkError(LinkFault::kProtocol, std::string("eventfd: ") + std::strerror(errno));
   device_path = device_;
 }
 
@@ -480,18 +527,20 @@ void BleLink::open() {
 void BleLink::connectDevice() {
   bus_->setSink(this);
   try {
-    bus_->proxy(device_).callMethod("Connect").onInterface(kDeviceIf)
-        .withTimeout(std::chrono::milliseconds(opt_.connect_timeout_ms));
+    bus_->proxy(device_).callMethod("Connect").onInterface(kDeviceIf).withTimeout(
+        std::chrono::milliseconds(opt_.connect_timeout_ms));
   } catch (const sdbus::Error& e) {
     const std::string& n = e.getName();
     if (isTimeout(n)) {
-      throw LinkError(LinkFault::kTimeout, "connecting to " + mac_ + " timed out after " +
-                                               std::to_string(opt_.connect_timeout_ms) +
-                                               " ms: is the board in range and awake (press its button)?");
+      throw LinkError(LinkFault::kTimeout,
+                      "connecting to " + mac_ + " timed out after " +
+                          std::to_string(opt_.connect_timeout_ms) +
+                          " ms: is the board in range and awake (press its button)?");
     }
     if (n.rfind("org.bluez.Error.", 0) == 0 && n != "org.bluez.Error.AlreadyConnected") {
-      throw LinkError(LinkFault::kRefused, "BlueZ could not connect to " + mac_ + ": " + oneLine(e.getMessage()) +
-                                               " (" + n + "); retry, or reset the board (press its button)");
+      throw LinkError(LinkFault::kRefused, "BlueZ could not connect to " + mac_ + ": " +
+                                               oneLine(e.getMessage()) + " (" + n +
+                                               "); retry, or reset the board (press its button)");
     }
     if (n != "org.bluez.Error.AlreadyConnected") throw fromDbus(e, "connecting to " + mac_);
   }
@@ -503,12 +552,15 @@ void BleLink::connectDevice() {
       },
       opt_.connect_timeout_ms);
   if (lost_) {
-    throw LinkError(LinkFault::kRefused, mac_ + " dropped the connection while BlueZ resolved its services: "
-                                                "retry, or reset the board (press its button)");
+    throw LinkError(LinkFault::kRefused,
+                    mac_ +
+                        " dropped the connection while BlueZ resolved its services: "
+                        "retry, or reset the board (press its button)");
   }
   if (!resolved) {
-    throw LinkError(LinkFault::kTimeout, mac_ + " connected but BlueZ did not resolve its GATT services within " +
-                                             std::to_string(opt_.connect_timeout_ms) + " ms: retry");
+    throw LinkError(LinkFault::kTimeout,
+                    mac_ + " connected but BlueZ did not resolve its GATT services within " +
+                        std::to_string(opt_.connect_timeout_ms) + " ms: retry");
   }
 }
 
@@ -520,8 +572,12 @@ void BleLink::readDeviceInfo(const GattPaths& g) {
     if (it == g.dis.end()) return {};
     std::vector<uint8_t> v;
     try {
-      bus_->proxy(it->second).callMethod("ReadValue").onInterface(kCharIf).withTimeout(kQueryTimeout)
-          .withArguments(Props{}).storeResultsTo(v);
+      bus_->proxy(it->second)
+          .callMethod("ReadValue")
+          .onInterface(kCharIf)
+          .withTimeout(kQueryTimeout)
+          .withArguments(Props{})
+          .storeResultsTo(v);
     } catch (const sdbus::Error&) {  // a field the board does not give: left empty
       return {};
     }
@@ -537,22 +593,22 @@ void BleLink::readDeviceInfo(const GattPaths& g) {
 // AcquireNotify gives one socket packet per notification, past D-Bus; StartNotify sends each as
 // a PropertiesChanged signal, which BlueZ users report merging or dropping at rate.
 void BleLink::startNotifications(const GattPaths& g) {
-  {
-    std::lock_guard lock(qm_);
-    notify_path = g.notify;  // read by the bus thread under BluezClient's lock (setSink below)
-  }
-  bus_->setSink(this);
+  bus_->withSinkLocked([&] { notify_path = g.notify; });  // the bus thread reads it
   auto& ch = bus_->proxy(g.notify);
   if (opt_.prefer_acquire_notify && g.notify_acquirable) {
     try {
       sdbus::UnixFd fd;
       uint16_t mtu = 0;
-      ch.callMethod("AcquireNotify").onInterface(kCharIf).withTimeout(kQueryTimeout).withArguments(Props{})
+      ch.callMethod("AcquireNotify")
+          .onInterface(kCharIf)
+          .withTimeout(kQueryTimeout)
+          .withArguments(Props{})
           .storeResultsTo(fd, mtu);
       notify_fd_ = fd.release();
       return;
     } catch (const sdbus::Error& e) {
-      if (e.getName().rfind("org.bluez.Error.", 0) != 0) throw fromDbus(e, "acquiring notifications");
+      if (e.getName().rfind("org.bluez.Error.", 0) != 0)
+        throw fromDbus(e, "acquiring notifications");
     }  // NotPermitted (someone else holds it), NotSupported: StartNotify instead
   }
   try {
@@ -568,12 +624,18 @@ BleLink::~BleLink() {
   if (notify_fd_ >= 0) ::close(notify_fd_);  // BlueZ sees the HUP and stops notifying
   try {
     if (notifying_) {
-      bus_->proxy(notify_path).callMethod("StopNotify").onInterface(kCharIf).withTimeout(kTeardownTimeout);
+      bus_->proxy(notify_path)
+          .callMethod("StopNotify")
+          .onInterface(kCharIf)
+          .withTimeout(kTeardownTimeout);
     }
   } catch (...) {  // best effort: the board may be gone already
   }
   try {
-    bus_->proxy(device_).callMethod("Disconnect").onInterface(kDeviceIf).withTimeout(kTeardownTimeout);
+    bus_->proxy(device_)
+        .callMethod("Disconnect")
+        .onInterface(kDeviceIf)
+        .withTimeout(kTeardownTimeout);
   } catch (...) {
   }
   ::close(event_fd_);
@@ -608,6 +670,11 @@ void BleLink::onDisconnected() {
 
 bool BleLink::popQueued(LinkPacket* p) {
   std::lock_guard lock(qm_);
+  if (q_overflow_ != q_overflow_logged_) {
+    spdlog::warn("{}: {} notifications lost: read() fell {} behind", describe(),
+                 q_overflow_ - q_overflow_logged_, kQueueCapacity);
+    q_overflow_logged_ = q_overflow_;
+  }
   if (q_size_ == 0) return false;
   *p = queue_[q_head_];
   q_head_ = (q_head_ + 1) % queue_.size();
@@ -639,7 +706,8 @@ bool BleLink::read(LinkPacket* p, int timeout_ms) {
     pollfd fds[2] = {{event_fd_, POLLIN, 0}, {notify_fd_, POLLIN, 0}};
     const int64_t left_ms = (deadline - monoNs() + 999'999) / 1'000'000;
     if (timeout_ms >= 0 && left_ms <= 0) return false;
-    const int r = ::poll(fds, notify_fd_ >= 0 ? 2 : 1, timeout_ms < 0 ? -1 : static_cast<int>(left_ms));
+    const int r =
+        ::poll(fds, notify_fd_ >= 0 ? 2 : 1, timeout_ms < 0 ? -1 : static_cast<int>(left_ms));
     if (r < 0 && errno != EINTR) throw lost(std::string("poll: ") + std::strerror(errno));
     uint64_t n;
     (void)!::read(event_fd_, &n, sizeof n);
@@ -649,17 +717,23 @@ bool BleLink::read(LinkPacket* p, int timeout_ms) {
 void BleLink::write(const uint8_t* data, size_t size) {
   if (size == 0 || size > kMaxPacket) {
     throw LinkError(LinkFault::kProtocol, "a MetaWear command is 1.." + std::to_string(kMaxPacket) +
-                                              " bytes, not " + std::to_string(size) + ": a bug in the caller");
+                                              " bytes, not " + std::to_string(size) +
+                                              ": a bug in the caller");
   }
   if (lost_) throw lost("the board disconnected");
   try {
-    bus_->proxy(command_path_).callMethod("WriteValue").onInterface(kCharIf).withTimeout(kWriteTimeout)
-        .withArguments(std::vector<uint8_t>(data, data + size), Props{{"type", sdbus::Variant(std::string("command"))}});
+    bus_->proxy(command_path_)
+        .callMethod("WriteValue")
+        .onInterface(kCharIf)
+        .withTimeout(kWriteTimeout)
+        .withArguments(std::vector<uint8_t>(data, data + size),
+                       Props{{"type", sdbus::Variant(std::string("command"))}});
   } catch (const sdbus::Error& e) {
     const std::string& n = e.getName();
     // After a disconnect BlueZ removes the GATT objects or answers "Not connected".
-    if (lost_ || n == "org.freedesktop.DBus.Error.UnknownObject" || n == "org.freedesktop.DBus.Error.UnknownMethod" ||
-        n == "org.bluez.Error.NotConnected" || e.getMessage() == "Not connected") {
+    if (lost_ || n == "org.freedesktop.DBus.Error.UnknownObject" ||
+        n == "org.freedesktop.DBus.Error.UnknownMethod" || n == "org.bluez.Error.NotConnected" ||
+        e.getMessage() == "Not connected") {
       throw lost("writing a command: " + oneLine(e.getMessage()));
     }
     throw fromDbus(e, "a command write to " + mac_);

@@ -1,6 +1,7 @@
 #include "tests/lookalike/bluez_lookalike.h"
 
 #include <poll.h>
+#include <sdbus-c++/sdbus-c++.h>
 #include <sys/eventfd.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -8,13 +9,13 @@
 #include <algorithm>
 #include <atomic>
 #include <cctype>
+#include <chrono>
 #include <condition_variable>
 #include <ctime>
 #include <deque>
 #include <future>
 #include <map>
 #include <mutex>
-#include <sdbus-c++/sdbus-c++.h>
 #include <thread>
 #include <vector>
 
@@ -224,12 +225,8 @@ void BluezLookalike::Impl::exportDevice(Device& d) {
     if (d.spec.metawear_service) uuids.emplace_back(kMwService);
     return uuids;
   });
-  d.obj->registerMethod("Connect").onInterface(kDeviceIf).implementedAs([this, &d] {
-    connect(d);
-  });
-  d.obj->registerMethod("Disconnect").onInterface(kDeviceIf).implementedAs([this, &d] {
-    drop(d);
-  });
+  d.obj->registerMethod("Connect").onInterface(kDeviceIf).implementedAs([this, &d] { connect(d); });
+  d.obj->registerMethod("Disconnect").onInterface(kDeviceIf).implementedAs([this, &d] { drop(d); });
   d.obj->finishRegistration();
   d.obj->emitInterfacesAddedSignal();
   d.exported = true;
@@ -251,6 +248,9 @@ void BluezLookalike::Impl::connect(Device& d) {
     throw bluezError("Failed", "le-connection-abort-by-local");
   }
   ++st.connects;
+  if (d.spec.stall_connect_ms > 0) {  // the fault itself, not synchronisation
+    std::this_thread::sleep_for(std::chrono::milliseconds(d.spec.stall_connect_ms));
+  }
   if (d.connected) return;  // BlueZ answers an LE Connect on a connected device with success
   d.connected = true;
   emitDevice(d, {"Connected"});
@@ -304,10 +304,11 @@ void BluezLookalike::Impl::exportGatt(Device& d) {
   s->finishRegistration();
   s->emitInterfacesAddedSignal();
   d.services.push_back(std::move(s));
-  const std::pair<uint16_t, std::string> dis_values[] = {
-      {0x2a29, d.spec.manufacturer}, {0x2a24, d.spec.peripheral->modelNumber()},
-      {0x2a27, d.spec.hardware},     {0x2a26, d.spec.peripheral->firmware()},
-      {0x2a25, d.spec.serial}};
+  const std::pair<uint16_t, std::string> dis_values[] = {{0x2a29, d.spec.manufacturer},
+                                                         {0x2a24, d.spec.peripheral->modelNumber()},
+                                                         {0x2a27, d.spec.hardware},
+                                                         {0x2a26, d.spec.peripheral->firmware()},
+                                                         {0x2a25, d.spec.serial}};
   int handle = 0x21;
   for (const auto& [uuid, value] : dis_values) {
     if (value.empty()) continue;  // a board without that field: no characteristic
@@ -399,19 +400,14 @@ Device* BluezLookalike::Impl::find(const std::string& mac) {
   return nullptr;
 }
 
-// One notification to the acquired fd: a bounded wait when the socket is full, as BlueZ's
-// non-blocking writer would drop beyond that.
+// One notification to the acquired fd. BlueZ's notify socket is non-blocking: when the reader
+// is so far behind that the socket is full, the notification is dropped.
 void BluezLookalike::Impl::sendFd(Characteristic& c, const MwPacket& p) {
-  for (int attempt = 0; attempt < 2; ++attempt) {
-    if (::send(c.fd, p.data.data(), p.size, MSG_DONTWAIT | MSG_NOSIGNAL) == p.size) {
-      ++st.sent_fd;
-      return;
-    }
-    if (errno != EAGAIN) break;
-    pollfd w{c.fd, POLLOUT, 0};
-    ::poll(&w, 1, 50);
+  if (::send(c.fd, p.data.data(), p.size, MSG_DONTWAIT | MSG_NOSIGNAL) == p.size) {
+    ++st.sent_fd;
+  } else {
+    ++st.dropped;
   }
-  ++st.dropped;
 }
 
 void BluezLookalike::Impl::deliver(Device& d, int64_t now) {

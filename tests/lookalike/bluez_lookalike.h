@@ -20,11 +20,12 @@ namespace trocar {
 
 struct LookalikeDeviceSpec {
   std::shared_ptr<EmulatedPeripheral> peripheral;  ///< its mac() and name() name the device
-  bool known = true;             ///< in BlueZ's objects from the start; false: at StartDiscovery
+  bool known = true;  ///< in BlueZ's objects from the start; false: at StartDiscovery
   int16_t rssi = -60;
-  bool metawear_service = true;  ///< false: a BLE device that is no MetaWear board
-  bool offer_acquire_notify = true;  ///< the notify characteristic has NotifyAcquired
+  bool metawear_service = true;           ///< false: a BLE device that is no MetaWear board
+  bool offer_acquire_notify = true;       ///< the notify characteristic has NotifyAcquired
   int64_t resolve_delay_ns = 20'000'000;  ///< Connect -> ServicesResolved
+  int stall_connect_ms = 0;  ///< Connect wedges the whole service this long (a stuck bluetoothd)
   std::string manufacturer = "MbientLab Inc", hardware = "0.4", serial = "0C1A2B";
 };
 

@@ -25,13 +25,16 @@ std::string configText(const std::string& dir, const PrivateBusOptions& o) {
   return "<!DOCTYPE busconfig PUBLIC \"-//freedesktop//DTD D-BUS Bus Configuration 1.0//EN\"\n"
          " \"http://www.freedesktop.org/standards/dbus/1.0/busconfig.dtd\">\n"
          "<busconfig>\n"
-         "  <listen>unix:path=" + dir + "/bus</listen>\n"
+         "  <listen>unix:path=" +
+         dir +
+         "/bus</listen>\n"
          "  <auth>EXTERNAL</auth>\n"
          "  <policy context=\"default\">\n"
          "    <allow user=\"*\"/>\n"
          "    <allow own=\"*\"/>\n"
          "    <allow send_destination=\"*\" eavesdrop=\"true\"/>\n"
-         "    <allow eavesdrop=\"true\"/>\n" + deny +
+         "    <allow eavesdrop=\"true\"/>\n" +
+         deny +
          "  </policy>\n"
          "</busconfig>\n";
 }

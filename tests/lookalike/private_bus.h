@@ -3,8 +3,9 @@
 // config (everyone may own, send and receive; optionally nobody may send to org.bluez, as a
 // system bus whose policy file leaves us out), its address exported as DBUS_SYSTEM_BUS_ADDRESS
 // (which sd-bus honours) and the previous value restored, killed and reaped on destruction.
-#include <string>
 #include <sys/types.h>
+
+#include <string>
 
 namespace trocar {
 

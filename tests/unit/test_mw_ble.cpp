@@ -75,7 +75,8 @@ class TestPeripheral final : public EmulatedPeripheral {
 
   bool waitCommands(size_t n, int timeout_ms) {
     std::unique_lock lock(m_);
-    return cv_.wait_for(lock, std::chrono::milliseconds(timeout_ms), [&] { return commands_.size() >= n; });
+    return cv_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
+                        [&] { return commands_.size() >= n; });
   }
   std::vector<std::vector<uint8_t>> commands() const {
     std::lock_guard lock(m_);
@@ -180,7 +181,7 @@ class BleLinkTest : public ::testing::Test {
     return o;
   }
 
-  std::unique_ptr<PrivateBus> bus_;       // outlives the look-alike
+  std::unique_ptr<PrivateBus> bus_;  // outlives the look-alike
   std::unique_ptr<BluezLookalike> bluez_;
 };
 
@@ -196,7 +197,9 @@ TEST_F(BleLinkTest, ConnectsByMacReadsDeviceInfoAndWritesExactly) {
   EXPECT_EQ(info.firmware, "1.7.3");
   EXPECT_EQ(info.serial, "0C1A2B");
   const std::vector<std::vector<uint8_t>> sent = {
-      {0x03, 0x03, 0x28, 0x05}, {0x11, 0x09, 0x06, 0x00, 0x06, 0x00, 0x00, 0x00, 0x58, 0x02}, {0xFE, 0x01}};
+      {0x03, 0x03, 0x28, 0x05},
+      {0x11, 0x09, 0x06, 0x00, 0x06, 0x00, 0x00, 0x00, 0x58, 0x02},
+      {0xFE, 0x01}};
   for (const auto& c : sent) link->write(c.data(), c.size());
   ASSERT_TRUE(board->waitCommands(sent.size(), 2000));
   EXPECT_EQ(board->commands(), sent);
@@ -300,9 +303,10 @@ TEST_F(BleLinkTest, RateThroughBothPaths) {
       startStream(*l, c.n, c.period_us);
       const StreamResult r = readStream(*l, c.n, fd ? 1 : 2);
       const double secs = (nowNs() - t0) * 1e-9;
-      std::printf("[ rate     ] %-17s %4u/s: %u/%u received, %u out of order, max gap %.1f ms, %.2f s\n",
-                  fd ? "AcquireNotify" : "PropertiesChanged", 1'000'000 / c.period_us, r.received, c.n,
-                  r.out_of_order, r.max_gap_ns * 1e-6, secs);
+      std::printf(
+          "[ rate     ] %-17s %4u/s: %u/%u received, %u out of order, max gap %.1f ms, %.2f s\n",
+          fd ? "AcquireNotify" : "PropertiesChanged", 1'000'000 / c.period_us, r.received, c.n,
+          r.out_of_order, r.max_gap_ns * 1e-6, secs);
       if (fd || c.period_us > 1000) {  // the fd always; signals at the board's real rates
         EXPECT_EQ(r.received, c.n);
         EXPECT_EQ(r.out_of_order, 0u);
@@ -311,8 +315,52 @@ TEST_F(BleLinkTest, RateThroughBothPaths) {
   }
 }
 
+// read() called late: what each path keeps of a 3000-notification burst it was not read during.
+TEST_F(BleLinkTest, SlowReaderBacklogOnBothPaths) {
+  start();
+  addBoard(kMac1);
+  LookalikeDeviceSpec signal_only;
+  signal_only.offer_acquire_notify = false;
+  addBoard(kMac2, signal_only, "MetaWear", 2);
+  auto fd_link = connectBle(byAddress(kMac1));
+  auto pc_link = connectBle(byAddress(kMac2));
+  constexpr uint32_t kBurst = 3000;
+  for (auto* l : {fd_link.get(), pc_link.get()}) {
+    const bool fd = l == fd_link.get();
+    const BluezLookalikeStats before = bluez_->stats();
+    startStream(*l, kBurst, 250);
+    ASSERT_TRUE(bluez_->waitFor(
+        [&](const BluezLookalikeStats& s) {
+          return s.sent_fd + s.sent_signal + s.dropped ==
+                 before.sent_fd + before.sent_signal + before.dropped + kBurst;
+        },
+        5000));
+    const uint64_t dropped = bluez_->stats().dropped - before.dropped;
+    LinkPacket p;
+    uint32_t received = 0, first = UINT32_MAX, last = 0, reordered = 0;
+    while (l->read(&p, 300)) {
+      const uint32_t seq = le32(p.data + 3);
+      if (received && seq <= last) ++reordered;
+      first = std::min(first, seq);
+      last = seq;
+      ++received;
+    }
+    std::printf(
+        "[ backlog  ] %-17s kept %u of %u (seq %u..%u), %u reordered, %lu dropped by BlueZ\n",
+        fd ? "AcquireNotify" : "PropertiesChanged", received, kBurst, first, last, reordered,
+        static_cast<unsigned long>(dropped));
+    EXPECT_EQ(reordered, 0u);
+    if (fd) {
+      EXPECT_EQ(received + dropped, kBurst);  // the socket keeps the oldest, BlueZ drops the rest
+    } else {
+      EXPECT_GE(received, 1024u);  // the link's queue keeps the newest
+      EXPECT_EQ(last, kBurst - 1);
+    }
+  }
+}
+
 // The board goes away mid-stream: read() throws kLost within a second; a new link works.
-void disconnectAndReconnect(BleLinkTest* t, BluezLookalike& bluez, const BleLinkOptions& o) {
+void disconnectAndReconnect(BluezLookalike& bluez, const BleLinkOptions& o) {
   auto link = connectBle(o);
   startStream(*link, 100'000, 5000);
   EXPECT_EQ(readStream(*link, 10).received, 10u);
@@ -340,13 +388,12 @@ void disconnectAndReconnect(BleLinkTest* t, BluezLookalike& bluez, const BleLink
   auto again = connectBle(o);
   startStream(*again, 20, 1000);
   EXPECT_EQ(readStream(*again, 20).received, 20u);
-  (void)t;
 }
 
 TEST_F(BleLinkTest, DisconnectMidStreamIsLostThenReconnects) {
   start();
   auto board = addBoard(kMac1);
-  disconnectAndReconnect(this, *bluez_, byAddress(kMac1));
+  disconnectAndReconnect(*bluez_, byAddress(kMac1));
   EXPECT_EQ(board->disconnects(), 2);  // ours, then ~link's Disconnect of the second link
 }
 
@@ -355,7 +402,7 @@ TEST_F(BleLinkTest, DisconnectMidStreamIsLostThroughPropertiesChanged) {
   LookalikeDeviceSpec spec;
   spec.offer_acquire_notify = false;
   addBoard(kMac1, spec);
-  disconnectAndReconnect(this, *bluez_, byAddress(kMac1));
+  disconnectAndReconnect(*bluez_, byAddress(kMac1));
 }
 
 TEST_F(BleLinkTest, DestructorDisconnectsAndReleases) {
@@ -445,6 +492,38 @@ TEST_F(BleLinkTest, ConnectRefusedThenRetryWorks) {
   EXPECT_NE(what.find("le-connection-abort-by-local"), std::string::npos) << what;
   auto link = connectBle(byAddress(kMac1));
   EXPECT_EQ(bluez_->stats().refused, 1);
+}
+
+TEST_F(BleLinkTest, ServicesNeverResolvedTimesOut) {
+  start();
+  LookalikeDeviceSpec spec;
+  spec.resolve_delay_ns = 30'000'000'000;
+  addBoard(kMac1, spec);
+  BleLinkOptions o = byAddress(kMac1);
+  o.connect_timeout_ms = 300;
+  const int64_t t0 = nowNs();
+  std::string what;
+  EXPECT_EQ(faultOf(o, &what), LinkFault::kTimeout);
+  EXPECT_LT((nowNs() - t0) * 1e-6, 1500.0);
+  EXPECT_NE(what.find("did not resolve"), std::string::npos) << what;
+}
+
+// bluetoothd wedged in Connect: the method-call timeout ends the attempt, the destructor's
+// best-effort Disconnect is bounded too.
+TEST_F(BleLinkTest, StalledBluezTimesOut) {
+  start();
+  LookalikeDeviceSpec spec;
+  spec.stall_connect_ms = 2500;
+  addBoard(kMac1, spec);
+  BleLinkOptions o = byAddress(kMac1);
+  o.connect_timeout_ms = 300;
+  const int64_t t0 = nowNs();
+  std::string what;
+  EXPECT_EQ(faultOf(o, &what), LinkFault::kTimeout);
+  const double ms = (nowNs() - t0) * 1e-6;
+  std::printf("[ stall    ] connect gave up after %.0f ms (timeout 300 ms + teardown)\n", ms);
+  EXPECT_LT(ms, 2000.0);
+  EXPECT_NE(what.find("timed out"), std::string::npos) << what;
 }
 
 TEST_F(BleLinkTest, NotAMetaWearBoard) {
