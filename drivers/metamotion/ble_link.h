@@ -11,7 +11,14 @@
 //              0x180A read once
 // BlueZ not running, no adapter, adapter off, board not found, D-Bus policy refusing us: a
 // LinkError with one line naming what to do. A disconnect (Device1.Connected false, HUP on the
-// notify fd) makes read() throw LinkError(kLost).
+// notify fd) makes read() throw LinkError(kLost). Every D-Bus call has a timeout: a wedged
+// bluetoothd gives kTimeout, never a hang.
+// Stamps: AcquireNotify packets right after recv() in read(); PropertiesChanged ones in the
+// signal handler on sdbus-c++'s thread, queued (1024, the oldest lost first and logged) for
+// read(). The AcquireNotify socket holds what BlueZ's end of it buffers (about 280
+// notifications at Linux's default wmem, ~0.9 s at 300/s, measured on the look-alike's
+// socketpair): read() must keep up.
+// write() and read() may be called from two threads; each from one thread at a time.
 #include <memory>
 #include <string>
 #include <vector>
@@ -24,7 +31,7 @@ struct BleLinkOptions {
   std::string address;  ///< "C8:4B:..." (any case), or a name to scan for ("MetaWear")
   std::string adapter;  ///< "hci0"; "": the first adapter BlueZ lists
   int scan_timeout_ms = 10'000;
-  int connect_timeout_ms = 10'000;
+  int connect_timeout_ms = 10'000;  ///< Device1.Connect, then ServicesResolved, each
   bool prefer_acquire_notify = true;  ///< false: StartNotify + PropertiesChanged even if offered
 };
 
@@ -37,8 +44,9 @@ struct BleBoardSighting {
   int rssi = 0;  ///< dBm; 0: unknown
   bool connected = false;
 };
-/// Boards advertising the MetaWear service (or named "MetaWear"). Throws LinkError when BlueZ or
-/// an adapter is missing.
+/// Boards advertising the MetaWear service (or named "MetaWear" / "MetaMotion..."), on adapter
+/// ("": all adapters BlueZ has; the first one scans). Throws LinkError when BlueZ or an adapter
+/// is missing, or (seconds > 0) the adapter is off.
 std::vector<BleBoardSighting> scanBle(double seconds, const std::string& adapter = "");
 
 }  // namespace trocar

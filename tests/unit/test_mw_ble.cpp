@@ -7,6 +7,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <mutex>
 #include <vector>
@@ -27,7 +28,8 @@ int64_t nowNs() {
 uint32_t le32(const uint8_t* p) { return p[0] | p[1] << 8 | p[2] << 16 | uint32_t{p[3]} << 24; }
 
 /// A board for these tests only: it records commands and, on [0xEE, 0x01, n (u32), period_us
-/// (u32)], streams n 20-byte notifications [0xEE, 0x02, tag, seq (u32), 0xA5...], one per period.
+/// (u32)], streams n 20-byte notifications [0xEE, 0x02, tag, seq (u32), 0xA5, sent_ns (i64),
+/// 0xA5...], one per period; sent_ns is when the look-alike took it, just before sending.
 class TestPeripheral final : public EmulatedPeripheral {
  public:
   TestPeripheral(std::string mac, std::string name = "MetaWear", uint8_t tag = 1)
@@ -54,6 +56,7 @@ class TestPeripheral final : public EmulatedPeripheral {
       p.data[1] = 0x02;
       p.data[2] = tag_;
       for (int i = 0; i < 4; ++i) p.data[3 + i] = static_cast<uint8_t>(sent_ >> (8 * i));
+      std::memcpy(&p.data[8], &now_ns, sizeof now_ns);
       out->push_back(p);
       ++sent_;
       next_ns_ += period_ns_;
@@ -110,6 +113,12 @@ void startStream(MetaWearLink& link, uint32_t n, uint32_t period_us) {
 struct StreamResult {
   uint32_t received = 0, out_of_order = 0;
   int64_t max_gap_ns = 0;
+  std::vector<int64_t> latency_ns;  ///< the link's stamp minus the look-alike's send time
+  double latencyMs(double q) {
+    if (latency_ns.empty()) return 0;
+    std::sort(latency_ns.begin(), latency_ns.end());
+    return latency_ns[static_cast<size_t>(q * (latency_ns.size() - 1))] * 1e-6;
+  }
 };
 
 /// Reads the test stream until n arrived or nothing came for 500 ms.
@@ -123,6 +132,9 @@ StreamResult readStream(MetaWearLink& link, uint32_t n, uint8_t tag = 1) {
     const uint32_t seq = le32(p.data + 3);
     if (seq != expect) ++r.out_of_order;
     expect = seq + 1;
+    int64_t sent_ns;
+    std::memcpy(&sent_ns, p.data + 8, sizeof sent_ns);
+    r.latency_ns.push_back(p.t_ns - sent_ns);
     if (last_t) r.max_gap_ns = std::max(r.max_gap_ns, p.t_ns - last_t);
     last_t = p.t_ns;
     ++r.received;
@@ -301,8 +313,12 @@ TEST_F(BleLinkTest, RateThroughBothPaths) {
       const bool fd = l == fd_link.get();
       const int64_t t0 = nowNs();
       startStream(*l, c.n, c.period_us);
-      const StreamResult r = readStream(*l, c.n, fd ? 1 : 2);
+      StreamResult r = readStream(*l, c.n, fd ? 1 : 2);
       const double secs = (nowNs() - t0) * 1e-9;
+      std::printf(
+          "[ latency  ] %-17s %4u/s: send->stamp median %.3f ms, p99 %.3f ms, max %.3f ms\n",
+          fd ? "AcquireNotify" : "PropertiesChanged", 1'000'000 / c.period_us, r.latencyMs(0.5),
+          r.latencyMs(0.99), r.latencyMs(1.0));
       std::printf(
           "[ rate     ] %-17s %4u/s: %u/%u received, %u out of order, max gap %.1f ms, %.2f s\n",
           fd ? "AcquireNotify" : "PropertiesChanged", 1'000'000 / c.period_us, r.received, c.n,
