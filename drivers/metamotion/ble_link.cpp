@@ -19,7 +19,6 @@
 #include <functional>
 #include <map>
 #include <mutex>
-#include <optional>
 
 namespace trocar {
 namespace {
@@ -186,8 +185,8 @@ BluezClient::BluezClient() {
   matches_.push_back(
       conn_->addMatch(from + "interface='" + kObjectManager + "',member='InterfacesRemoved'",
                       [this](sdbus::Message& m) { onInterfacesRemoved(m); }));
-  conn_->enterEventLoopAsync();
   loadObjects();
+  conn_->enterEventLoopAsync();
 }
 
 BluezClient::~BluezClient() {
@@ -199,35 +198,21 @@ BluezClient::~BluezClient() {
   proxies_.clear();
 }
 
-// GetManagedObjects answered on the event loop thread, so the signals that follow it apply on
-// top of it, in order.
+// Called before the event loop runs: the signals our matches catch meanwhile wait in sd-bus's
+// queue and apply on top of this snapshot, in order, once the loop starts.
 void BluezClient::loadObjects() {
-  std::optional<sdbus::Error> error;
-  bool done = false;
-  auto pending =
-      proxy("/")
-          .callMethodAsync("GetManagedObjects")
-          .onInterface(kObjectManager)
-          .withTimeout(kQueryTimeout)
-          .uponReplyInvoke([this, &error, &done](const sdbus::Error* e, const Objects& objects) {
-            std::lock_guard lock(m_);
-            if (e) {
-              error = *e;
-            } else {
-              objects_ = objects;
-            }
-            done = true;
-            cv_.notify_all();
-          });
-  std::unique_lock lock(m_);
-  if (!cv_.wait_for(lock, kQueryTimeout + std::chrono::seconds(1), [&] { return done; })) {
-    lock.unlock();
-    pending.cancel();
-    throw LinkError(LinkFault::kTimeout,
-                    "BlueZ did not list its objects in time: check bluetoothd "
-                    "(journalctl -u bluetooth)");
+  Objects objects;
+  try {
+    proxy("/")
+        .callMethod("GetManagedObjects")
+        .onInterface(kObjectManager)
+        .withTimeout(kQueryTimeout)
+        .storeResultsTo(objects);
+  } catch (const sdbus::Error& e) {
+    throw fromDbus(e, "listing its objects");
   }
-  if (error) throw fromDbus(*error, "listing its objects");
+  std::lock_guard lock(m_);
+  objects_ = std::move(objects);
 }
 
 bool BluezClient::waitFor(const std::function<bool(const Objects&)>& pred, int timeout_ms) {

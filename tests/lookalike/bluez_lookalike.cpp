@@ -147,6 +147,7 @@ BluezLookalike::Impl::Impl(BluezLookalikeOptions o) : opt(std::move(o)), powered
   conn->requestName("org.bluez");
   wake_fd = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   thread = std::thread([this] { run(); });
+  loop_id = thread.get_id();  // read by post() on the callers' threads, never by the loop
 }
 
 BluezLookalike::Impl::~Impl() {
@@ -480,7 +481,6 @@ void BluezLookalike::Impl::publish() {
 }
 
 void BluezLookalike::Impl::run() {
-  loop_id = std::this_thread::get_id();
   while (!stop) {
     while (conn->processPendingRequest()) {
     }
