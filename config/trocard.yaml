@@ -32,12 +32,27 @@ source:
       exposure_ms: 0         # known exposure: stamps moved to mid-exposure; 0: as the driver gives them (0..100)
       timeout_ms: 500        # no pair this long: the stream has stalled and is reopened (50..10000)
       reopen_interval_ms: 1000  # back-off between attempts to (re)open the devices (1000..60000)
-    imus: []                 # MetaMotion boards (not yet supported: leave empty); empty: vision only (V2)
+    imus: []                 # MetaMotion boards, board i = the calibration's IMU i; empty: vision only (V2)
+    # Each board is a map (docs/hardware.md), e.g.
+    #   imus:
+    #     - ble: C8:4B:10:12:34:56   # or a name to scan for ("MetaWear"); usb: SERIAL or /dev/serial/by-id/...;
+    #                                # emulator: NAME (a look-alike in the emulated camera's world)
+    #       name: shaft              # for the log, STATUS= and the summary (default imu<i>)
+    #       adapter: hci0            # BLE adapter; "": the first
+    #       scan_timeout_ms: 10000   # BLE: how long a scan for the board may take (1000..120000)
+    #       gyro_hz: 200             # 25 50 100 200 400 800 1600 3200
+    #       accel_hz: 200            # 0 (off) 12.5 25 ... 1600
+    #       mag_hz: 25               # 0 (off) 2 6 8 10 15 20 25 30
+    #       gyro_range_dps: 1000     # 125 250 500 1000 2000
+    #       accel_range_g: 8         # 2 4 8 16
     emulator:                # serves the emulator:... devices, filming source.simulator's world
       sequence: ""           # a recorded sequence to serve once instead (its frames held in memory)
       stamp_jitter_us: 100   # ± on each buffer stamp (0..5000)
       right_offset_us: 300   # the right grabber's stamps against the left's (-5000..5000)
       exposure_ms: 8         # emulated exposure; stamps are the end of frame (0..8)
+      board_interval_ms: 7.5 # emulated boards: BLE connection interval, notifications leave at its events (0..100; 0: at once)
+      board_jitter_us: 1000  # emulated boards: each connection event's delay, uniform in [0, this] (0..10000)
+      board_stalls_per_min: 0  # emulated boards: link stalls of 50-100 ms, then a burst (0..600)
 
 variant: V4                  # V1 gyro only | V2 vision only | V3 both, trocar given | V4 both, trocar estimated
 max_imu_extrapolation_ms: 5.0  # live sources: how far past the last gyro sample a frame may be (0..100)

@@ -93,12 +93,15 @@ source:
       exposure_ms: 10
       timeout_ms: 800
       reopen_interval_ms: 2000
-    imus: []
+    imus: [{ble: "C8:4B:10:12:34:56", gyro_hz: 400}]
     emulator:
       sequence: seq
       stamp_jitter_us: 50
       right_offset_us: -200
       exposure_ms: 4
+      board_interval_ms: 15
+      board_jitter_us: 200
+      board_stalls_per_min: 6
 variant: V3
 max_imu_extrapolation_ms: 2.5
 odometry:
@@ -170,8 +173,8 @@ log_level: debug
 
 const std::set<std::string> kReloadable = {"publish.udp.destinations", "publish.igtl.allowlist",
                                            "log_level"};
-// Documented but not yet settable to anything but its default (the IMU issue fills it).
-const std::set<std::string> kNotYetSettable = {"source.live.imus"};
+// Documented but not yet settable to anything but its default.
+const std::set<std::string> kNotYetSettable = {};
 
 TEST(DaemonConfig, ShippedFileLoadsToExactlyTheDefaults) {
   const std::string path = kSource + "/config/trocard.yaml";

@@ -22,6 +22,7 @@
 #include "daemon/config.h"
 #include "daemon/daemon.h"
 #include "daemon/live_source.h"
+#include "drivers/metamotion/metamotion_board.h"
 #include "drivers/v4l2/v4l2_emulator.h"
 
 namespace trocar {
@@ -77,6 +78,7 @@ TEST(LiveConfig, TheShippedEmulatedConfigLoads) {
 
 TEST(LiveConfig, ValuesAndTheirErrors) {
   const auto dir = tempDir("cfg");
+  writeRig(dir / "rig.yaml", 640, 360);
   const DaemonConfig c = loadDaemonConfig(writeFile(dir / "ok.yaml", kEmulated));
   EXPECT_EQ(c.source.live.camera.capture.width, 640);
   EXPECT_EQ(c.source.live.camera.capture.layout, StereoLayout::kTwoDevices);
@@ -99,7 +101,35 @@ TEST(LiveConfig, ValuesAndTheirErrors) {
   has("source:\n  kind: live\n  live:\n    camera: {format: rgb24}\n", "expected yuyv, uyvy");
   has("source:\n  kind: live\n  live:\n    camera: {fps: 1000}\n", "out of range");
   has("source:\n  kind: live\n  live:\n    camera: {reopen_interval_ms: 10}\n", "out of range");
-  has("source:\n  kind: live\n  live:\n    imus: [\"C8:4B:AA:01:02:03\"]\n", "not supported yet");
+  const std::string cam = "source:\n  kind: live\n  live:\n    camera: {left: \"emulator:l\", "
+                          "right: \"emulator:r\", resolution: 640x360}\n";
+  const std::string world = "  simulator: {resolution: 640x360, overrides: [imu.rate_hz=200]}\n";
+  has(cam + "    imus: [\"C8:4B:AA:01:02:03\"]\n" + world, "imus[0]: expected a map");
+  has(cam + "    imus: [{name: x}]\n" + world, "exactly one of ble, usb or emulator");
+  has(cam + "    imus: [{ble: a, usb: b}]\n" + world, "exactly one of ble, usb or emulator");
+  has(cam + "    imus: [{ble: a, gyro_hz: 300}]\n" + world,
+      "imus[0].gyro_hz: not offered: 300 (expected one of 25, 50, 100, 200, 400, 800, 1600, 3200)");
+  has(cam + "    imus: [{ble: a, accel_range_g: 3}]\n" + world, "accel_range_g: not offered");
+  has(cam + "    imus: [{ble: a, mag_hz: 31}]\n" + world, "out of range");
+  has(cam + "    imus: [{ble: a}, {ble: b}, {ble: c}]\n" + world,
+      "imus: 3 boards, but the calibration has 2 IMUs");
+  has(cam + "    imus: [{ble: a}, {usb: b, name: imu0}]\n" + world, "'imu0' is used twice");
+  has(cam + "    imus: [{emulator: a}]\n  simulator: {resolution: 640x360}\n",
+      "imus[0].gyro_hz 200 differs from the emulated world's IMU rate 220 Hz: add "
+      "\"imu.rate_hz=200\"");
+  has("source:\n  kind: live\n  live:\n    calibration: rig.yaml\n    camera: {left: /dev/video0, "
+      "right: /dev/video1, resolution: 640x360}\n    imus: [{emulator: a}]\n",
+      "emulated boards live in the emulated camera's world");
+  const DaemonConfig b = loadDaemonConfig(writeFile(
+      dir / "boards.yaml", cam + "    imus: [{ble: \"c8:4b:10:12:34:56\", accel_hz: 0}, "
+                                 "{usb: C84B10123457, name: tip, mag_hz: 0}]\n" + world));
+  ASSERT_EQ(b.source.live.imus.size(), 2u);
+  EXPECT_EQ(b.source.live.imus[0].transport, LiveImuConfig::Transport::kBle);
+  EXPECT_EQ(b.source.live.imus[0].name, "imu0");
+  EXPECT_EQ(b.source.live.imus[0].stream.accel_hz, 0);
+  EXPECT_EQ(b.source.live.imus[1].transport, LiveImuConfig::Transport::kUsb);
+  EXPECT_EQ(b.source.live.imus[1].address, "C84B10123457");
+  EXPECT_EQ(b.source.live.imus[1].name, "tip");
   has("source:\n  kind: live\n  live:\n    camera: {left: /dev/video0, right: /dev/video0}\n",
       "are the same device");
   has("source:\n  kind: live\n  live:\n    camera: {left: \"emulator:l\", right: \"emulator:r\", "
@@ -360,6 +390,100 @@ TEST(LiveSource, AccuracyThroughTheLivePathEqualsReplaysOnTheSameData) {
   // 0.53-1.22 mm; 1920x1080, 10 s: replay 0.44 mm, live 0.57-0.93 mm (and 0.60 mm, every
   // time, with the matching made synchronous). One run is held to that spread.
   EXPECT_LE(median, 1.7 * replay_ate + 0.3);
+}
+
+// Absolute ATE of `est` against `gt`, poses associated by equal stamps (with IMU boards the
+// poses are in the world frame from the first frame on: gravity and field fix it).
+double absoluteAte(const Trajectory& gt, const Trajectory& est) {
+  double se = 0;
+  size_t n = 0;
+  for (size_t i = 0, j = 0; i < est.size(); ++i) {
+    while (j < gt.size() && gt.t_ns[j] < est.t_ns[i]) ++j;
+    if (j == gt.size() || gt.t_ns[j] != est.t_ns[i]) continue;
+    se += (est.T_w_c[i].translation() - gt.T_w_c[j].translation()).squaredNorm();
+    ++n;
+  }
+  return n ? std::sqrt(se / n) * 1e3 : -1;
+}
+
+struct BoardsRun {
+  double ate_mm = -1;
+  uint64_t imu = 0, lost = 0, without_imu = 0;
+};
+
+// A sequence through the live path: its frames from the emulated grabbers, its two boards'
+// samples from look-alikes delivering as BLE does (7.5 ms connection events with jitter).
+BoardsRun liveWithBoards(const std::string& seq, int w, int h, uint64_t frames, Variant v) {
+  DaemonConfig c = liveConfig("boards");
+  c.variant = v;
+  c.source.live.emulator.sequence = seq;
+  c.source.live.camera.capture.width = w;
+  c.source.live.camera.capture.height = h;
+  for (int i = 0; i < 2; ++i) {
+    LiveImuConfig b;
+    b.transport = LiveImuConfig::Transport::kEmulator;
+    b.address = "board" + std::to_string(i);
+    b.name = "imu" + std::to_string(i);
+    c.source.live.imus.push_back(b);
+  }
+  Daemon d(c);
+  EXPECT_EQ(d.variant(), v);
+  d.start();
+  const int64_t until = monotonicNs() + static_cast<int64_t>((frames / 60.0 + 30) * 1e9);
+  while (d.stats().frames_processed < frames && monotonicNs() < until) runFor(0.1);
+  runFor(0.3);
+  d.stop();
+  BoardsRun r;
+  r.ate_mm = d.accuracy().ate_rmse_mm;
+  auto* live = dynamic_cast<LiveSource*>(&d.source());
+  for (int i = 0; i < 2; ++i) {
+    r.imu += live->imus()->board(i).counters().imu.load();
+    r.lost += live->imus()->board(i).counters().lost.load();
+  }
+  r.without_imu = d.stats().processed_without_imu;
+  std::printf("  live %s with 2 boards: ATE %.3f mm over %zu poses; %llu IMU samples, %llu lost, "
+              "%llu frames without IMU\n%s",
+              toString(v), r.ate_mm, d.accuracy().poses, static_cast<unsigned long long>(r.imu),
+              static_cast<unsigned long long>(r.lost),
+              static_cast<unsigned long long>(r.without_imu), d.source().summary().c_str());
+  return r;
+}
+
+TEST(LiveSource, WithBoardsTheLivePathTracksAsReplayDoesOnTheSameData) {
+  const char* given = std::getenv("TROCAR_LIVE_EQ_SEQUENCE");
+  const char* runs_env = std::getenv("TROCAR_LIVE_EQ_RUNS");
+  const int runs = runs_env ? std::max(1, std::atoi(runs_env)) : 1;
+  const auto dir = tempDir("boards");
+  std::string seq = given ? given : (dir / "seq").string();
+  if (!given) {
+    Scenario sc = loadScenario(
+        "sweep", {"camera.width=640", "camera.height=360", "seed=21", "imu.rate_hz=200"});
+    sc.duration_s = 4.0;
+    simulateToEuroc(sc, seq, false);
+  }
+  const SequenceCalibration k = readCalibration(seq + "/mav0/trocar.yaml");
+  OdometryOptions o;
+  o.variant = Variant::kV4;
+  const ReplaySummary r = replaySequence(seq, o, (dir / "replay.tum").string());
+  const double replay_ate =
+      absoluteAte(readGroundTruth(seq), readTum((dir / "replay.tum").string()));
+  std::printf("%dx%d, %lld frames: replay V4 ATE %.3f mm\n", k.rig.cam0.width, k.rig.cam0.height,
+              static_cast<long long>(r.frames), replay_ate);
+  ASSERT_GT(replay_ate, 0);
+  std::vector<double> live;
+  for (int i = 0; i < runs; ++i) {
+    const BoardsRun b = liveWithBoards(seq, k.rig.cam0.width, k.rig.cam0.height,
+                                       static_cast<uint64_t>(r.frames) - 1, Variant::kV4);
+    EXPECT_EQ(b.lost, 0u);
+    EXPECT_GT(b.imu, static_cast<uint64_t>(r.frames) * 3 * 2 * 9 / 10);  // 200 Hz, two boards
+    EXPECT_LE(b.without_imu, 3u);
+    live.push_back(b.ate_mm);
+  }
+  std::sort(live.begin(), live.end());
+  const double median = live[live.size() / 2];
+  std::printf("  live median of %d: %.3f mm (%+.1f %% of replay)\n", runs, median,
+              100 * (median - replay_ate) / replay_ate);
+  EXPECT_LE(median, 1.1 * replay_ate + 0.05);
 }
 
 }  // namespace

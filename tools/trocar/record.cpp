@@ -5,6 +5,7 @@
 #include <csignal>
 #include <cstdio>
 #include <memory>
+#include <vector>
 #include <thread>
 
 #include "core/io/euroc.h"
@@ -55,21 +56,41 @@ int record(int argc, char** argv) {
   FramePool pool(8, source->width(), source->height());
   FrameRing frames(8);
   SensorRing sensors(8192);
+  std::vector<std::unique_ptr<SensorRing>> boards;  // live MetaMotion boards: a ring each
   Doorbell bell;
   std::atomic<int64_t> heartbeat{0};
-  source->start({&pool, &frames, &sensors, &bell, &heartbeat});
+  SourceSinks sinks;
+  sinks.pool = &pool;
+  sinks.frames = &frames;
+  sinks.sensors = &sensors;
+  for (int i = 0; i < source->boards(); ++i) {
+    boards.push_back(std::make_unique<SensorRing>(8192));
+    sinks.boards[static_cast<size_t>(i)] = boards.back().get();
+  }
+  sinks.doorbell = &bell;
+  sinks.heartbeat_ns = &heartbeat;
+  source->start(sinks);
   std::signal(SIGINT, onSignal);
   std::signal(SIGTERM, onSignal);
   const int64_t t_end = monotonicNs() + static_cast<int64_t>(seconds * 1e9);
   uint64_t written = 0, samples = 0;
-  const auto drain = [&] {
+  const auto drainRing = [&](SensorRing& ring) {
     SensorMsg m;
-    while (sensors.try_pop(m)) {
+    while (ring.try_pop(m)) {
       ++samples;
       if (m.kind == SensorMsg::Kind::kImu) writer.addImu(m.imu);
       if (m.kind == SensorMsg::Kind::kMag) writer.addMag(m.mag);
       if (m.kind == SensorMsg::Kind::kIr) writer.addIr(m.ir);
     }
+  };
+  const auto sensorsEmpty = [&] {
+    for (const auto& r : boards)
+      if (!r->empty()) return false;
+    return sensors.empty();
+  };
+  const auto drain = [&] {
+    drainRing(sensors);
+    for (auto& r : boards) drainRing(*r);
     // One frame per call: writing one takes longer than the camera period, so a loop until the
     // ring is empty would never end; the ring drops the oldest meanwhile (counted).
     FramePool::Index i;
@@ -95,7 +116,7 @@ int record(int argc, char** argv) {
     bell.wait(seen, 50'000'000);
   }
   source->stop();
-  while (!frames.empty() || !sensors.empty()) drain();
+  while (!frames.empty() || !sensorsEmpty()) drain();
   writer.commit();
   const SourceCounters& c = source->counters();
   std::printf(
