@@ -97,8 +97,12 @@ bool isTimeout(const std::string& name) {
 // The D-Bus-level faults every call can meet, as the LinkError naming what to do.
 LinkError fromDbus(const sdbus::Error& e, const std::string& doing) {
   const std::string& n = e.getName();
+  // Not running; on a real system also bus activation of bluetooth.service failing (unit
+  // disabled or masked).
   if (n == "org.freedesktop.DBus.Error.ServiceUnknown" ||
-      n == "org.freedesktop.DBus.Error.NameHasNoOwner") {
+      n == "org.freedesktop.DBus.Error.NameHasNoOwner" ||
+      n.rfind("org.freedesktop.DBus.Error.Spawn", 0) == 0 ||
+      n.rfind("org.freedesktop.systemd1.", 0) == 0) {
     return LinkError(LinkFault::kNoService,
                      "BlueZ is not running (nothing owns org.bluez on the system bus): "
                      "systemctl start bluetooth");

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <ctime>
+#include <functional>
 #include <mutex>
 #include <vector>
 
@@ -419,6 +420,44 @@ TEST_F(BleLinkTest, DisconnectMidStreamIsLostThroughPropertiesChanged) {
   spec.offer_acquire_notify = false;
   addBoard(kMac1, spec);
   disconnectAndReconnect(*bluez_, byAddress(kMac1));
+}
+
+/// Streams, applies fault, and expects read() to throw kLost within a second.
+void expectLostAfter(MetaWearLink& link, const std::function<void()>& fault) {
+  startStream(link, 100'000, 5000);
+  ASSERT_EQ(readStream(link, 5).received, 5u);
+  const int64_t t0 = nowNs();
+  fault();
+  LinkPacket p;
+  try {
+    while (nowNs() - t0 < 3'000'000'000) link.read(&p, 100);
+    ADD_FAILURE() << "read() went on after the fault";
+  } catch (const LinkError& e) {
+    EXPECT_EQ(e.fault(), LinkFault::kLost) << e.what();
+  }
+  EXPECT_LT((nowNs() - t0) * 1e-6, 1000.0);
+}
+
+TEST_F(BleLinkTest, BoardRemovedMidStreamIsLost) {
+  start();
+  addBoard(kMac1);
+  auto link = connectBle(byAddress(kMac1));
+  expectLostAfter(*link, [&] { bluez_->removeDevice(kMac1); });
+  EXPECT_TRUE(scanBle(0).empty());
+}
+
+TEST_F(BleLinkTest, AdapterPoweredOffMidStreamIsLostThenOff) {
+  start();
+  LookalikeDeviceSpec spec;
+  spec.offer_acquire_notify = false;  // only Device1.Connected tells
+  addBoard(kMac1, spec);
+  auto link = connectBle(byAddress(kMac1));
+  expectLostAfter(*link, [&] { bluez_->setPowered(false); });
+  link.reset();
+  std::string what;
+  EXPECT_EQ(faultOf(byAddress(kMac1), &what), LinkFault::kAdapterOff);
+  bluez_->setPowered(true);
+  EXPECT_NO_THROW(connectBle(byAddress(kMac1)));
 }
 
 TEST_F(BleLinkTest, DestructorDisconnectsAndReleases) {
