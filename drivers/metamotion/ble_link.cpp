@@ -412,6 +412,12 @@ struct GattPaths {
   std::map<std::string, std::string> dis;  ///< Device Information: uuid -> characteristic path
 };
 
+std::string macOf(const std::string& device_path) {
+  std::string mac = leaf(device_path).substr(4);  // dev_C8_4B_...
+  std::replace(mac.begin(), mac.end(), '_', ':');
+  return mac;
+}
+
 /// The MetaWear and Device Information characteristics of device, or kProtocol.
 GattPaths findGatt(const Objects& objects, const std::string& device) {
   std::string mw, dis;
@@ -438,18 +444,12 @@ GattPaths findGatt(const Objects& objects, const std::string& device) {
   }
   if (g.command.empty() || g.notify.empty()) {
     throw LinkError(LinkFault::kProtocol,
-                    leaf(device) + " has no MetaWear service (" + std::string(kMwService) +
+                    macOf(device) + " has no MetaWear service (" + std::string(kMwService) +
                         " with its command and notify characteristics): not a "
                         "MetaWear board, or BlueZ's GATT cache is stale (bluetoothctl "
                         "remove the device and retry)");
   }
   return g;
-}
-
-std::string macOf(const std::string& device_path) {
-  std::string mac = leaf(device_path).substr(4);  // dev_C8_4B_...
-  std::replace(mac.begin(), mac.end(), '_', ':');
-  return mac;
 }
 
 class BleLink final : public MetaWearLink, private BusSink {
