@@ -156,6 +156,7 @@ LinkFault faultOf(const BleLinkOptions& o, std::string* what) {
     connectBle(o);
   } catch (const LinkError& e) {
     *what = e.what();
+    std::printf("[ message  ] %s\n", e.what());  // what a user reads
     expectOneLine(e, "");
     return e.fault();
   }
