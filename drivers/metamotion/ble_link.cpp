@@ -97,8 +97,12 @@ bool isTimeout(const std::string& name) {
 // The D-Bus-level faults every call can meet, as the LinkError naming what to do.
 LinkError fromDbus(const sdbus::Error& e, const std::string& doing) {
   const std::string& n = e.getName();
+  // Not running; on a real system also bus activation of bluetooth.service failing (unit
+  // disabled or masked).
   if (n == "org.freedesktop.DBus.Error.ServiceUnknown" ||
-      n == "org.freedesktop.DBus.Error.NameHasNoOwner") {
+      n == "org.freedesktop.DBus.Error.NameHasNoOwner" ||
+      n.rfind("org.freedesktop.DBus.Error.Spawn", 0) == 0 ||
+      n.rfind("org.freedesktop.systemd1.", 0) == 0) {
     return LinkError(LinkFault::kNoService,
                      "BlueZ is not running (nothing owns org.bluez on the system bus): "
                      "systemctl start bluetooth");
@@ -408,6 +412,12 @@ struct GattPaths {
   std::map<std::string, std::string> dis;  ///< Device Information: uuid -> characteristic path
 };
 
+std::string macOf(const std::string& device_path) {
+  std::string mac = leaf(device_path).substr(4);  // dev_C8_4B_...
+  std::replace(mac.begin(), mac.end(), '_', ':');
+  return mac;
+}
+
 /// The MetaWear and Device Information characteristics of device, or kProtocol.
 GattPaths findGatt(const Objects& objects, const std::string& device) {
   std::string mw, dis;
@@ -434,18 +444,12 @@ GattPaths findGatt(const Objects& objects, const std::string& device) {
   }
   if (g.command.empty() || g.notify.empty()) {
     throw LinkError(LinkFault::kProtocol,
-                    leaf(device) + " has no MetaWear service (" + std::string(kMwService) +
+                    macOf(device) + " has no MetaWear service (" + std::string(kMwService) +
                         " with its command and notify characteristics): not a "
                         "MetaWear board, or BlueZ's GATT cache is stale (bluetoothctl "
                         "remove the device and retry)");
   }
   return g;
-}
-
-std::string macOf(const std::string& device_path) {
-  std::string mac = leaf(device_path).substr(4);  // dev_C8_4B_...
-  std::replace(mac.begin(), mac.end(), '_', ':');
-  return mac;
 }
 
 class BleLink final : public MetaWearLink, private BusSink {
