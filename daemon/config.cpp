@@ -462,10 +462,6 @@ void checkImus(const Field& at, const SourceConfig& s) {
   } catch (const std::exception& e) {
     at.fail(e.what());
   }
-  if (l.imus.size() > calibrated)
-    at.fail("imus: " + std::to_string(l.imus.size()) + " boards, but the calibration has " +
-            std::to_string(calibrated) +
-            " IMUs (board i is the calibration's IMU i; a Kalibr camchain has none)");
   std::set<std::string> names;
   for (size_t i = 0; i < l.imus.size(); ++i) {
     const LiveImuConfig& b = l.imus[i];
@@ -475,6 +471,10 @@ void checkImus(const Field& at, const SourceConfig& s) {
       at.fail(where + ".emulator: emulated boards live in the emulated camera's world "
               "(emulator:... camera devices)");
   }
+  if (l.imus.size() > calibrated)
+    at.fail("imus: " + std::to_string(l.imus.size()) + " boards, but the calibration has " +
+            std::to_string(calibrated) +
+            " IMUs (board i is the calibration's IMU i; a Kalibr camchain has none)");
 }
 
 // A live source's devices and calibration must agree before anything starts.

@@ -44,6 +44,13 @@ int64_t GyroIntegrator::coveredUntil() const {
   return t;
 }
 
+int64_t GyroIntegrator::oldest() const {
+  int64_t t = std::numeric_limits<int64_t>::max();
+  for (const auto& q : q_)
+    if (!q.empty()) t = std::min(t, q.front().t);
+  return t;
+}
+
 bool GyroIntegrator::integrateBoard(const std::vector<Sample>& q, int64_t t1, int64_t t2,
                                     SO3d* dR) const {
   if (q.empty() || q.front().t > t1 || q.back().t < t2 - max_extrapolation_ns_) return false;

@@ -24,6 +24,8 @@ class GyroIntegrator {
   /// a board lagging the newest by more than boardLag() is missing, not waited for.
   int64_t coveredUntil() const;
   void setBoardLag(int64_t ns) { board_lag_ns_ = ns; }
+  /// True time of the oldest sample held (INT64_MAX when none).
+  int64_t oldest() const;
   int64_t boardLag() const { return board_lag_ns_; }
   /// ΔR_c over [t1, t2] (true times); false if a board lacks data over the interval.
   bool integrate(int64_t t1, int64_t t2, SO3d* dR_c) const;

@@ -12,6 +12,7 @@ namespace trocar {
 namespace {
 constexpr double kDeg = M_PI / 180.0;
 constexpr size_t kMagWindow = 64;  // magnetometer samples averaged for the initial heading
+constexpr size_t kMagInit = 16;    // ... and at least this many (0.64 s at 25 Hz)
 // After a held attitude vision rejects, the attitude filter averages as if it had seen only this
 // many updates (gain 1/31: about half a second at 60 Hz), then decays to its steady gain again.
 constexpr int kAttitudeRecoverFrames = 30;
@@ -223,8 +224,14 @@ bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
   }
   // ... otherwise gravity and the magnetic field fix the rotation (TRIAD) and the constraint
   // with a nominal insertion depth fixes the position.
+  // Both averaged over a settled window: a live rig's boards start streaming with the camera,
+  // and one magnetometer sample (0.4 µT of noise in 48 µT) would put the heading half a degree
+  // off for good. Until then the frames wait, initialising.
+  constexpr int64_t kGravityWindowNs = 200'000'000;
   Eigen::Vector3d f_c;
-  if (mag_c_.empty() || !gyro_.meanSpecificForce(t, 200'000'000, &f_c)) return false;
+  if (mag_c_.size() < kMagInit || gyro_.oldest() > t - kGravityWindowNs ||
+      !gyro_.meanSpecificForce(t, kGravityWindowNs, &f_c))
+    return false;
   Eigen::Vector3d m_c = Eigen::Vector3d::Zero();
   for (const auto& m : mag_c_) m_c += m;
   // At rest f = -g, so in c: R_c_w (-g_w) = f_c, and R_c_w m_w = m_c.

@@ -20,10 +20,12 @@ double percentile(std::vector<double> v, double p) {
 }  // namespace
 
 ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
-                             const std::string& out, bool frames_only) {
+                             const std::string& out, ReplayStreams streams) {
   EurocReader reader(dir);
   Odometry odo(reader.calibration(), opt);
-  odo.expectIr(reader.hasIr() && !frames_only);
+  const bool frames_only = streams == ReplayStreams::kFramesOnly;
+  const bool ir = streams == ReplayStreams::kAll;
+  odo.expectIr(reader.hasIr() && ir);
   ReplaySummary sum;
   sum.tum_path = out;
   std::string stem = out;
@@ -49,6 +51,7 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
   SequenceEvent ev;
   while (reader.next(&ev)) {
     if (frames_only && ev.kind != SequenceEvent::Kind::kFrame) continue;
+    if (!ir && ev.kind == SequenceEvent::Kind::kIr) continue;
     switch (ev.kind) {
       case SequenceEvent::Kind::kImu:
         odo.addImu(ev.imu);

@@ -17,11 +17,14 @@ struct ReplaySummary {
   std::string tum_path, status_path;
 };
 
+/// Which of a sequence's streams a replay feeds the odometry: all of them, or what a live rig
+/// sees (trocard's live source has no IR tracker; without IMU boards it has frames alone).
+enum class ReplayStreams : uint8_t { kAll, kWithoutIr, kFramesOnly };
+
 /// `tum_path` ".tum" → status beside it as ".status.csv". Both are written as *.partial and
-/// renamed when complete. `frames_only`: the IMU, magnetometer and IR streams are left out, as
-/// a live rig of cameras alone sees it (trocard's live source without IMU boards). Throws
-/// InputError on bad input.
+/// renamed when complete. Throws InputError on bad input.
 ReplaySummary replaySequence(const std::string& sequence_dir, const OdometryOptions& options,
-                             const std::string& tum_path, bool frames_only = false);
+                             const std::string& tum_path,
+                             ReplayStreams streams = ReplayStreams::kAll);
 
 }  // namespace trocar

@@ -95,6 +95,12 @@ void MetaMotionSession::stop(MetaWearLink& link) noexcept {
 void MetaMotionSession::emitGyro(const MwSamples& s, int64_t arrival, BoardSampleSink& sink) {
   int64_t t[3];
   counters_.lost += static_cast<uint64_t>(gyro_dj_.process(arrival, s.count, t));
+  // An ImuSample carries both: until the accelerometer's first sample there is no specific
+  // force to pair the rate with (a zero would tilt the gravity estimate at start).
+  if (config_.stream.accel_hz > 0 && !have_accel_) {
+    counters_.gyro_before_accel += s.count;
+    return;
+  }
   for (int j = 0; j < s.count; ++j) {
     ImuSample m;
     m.t_ns = t[j];
@@ -110,7 +116,6 @@ void MetaMotionSession::emitAccel(const MwSamples& s, int64_t arrival) {
   int64_t t[3];  // only for the count of lost samples: the gyro's stamps carry the pair
   counters_.lost += static_cast<uint64_t>(accel_dj_.process(arrival, s.count, t));
   accel_latest_ = vec(s.xyz[static_cast<size_t>(s.count - 1)]);
-  if (!have_accel_ && counters_.imu == 0) ++counters_.accel_without_gyro;
   have_accel_ = true;
 }
 

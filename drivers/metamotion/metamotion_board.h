@@ -55,7 +55,7 @@ struct BoardIdentity {
 
 struct SessionCounters {
   uint64_t notifications = 0, imu = 0, mag = 0, lost = 0, unknown = 0, malformed = 0;
-  uint64_t accel_without_gyro = 0;  ///< accelerometer samples before the first gyro sample
+  uint64_t gyro_before_accel = 0;  ///< gyro samples before the first accelerometer's (not sent)
 };
 
 class MetaMotionSession {

@@ -369,7 +369,7 @@ TEST(LiveSource, AccuracyThroughTheLivePathEqualsReplaysOnTheSameData) {
   OdometryOptions o;
   o.variant = Variant::kV2;
   const ReplaySummary r =
-      replaySequence(seq, o, (dir / "replay.tum").string(), /*frames_only=*/true);
+      replaySequence(seq, o, (dir / "replay.tum").string(), ReplayStreams::kFramesOnly);
   const Trajectory gt = readGroundTruth(seq);
   const double replay_ate = firstPoseAlignedAte(gt, readTum((dir / "replay.tum").string()));
   std::printf("%dx%d, %lld frames: replay V2 --frames-only ATE %.3f mm\n", k.rig.cam0.width,
@@ -419,6 +419,8 @@ BoardsRun liveWithBoards(const std::string& seq, int w, int h, uint64_t frames, 
   c.source.live.emulator.sequence = seq;
   c.source.live.camera.capture.width = w;
   c.source.live.camera.capture.height = h;
+  // The grabbers' exposure known: their stamps are the scene's time, as the recording's.
+  c.source.live.camera.capture.exposure_ns = std::llround(c.source.live.emulator.exposure_ms * 1e6);
   for (int i = 0; i < 2; ++i) {
     LiveImuConfig b;
     b.transport = LiveImuConfig::Transport::kEmulator;
@@ -433,6 +435,7 @@ BoardsRun liveWithBoards(const std::string& seq, int w, int h, uint64_t frames, 
   while (d.stats().frames_processed < frames && monotonicNs() < until) runFor(0.1);
   runFor(0.3);
   d.stop();
+  if (const char* t = std::getenv("TROCAR_LIVE_EQ_TUM")) d.writeTrajectory(t);
   BoardsRun r;
   r.ate_mm = d.accuracy().ate_rmse_mm;
   auto* live = dynamic_cast<LiveSource*>(&d.source());
@@ -464,10 +467,14 @@ TEST(LiveSource, WithBoardsTheLivePathTracksAsReplayDoesOnTheSameData) {
   const SequenceCalibration k = readCalibration(seq + "/mav0/trocar.yaml");
   OdometryOptions o;
   o.variant = Variant::kV4;
-  const ReplaySummary r = replaySequence(seq, o, (dir / "replay.tum").string());
+  // The live rig has no IR tracker: the replay leaves it out too (TRIAD from gravity and
+  // field, the nominal insertion depth).
+  const ReplaySummary r =
+      replaySequence(seq, o, (dir / "replay.tum").string(), ReplayStreams::kWithoutIr);
+  std::printf("replay trajectory %s, sequence %s\n", (dir / "replay.tum").c_str(), seq.c_str());
   const double replay_ate =
       absoluteAte(readGroundTruth(seq), readTum((dir / "replay.tum").string()));
-  std::printf("%dx%d, %lld frames: replay V4 ATE %.3f mm\n", k.rig.cam0.width, k.rig.cam0.height,
+  std::printf("%dx%d, %lld frames: replay V4 --no-ir ATE %.3f mm\n", k.rig.cam0.width, k.rig.cam0.height,
               static_cast<long long>(r.frames), replay_ate);
   ASSERT_GT(replay_ate, 0);
   std::vector<double> live;

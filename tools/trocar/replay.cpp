@@ -28,16 +28,18 @@ void loadOdometryOptions(const std::string& path, OdometryOptions* o) {
 }
 
 int replay(int argc, char** argv) {
-  const Args a(argc, argv, 2, {"out", "variant", "config"}, {"quiet", "help", "frames-only"});
+  const Args a(argc, argv, 2, {"out", "variant", "config"}, {"quiet", "help", "frames-only", "no-ir"});
   if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
     std::fputs(
         "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant V1|V2|V3|V4] [--config FILE] "
-        "[--frames-only] [--quiet]\n\n"
+        "[--frames-only | --no-ir] [--quiet]\n\n"
         "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
         "trajectory and, beside it, <out stem>.status.csv "
         "(t_ns,status,quality,tracked,trocar,rejection: why vision did not support the pose).\n"
         "--frames-only: leave out the IMU, magnetometer and IR streams, as trocard's live source\n"
-        "sees a rig of cameras alone (with V2: the same estimates as trocard on that rig).\n",
+        "sees a rig of cameras alone (with V2: the same estimates as trocard on that rig).\n"
+        "--no-ir: leave out the IR tracker only, as trocard's live source with its MetaMotion\n"
+        "boards sees the rig (V4 starts from gravity, the magnetic field and a nominal depth).\n",
         a.has("help") ? stdout : stderr);
     return a.has("help") ? 0 : 2;
   }
@@ -45,7 +47,10 @@ int replay(int argc, char** argv) {
   if (a.has("config")) loadOdometryOptions(a.get("config"), &opt);
   if (a.has("variant")) opt.variant = parseVariant(a.get("variant"));
   const ReplaySummary r =
-      replaySequence(a.positional()[0], opt, a.get("out"), a.has("frames-only"));
+      replaySequence(a.positional()[0], opt, a.get("out"),
+                     a.has("frames-only") ? ReplayStreams::kFramesOnly
+                     : a.has("no-ir")     ? ReplayStreams::kWithoutIr
+                                          : ReplayStreams::kAll);
   if (!a.has("quiet")) {
     std::printf("replay %s: %lld frames (", toString(opt.variant),
                 static_cast<long long>(r.frames));
