@@ -5,13 +5,20 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <functional>
 #include <mutex>
 #include <vector>
 
 #include "core/rt/clock.h"
 #include "drivers/metamotion/board_emulator.h"
 #include "drivers/metamotion/emulated_link.h"
+#include "drivers/metamotion/ble_link.h"
 #include "drivers/metamotion/metamotion_board.h"
+#include "drivers/metamotion/usb_link.h"
+#include "tests/lookalike/bluez_lookalike.h"
+#include "tests/lookalike/private_bus.h"
+#include "tests/lookalike/pty_board.h"
 
 namespace trocar {
 namespace {
@@ -230,6 +237,185 @@ TEST(MetaMotionBoard, ABoardWithoutTheConfiguredSensorSaysWhich) {
       << rig.session->health();
   rig.session->stop();
   EXPECT_TRUE(rig.sink.imu().empty());
+}
+
+// What a board delivered over a run: samples against the feed's truth.
+struct Tally {
+  size_t imu = 0, missing = 0, mag = 0;
+  double p99_ms = 0, raw_p99_ms = 0;
+};
+
+Tally tally(const std::vector<Received>& got, int64_t epoch, int64_t t_locked) {
+  Tally r;
+  r.imu = got.size();
+  if (got.empty()) return r;
+  std::vector<double> err, raw;
+  int64_t prev = trueTime(got.front(), epoch) - kPeriod;
+  for (const Received& g : got) {
+    const int64_t t = trueTime(g, epoch);
+    r.missing += static_cast<size_t>(std::max<int64_t>(0, (t - prev) / kPeriod - 1));
+    prev = t;
+    if (g.arrival < t_locked) continue;
+    err.push_back(static_cast<double>(g.stamp - t) * 1e-6);
+    raw.push_back(static_cast<double>(g.arrival - t) * 1e-6);
+  }
+  const auto centred = [](std::vector<double> v) {
+    if (v.empty()) return v;
+    std::vector<double> c = v;
+    std::nth_element(c.begin(), c.begin() + static_cast<long>(c.size() / 2), c.end());
+    const double m = c[c.size() / 2];
+    for (double& x : v) x = std::abs(x - m);
+    return v;
+  };
+  r.p99_ms = p99(centred(err));
+  r.raw_p99_ms = p99(centred(raw));
+  return r;
+}
+
+class MetaMotionOverBle : public testing::Test {
+ protected:
+  void SetUp() override {
+    if (!PrivateBus::available()) GTEST_SKIP() << "dbus-daemon is not installed";
+    bus_ = std::make_unique<PrivateBus>();
+    ASSERT_TRUE(bus_->ok()) << bus_->error();
+    bluez_ = std::make_unique<BluezLookalike>();
+  }
+  // A board in the look-alike: BLE delivery with stalls, the counting world.
+  void addBoard(int i, double stalls_per_s) {
+    DeliverySpec d;
+    d.stall_per_s = stalls_per_s;
+    d.seed = static_cast<uint64_t>(i) + 11;
+    EmulatedBoardSpec spec;
+    spec.mac = "C8:4B:00:00:00:0" + std::to_string(i + 1);
+    spec.model_number = i == 0 ? "5" : "8";  // an R (BMI160) and an S (BMI270)
+    feeds_.push_back(std::make_shared<CountingFeed>(monotonicNs()));
+    LookalikeDeviceSpec l;
+    l.peripheral = std::make_shared<MetaWearBoardEmulator>(spec, feeds_.back(), d);
+    bluez_->addDevice(l);
+    MetaMotionBoardConfig c;
+    c.name = "imu" + std::to_string(i);
+    c.imu = i;
+    c.stream.gyro_range_dps = 1000;
+    BleLinkOptions o;
+    o.address = spec.mac;
+    o.connect_timeout_ms = 2000;
+    boards_.push_back(std::make_unique<MetaMotionBoard>(c, [o] { return connectBle(o); }));
+    sinks_.push_back(std::make_unique<CollectingSink>());
+    macs_.push_back(spec.mac);
+  }
+  void startAll() {
+    for (size_t i = 0; i < boards_.size(); ++i) boards_[i]->start(sinks_[i].get());
+    for (auto& b : boards_) waitFor([&] { return b->streaming(); }, 5.0);
+    for (auto& b : boards_) ASSERT_TRUE(b->streaming()) << b->health();
+  }
+  void TearDown() override {
+    for (auto& b : boards_) b->stop();
+  }
+
+  std::unique_ptr<PrivateBus> bus_;  // outlives the look-alike
+  std::unique_ptr<BluezLookalike> bluez_;
+  std::vector<std::shared_ptr<CountingFeed>> feeds_;
+  std::vector<std::unique_ptr<MetaMotionBoard>> boards_;
+  std::vector<std::unique_ptr<CollectingSink>> sinks_;
+  std::vector<std::string> macs_;
+};
+
+// The long-run target, on the look-alike: two boards, 200 Hz gyro and accelerometer and
+// 25 Hz field each, BLE delivery with a 50-100 ms stall every few seconds. TROCAR_BOARDS_SECONDS
+// sets the length (600 for the closing note's figures; CI runs 10 s).
+TEST_F(MetaMotionOverBle, TwoBoardsDeliverEverySampleWithRegularStamps) {
+  const char* env = std::getenv("TROCAR_BOARDS_SECONDS");
+  const double seconds = env ? std::atof(env) : 10.0;
+  addBoard(0, 0.2);
+  addBoard(1, 0.2);
+  startAll();
+  const int64_t t_start = monotonicNs();
+  sleepUntil(t_start + static_cast<int64_t>(seconds * 1e9));
+  for (auto& b : boards_) b->stop();
+  for (size_t i = 0; i < boards_.size(); ++i) {
+    const Tally t = tally(sinks_[i]->imu(), feeds_[i]->epoch(), t_start + 1'000'000'000);
+    const BoardCounters& c = boards_[i]->counters();
+    const double expected_imu = static_cast<double>(t.imu + t.missing);
+    const double delivered = static_cast<double>(t.imu) / expected_imu;
+    std::printf("%s over %.0f s: %zu gyro+accel samples (%.4f %% delivered, %zu missing, %llu "
+                "counted lost), %zu field samples; stamp error p99 %.2f ms arriving, %.3f ms "
+                "de-jittered\n",
+                boards_[i]->config().name.c_str(), seconds, t.imu, 100 * delivered, t.missing,
+                static_cast<unsigned long long>(c.lost.load()), sinks_[i]->mags(), t.raw_p99_ms,
+                t.p99_ms);
+    EXPECT_GE(delivered, 0.999);
+    EXPECT_GE(c.lost.load(), t.missing) << "every loss counted";
+    EXPECT_LE(t.p99_ms, 1.0);
+    EXPECT_GT(sinks_[i]->mags(), static_cast<size_t>(seconds * 25 * 0.95));
+    EXPECT_EQ(c.faults.load(), 0u) << boards_[i]->health();
+  }
+}
+
+TEST_F(MetaMotionOverBle, AForcedDisconnectStreamsAgainWithinThreeSecondsAndIsReported) {
+  addBoard(0, 0.0);
+  addBoard(1, 0.0);
+  startAll();
+  sleepUntil(monotonicNs() + 500'000'000);
+  bluez_->refuseNextConnect(macs_[1]);  // the first attempt after the drop fails, as radios do
+  bluez_->disconnect(macs_[1]);
+  const int64_t t_drop = monotonicNs();
+  waitFor([&] { return !boards_[1]->streaming(); }, 1.0);
+  const std::string h = boards_[1]->health();
+  EXPECT_NE(h.find("imu1: disconnected"), std::string::npos) << h;
+  EXPECT_TRUE(boards_[0]->streaming()) << "the other board carries on";
+  waitFor([&] { return boards_[1]->streaming(); }, 5.0);
+  EXPECT_TRUE(boards_[1]->streaming()) << boards_[1]->health();
+  const double back_s = (monotonicNs() - t_drop) * 1e-9;
+  std::printf("imu1 streaming again %.2f s after the disconnect (one refused attempt)\n",
+              back_s);
+  EXPECT_LT(back_s, 3.0);
+  const size_t n = sinks_[1]->imu().size();
+  sleepUntil(monotonicNs() + 500'000'000);
+  EXPECT_GT(sinks_[1]->imu().size(), n + 80);
+  for (auto& b : boards_) b->stop();
+  const BoardCounters& c = boards_[1]->counters();
+  EXPECT_EQ(c.faults.load(), 1u);
+  EXPECT_GE(c.attempts.load(), 3u);  // first, refused, accepted
+  EXPECT_GT(c.down_ns.load(), 0);
+  EXPECT_NE(boards_[1]->summary().find("last reconnect"), std::string::npos);
+  EXPECT_EQ(boards_[0]->counters().faults.load(), 0u);
+}
+
+TEST(MetaMotionOverUsb, StreamsThroughThePtyAndSurvivesUnplugAndReplug) {
+  auto feed = std::make_shared<CountingFeed>(monotonicNs());
+  EmulatedBoardSpec spec;
+  spec.model_number = "8";  // MetaMotion S: the one with data over USB
+  DeliverySpec d;
+  d.interval_ns = 0;  // USB: no connection events
+  PtyBoard pty(std::make_shared<MetaWearBoardEmulator>(spec, feed, d));
+  MetaMotionBoardConfig c;
+  c.name = "imu0";
+  UsbLinkOptions o;
+  o.device = pty.path();
+  MetaMotionBoard board(c, [o] { return connectUsb(o); });
+  CollectingSink sink;
+  board.start(&sink);
+  waitFor([&] { return board.streaming(); }, 5.0);
+  ASSERT_TRUE(board.streaming()) << board.health();
+  EXPECT_EQ(board.identity().model, "MetaMotion S");
+  const int64_t t0 = monotonicNs();
+  sleepUntil(t0 + 2'000'000'000);
+  pty.unplug();
+  waitFor([&] { return !board.streaming(); }, 1.0);
+  EXPECT_FALSE(board.streaming());
+  EXPECT_NE(board.health().find("imu0:"), std::string::npos);
+  pty.replug();
+  const int64_t t_back = monotonicNs();
+  waitFor([&] { return board.streaming(); }, 5.0);
+  EXPECT_TRUE(board.streaming()) << board.health();
+  EXPECT_LT((monotonicNs() - t_back) * 1e-9, 3.0);
+  sleepUntil(monotonicNs() + 1'000'000'000);
+  board.stop();
+  const Tally t = tally(sink.imu(), feed->epoch(), t0 + 1'000'000'000);
+  std::printf("USB: %zu samples, stamp error p99 %.2f ms arriving, %.3f ms de-jittered\n", t.imu,
+              t.raw_p99_ms, t.p99_ms);
+  EXPECT_GT(t.imu, 500u);
+  EXPECT_EQ(board.counters().connects.load(), 2u);
 }
 
 }  // namespace
