@@ -2,7 +2,9 @@
 # The README's commands, and what CI runs:
 #   tools/dev.sh demo   install, build, run trocard on the built-in live simulator for 10 s
 #   tools/dev.sh test   install, build, run the whole test suite, then the real-time plumbing's
-#                       tests (tests/rt) again under ThreadSanitizer in a small second build
+#                       tests (tests/rt) again under ThreadSanitizer in a small second build,
+#                       then the MetaWear codec's and USB framing's libFuzzer targets, 35 s each
+#                       (tests/fuzz/run.sh, clang with ASan/UBSan in build-fuzz/)
 #   tools/dev.sh image  build the Dockerfile with podman (no Docker daemon needed), then run the
 #                       demo and the config checks in the image (docs/container.md)
 # Works as root on a fresh Debian 12 machine (tools/install-deps.sh installs what is missing).
@@ -142,5 +144,9 @@ case "$what" in
       -DTROCAR_RT_ONLY=ON >/dev/null
     cmake --build "$tsan" -j"$(nproc)"
     ctest --test-dir "$tsan" --output-on-failure -j"$(nproc)" --timeout 900
+    # Any crash, leak, timeout or sanitizer report fails the run (set -e); the input that
+    # caused it is kept in build-fuzz/artifacts/.
+    echo "dev.sh test: fuzzing the MetaWear codec and the USB framing, 35 s each (tests/fuzz/run.sh)"
+    tests/fuzz/run.sh 35
     ;;
 esac
