@@ -117,6 +117,7 @@ void MetaMotionSession::emitAccel(const MwSamples& s, int64_t arrival) {
   counters_.lost += static_cast<uint64_t>(accel_dj_.process(arrival, s.count, t));
   accel_latest_ = vec(s.xyz[static_cast<size_t>(s.count - 1)]);
   have_accel_ = true;
+  counters_.accel += s.count;
 }
 
 void MetaMotionSession::emitMag(const MwSamples& s, int64_t arrival, BoardSampleSink& sink) {

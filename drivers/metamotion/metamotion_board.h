@@ -54,7 +54,7 @@ struct BoardIdentity {
 };
 
 struct SessionCounters {
-  uint64_t notifications = 0, imu = 0, mag = 0, lost = 0, unknown = 0, malformed = 0;
+  uint64_t notifications = 0, imu = 0, accel = 0, mag = 0, lost = 0, unknown = 0, malformed = 0;
   uint64_t gyro_before_accel = 0;  ///< gyro samples before the first accelerometer's (not sent)
 };
 

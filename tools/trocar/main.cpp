@@ -1,4 +1,5 @@
-// trocar: the command-line tool (simulate, info, replay, eval, study, listen, record, devices).
+// trocar: the command-line tool (simulate, info, replay, eval, study, listen, record, devices,
+// imu-probe).
 // Exit codes: 0 success, 2 bad input or usage, 1 anything else.
 #include <cstdio>
 #include <cstring>
@@ -20,7 +21,8 @@ void usage(FILE* f) {
                "  study     the paper's studies on simulated sequences (variants)\n"
                "  listen    receive the daemon's poses (shm, UDP, OpenIGTLink) and check them\n"
                "  record    write trocard's live inputs as a sequence (EuRoC layout)\n"
-               "  devices   list the V4L2 capture devices: formats, sizes, rates, usable\n\n"
+               "  devices   list the V4L2 capture devices and the MetaMotion boards (BLE, USB)\n"
+               "  imu-probe connect one MetaMotion board, stream, print rates, jitter, means\n\n"
                "`trocar <command> --help` shows a command's options.\n");
 }
 }  // namespace
@@ -40,6 +42,7 @@ int main(int argc, char** argv) {
     if (cmd == "listen") return trocar::cli::listen(argc, argv);
     if (cmd == "record") return trocar::cli::record(argc, argv);
     if (cmd == "devices") return trocar::cli::devices(argc, argv);
+    if (cmd == "imu-probe") return trocar::cli::imuProbe(argc, argv);
     std::fprintf(stderr, "trocar: unknown command '%s'\n", cmd.c_str());
     usage(stderr);
     return 2;
