@@ -22,7 +22,11 @@
 #include "daemon/config.h"
 #include "daemon/daemon.h"
 #include "daemon/live_source.h"
+#include "drivers/metamotion/board_emulator.h"
 #include "drivers/metamotion/metamotion_board.h"
+#include "drivers/metamotion/sim_board_feed.h"
+#include "tests/lookalike/bluez_lookalike.h"
+#include "tests/lookalike/private_bus.h"
 #include "drivers/v4l2/v4l2_emulator.h"
 
 namespace trocar {
@@ -412,8 +416,10 @@ struct BoardsRun {
 };
 
 // A sequence through the live path: its frames from the emulated grabbers, its two boards'
-// samples from look-alikes delivering as BLE does (7.5 ms connection events with jitter).
-BoardsRun liveWithBoards(const std::string& seq, int w, int h, uint64_t frames, Variant v) {
+// samples from look-alikes delivering as BLE does (7.5 ms connection events with jitter):
+// in-process (transport emulator) or through D-Bus and the BlueZ look-alike (transport ble).
+BoardsRun liveWithBoards(const std::string& seq, int w, int h, uint64_t frames, Variant v,
+                         LiveImuConfig::Transport transport) {
   DaemonConfig c = liveConfig("boards");
   c.variant = v;
   c.source.live.emulator.sequence = seq;
@@ -421,15 +427,43 @@ BoardsRun liveWithBoards(const std::string& seq, int w, int h, uint64_t frames, 
   c.source.live.camera.capture.height = h;
   // The grabbers' exposure known: their stamps are the scene's time, as the recording's.
   c.source.live.camera.capture.exposure_ns = std::llround(c.source.live.emulator.exposure_ms * 1e6);
+  const bool ble = transport == LiveImuConfig::Transport::kBle;
   for (int i = 0; i < 2; ++i) {
     LiveImuConfig b;
-    b.transport = LiveImuConfig::Transport::kEmulator;
-    b.address = "board" + std::to_string(i);
+    b.transport = transport;
+    b.address = ble ? "C8:4B:00:00:00:0" + std::to_string(i + 1) : "board" + std::to_string(i);
     b.name = "imu" + std::to_string(i);
     c.source.live.imus.push_back(b);
   }
+  std::unique_ptr<PrivateBus> bus;
+  std::unique_ptr<BluezLookalike> bluez;
+  if (ble) {
+    bus = std::make_unique<PrivateBus>();
+    if (!bus->ok()) ADD_FAILURE() << bus->error();
+    bluez = std::make_unique<BluezLookalike>();
+  }
   Daemon d(c);
   EXPECT_EQ(d.variant(), v);
+  auto* live = dynamic_cast<LiveSource*>(&d.source());
+  if (ble) {  // the same world and rig clock as the emulated boards of LiveImus use
+    const V4l2Emulator* emu = live->emulator();
+    const int64_t first = std::llround(1e9 / 60.0 - 0.5 * c.source.live.emulator.exposure_ms * 1e6);
+    std::shared_ptr<const SimSensorClip> world = SimSensorClip::fromSequence(seq);
+    for (int i = 0; i < 2; ++i) {
+      EmulatedBoardSpec spec;
+      spec.mac = c.source.live.imus[static_cast<size_t>(i)].address;
+      DeliverySpec del;
+      del.seed = static_cast<uint64_t>(i) + 1;
+      LookalikeDeviceSpec l;
+      l.peripheral = std::make_shared<MetaWearBoardEmulator>(
+          spec, simBoardFeed(world, i, [emu, first] {
+            const int64_t t0 = emu->rigStartNs();
+            return t0 == 0 ? int64_t{0} : t0 + first;
+          }),
+          del);
+      bluez->addDevice(l);
+    }
+  }
   d.start();
   const int64_t until = monotonicNs() + static_cast<int64_t>((frames / 60.0 + 30) * 1e9);
   while (d.stats().frames_processed < frames && monotonicNs() < until) runFor(0.1);
@@ -438,21 +472,23 @@ BoardsRun liveWithBoards(const std::string& seq, int w, int h, uint64_t frames, 
   if (const char* t = std::getenv("TROCAR_LIVE_EQ_TUM")) d.writeTrajectory(t);
   BoardsRun r;
   r.ate_mm = d.accuracy().ate_rmse_mm;
-  auto* live = dynamic_cast<LiveSource*>(&d.source());
   for (int i = 0; i < 2; ++i) {
     r.imu += live->imus()->board(i).counters().imu.load();
     r.lost += live->imus()->board(i).counters().lost.load();
   }
   r.without_imu = d.stats().processed_without_imu;
-  std::printf("  live %s with 2 boards: ATE %.3f mm over %zu poses; %llu IMU samples, %llu lost, "
-              "%llu frames without IMU\n%s",
-              toString(v), r.ate_mm, d.accuracy().poses, static_cast<unsigned long long>(r.imu),
-              static_cast<unsigned long long>(r.lost),
+  std::printf("  live %s with 2 %s boards: ATE %.3f mm over %zu poses; %llu IMU samples, %llu "
+              "lost, %llu frames without IMU\n%s",
+              toString(v), toString(transport), r.ate_mm, d.accuracy().poses,
+              static_cast<unsigned long long>(r.imu), static_cast<unsigned long long>(r.lost),
               static_cast<unsigned long long>(r.without_imu), d.source().summary().c_str());
   return r;
 }
 
-TEST(LiveSource, WithBoardsTheLivePathTracksAsReplayDoesOnTheSameData) {
+// With its boards the live path tracks as replay does on the same data (`trocar replay
+// --no-ir`: a live rig has no IR tracker), through the in-process look-alikes and through
+// BlueZ's D-Bus API on the BlueZ look-alike. TROCAR_LIVE_EQ_SEQUENCE / _RUNS as above.
+void boardsEqualReplay(LiveImuConfig::Transport transport) {
   const char* given = std::getenv("TROCAR_LIVE_EQ_SEQUENCE");
   const char* runs_env = std::getenv("TROCAR_LIVE_EQ_RUNS");
   const int runs = runs_env ? std::max(1, std::atoi(runs_env)) : 1;
@@ -467,20 +503,18 @@ TEST(LiveSource, WithBoardsTheLivePathTracksAsReplayDoesOnTheSameData) {
   const SequenceCalibration k = readCalibration(seq + "/mav0/trocar.yaml");
   OdometryOptions o;
   o.variant = Variant::kV4;
-  // The live rig has no IR tracker: the replay leaves it out too (TRIAD from gravity and
-  // field, the nominal insertion depth).
   const ReplaySummary r =
       replaySequence(seq, o, (dir / "replay.tum").string(), ReplayStreams::kWithoutIr);
-  std::printf("replay trajectory %s, sequence %s\n", (dir / "replay.tum").c_str(), seq.c_str());
   const double replay_ate =
       absoluteAte(readGroundTruth(seq), readTum((dir / "replay.tum").string()));
-  std::printf("%dx%d, %lld frames: replay V4 --no-ir ATE %.3f mm\n", k.rig.cam0.width, k.rig.cam0.height,
-              static_cast<long long>(r.frames), replay_ate);
+  std::printf("%dx%d, %lld frames: replay V4 --no-ir ATE %.3f mm\n", k.rig.cam0.width,
+              k.rig.cam0.height, static_cast<long long>(r.frames), replay_ate);
   ASSERT_GT(replay_ate, 0);
   std::vector<double> live;
   for (int i = 0; i < runs; ++i) {
     const BoardsRun b = liveWithBoards(seq, k.rig.cam0.width, k.rig.cam0.height,
-                                       static_cast<uint64_t>(r.frames) - 1, Variant::kV4);
+                                       static_cast<uint64_t>(r.frames) - 1, Variant::kV4,
+                                       transport);
     EXPECT_EQ(b.lost, 0u);
     EXPECT_GT(b.imu, static_cast<uint64_t>(r.frames) * 3 * 2 * 9 / 10);  // 200 Hz, two boards
     EXPECT_LE(b.without_imu, 3u);
@@ -490,7 +524,16 @@ TEST(LiveSource, WithBoardsTheLivePathTracksAsReplayDoesOnTheSameData) {
   const double median = live[live.size() / 2];
   std::printf("  live median of %d: %.3f mm (%+.1f %% of replay)\n", runs, median,
               100 * (median - replay_ate) / replay_ate);
-  EXPECT_LE(median, 1.1 * replay_ate + 0.05);
+  EXPECT_LE(std::abs(median - replay_ate), 0.1 * replay_ate);
+}
+
+TEST(LiveSource, WithEmulatedBoardsTheLivePathTracksAsReplayDoes) {
+  boardsEqualReplay(LiveImuConfig::Transport::kEmulator);
+}
+
+TEST(LiveSource, WithBoardsOnTheBlueZLookalikeTheLivePathTracksAsReplayDoes) {
+  if (!PrivateBus::available()) GTEST_SKIP() << "dbus-daemon is not installed";
+  boardsEqualReplay(LiveImuConfig::Transport::kBle);
 }
 
 }  // namespace
