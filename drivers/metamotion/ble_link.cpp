@@ -108,10 +108,11 @@ LinkError fromDbus(const sdbus::Error& e, const std::string& doing) {
                      "systemctl start bluetooth");
   }
   if (n == "org.freedesktop.DBus.Error.AccessDenied") {
-    return LinkError(LinkFault::kPermission, "D-Bus policy refuses us access to BlueZ (" + doing +
-                                                 "): add this user to the bluetooth "
-                                                 "group (usermod -aG bluetooth $USER) or allow it "
-                                                 "in /etc/dbus-1/system.d/bluetooth.conf");
+    return LinkError(LinkFault::kPermission,
+                     "D-Bus policy refuses us access to BlueZ (" + doing +
+                         "): for the service install systemd/trocar-bluez.conf in "
+                         "/etc/dbus-1/system.d/ (docs/hardware.md); for a person, add them to "
+                         "the bluetooth group (usermod -aG bluetooth $USER)");
   }
   if (isTimeout(n)) {
     return LinkError(

@@ -109,6 +109,7 @@ struct BluezLookalike::Impl {
   void unexportDevice(Device& d);
   void exportGatt(Device& d);
   void unexportGatt(Device& d);
+  void addService(Device& d, const std::string& path, const char* uuid);
   Characteristic& addChar(Device& d, const std::string& service_path, int handle,
                           const std::string& uuid, std::vector<std::string> flags);
   void registerCharMethods(Device& d, Characteristic& c);
@@ -276,27 +277,11 @@ void BluezLookalike::Impl::drop(Device& d) {
   d.spec.peripheral->disconnect();
 }
 
-void BluezLookalike::Impl::exportGatt(Device& d) {
-  if (d.spec.metawear_service) {
-    const std::string svc = d.path + "/service000c";
-    auto s = sdbus::createObject(*conn, svc);
-    s->registerProperty("UUID").onInterface(kServiceIf).withGetter([] {
-      return std::string(kMwService);
-    });
-    s->registerProperty("Primary").onInterface(kServiceIf).withGetter([] { return true; });
-    s->registerProperty("Device").onInterface(kServiceIf).withGetter([&d] {
-      return sdbus::ObjectPath(d.path);
-    });
-    s->finishRegistration();
-    s->emitInterfacesAddedSignal();
-    d.services.push_back(std::move(s));
-    addChar(d, svc, 0x0d, kMwCommand, {"write-without-response", "write"});
-    d.notify = &addChar(d, svc, 0x0f, kMwNotify, {"notify"});
-  }
-  const std::string dis = d.path + "/service0020";
-  auto s = sdbus::createObject(*conn, dis);
-  s->registerProperty("UUID").onInterface(kServiceIf).withGetter([] {
-    return std::string(kDisService);
+// A primary GattService1 object, as BlueZ exports one per discovered service.
+void BluezLookalike::Impl::addService(Device& d, const std::string& path, const char* uuid) {
+  auto s = sdbus::createObject(*conn, path);
+  s->registerProperty("UUID").onInterface(kServiceIf).withGetter([uuid] {
+    return std::string(uuid);
   });
   s->registerProperty("Primary").onInterface(kServiceIf).withGetter([] { return true; });
   s->registerProperty("Device").onInterface(kServiceIf).withGetter([&d] {
@@ -305,6 +290,17 @@ void BluezLookalike::Impl::exportGatt(Device& d) {
   s->finishRegistration();
   s->emitInterfacesAddedSignal();
   d.services.push_back(std::move(s));
+}
+
+void BluezLookalike::Impl::exportGatt(Device& d) {
+  if (d.spec.metawear_service) {
+    const std::string svc = d.path + "/service000c";
+    addService(d, svc, kMwService);
+    addChar(d, svc, 0x0d, kMwCommand, {"write-without-response", "write"});
+    d.notify = &addChar(d, svc, 0x0f, kMwNotify, {"notify"});
+  }
+  const std::string dis = d.path + "/service0020";
+  addService(d, dis, kDisService);
   const std::pair<uint16_t, std::string> dis_values[] = {{0x2a29, d.spec.manufacturer},
                                                          {0x2a24, d.spec.peripheral->modelNumber()},
                                                          {0x2a27, d.spec.hardware},

@@ -12,6 +12,8 @@
 #include <string>
 #include <thread>
 
+#include "tests/unit/run_command.h"
+
 namespace {
 
 const std::string kBin = TROCAR_BIN_DIR;
@@ -36,20 +38,8 @@ std::string writeConfig(const std::string& dir, const std::string& extra = "") {
   return path;
 }
 
-struct Result {
-  int code = -1;
-  std::string out;
-};
-
-Result run(const std::string& cmd) {
-  Result r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  char buf[4096];
-  while (p && fgets(buf, sizeof(buf), p)) r.out += buf;
-  const int st = p ? pclose(p) : -1;
-  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
-}
+using Result = trocar::CommandResult;
+Result run(const std::string& cmd) { return trocar::runCommand(cmd); }
 
 TEST(TrocardCli, CheckConfigAcceptsGoodAndRejectsBadFilesWith78) {
   const std::string d = tmpDir("check");

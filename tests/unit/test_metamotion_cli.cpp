@@ -14,26 +14,15 @@
 #include "tests/lookalike/bluez_lookalike.h"
 #include "tests/lookalike/private_bus.h"
 #include "tests/lookalike/pty_board.h"
+#include "tests/unit/run_command.h"
 
 namespace trocar {
 namespace {
 
 const std::string kBin = TROCAR_BIN_DIR;
 
-struct Result {
-  int code = -1;
-  std::string out;
-};
-
-Result run(const std::string& cmd) {
-  Result r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  char buf[4096];
-  while (p && fgets(buf, sizeof(buf), p)) r.out += buf;
-  const int st = p ? pclose(p) : -1;
-  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
-}
+using Result = trocar::CommandResult;
+Result run(const std::string& cmd) { return trocar::runCommand(cmd); }
 
 // A number (or the first of a [x, y, z] list) after "key": in a JSON object.
 double number(const std::string& json, const std::string& key) {

@@ -536,7 +536,7 @@ TEST_F(BleLinkTest, PolicyDenied) {
   std::string what;
   EXPECT_EQ(faultOf(byAddress(kMac1), &what), LinkFault::kPermission);
   EXPECT_NE(what.find("bluetooth group"), std::string::npos) << what;
-  EXPECT_NE(what.find("/etc/dbus-1/system.d/bluetooth.conf"), std::string::npos) << what;
+  EXPECT_NE(what.find("trocar-bluez.conf in /etc/dbus-1/system.d/"), std::string::npos) << what;
 }
 
 TEST_F(BleLinkTest, ConnectRefusedThenRetryWorks) {
