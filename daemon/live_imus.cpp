@@ -1,6 +1,7 @@
 #include "daemon/live_imus.h"
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
 #include <cmath>
 
@@ -101,6 +102,7 @@ LiveImus::LiveImus(const LiveSourceConfig& c, std::shared_ptr<const SimSensorCli
     bc.stream = b.stream;
     boards_.push_back(std::make_unique<MetaMotionBoard>(bc, linkFactory(b, e)));
     emulated_.push_back(std::move(e));
+    usb_.push_back(b.transport == LiveImuConfig::Transport::kUsb);
     sinks_.push_back(std::make_unique<BoardRingSink>());
   }
 }
@@ -108,15 +110,26 @@ LiveImus::LiveImus(const LiveSourceConfig& c, std::shared_ptr<const SimSensorCli
 LiveImus::~LiveImus() { stop(); }
 
 void LiveImus::start(SensorRing* const* rings, Doorbell* doorbell, SourceCounters* counters) {
+  std::vector<MetaMotionBoard*> usb;
   for (size_t i = 0; i < boards_.size(); ++i) {
     sinks_[i]->ring = rings[i];
     sinks_[i]->doorbell = doorbell;
     sinks_[i]->counters = counters;
     boards_[i]->start(sinks_[i].get());
+    if (usb_[i]) usb.push_back(boards_[i].get());
+  }
+  if (!usb.empty()) {
+    hotplug_ = std::make_unique<UsbHotplugWatcher>([usb] {
+      for (MetaMotionBoard* b : usb) b->wake();
+    });
+    if (!hotplug_->active())
+      spdlog::info("USB boards: {}; a re-plugged board is found on its reconnect back-off",
+                   hotplug_->why());
   }
 }
 
 void LiveImus::stop() {
+  hotplug_.reset();
   for (auto& b : boards_) b->stop();
 }
 

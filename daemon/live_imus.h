@@ -17,6 +17,7 @@ namespace trocar {
 class EmulatedBoard;
 class MetaMotionBoard;
 class SimSensorClip;
+class UsbHotplugWatcher;
 class V4l2Emulator;
 struct BoardRingSink;
 
@@ -42,7 +43,9 @@ class LiveImus {
  private:
   std::vector<std::unique_ptr<MetaMotionBoard>> boards_;
   std::vector<std::shared_ptr<EmulatedBoard>> emulated_;
+  std::vector<bool> usb_;
   std::vector<std::unique_ptr<BoardRingSink>> sinks_;
+  std::unique_ptr<UsbHotplugWatcher> hotplug_;  ///< with USB boards: wakes them on arrival
 };
 
 }  // namespace trocar

@@ -192,7 +192,9 @@ void MetaMotionBoard::run() {
     backoff_ms = streamed ? config_.reconnect_min_ms
                           : std::min(2 * backoff_ms, config_.reconnect_max_ms);
     const int64_t until = monotonicNs() + int64_t{backoff_ms} * 1'000'000;
-    while (!stop_ && monotonicNs() < until) sleepUntil(until, 50'000'000);
+    wake_ = false;
+    while (!stop_ && !wake_.exchange(false) && monotonicNs() < until)
+      sleepUntil(std::min(until, monotonicNs() + 20'000'000));
   }
 }
 

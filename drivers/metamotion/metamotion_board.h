@@ -106,6 +106,8 @@ class MetaMotionBoard {
   /// correctness, and BlueZ's side is not real-time anyway).
   void start(BoardSampleSink* sink);
   void stop();
+  /// Cuts a reconnect back-off short (the board was just plugged in); any thread.
+  void wake() { wake_.store(true, std::memory_order_relaxed); }
 
   const MetaMotionBoardConfig& config() const { return config_; }
   const BoardCounters& counters() const { return counters_; }
@@ -127,7 +129,7 @@ class MetaMotionBoard {
   LinkFactory connect_;
   BoardSampleSink* sink_ = nullptr;
   std::thread thread_;
-  std::atomic<bool> stop_{false}, streaming_{false};
+  std::atomic<bool> stop_{false}, streaming_{false}, wake_{false};
   BoardCounters counters_;
   mutable std::mutex mu_;  // the strings below, written at transitions only
   std::string fault_, link_name_;

@@ -388,4 +388,52 @@ std::vector<UsbBoardSighting> listUsbBoards() {
   return boards;
 }
 
+// ---- hot-plug ----------------------------------------------------------------------------
+
+struct UsbHotplugCallback {
+  // The tty appears a moment after the USB device (cdc_acm binds, udev names it): the board's
+  // thread retries its open on its own back-off if this one comes too early.
+  static int LIBUSB_CALL arrived(libusb_context*, libusb_device*, libusb_hotplug_event,
+                                 void* self) {
+    static_cast<UsbHotplugWatcher*>(self)->on_arrival_();
+    return 0;  // stay registered
+  }
+};
+
+UsbHotplugWatcher::UsbHotplugWatcher(std::function<void()> on_arrival)
+    : on_arrival_(std::move(on_arrival)) {
+  if (libusb_init(&ctx_) != 0) {
+    ctx_ = nullptr;
+    why_ = "no libusb context";
+    return;
+  }
+  if (!libusb_has_capability(LIBUSB_CAP_HAS_HOTPLUG)) {
+    why_ = "libusb offers no hot-plug here";
+    return;
+  }
+  // 1915:D978: the MetaMotion S's CDC serial (MetaWear-SDK-Python metawear.py, MetaWearUSB).
+  const int rc = libusb_hotplug_register_callback(
+      ctx_, LIBUSB_HOTPLUG_EVENT_DEVICE_ARRIVED, LIBUSB_HOTPLUG_NO_FLAGS, 0x1915, 0xD978,
+      LIBUSB_HOTPLUG_MATCH_ANY, &UsbHotplugCallback::arrived, this, &handle_);
+  if (rc != LIBUSB_SUCCESS) {
+    why_ = std::string("libusb_hotplug_register_callback: ") + libusb_error_name(rc);
+    return;
+  }
+  active_ = true;
+  thread_ = std::thread([this] {
+    while (!stop_.load()) {
+      timeval tv{0, 200'000};  // wakes to see stop_ (deregistering wakes it too)
+      libusb_handle_events_timeout_completed(ctx_, &tv, nullptr);
+    }
+  });
+}
+
+UsbHotplugWatcher::~UsbHotplugWatcher() {
+  stop_ = true;
+  if (active_) libusb_hotplug_deregister_callback(ctx_, handle_);
+  if (thread_.joinable()) thread_.join();
+  if (ctx_) libusb_exit(ctx_);
+}
+
+
 }  // namespace trocar

@@ -15,11 +15,16 @@
 // Access: the port belongs to group dialout; a udev rule names it and keeps ModemManager off:
 //   SUBSYSTEM=="tty", ATTRS{idVendor}=="1915", ATTRS{idProduct}=="d978", GROUP="dialout",
 //     MODE="0660", ENV{ID_MM_DEVICE_IGNORE}="1", SYMLINK+="metamotion-%s{serial}"
+#include <atomic>
+#include <functional>
 #include <memory>
+#include <thread>
 #include <string>
 #include <vector>
 
 #include "drivers/metamotion/metawear_link.h"
+
+struct libusb_context;  // <libusb.h>, kept out of this header
 
 namespace trocar {
 
@@ -45,5 +50,30 @@ struct UsbBoardSighting {
 };
 /// MetaMotion S boards on USB now. Never throws: no libusb context gives an empty list.
 std::vector<UsbBoardSighting> listUsbBoards();
+
+/// libusb's hot-plug: on_arrival runs (on the watcher's thread) whenever a MetaMotion S is
+/// plugged in, so a board waiting out its reconnect back-off opens its port at once rather than
+/// up to a back-off later. Inactive (never calls) where libusb has no hot-plug or no context;
+/// the back-off alone then brings the board back. Never throws.
+class UsbHotplugWatcher {
+ public:
+  explicit UsbHotplugWatcher(std::function<void()> on_arrival);
+  ~UsbHotplugWatcher();
+  UsbHotplugWatcher(const UsbHotplugWatcher&) = delete;
+  UsbHotplugWatcher& operator=(const UsbHotplugWatcher&) = delete;
+  bool active() const { return active_; }
+  /// What libusb said when it could not watch ("" while active).
+  const std::string& why() const { return why_; }
+
+ private:
+  friend struct UsbHotplugCallback;
+  std::function<void()> on_arrival_;
+  libusb_context* ctx_ = nullptr;
+  int handle_ = 0;
+  bool active_ = false;
+  std::string why_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
 
 }  // namespace trocar

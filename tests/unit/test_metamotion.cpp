@@ -239,6 +239,35 @@ TEST(MetaMotionBoard, ABoardWithoutTheConfiguredSensorSaysWhich) {
   EXPECT_TRUE(rig.sink.imu().empty());
 }
 
+// A board plugged back in is opened at once when something says so (libusb's hot-plug for
+// the S), not a back-off (up to 2 s) later.
+TEST(MetaMotionBoard, AWakeCutsTheReconnectBackOffShort) {
+  Rig rig;
+  rig.session->start(&rig.sink);
+  waitFor([&] { return rig.session->streaming(); }, 3.0);
+  rig.board->setInRange(false);
+  sleepUntil(monotonicNs() + 3'000'000'000);  // the back-off has grown to its 2 s
+  rig.board->setInRange(true);
+  const int64_t t_back = monotonicNs();
+  rig.session->wake();
+  waitFor([&] { return rig.session->streaming(); }, 3.0);
+  const double s = (monotonicNs() - t_back) * 1e-9;
+  std::printf("streaming %.3f s after the wake\n", s);
+  EXPECT_TRUE(rig.session->streaming());
+  EXPECT_LT(s, 0.5);
+  rig.session->stop();
+}
+
+TEST(UsbHotplugWatcher, StartsAndStopsWhereverLibusbCannotWatch) {
+  int calls = 0;
+  {
+    UsbHotplugWatcher w([&] { ++calls; });
+    std::printf("hot-plug: %s\n", w.active() ? "active" : w.why().c_str());
+    EXPECT_TRUE(w.active() || !w.why().empty());
+  }
+  EXPECT_EQ(calls, 0);  // no MetaMotion S on this machine
+}
+
 // What a board delivered over a run: samples against the feed's truth.
 struct Tally {
   size_t imu = 0, missing = 0, mag = 0;
