@@ -105,6 +105,30 @@ bool StampDejitter::lossDetected(int packet, double* periods) {
   return true;
 }
 
+// A stall (no packet for longer than normal delivery ever leaves) drains in a burst of
+// back-to-back packets. The first packet after the burst at normal spacing left the board at
+// normal latency, so where it sits above the envelope by more than the link's spread, whole
+// notifications were lost in the stall (a board queue that overflowed): counted now, rather
+// than a loss window later.
+int StampDejitter::afterStall(int64_t arrival_ns, int n, double expected) {
+  const double packet = static_cast<double>(n) * period_;
+  const double gap = static_cast<double>(arrival_ns - point(count_ - 1).a);
+  if (gap > 2.0 * packet + opt_.latency_spread_ns) {
+    draining_ = true;
+    return 0;
+  }
+  if (!draining_ || gap < 0.75 * packet) return 0;
+  draining_ = false;
+  const double excess = static_cast<double>(arrival_ns) - expected;
+  if (excess <= opt_.latency_spread_ns) return 0;
+  const int64_t m = n * std::llround((excess - 0.5 * opt_.latency_spread_ns) / packet);
+  if (m <= 0) return 0;
+  next_k_ += m;
+  counters_.lost += static_cast<uint64_t>(m);
+  ++counters_.gaps;
+  return static_cast<int>(m);
+}
+
 int StampDejitter::process(int64_t arrival_ns, int n, int64_t* out) {
   if (n <= 0) return 0;
   int lost = 0;
@@ -124,6 +148,8 @@ int StampDejitter::process(int64_t arrival_ns, int n, int64_t* out) {
       lost += static_cast<int>(m);
       counters_.lost += static_cast<uint64_t>(m);
       counters_.gaps += m > 0;
+    } else {
+      lost += afterStall(arrival_ns, n, expected);
     }
   }
   push({next_k_ + n - 1, arrival_ns});

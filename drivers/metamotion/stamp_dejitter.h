@@ -10,8 +10,10 @@
 // it is part of the board's calibrated time offset (ImuCalibration::time_offset_ns).
 //
 // Lost samples (a board queue that overflowed during a stall) shift every later arrival by a
-// whole number of periods: once every arrival of the last loss_window_ns is more than the
-// link's latency spread above the envelope, the gap is counted and the index moves on. Stamps given
+// whole number of periods. Counted, and the index moved on, at the first packet after the
+// stall's backlog that arrives at normal spacing yet sits above the envelope by more than the
+// link's latency spread; and, for a loss without a stall, once every arrival of the last
+// loss_window_ns sits that high. Stamps given
 // inside that window are early by the gap; that window is the price of not delaying the gyro.
 // Arrivals far below the envelope (the board restarted its stream) re-lock at once.
 // No allocation, no exceptions: it runs on the board's receive thread for every notification.
@@ -68,6 +70,7 @@ class StampDejitter {
   const Point& point(size_t i) const { return ring_[(head_ + kCapacity - count_ + i) % kCapacity]; }
   void dropOlderThan(int64_t t);
   bool lossDetected(int packet, double* periods);
+  int afterStall(int64_t arrival_ns, int n, double expected);
 
   DejitterOptions opt_;
   double nominal_ = 0, period_ = 0;
@@ -75,6 +78,7 @@ class StampDejitter {
   size_t head_ = 0, count_ = 0;
   int64_t next_k_ = 0;      ///< index of the next sample
   int64_t last_stamp_ = 0;  ///< stamps stay strictly increasing
+  bool draining_ = false;   ///< a stall ended: its backlog is arriving
   DejitterCounters counters_;
 };
 

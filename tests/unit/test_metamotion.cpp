@@ -310,9 +310,10 @@ class MetaMotionOverBle : public testing::Test {
     bluez_ = std::make_unique<BluezLookalike>();
   }
   // A board in the look-alike: BLE delivery with stalls, the counting world.
-  void addBoard(int i, double stalls_per_s) {
+  void addBoard(int i, double stalls_per_s, size_t queue = 64) {
     DeliverySpec d;
     d.stall_per_s = stalls_per_s;
+    d.queue_capacity = queue;
     d.seed = static_cast<uint64_t>(i) + 11;
     EmulatedBoardSpec spec;
     spec.mac = "C8:4B:00:00:00:0" + std::to_string(i + 1);
@@ -378,6 +379,37 @@ TEST_F(MetaMotionOverBle, TwoBoardsDeliverEverySampleWithRegularStamps) {
     EXPECT_GT(sinks_[i]->mags(), static_cast<size_t>(seconds * 25 * 0.95));
     EXPECT_EQ(c.faults.load(), 0u) << boards_[i]->health();
   }
+}
+
+// A board whose queue overflows in the stalls (8 notifications: 40 ms of two packed sensors)
+// loses samples: the count says how many, and the stamps stay on the board's clock except for
+// the stall's own backlog, stamped before the loss shows (it is known at the backlog's end).
+TEST_F(MetaMotionOverBle, SamplesLostOnTheBoardAreCounted) {
+  addBoard(0, 0.5, 8);
+  startAll();
+  const int64_t t_start = monotonicNs();
+  sleepUntil(t_start + 10'000'000'000);
+  boards_[0]->stop();
+  const std::vector<Received> got = sinks_[0]->imu();
+  const Tally t = tally(got, feeds_[0]->epoch(), t_start + 1'000'000'000);
+  const BoardCounters& c = boards_[0]->counters();
+  std::vector<int64_t> d;
+  for (const Received& g : got) d.push_back(g.stamp - trueTime(g, feeds_[0]->epoch()));
+  std::vector<int64_t> sorted = d;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2),
+                   sorted.end());
+  const int64_t median = sorted[sorted.size() / 2];
+  size_t off = 0;
+  for (int64_t x : d) off += std::llabs(x - median) > 3'000'000;
+  std::printf("queue of 8, a stall every 2 s: %zu samples, %zu missing, %llu counted lost "
+              "(gyro and accelerometer), %.2f %% of stamps more than 3 ms off\n",
+              t.imu, t.missing, static_cast<unsigned long long>(c.lost.load()),
+              100.0 * static_cast<double>(off) / static_cast<double>(got.size()));
+  ASSERT_GT(t.missing, 0u);
+  // The gyro's and the accelerometer's; a loss is rounded to whole notifications.
+  EXPECT_GE(static_cast<double>(c.lost.load()), 2.0 * static_cast<double>(t.missing) - 6);
+  EXPECT_LE(static_cast<double>(c.lost.load()), 2.5 * static_cast<double>(t.missing) + 6);
+  EXPECT_LT(static_cast<double>(off), 0.05 * static_cast<double>(got.size()));
 }
 
 TEST_F(MetaMotionOverBle, AForcedDisconnectStreamsAgainWithinThreeSecondsAndIsReported) {
