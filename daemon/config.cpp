@@ -841,25 +841,10 @@ bool sameImus(const std::vector<LiveImuConfig>& a, const std::vector<LiveImuConf
 }
 }  // namespace
 
-std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfig& b) {
-  std::vector<std::string> out;
-  const auto differs = [&](const char* key, bool d) {
-    if (d) out.emplace_back(key);
-  };
-  differs("source.kind", a.source.kind != b.source.kind);
-  differs("source.simulator.scenario", a.source.simulator.scenario != b.source.simulator.scenario);
-  differs("source.simulator.resolution",
-          a.source.simulator.width != b.source.simulator.width ||
-              a.source.simulator.height != b.source.simulator.height);
-  differs("source.simulator.seed", a.source.simulator.seed != b.source.simulator.seed);
-  differs("source.simulator.clip_seconds",
-          a.source.simulator.clip_seconds != b.source.simulator.clip_seconds);
-  differs("source.simulator.overrides",
-          a.source.simulator.overrides != b.source.simulator.overrides);
-  differs("source.replay.path", a.source.replay.path != b.source.replay.path);
-  differs("source.replay.realtime", a.source.replay.realtime != b.source.replay.realtime);
-  differs("source.replay.loop", a.source.replay.loop != b.source.replay.loop);
-  const LiveSourceConfig &la = a.source.live, &lb = b.source.live;
+namespace {
+// source.live's restart-only keys.
+template <class Differs>
+void liveDiff(const LiveSourceConfig& la, const LiveSourceConfig& lb, const Differs& differs) {
   const StereoCaptureConfig &ca = la.camera.capture, &cb = lb.camera.capture;
   differs("source.live.calibration", la.calibration != lb.calibration);
   differs("source.live.camera.layout", ca.layout != cb.layout);
@@ -887,6 +872,29 @@ std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfi
   differs("source.live.emulator.board_stalls_per_min",
           la.emulator.board_stalls_per_min != lb.emulator.board_stalls_per_min);
   differs("source.live.imus", !sameImus(la.imus, lb.imus));
+}
+
+}  // namespace
+
+std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfig& b) {
+  std::vector<std::string> out;
+  const auto differs = [&](const char* key, bool d) {
+    if (d) out.emplace_back(key);
+  };
+  differs("source.kind", a.source.kind != b.source.kind);
+  differs("source.simulator.scenario", a.source.simulator.scenario != b.source.simulator.scenario);
+  differs("source.simulator.resolution",
+          a.source.simulator.width != b.source.simulator.width ||
+              a.source.simulator.height != b.source.simulator.height);
+  differs("source.simulator.seed", a.source.simulator.seed != b.source.simulator.seed);
+  differs("source.simulator.clip_seconds",
+          a.source.simulator.clip_seconds != b.source.simulator.clip_seconds);
+  differs("source.simulator.overrides",
+          a.source.simulator.overrides != b.source.simulator.overrides);
+  differs("source.replay.path", a.source.replay.path != b.source.replay.path);
+  differs("source.replay.realtime", a.source.replay.realtime != b.source.replay.realtime);
+  differs("source.replay.loop", a.source.replay.loop != b.source.replay.loop);
+  liveDiff(a.source.live, b.source.live, differs);
   differs("variant", a.variant != b.variant);
   for (const std::string& k : odometryOptionsDiff(a.odometry, b.odometry))
     if (k != "variant") out.push_back("odometry." + k);  // the variant is reported above

@@ -114,6 +114,79 @@ std::unique_ptr<MetaWearLink> connect(const Args& a) {
   return connectUsb(o);
 }
 
+
+// What a probe found, for the report.
+struct Probe {
+  std::string link;
+  BoardIdentity id;
+  SessionCounters counters;
+  double gyro_hz = 0, accel_hz = 0, mag_hz = 0, jitter_raw_ms = 0, jitter_ms = 0;
+};
+
+Probe summarise(const ProbeSink& sink, const SessionCounters& sc, double seconds) {
+  Probe r;
+  r.counters = sc;
+  r.gyro_hz = rateHz(sink.stamps);
+  r.accel_hz = sink.stamps.size() > 1 ? static_cast<double>(sc.accel) * r.gyro_hz /
+                                            static_cast<double>(sink.stamps.size())
+                                      : 0;
+  r.mag_hz = rateHz(sink.mag_stamps);
+  // The de-jittering locks within a second; the figures are of what follows (all of a short run).
+  size_t from = 0;
+  const int64_t lock = std::min<int64_t>(1'000'000'000, static_cast<int64_t>(seconds * 1e9 / 3));
+  while (from < sink.stamps.size() && sink.stamps[from] - sink.stamps.front() < lock) ++from;
+  const std::vector<int64_t> arrivals(sink.arrivals.begin() + static_cast<long>(from),
+                                      sink.arrivals.end()),
+      stamps(sink.stamps.begin() + static_cast<long>(from), sink.stamps.end());
+  r.jitter_raw_ms = gridJitterP99Ms(arrivals, stamps);
+  r.jitter_ms = gridJitterP99Ms(stamps, stamps);
+  return r;
+}
+
+void printJson(const Probe& r, const ProbeSink& sink) {
+  const SessionCounters& sc = r.counters;
+  std::printf(
+      "{\"link\": \"%s\", \"model\": \"%s\", \"model_number\": \"%s\", \"firmware\": \"%s\", "
+      "\"gyro_hz\": %.3f, \"accel_hz\": %.3f, \"mag_hz\": %.3f, \"lost\": %llu, "
+      "\"malformed\": %llu, \"unknown\": %llu, \"jitter_raw_ms_p99\": %.3f, "
+      "\"jitter_ms_p99\": %.3f, \"gyro_mean_dps\": %s, \"gyro_std_dps\": %s, "
+      "\"accel_mean\": %s, \"accel_std\": %s, \"mag_mean_ut\": %s, \"mag_std_ut\": %s}\n",
+      r.link.c_str(), r.id.model.c_str(), r.id.model_number.c_str(), r.id.firmware.c_str(),
+      r.gyro_hz, r.accel_hz, r.mag_hz, static_cast<unsigned long long>(sc.lost),
+      static_cast<unsigned long long>(sc.malformed), static_cast<unsigned long long>(sc.unknown),
+      r.jitter_raw_ms, r.jitter_ms, triple(sink.gyro, false, "{:.4f}").c_str(),
+      triple(sink.gyro, true, "{:.4f}").c_str(), triple(sink.accel, false, "{:.4f}").c_str(),
+      triple(sink.accel, true, "{:.4f}").c_str(), triple(sink.field, false, "{:.3f}").c_str(),
+      triple(sink.field, true, "{:.3f}").c_str());
+}
+
+void printText(const Probe& r, const ProbeSink& sink, double seconds) {
+  const SessionCounters& sc = r.counters;
+  std::printf("%s: %s (model %s), firmware %s, hardware %s\n", r.link.c_str(),
+              r.id.model.c_str(), r.id.model_number.c_str(), r.id.firmware.c_str(),
+              r.id.hardware.c_str());
+  std::printf("  rates        gyro %.2f Hz, accelerometer %.2f Hz, magnetometer %.2f Hz over %g s\n",
+              r.gyro_hz, r.accel_hz, r.mag_hz, seconds);
+  std::printf("  samples      %zu gyro, %llu accelerometer, %zu field; lost %llu, malformed %llu, "
+              "unknown %llu\n",
+              sink.stamps.size(), static_cast<unsigned long long>(sc.accel),
+              sink.mag_stamps.size(), static_cast<unsigned long long>(sc.lost),
+              static_cast<unsigned long long>(sc.malformed),
+              static_cast<unsigned long long>(sc.unknown));
+  std::printf("  stamp jitter p99 %.2f ms as they arrive, %.3f ms de-jittered\n", r.jitter_raw_ms,
+              r.jitter_ms);
+  std::printf("  gyro         mean %s °/s, spread %s\n", triple(sink.gyro, false, "{:+.3f}").c_str(),
+              triple(sink.gyro, true, "{:.3f}").c_str());
+  std::printf("  accel        mean %s m/s², spread %s (|mean| %.3f)\n",
+              triple(sink.accel, false, "{:+.3f}").c_str(),
+              triple(sink.accel, true, "{:.3f}").c_str(),
+              std::hypot(sink.accel.mean(0), sink.accel.mean(1), sink.accel.mean(2)));
+  std::printf("  field        mean %s µT, spread %s (|mean| %.1f)\n",
+              triple(sink.field, false, "{:+.2f}").c_str(),
+              triple(sink.field, true, "{:.2f}").c_str(),
+              std::hypot(sink.field.mean(0), sink.field.mean(1), sink.field.mean(2)));
+}
+
 }  // namespace
 
 int imuProbe(int argc, char** argv) {
@@ -146,58 +219,14 @@ int imuProbe(int argc, char** argv) {
     std::fprintf(stderr, "trocar imu-probe: cannot reach %s: %s\n", c.name.c_str(), e.what());
     return 2;
   }
-  const SessionCounters& sc = session.counters();
-  const double accel_hz = sink.stamps.size() > 1
-                              ? static_cast<double>(sc.accel) * rateHz(sink.stamps) /
-                                    static_cast<double>(sink.stamps.size())
-                              : 0;
-  // The de-jittering locks within a second; the figures are of what follows (all of a short run).
-  size_t from = 0;
-  const int64_t lock = std::min<int64_t>(1'000'000'000, static_cast<int64_t>(seconds * 1e9 / 3));
-  while (from < sink.stamps.size() && sink.stamps[from] - sink.stamps.front() < lock) ++from;
-  const std::vector<int64_t> arrivals(sink.arrivals.begin() + static_cast<long>(from),
-                                      sink.arrivals.end()),
-      stamps(sink.stamps.begin() + static_cast<long>(from), sink.stamps.end());
-  const double raw = gridJitterP99Ms(arrivals, stamps);
-  const double dj = gridJitterP99Ms(stamps, stamps);
+  Probe r = summarise(sink, session.counters(), seconds);
+  r.link = link->describe();
+  r.id = id;
   if (a.has("json")) {
-    std::printf(
-        "{\"link\": \"%s\", \"model\": \"%s\", \"model_number\": \"%s\", \"firmware\": \"%s\", "
-        "\"gyro_hz\": %.3f, \"accel_hz\": %.3f, \"mag_hz\": %.3f, \"lost\": %llu, "
-        "\"malformed\": %llu, \"unknown\": %llu, \"jitter_raw_ms_p99\": %.3f, "
-        "\"jitter_ms_p99\": %.3f, \"gyro_mean_dps\": %s, \"gyro_std_dps\": %s, "
-        "\"accel_mean\": %s, \"accel_std\": %s, \"mag_mean_ut\": %s, \"mag_std_ut\": %s}\n",
-        link->describe().c_str(), id.model.c_str(), id.model_number.c_str(),
-        id.firmware.c_str(), rateHz(sink.stamps), accel_hz, rateHz(sink.mag_stamps),
-        static_cast<unsigned long long>(sc.lost), static_cast<unsigned long long>(sc.malformed),
-        static_cast<unsigned long long>(sc.unknown), raw, dj,
-        triple(sink.gyro, false, "{:.4f}").c_str(), triple(sink.gyro, true, "{:.4f}").c_str(),
-        triple(sink.accel, false, "{:.4f}").c_str(), triple(sink.accel, true, "{:.4f}").c_str(),
-        triple(sink.field, false, "{:.3f}").c_str(), triple(sink.field, true, "{:.3f}").c_str());
-    return 0;
+    printJson(r, sink);
+  } else {
+    printText(r, sink, seconds);
   }
-  std::printf("%s: %s (model %s), firmware %s, hardware %s\n", link->describe().c_str(),
-              id.model.c_str(), id.model_number.c_str(), id.firmware.c_str(),
-              id.hardware.c_str());
-  std::printf("  rates        gyro %.2f Hz, accelerometer %.2f Hz, magnetometer %.2f Hz over %g s\n",
-              rateHz(sink.stamps), accel_hz, rateHz(sink.mag_stamps), seconds);
-  std::printf("  samples      %zu gyro, %llu accelerometer, %zu field; lost %llu, malformed %llu, "
-              "unknown %llu\n",
-              sink.stamps.size(), static_cast<unsigned long long>(sc.accel),
-              sink.mag_stamps.size(), static_cast<unsigned long long>(sc.lost),
-              static_cast<unsigned long long>(sc.malformed),
-              static_cast<unsigned long long>(sc.unknown));
-  std::printf("  stamp jitter p99 %.2f ms as they arrive, %.3f ms de-jittered\n", raw, dj);
-  std::printf("  gyro         mean %s °/s, spread %s\n", triple(sink.gyro, false, "{:+.3f}").c_str(),
-              triple(sink.gyro, true, "{:.3f}").c_str());
-  std::printf("  accel        mean %s m/s², spread %s (|mean| %.3f)\n",
-              triple(sink.accel, false, "{:+.3f}").c_str(),
-              triple(sink.accel, true, "{:.3f}").c_str(),
-              std::hypot(sink.accel.mean(0), sink.accel.mean(1), sink.accel.mean(2)));
-  std::printf("  field        mean %s µT, spread %s (|mean| %.1f)\n",
-              triple(sink.field, false, "{:+.2f}").c_str(),
-              triple(sink.field, true, "{:.2f}").c_str(),
-              std::hypot(sink.field.mean(0), sink.field.mean(1), sink.field.mean(2)));
   return 0;
 }
 
