@@ -8,6 +8,7 @@
 #include "core/rt/clock.h"
 #include "core/util/error.h"
 #include "daemon/realtime.h"
+#include "daemon/simulator_source.h"
 #include "drivers/v4l2/emulator_feed.h"
 #include "drivers/metamotion/sim_board_feed.h"
 #include "drivers/v4l2/v4l2_emulator.h"
@@ -29,7 +30,8 @@ std::unique_ptr<V4l2Emulator> buildEmulator(const LiveSourceConfig& c,
                                             std::shared_ptr<const SimSensorClip>* world) {
   std::shared_ptr<const EmulatorFeed> feed;
   if (c.emulator.sequence.empty()) {
-    SimClip clip = renderClip({w.scenario, w.overrides, w.width, w.height, w.seed, w.clip_seconds});
+    SimClip clip = renderClip({w.scenario, w.overrides, w.width, w.height, w.seed, w.clip_seconds,
+                               &startupStopRequested()});
     if (emulatedBoards(c)) *world = std::make_shared<SimSensorClip>(clip);
     feed = simulatorFeed(std::move(clip), w.scenario);
   } else {

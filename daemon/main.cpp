@@ -1,24 +1,32 @@
 // trocard: the real-time tracking daemon (see daemon/daemon.h and docs/daemon.md).
 //   trocard [--config FILE] [--seconds S] [--trajectory FILE]   run
 //   trocard --check-config FILE                                  validate, start nothing
-// Exit codes: 0 clean stop, 1 runtime failure, 2 usage, 78 configuration error (EX_CONFIG).
+// Exit codes: 0 clean stop (also when asked to stop while starting), 1 runtime failure (also:
+// the trajectory could not be written at exit), 2 usage, 78 configuration error (EX_CONFIG).
 #include <signal.h>
+#include <unistd.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/sinks/systemd_sink.h>
 #include <spdlog/spdlog.h>
 #include <systemd/sd-daemon.h>
 
+#include <atomic>
+#include <cerrno>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <string>
+#include <thread>
 
 #include "core/odometry/odometry.h"
 #include "core/rt/clock.h"
+#include "core/sim/clip.h"
 #include "core/util/error.h"
 #include "daemon/config.h"
 #include "daemon/daemon.h"
 #include "daemon/realtime.h"
+#include "daemon/simulator_source.h"
 
 namespace {
 
@@ -95,6 +103,81 @@ void printSummary(const Daemon& d) {
   std::fflush(stdout);
 }
 
+const char* signalName(int sig) { return sig == SIGINT ? "SIGINT" : "SIGTERM"; }
+
+// Why the trajectory cannot be written to `path` at exit ("" if it can). It is written as
+// path.partial and renamed, so its directory must exist and be writable and it must not be a
+// directory itself: found out before the run, not after it.
+std::string unwritableTrajectory(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) return path + ": is a directory";
+  const fs::path parent = fs::path(path).parent_path();
+  const std::string dir = parent.empty() ? "." : parent.string();
+  if (!fs::is_directory(dir, ec)) return path + ": directory " + dir + " does not exist";
+  if (access(dir.c_str(), W_OK | X_OK) != 0)
+    return path + ": directory " + dir + " is not writable (" + std::strerror(errno) + ")";
+  return {};
+}
+
+// The trajectory at exit; false, with nothing left behind, if it could not be written.
+bool writeTrajectoryFile(const Daemon& daemon, const std::string& path) {
+  const std::string partial = path + ".partial";
+  std::error_code ec;
+  try {
+    daemon.writeTrajectory(path);
+  } catch (const std::exception& e) {
+    spdlog::error("{}; no trajectory written", e.what());
+    std::filesystem::remove(partial, ec);
+    return false;
+  }
+  // Daemon::writeTrajectory does not check its rename: a .partial still there is one that failed.
+  if (std::filesystem::exists(partial, ec)) {
+    spdlog::error("{}: cannot move {} into place; no trajectory written", path, partial);
+    std::filesystem::remove(partial, ec);
+    return false;
+  }
+  spdlog::info("trajectory written to {}", path);
+  return true;
+}
+
+// SIGTERM/SIGINT while trocard starts. The main thread is busy then (the simulator renders
+// its clip, up to a minute at 1080p under load), so this thread takes them and asks the render
+// to stop at its next frame (startupStopRequested). The signals stay blocked in every thread,
+// as runUntilStopped expects; SIGHUP stays pending for it.
+class StartupStopWatcher {
+ public:
+  StartupStopWatcher() : thread_([this] { watch(); }) {}
+  ~StartupStopWatcher() { finish(); }
+  /// Stops watching; the signal taken (0: none).
+  int finish() {
+    done_ = true;
+    if (thread_.joinable()) thread_.join();
+    return signal_;
+  }
+
+ private:
+  void watch() {
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGTERM);
+    sigaddset(&set, SIGINT);
+    while (!done_) {
+      timespec timeout{0, 50'000'000};
+      const int sig = sigtimedwait(&set, nullptr, &timeout);
+      if (sig == SIGTERM || sig == SIGINT) {
+        signal_ = sig;
+        startupStopRequested().store(true);
+        return;
+      }
+    }
+  }
+
+  std::atomic<bool> done_{false};
+  std::atomic<int> signal_{0};
+  std::thread thread_;  // last: it runs once the flags exist
+};
+
 // The main thread's job while trocard runs: signals (SIGTERM/SIGINT stop, SIGHUP reloads),
 // READY=1, WATCHDOG=1 while every thread's heartbeat is fresh, STATUS= every 5 s; returns when
 // it is time to stop (a signal, run.seconds, or a finite source's end).
@@ -159,11 +242,15 @@ void runUntilStopped(Daemon& daemon, const DaemonConfig& config, const std::stri
   }
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+struct Args {
   std::string config_path, check_path, trajectory;
+  bool check = false;
   double seconds = -1;
+};
+
+// The command line; exits 2 (usage) on a bad one, 0 after --help.
+Args parseArgs(int argc, char** argv) {
+  Args r;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const auto value = [&]() -> std::string {
@@ -173,38 +260,49 @@ int main(int argc, char** argv) {
       }
       return argv[++i];
     };
+    // An empty path is a mistake (an unset variable in a unit), not "no file": the defaults
+    // would start the real daemon.
+    const auto path = [&]() {
+      std::string v = value();
+      if (v.empty()) {
+        std::fprintf(stderr, "trocard: %s: empty path (expected a configuration file)\n",
+                     a.c_str());
+        std::exit(2);
+      }
+      return v;
+    };
     if (a == "--config") {
-      config_path = value();
+      r.config_path = path();
     } else if (a == "--check-config") {
-      check_path = value();
+      r.check_path = path();
+      r.check = true;
     } else if (a == "--seconds") {
       char* end = nullptr;
       const std::string v = value();
-      seconds = std::strtod(v.c_str(), &end);
-      if (!end || *end || seconds < 0) {
+      r.seconds = std::strtod(v.c_str(), &end);
+      if (!end || *end || r.seconds < 0) {
         std::fprintf(stderr, "trocard: --seconds: expected a number >= 0, got '%s'\n", v.c_str());
-        return 2;
+        std::exit(2);
       }
     } else if (a == "--trajectory") {
-      trajectory = value();
+      r.trajectory = value();
     } else if (a == "-h" || a == "--help") {
       std::fputs(kUsage, stdout);
-      return 0;
+      std::exit(0);
     } else {
       std::fprintf(stderr, "trocard: unknown argument '%s'\n%s", a.c_str(), kUsage);
-      return 2;
+      std::exit(2);
     }
   }
-  setupLogging();
+  return r;
+}
 
-  DaemonConfig config;
+// The configuration to run, or an exit code: 0 after --check-config passed, 2 for a bad
+// --trajectory, 78 for a bad file (its trajectory path included).
+int loadConfig(const Args& args, DaemonConfig* config) {
   try {
-    if (!check_path.empty()) {
-      loadDaemonConfig(check_path);
-      std::printf("%s: configuration is valid\n", check_path.c_str());
-      return 0;
-    }
-    if (!config_path.empty()) config = loadDaemonConfig(config_path);
+    if (args.check || !args.config_path.empty())
+      *config = loadDaemonConfig(args.check ? args.check_path : args.config_path);
   } catch (const ConfigError& e) {
     std::fprintf(stderr, "trocard: %s\n", e.what());
     return kExitConfig;
@@ -212,11 +310,72 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "trocard: %s\n", e.what());
     return kExitConfig;
   }
-  if (seconds >= 0) config.run.seconds = seconds;
-  if (!trajectory.empty()) config.run.trajectory = trajectory;
+  // The file's trajectory, unless the command line replaces it.
+  if (!config->run.trajectory.empty() && (args.check || args.trajectory.empty())) {
+    const std::string why = unwritableTrajectory(config->run.trajectory);
+    if (!why.empty()) {
+      std::fprintf(stderr, "trocard: %s: run.trajectory: %s\n", config->path.c_str(),
+                   why.c_str());
+      return kExitConfig;
+    }
+  }
+  if (args.check) {
+    std::printf("%s: configuration is valid\n", args.check_path.c_str());
+    return 0;
+  }
+  if (!args.trajectory.empty()) {
+    const std::string why = unwritableTrajectory(args.trajectory);
+    if (!why.empty()) {
+      std::fprintf(stderr, "trocard: --trajectory: %s\n", why.c_str());
+      return 2;
+    }
+    config->run.trajectory = args.trajectory;
+  }
+  if (args.seconds >= 0) config->run.seconds = args.seconds;
+  return -1;
+}
+
+// Builds and starts the daemon, or gives the exit code: 0 when a stop request came during
+// start-up, 78 for bad input, 1 for any other failure. *stopped: a stop request came after
+// the daemon was built (it runs, and is to be stopped at once).
+int startDaemon(const DaemonConfig& config, std::unique_ptr<Daemon>* daemon, bool* stopped) {
+  StartupStopWatcher watcher;
+  try {
+    *daemon = std::make_unique<Daemon>(config);
+    // After the simulator's clip and the pools exist, before any thread runs.
+    if (config.threads.mlockall) {
+      std::string why;
+      if (!lockAllMemory(&why)) spdlog::warn("{}; pages may fault on the real-time path", why);
+    }
+    (*daemon)->start();
+  } catch (const ClipCancelled&) {
+    spdlog::info("{} during start-up: stopping (the clip's render abandoned)",
+                 signalName(watcher.finish()));
+    return 0;
+  } catch (const InputError& e) {
+    spdlog::error("{}", e.what());
+    return kExitConfig;
+  } catch (const std::exception& e) {
+    spdlog::error("cannot start: {}", e.what());
+    return 1;
+  }
+  const int sig = watcher.finish();
+  if (sig != 0) spdlog::info("{} during start-up: stopping", signalName(sig));
+  *stopped = sig != 0;
+  return -1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Args args = parseArgs(argc, argv);
+  setupLogging();
+  DaemonConfig config;
+  if (const int code = loadConfig(args, &config); code >= 0) return code;
   spdlog::set_level(spdlog::level::from_str(config.log_level));
 
-  // Signals are taken synchronously by this thread; every other thread inherits the mask.
+  // Signals are taken synchronously (the start-up watcher, then runUntilStopped); every other
+  // thread inherits the mask.
   sigset_t set;
   sigemptyset(&set);
   sigaddset(&set, SIGTERM);
@@ -225,33 +384,13 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
 
   std::unique_ptr<Daemon> daemon;
-  try {
-    daemon = std::make_unique<Daemon>(config);
-    // After the simulator's clip and the pools exist, before any thread runs.
-    if (config.threads.mlockall) {
-      std::string why;
-      if (!lockAllMemory(&why)) spdlog::warn("{}; pages may fault on the real-time path", why);
-    }
-    daemon->start();
-  } catch (const InputError& e) {
-    spdlog::error("{}", e.what());
-    return kExitConfig;
-  } catch (const std::exception& e) {
-    spdlog::error("cannot start: {}", e.what());
-    return 1;
-  }
-
-  runUntilStopped(*daemon, config, config_path, set);
+  bool stopped = false;
+  if (const int code = startDaemon(config, &daemon, &stopped); code >= 0) return code;
+  if (!stopped) runUntilStopped(*daemon, config, args.config_path, set);
   sd_notify(0, "STOPPING=1");
   daemon->stop();
-  if (!config.run.trajectory.empty()) {
-    try {
-      daemon->writeTrajectory(config.run.trajectory);
-      spdlog::info("trajectory written to {}", config.run.trajectory);
-    } catch (const std::exception& e) {
-      spdlog::error("{}", e.what());
-    }
-  }
+  const bool written =
+      config.run.trajectory.empty() || writeTrajectoryFile(*daemon, config.run.trajectory);
   if (config.run.summary) printSummary(*daemon);
-  return 0;
+  return written ? 0 : 1;
 }

@@ -13,8 +13,14 @@
 
 namespace trocar {
 
+std::atomic<bool>& startupStopRequested() {
+  static std::atomic<bool> requested{false};
+  return requested;
+}
+
 SimulatorSource::SimulatorSource(const SimulatorSourceConfig& c) : config_(c) {
-  SimClip clip = renderClip({c.scenario, c.overrides, c.width, c.height, c.seed, c.clip_seconds});
+  SimClip clip = renderClip({c.scenario, c.overrides, c.width, c.height, c.seed, c.clip_seconds,
+                             &startupStopRequested()});
   sim_ = std::move(clip.sim);
   calib_ = clip.calib;
   clip_ = std::move(clip.frames);

@@ -18,6 +18,12 @@ namespace trocar {
 
 class Simulator;
 
+/// Set by trocard when it is asked to stop while it starts: a clip being rendered for a source
+/// (this one's, or the V4L2 emulator's in LiveSource) is abandoned at its next frame
+/// (ClipCancelled, core/sim/clip.h). Process-wide because the sources are built inside
+/// Daemon's constructor, which takes only the configuration.
+std::atomic<bool>& startupStopRequested();
+
 class SimulatorSource : public Source {
  public:
   /// Renders the clip (seconds at 1080p). Throws InputError for a bad scenario.

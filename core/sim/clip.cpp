@@ -15,7 +15,15 @@ SimClip::~SimClip() = default;
 SimClip::SimClip(SimClip&&) noexcept = default;
 SimClip& SimClip::operator=(SimClip&&) noexcept = default;
 
+namespace {
+void throwIfCancelled(const ClipSpec& c) {
+  if (c.cancel && c.cancel->load(std::memory_order_relaxed))
+    throw ClipCancelled("simulator: clip render cancelled");
+}
+}  // namespace
+
 SimClip renderClip(const ClipSpec& c) {
+  throwIfCancelled(c);
   std::vector<std::string> o = c.overrides;
   o.push_back("camera.width=" + std::to_string(c.width));
   o.push_back("camera.height=" + std::to_string(c.height));
@@ -34,6 +42,7 @@ SimClip renderClip(const ClipSpec& c) {
   clip.frames.resize(static_cast<size_t>(n));
   clip.tau.resize(static_cast<size_t>(n));
   for (int k = 0; k < n; ++k) {
+    throwIfCancelled(c);  // a frame at 1080p is the longest a stop request waits
     clip.sim->renderFrame(k, clip.frames[static_cast<size_t>(k)]);
     clip.tau[static_cast<size_t>(k)] = clip.sim->frameTime(k);
   }

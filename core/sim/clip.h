@@ -2,8 +2,10 @@
 // A short clip of the synthetic laparoscopy, rendered once and held in memory: what the live
 // simulator source and the V4L2 emulator play back and forth (rendering 1080p stereo cannot
 // keep up with 60 Hz on two cores, and is not the daemon's cost in the operating room).
+#include <atomic>
 #include <cstdint>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -20,6 +22,14 @@ struct ClipSpec {
   int width = 1920, height = 1080;
   uint64_t seed = 1;
   double seconds = 4.0;
+  /// Set (by another thread, e.g. a stop request): the render is abandoned at its next frame.
+  const std::atomic<bool>* cancel = nullptr;
+};
+
+/// Thrown by renderClip when its spec's `cancel` was set.
+class ClipCancelled : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
 };
 
 struct SimClip {
@@ -34,7 +44,8 @@ struct SimClip {
   std::vector<int64_t> tau;  ///< true time of each frame
 };
 
-/// Renders the clip (at least 2 frames). Throws InputError for a bad scenario.
+/// Renders the clip (at least 2 frames; 1080p takes ~0.1 s a frame on one core). Throws
+/// InputError for a bad scenario, ClipCancelled when `spec.cancel` is set.
 SimClip renderClip(const ClipSpec& spec);
 
 /// Index of the clip frame shown k frame periods after the start when played forwards, then
