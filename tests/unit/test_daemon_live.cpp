@@ -23,6 +23,7 @@
 #include "daemon/daemon.h"
 #include "daemon/live_source.h"
 #include "drivers/metamotion/board_emulator.h"
+#include "drivers/metamotion/emulated_link.h"
 #include "drivers/metamotion/metamotion_board.h"
 #include "drivers/metamotion/sim_board_feed.h"
 #include "tests/lookalike/bluez_lookalike.h"
@@ -394,6 +395,57 @@ TEST(LiveSource, AccuracyThroughTheLivePathEqualsReplaysOnTheSameData) {
   // 0.53-1.22 mm; 1920x1080, 10 s: replay 0.44 mm, live 0.57-0.93 mm (and 0.60 mm, every
   // time, with the matching made synchronous). One run is held to that spread.
   EXPECT_LE(median, 1.7 * replay_ate + 0.3);
+}
+
+// A board that drops out mid-run (battery, radio, person): STATUS= names it, the odometry
+// carries on with the other board (no frame waits for the missing one), then with vision
+// alone when both are gone, and takes the boards back when they return.
+TEST(LiveSource, ABoardDroppingOutIsNamedAndTrackingCarriesOn) {
+  DaemonConfig c = liveConfig("dropout");
+  c.source.simulator.overrides = {"imu.rate_hz=200"};
+  c.source.live.camera.capture.exposure_ns = std::llround(c.source.live.emulator.exposure_ms * 1e6);
+  for (int i = 0; i < 2; ++i) {
+    LiveImuConfig b;
+    b.transport = LiveImuConfig::Transport::kEmulator;
+    b.address = "board" + std::to_string(i);
+    b.name = i == 0 ? "shaft" : "handle";
+    c.source.live.imus.push_back(b);
+  }
+  Daemon d(c);
+  ASSERT_EQ(d.variant(), Variant::kV4);
+  auto* live = dynamic_cast<LiveSource*>(&d.source());
+  d.start();
+  runFor(2.0);
+  ASSERT_TRUE(d.source().health().empty()) << d.source().health();
+  const uint64_t tracking0 = d.stats().status[1];
+  EXPECT_GT(tracking0, 30u);
+  live->imus()->emulated(1)->setInRange(false);
+  runFor(1.5);
+  const std::string h = d.statusLine();
+  EXPECT_NE(h.find("handle: "), std::string::npos) << h;
+  EXPECT_EQ(h.find("shaft: "), std::string::npos) << h;
+  const DaemonStats one = d.stats();
+  EXPECT_GT(one.status[1], tracking0 + 60) << "tracking on with the other board";
+  EXPECT_LE(one.processed_without_imu, 2u) << "no frame waited for the missing board";
+  live->imus()->emulated(0)->setInRange(false);
+  runFor(1.0);
+  const uint64_t without = d.stats().processed_without_imu;
+  EXPECT_GT(without, 30u) << "both gone: vision alone";
+  live->imus()->emulated(0)->setInRange(true);
+  live->imus()->emulated(1)->setInRange(true);
+  const int64_t back = monotonicNs();
+  while (!d.source().health().empty() && monotonicNs() - back < 5'000'000'000) runFor(0.05);
+  EXPECT_TRUE(d.source().health().empty()) << d.source().health();
+  EXPECT_LT((monotonicNs() - back) * 1e-9, 3.0);
+  runFor(0.2);
+  const uint64_t back_without = d.stats().processed_without_imu;
+  runFor(0.5);
+  EXPECT_LE(d.stats().processed_without_imu, back_without + 2) << "the boards are back";
+  d.stop();
+  const std::string summary = d.source().summary();
+  EXPECT_NE(summary.find("handle (emulated emulator:board1): connected 2x"), std::string::npos)
+      << summary;
+  std::printf("%s%s\n", summary.c_str(), d.statusLine().c_str());
 }
 
 // Absolute ATE of `est` against `gt`, poses associated by equal stamps (with IMU boards the

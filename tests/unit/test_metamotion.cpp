@@ -239,6 +239,28 @@ TEST(MetaMotionBoard, ABoardWithoutTheConfiguredSensorSaysWhich) {
   EXPECT_TRUE(rig.sink.imu().empty());
 }
 
+// Garbage on the link (a board's firmware bug, a corrupted packet) is counted and dropped;
+// the samples around it still arrive.
+TEST(MetaMotionBoard, GarbageIsCountedAndSamplesFlowOn) {
+  Rig rig;
+  rig.session->start(&rig.sink);
+  waitFor([&] { return rig.session->streaming(); }, 3.0);
+  sleepUntil(monotonicNs() + 300'000'000);
+  rig.board->with([](EmulatedPeripheral& p) {
+    dynamic_cast<MetaWearBoardEmulator&>(p).injectGarbage(20);
+  });
+  const size_t n = rig.sink.imu().size();
+  sleepUntil(monotonicNs() + 500'000'000);
+  rig.session->stop();
+  const BoardCounters& c = rig.session->counters();
+  std::printf("garbage: %llu malformed, %llu unknown\n",
+              static_cast<unsigned long long>(c.malformed.load()),
+              static_cast<unsigned long long>(c.unknown.load()));
+  EXPECT_EQ(c.malformed.load() + c.unknown.load(), 20u);
+  EXPECT_GT(rig.sink.imu().size(), n + 80);
+  EXPECT_EQ(c.faults.load(), 0u);
+}
+
 // A board plugged back in is opened at once when something says so (libusb's hot-plug for
 // the S), not a back-off (up to 2 s) later.
 TEST(MetaMotionBoard, AWakeCutsTheReconnectBackOffShort) {
