@@ -17,14 +17,20 @@
 // "0.0.0.0/0" admits everyone) and only while fewer than `max_clients` are connected; a refused
 // client is closed at accept and counted. A client whose send buffer cannot take the next
 // message (slow or dead) is disconnected and counted, so it can never hold back the others.
-// Nothing a client sends changes state: incoming bytes (Slicer's GET_/STT_/STP_ queries,
-// its own TRANSFORMs) are read and discarded; a client that closes is removed.
+// Idle policy (`idle_timeout_ms`, docs/openigtlink.md): a client whose backlog (our buffer, or
+// bytes its closed receive window keeps in the kernel) has not cleared for the timeout is
+// dropped as stalled; when every slot is taken, a newcomer takes the slot of a client that
+// has never sent a byte and acknowledged none of ours for the timeout (a silent squatter).
+// Each refusal and drop is logged once, with the peer's address, rate-limited, by the service
+// thread. Nothing a client sends changes state: incoming bytes (Slicer's GET_/STT_/STP_
+// queries, its own TRANSFORMs) are read and discarded; a client that closes is removed.
 #include <poll.h>
 
 #include <atomic>
 #include <mutex>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <string>
@@ -42,6 +48,11 @@ struct IgtlServerOptions {
   size_t client_buffer_bytes = 64 * 1024;  ///< per client, beyond the kernel's socket buffer
   int socket_send_buffer_bytes = 0;        ///< SO_SNDBUF per client; 0 = kernel default
   size_t queue_messages = 256;             ///< publish() -> service() ring (rounded to 2^k)
+  /// Stalled / silent bound (see above); 0 = never (only a full buffer drops a client).
+  int idle_timeout_ms = 10'000;
+  /// Where refusal and drop lines go (service thread); empty = spdlog warn.
+  std::function<void(const std::string&)> log;
+  int log_burst = 10;  ///< lines per 10 s at most; the rest are counted in the next line
 };
 
 class IgtlServer {
@@ -53,6 +64,8 @@ class IgtlServer {
     uint64_t refused_allowlist = 0;    ///< closed at accept: address not allowed
     uint64_t refused_limit = 0;        ///< closed at accept: max_clients reached
     uint64_t dropped_slow = 0;         ///< disconnected: send buffer full
+    uint64_t dropped_stalled = 0;      ///< disconnected: backlog not cleared for idle_timeout
+    uint64_t dropped_idle = 0;         ///< disconnected: silent, its slot given to a newcomer
     uint64_t disconnected = 0;         ///< closed by the client or a socket error
     uint64_t messages_to_clients = 0;  ///< message copies put into client buffers
     uint64_t bytes_sent = 0;
@@ -88,6 +101,15 @@ class IgtlServer {
     std::unique_ptr<uint8_t[]> buf;  ///< client_buffer_bytes, allocated once
     size_t begin = 0;                ///< unsent bytes are buf[begin, end)
     size_t end = 0;
+    uint16_t port = 0;                ///< peer port, host byte order (for the log)
+    bool heard = false;               ///< it has sent us at least one byte
+    uint64_t handed = 0;              ///< bytes given to its socket by send()
+    uint64_t acked = 0;               ///< of those, acknowledged by its kernel (last probe)
+    int64_t active_ns = 0;            ///< connected, or last seen acknowledging (monotonic)
+    int64_t backlog_since_ns = 0;     ///< first check whose backlog did not shrink; 0 = none
+    size_t last_backlog = 0;          ///< at the previous check
+    uint32_t local_addr = 0;          ///< our end, host byte order (the peer's diag lookup)
+    uint16_t local_port = 0;
   };
   struct Cidr {
     uint32_t net = 0;  ///< host byte order
@@ -95,7 +117,17 @@ class IgtlServer {
   };
 
   void acceptAll();
+  void admit(Client& slot, int fd, uint32_t addr_host_order, uint16_t port);
   bool allowed(uint32_t addr_host_order) const;
+  void recheckAllowlist();
+  int pollTimeout(int timeout_ms) const;
+  size_t probe(Client& c, int64_t now);  ///< bytes it has not consumed; updates acked/active
+  int64_t peerUnread(const Client& c) const;  ///< a local peer's unread bytes; -1 unknown
+  void checkStalled(int64_t now);
+  Client* evictSilent(const std::string& newcomer);
+  void drop(Client& c, std::atomic<uint64_t>& counter, const std::string& why);
+  void note(const std::string& line);  ///< rate-limited log (service thread)
+  void emit(const std::string& line) const;
   static std::vector<Cidr> parseAllowlist(const std::vector<std::string>& list);
   bool enqueue(Client& c, std::span<const uint8_t> message);
   bool flush(Client& c);  ///< false if the client must be closed
@@ -108,15 +140,20 @@ class IgtlServer {
   std::atomic<bool> recheck_{false};
   int listen_fd_ = -1;
   int wake_fd_ = -1;
+  int diag_fd_ = -1;  ///< NETLINK_SOCK_DIAG (local peers' receive queues); -1 = unavailable
   uint16_t port_ = 0;
   SpscMessageRing ring_;
   std::vector<Client> clients_;   ///< max_clients slots; fd < 0 = free
   std::vector<pollfd> pollfds_;   ///< reused by service()
   std::vector<int> poll_client_;  ///< pollfds_[k] -> clients_ index (or -1)
+  int64_t next_check_ns_ = 0;     ///< next stall check (service thread)
+  int64_t log_window_ns_ = 0;     ///< start of the current 10 s log window
+  int log_lines_ = 0;             ///< lines logged in it
+  uint64_t log_suppressed_ = 0;   ///< lines not logged in it
 
   std::atomic<uint64_t> published_{0}, queue_full_{0}, accepted_{0}, refused_allowlist_{0},
-      refused_limit_{0}, dropped_slow_{0}, disconnected_{0}, messages_to_clients_{0},
-      bytes_sent_{0};
+      refused_limit_{0}, dropped_slow_{0}, dropped_stalled_{0}, dropped_idle_{0},
+      disconnected_{0}, messages_to_clients_{0}, bytes_sent_{0};
   std::atomic<int> clients_now_{0};
 };
 

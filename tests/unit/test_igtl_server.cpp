@@ -1,5 +1,7 @@
 // IgtlServer: a stream of poses read by libopenigtlink's own client, allowlist, connection
-// limit, slow-client drop, incoming bytes ignored. Waits are bounded by counts, not by time.
+// limit, slow-client drop, the idle policy (stalled readers, silent squatters), refusals and
+// drops logged, incoming bytes ignored. Waits are bounded by counts, not by time, except where
+// the time is what is tested (the idle timeout).
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <igtlClientSocket.h>
@@ -10,8 +12,11 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <functional>
+#include <mutex>
 #include <stdexcept>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -91,6 +96,45 @@ IgtlServerOptions testOptions() {
   IgtlServerOptions o;
   o.port = 0;  // ephemeral
   return o;
+}
+
+/// The server's log lines (written by its service thread, read by the test).
+class LogCapture {
+ public:
+  void attach(IgtlServerOptions& o) {
+    o.log = [this](const std::string& line) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      lines_.push_back(line);
+    };
+  }
+  std::vector<std::string> lines() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return lines_;
+  }
+  /// Lines containing every one of `parts`.
+  int count(std::initializer_list<std::string> parts) const {
+    int n = 0;
+    for (const std::string& l : lines()) {
+      bool all = true;
+      for (const std::string& p : parts) all = all && l.find(p) != std::string::npos;
+      n += all ? 1 : 0;
+    }
+    return n;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::vector<std::string> lines_;
+};
+
+/// "127.0.0.1:PORT" of our end of `fd`, as the server names its peer.
+std::string localAddress(int fd) {
+  sockaddr_in a{};
+  socklen_t len = sizeof(a);
+  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  char ip[INET_ADDRSTRLEN] = {};
+  inet_ntop(AF_INET, &a.sin_addr, ip, sizeof(ip));
+  return std::string(ip) + ":" + std::to_string(ntohs(a.sin_port));
 }
 
 struct Sent {
@@ -215,6 +259,7 @@ TEST(IgtlServer, StalledClientIsDroppedOthersKeepReceiving) {
   IgtlServerOptions o = testOptions();
   o.client_buffer_bytes = 4096;
   o.socket_send_buffer_bytes = 4096;
+  o.idle_timeout_ms = 0;  // the full buffer alone (the stall rule has its own test)
   IgtlServer server(o);
   // Synchronous service here: the test is both the odometry and the publisher thread.
   const int stalled = connectRaw(server.port(), nullptr, 4096);  // never reads
@@ -265,6 +310,188 @@ TEST(IgtlServer, StalledClientIsDroppedOthersKeepReceiving) {
   read_thread.join();
   close(reader);
   close(stalled);
+}
+
+// Four connections that never send or read hold every slot; once they have been silent for the
+// idle timeout, each newcomer takes one of their slots (oldest silence first), and a real
+// client then receives poses. Before the timeout a newcomer is refused, and logged.
+TEST(IgtlServer, SilentSquattersGiveTheirSlotsToRealClients) {
+  IgtlServerOptions o = testOptions();
+  o.max_clients = 4;
+  o.idle_timeout_ms = 500;
+  LogCapture log;
+  log.attach(o);
+  IgtlServer server(o);
+  ServiceThread st(server);
+  std::vector<int> squatters;
+  for (int i = 0; i < 4; ++i) {
+    squatters.push_back(connectRaw(server.port()));
+    ASSERT_TRUE(eventually([&] { return server.counters().accepted == uint64_t(i + 1); }));
+  }
+  const int early = connectRaw(server.port());  // before the timeout: refused
+  EXPECT_TRUE(closedByServer(early));
+  EXPECT_EQ(server.counters().refused_limit, 1u);
+  EXPECT_EQ(log.count({"refused", localAddress(early)}), 1) << ::testing::PrintToString(log.lines());
+  close(early);
+
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  igtl::ClientSocket::Pointer slicer = igtl::ClientSocket::New();
+  ASSERT_EQ(slicer->ConnectToServer("127.0.0.1", server.port()), 0);
+  slicer->SetReceiveTimeout(5000);
+  ASSERT_TRUE(eventually([&] { return server.counters().accepted == 5; }));
+  EXPECT_TRUE(closedByServer(squatters[0]));  // the longest silent
+  std::vector<int> readers;
+  for (int i = 0; i < 3; ++i) {
+    readers.push_back(connectRaw(server.port()));
+    ASSERT_TRUE(eventually([&] { return server.counters().accepted == uint64_t(6 + i); }));
+  }
+  for (int fd : squatters) EXPECT_TRUE(closedByServer(fd));
+  const IgtlServer::Counters c = server.counters();
+  EXPECT_EQ(c.dropped_idle, 4u);
+  EXPECT_EQ(c.refused_limit, 1u);
+  EXPECT_EQ(c.clients, 4);
+  for (int fd : squatters) EXPECT_EQ(log.count({"dropped", "silent", localAddress(fd)}), 1);
+
+  IgtlTransformBuffer msg;
+  encodeIgtlTransform("TrocarCamera", 5ull << 32, SE3d(), &msg);
+  ASSERT_TRUE(server.publish(msg));
+  uint8_t buf[kIgtlTransformMessageSize];
+  ASSERT_EQ(slicer->Receive(buf, int(sizeof(buf))), int(sizeof(buf)));
+  igtl_test::expectSame(igtl_test::unpackWithLibigtl(buf, sizeof(buf)), "TrocarCamera", 5ull << 32,
+                        SE3d());
+  slicer->CloseSocket();
+  for (int fd : squatters) close(fd);
+  for (int fd : readers) close(fd);
+}
+
+// A receiver that reads every pose (and never sends, as Slicer may not) keeps its slot while
+// poses flow, however long it has been connected: a newcomer is refused instead.
+TEST(IgtlServer, ReadingReceiverKeepsItsSlot) {
+  IgtlServerOptions o = testOptions();
+  o.max_clients = 1;
+  o.idle_timeout_ms = 300;
+  IgtlServer server(o);
+  ServiceThread st(server);
+  const int reader = connectRaw(server.port());
+  ASSERT_TRUE(eventually([&] { return server.counters().accepted == 1; }));
+  std::atomic<bool> stop{false};
+  std::atomic<uint64_t> bytes{0};
+  std::thread read_thread([&] {
+    uint8_t b[4096];
+    while (!stop.load()) {
+      pollfd p{reader, POLLIN, 0};
+      if (poll(&p, 1, 50) != 1) continue;
+      const ssize_t n = recv(reader, b, sizeof(b), 0);
+      if (n <= 0) return;
+      bytes.fetch_add(uint64_t(n));
+    }
+  });
+  IgtlTransformBuffer msg;
+  encodeIgtlTransform("TrocarCamera", 1, SE3d(), &msg);
+  const auto t0 = std::chrono::steady_clock::now();
+  int newcomers = 0;
+  for (int k = 0; std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(1200); ++k) {
+    server.publish(msg);
+    if (k % 25 == 24) {  // every 0.25 s, once the reader has been connected beyond the timeout
+      const int late = connectRaw(server.port());
+      EXPECT_TRUE(closedByServer(late));
+      close(late);
+      ++newcomers;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const IgtlServer::Counters c = server.counters();
+  EXPECT_EQ(c.dropped_idle + c.dropped_stalled + c.dropped_slow, 0u);
+  EXPECT_EQ(c.refused_limit, uint64_t(newcomers));
+  EXPECT_EQ(c.clients, 1);
+  EXPECT_TRUE(eventually([&] { return bytes.load() == c.messages_to_clients * kIgtlTransformMessageSize; }));
+  stop.store(true);
+  read_thread.join();
+  close(reader);
+}
+
+// A client that stops reading is dropped once its backlog has not shrunk for the idle timeout
+// (here 0.5 s, at 60 Hz): about a second, not the minute its kernel's buffers would take to
+// fill; the reader next to it is unaffected. Logged once, by address. `rcvbuf` 0: the
+// kernel's own receive buffer, which keeps growing (only its unread queue shows the stall).
+void expectStoppedReaderDropped(int rcvbuf) {
+  IgtlServerOptions o = testOptions();
+  o.idle_timeout_ms = 500;
+  o.socket_send_buffer_bytes = 64 * 1024;  // as the daemon sets it: client_buffer_kb
+  LogCapture log;
+  log.attach(o);
+  IgtlServer server(o);
+  ServiceThread st(server);
+  const int stalled = connectRaw(server.port(), nullptr, rcvbuf);  // never reads
+  const int reader = connectRaw(server.port());
+  ASSERT_TRUE(eventually([&] { return server.counters().accepted == 2; }));
+  std::atomic<bool> stop{false};
+  std::thread read_thread([&] {
+    uint8_t b[4096];
+    while (!stop.load()) {
+      pollfd p{reader, POLLIN, 0};
+      if (poll(&p, 1, 50) == 1 && recv(reader, b, sizeof(b), 0) <= 0) return;
+    }
+  });
+  IgtlTransformBuffer msg;
+  encodeIgtlTransform("TrocarCamera", 1, SE3d(), &msg);
+  const auto t0 = std::chrono::steady_clock::now();
+  double dropped_after_s = -1;
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(4)) {  // 60 Hz
+    server.publish(msg);
+    std::this_thread::sleep_for(std::chrono::microseconds(16'667));
+    if (server.counters().dropped_stalled > 0) {
+      dropped_after_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      break;
+    }
+  }
+  std::printf("stopped reader (rcvbuf %d) dropped after %.2f s\n", rcvbuf, dropped_after_s);
+  EXPECT_GT(dropped_after_s, 0.5);  // never before the timeout
+  EXPECT_LT(dropped_after_s, 2.0);  // the timeout, two checks and a loaded machine's slack
+  const IgtlServer::Counters c = server.counters();
+  EXPECT_EQ(c.dropped_stalled, 1u);
+  EXPECT_EQ(c.dropped_slow, 0u);
+  EXPECT_EQ(c.clients, 1);
+  EXPECT_EQ(log.count({"dropped", "stalled", localAddress(stalled)}), 1)
+      << ::testing::PrintToString(log.lines());
+  EXPECT_TRUE(drainedToEof(stalled));
+  stop.store(true);
+  read_thread.join();
+  close(reader);
+  close(stalled);
+}
+
+TEST(IgtlServer, ClientThatStopsReadingIsDroppedWithinTheBound) {
+  expectStoppedReaderDropped(4096);  // its receive window closes within 0.1 s
+}
+
+TEST(IgtlServer, LocalClientThatStopsReadingIsDroppedThoughItsKernelBuffers) {
+  expectStoppedReaderDropped(0);  // its window stays open: 60 s held 3,893 poses before
+}
+
+// Each refusal is logged once with the peer's address, at most log_burst lines per 10 s; the
+// lines not logged are counted in the next one (here: the server's last line).
+TEST(IgtlServer, RefusalsAreLoggedOnceEachRateLimited) {
+  IgtlServerOptions o = testOptions();
+  o.allowlist = {"127.0.0.2"};
+  o.log_burst = 3;
+  LogCapture log;
+  log.attach(o);
+  std::vector<std::string> peers;
+  {
+    IgtlServer server(o);
+    ServiceThread st(server);
+    for (int i = 0; i < 10; ++i) {
+      const int fd = connectRaw(server.port());
+      peers.push_back(localAddress(fd));
+      EXPECT_TRUE(closedByServer(fd));
+      close(fd);
+    }
+    ASSERT_TRUE(eventually([&] { return server.counters().refused_allowlist == 10; }));
+  }
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(log.count({"refused", peers[size_t(i)], "allowlist"}), 1);
+  EXPECT_EQ(log.count({"refused"}), 3) << ::testing::PrintToString(log.lines());
+  EXPECT_EQ(log.count({"7 more"}), 1) << ::testing::PrintToString(log.lines());
 }
 
 TEST(IgtlServer, PublishNeverWaitsWithoutServiceThread) {
