@@ -2,7 +2,8 @@
 
 #include <fcntl.h>
 #include <grp.h>
-#include <signal.h>
+#include <pwd.h>
+#include <sys/file.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
 #include <time.h>
@@ -41,29 +42,73 @@ gid_t resolve_group(const std::string& name, const std::string& grp) {
   return g.gr_gid;
 }
 
-// A segment left under our name: refuse to replace it while its writer runs, else unlink it
-// (a crashed daemon's) so that we start on a fresh one and its readers see it is stale.
-void remove_stale(const std::string& name) {
+std::string uidText(uid_t uid) {
+  std::vector<char> buf(4096);
+  struct passwd pw;
+  struct passwd* found = nullptr;
+  std::string s = "uid " + std::to_string(uid);
+  if (getpwuid_r(uid, &pw, buf.data(), buf.size(), &found) == 0 && found)
+    s += std::string(" (") + found->pw_name + ")";
+  return s;
+}
+
+// Another user's file under our name: not a segment of ours, whatever it holds (its lock and
+// pid prove nothing). Removed if we may (root), else a clear error at once, not a retry loop.
+void removeForeign(const std::string& name, const struct stat& st) {
+  if (shm_unlink(name.c_str()) == 0 || errno == ENOENT) return;
+  const int err = errno;
+  throw std::runtime_error("pose shm " + name + ": /dev/shm" + name + " belongs to " +
+                           uidText(st.st_uid) + ", not to this daemon's " + uidText(geteuid()) +
+                           ": not a trocard segment (an impostor?), and it cannot be removed "
+                           "(shm_unlink: " +
+                           std::strerror(err) + "); remove it as root (docs/shared-memory.md)");
+}
+
+pid_t writerPid(int fd, const struct stat& st) {
+  if (static_cast<size_t>(st.st_size) < sizeof(trocar_pose_shm_header)) return 0;
+  void* p = mmap(nullptr, sizeof(trocar_pose_shm_header), PROT_READ, MAP_SHARED, fd, 0);
+  if (p == MAP_FAILED) return 0;
+  const pid_t pid = static_cast<pid_t>(static_cast<const trocar_pose_shm_header*>(p)->writer_pid);
+  munmap(p, sizeof(trocar_pose_shm_header));
+  return pid;
+}
+
+// A segment of ours left under the name. Its writer holds flock(LOCK_EX) for its lifetime and
+// the kernel drops it when that process dies, so a lock we can take means a dead writer, even
+// if its pid now belongs to another process: unlink it. Readers probe with a brief LOCK_SH, so
+// a held lock is retried for 100 ms before it counts as a running writer.
+void removeStale(const std::string& name) {
   const int fd = shm_open(name.c_str(), O_RDONLY, 0);
-  if (fd < 0) return;
-  struct stat st;
-  pid_t running = 0;
-  if (fstat(fd, &st) == 0 && static_cast<size_t>(st.st_size) >= sizeof(trocar_pose_shm_header)) {
-    void* p = mmap(nullptr, sizeof(trocar_pose_shm_header), PROT_READ, MAP_SHARED, fd, 0);
-    if (p != MAP_FAILED) {
-      const auto* h = static_cast<const trocar_pose_shm_header*>(p);
-      const pid_t pid = static_cast<pid_t>(h->writer_pid);
-      if (h->magic == TROCAR_POSE_SHM_MAGIC &&
-          __atomic_load_n(&h->writer_alive, __ATOMIC_ACQUIRE) && pid > 0 && pid != getpid() &&
-          (kill(pid, 0) == 0 || errno == EPERM))
-        running = pid;
-      munmap(p, sizeof(trocar_pose_shm_header));
-    }
+  if (fd < 0) {
+    if (errno == ENOENT) return;
+    const int err = errno;  // e.g. another user's with mode 0: remove it if we may
+    if (shm_unlink(name.c_str()) == 0 || errno == ENOENT) return;
+    fail(name,
+         "a segment in the way cannot be opened (" + std::string(std::strerror(err)) +
+             ") nor removed (shm_unlink)",
+         errno);
   }
-  ::close(fd);
-  if (running)
-    throw std::runtime_error("pose shm " + name + ": already published by running process " +
-                             std::to_string(running));
+  struct stat st;
+  if (fstat(fd, &st) != 0) {
+    const int err = errno;
+    ::close(fd);
+    fail(name, "fstat (existing segment)", err);
+  }
+  if (st.st_uid != geteuid()) {
+    ::close(fd);
+    removeForeign(name, st);
+    return;
+  }
+  bool locked = true;
+  for (int k = 0; k < 50 && locked; ++k) {
+    locked = flock(fd, LOCK_EX | LOCK_NB) != 0;
+    if (locked) usleep(2000);
+  }
+  const pid_t pid = locked ? writerPid(fd, st) : 0;
+  ::close(fd);  // drops our lock, if we took it
+  if (locked)
+    throw std::runtime_error("pose shm " + name + ": already published by a running trocard (pid " +
+                             std::to_string(pid) + ")");
   if (shm_unlink(name.c_str()) != 0 && errno != ENOENT) fail(name, "shm_unlink (stale)", errno);
 }
 
@@ -77,7 +122,7 @@ PoseShmWriter::PoseShmWriter(const PoseShmOptions& options) : options_(options) 
                              std::to_string(n));
   const gid_t gid =
       options_.group.empty() ? static_cast<gid_t>(-1) : resolve_group(name, options_.group);
-  remove_stale(name);
+  removeStale(name);
 
   fd_ = shm_open(name.c_str(), O_RDWR | O_CREAT | O_EXCL, options_.mode & 0777);
   if (fd_ < 0) fail(name, "shm_open", errno);
@@ -87,6 +132,8 @@ PoseShmWriter::PoseShmWriter(const PoseShmOptions& options) : options_(options) 
     close();
     fail(name, what, err);
   };
+  // The lifetime lock that tells readers and the next writer that we run (taken once, here).
+  if (flock(fd_, LOCK_EX | LOCK_NB) != 0) undo("flock");
   if (fchmod(fd_, options_.mode & 0777) != 0) undo("fchmod");
   if (gid != static_cast<gid_t>(-1) && fchown(fd_, static_cast<uid_t>(-1), gid) != 0)
     undo(("fchown to group " + options_.group).c_str());
@@ -94,6 +141,13 @@ PoseShmWriter::PoseShmWriter(const PoseShmOptions& options) : options_(options) 
   const size_t slot_size = sizeof(trocar_pose_slot);
   size_ = header_size + static_cast<size_t>(n) * slot_size;
   if (ftruncate(fd_, static_cast<off_t>(size_)) != 0) undo("ftruncate");
+  // Reserve every page now: on a full /dev/shm the first touch would raise SIGBUS instead.
+  if (const int err = posix_fallocate(fd_, 0, static_cast<off_t>(size_)); err != 0) {
+    close();
+    throw std::runtime_error("pose shm " + name + ": /dev/shm: no room for " +
+                             std::to_string(size_) +
+                             " bytes (posix_fallocate: " + std::strerror(err) + ")");
+  }
   void* p = mmap(nullptr, size_, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, 0);
   if (p == MAP_FAILED) undo("mmap");
   base_ = static_cast<unsigned char*>(p);
@@ -168,9 +222,10 @@ void PoseShmWriter::close() noexcept {
   base_ = nullptr;
   header_ = nullptr;
   if (fd_ >= 0) {
+    // Unlink while we hold the lock: once it is free a new writer may already own the name.
+    shm_unlink(options_.name.c_str());  // only a segment we created: fd_ >= 0
     ::close(fd_);
     fd_ = -1;
-    shm_unlink(options_.name.c_str());  // only a segment we created: fd_ >= 0
   }
 }
 

@@ -6,7 +6,11 @@
 #include <grp.h>
 #include <gtest/gtest.h>
 #include <pwd.h>
+#include <sched.h>
+#include <signal.h>
+#include <sys/file.h>
 #include <sys/mman.h>
+#include <sys/mount.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -17,6 +21,8 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "core/publish/pose_shm.h"
 #include "core/publish/pose_shm_writer.h"
@@ -34,10 +40,12 @@ trocar_pose poseFor(uint64_t seq) {
   trocar_pose p{};
   const double s = static_cast<double>(seq);
   p.t_ns = static_cast<int64_t>(seq) * 1000 + 7;
-  for (int i = 0; i < 4; ++i) p.q_w_c[i] = s + 0.25 * i;
+  const double norm = std::sqrt(4 * s * s + 3 * s + 0.875);  // |(s, s + .25, s + .5, s + .75)|
+  for (int i = 0; i < 4; ++i) p.q_w_c[i] = (s + 0.25 * i) / norm;  // a unit quaternion
+  const double m = static_cast<double>(seq % 1000) * 1e-3;         // metres, within the valid range
   for (int i = 0; i < 3; ++i) {
-    p.t_w_c[i] = -s - i;
-    p.p_w_trocar[i] = 3 * s + i;
+    p.t_w_c[i] = -m - i;
+    p.p_w_trocar[i] = 3 * m + i;
   }
   p.quality = static_cast<double>(seq % 1000) / 1000.0;
   p.status = static_cast<uint32_t>(seq % 4);
@@ -302,11 +310,12 @@ TEST(PoseShm, ModeIsEnforcedOnReaders) {
   const passwd* nobody = getpwnam("nobody");
   const bool root = geteuid() == 0;
   if (root && !nobody) GTEST_SKIP() << "running as root and there is no user 'nobody' to drop to";
+  const uid_t writer = geteuid();
   auto readerResult = [&](const std::string& name) {
     return inChild([&] {
       if (root && (setgid(nobody->pw_gid) != 0 || setuid(nobody->pw_uid) != 0)) return 100;
       trocar_pose_reader r;
-      const int rc = trocar_pose_reader_open(&r, name.c_str());
+      const int rc = trocar_pose_reader_open_owned(&r, name.c_str(), writer);
       if (rc == TROCAR_SHM_OK) trocar_pose_reader_close(&r);
       return rc == TROCAR_SHM_OK ? 0 : rc == -EACCES ? 13 : 99;
     });
@@ -343,13 +352,13 @@ TEST(PoseShm, GroupGivesItsMembersAccess) {
   const int as_member = inChild([&] {
     if (setgid(g->gr_gid) != 0 || setuid(nobody->pw_uid) != 0) return 100;
     trocar_pose_reader r;
-    return trocar_pose_reader_open(&r, o.name.c_str()) == TROCAR_SHM_OK ? 0 : 1;
+    return trocar_pose_reader_open_owned(&r, o.name.c_str(), 0) == TROCAR_SHM_OK ? 0 : 1;
   });
   EXPECT_EQ(as_member, 0);
   const int as_other = inChild([&] {  // a uid and gid outside the group
     if (setgroups(0, nullptr) != 0 || setgid(12345) != 0 || setuid(nobody->pw_uid) != 0) return 100;
     trocar_pose_reader r;
-    return trocar_pose_reader_open(&r, o.name.c_str()) == -EACCES ? 0 : 1;
+    return trocar_pose_reader_open_owned(&r, o.name.c_str(), 0) == -EACCES ? 0 : 1;
   });
   EXPECT_EQ(as_other, 0);
 }
@@ -426,24 +435,323 @@ TEST(PoseShm, RestartSemantics) {
   trocar_pose_reader_close(&r);
 }
 
-// A crashed writer leaves its segment with writer_alive = 1; the next writer replaces it and
-// the old mapping's readers learn that it is stale.
+// A crashed writer leaves its segment with writer_alive = 1, but its lock dies with it: a
+// mapped reader learns that it is stale with the name unchanged, new readers refuse it, and
+// the next writer replaces it.
 TEST(PoseShm, SegmentOfACrashedWriterIsReplaced) {
   PoseShmOptions o;
   o.name = uniqueName("crash");
-  const int rc = inChild([&] {
+  int go[2], ready[2];
+  ASSERT_EQ(pipe(go), 0);
+  ASSERT_EQ(pipe(ready), 0);
+  const pid_t pid = fork();
+  if (pid == 0) {
     PoseShmWriter w(o);
     w.publish(poseFor(1));
+    char c = 'x';
+    if (write(ready[1], &c, 1) != 1 || read(go[0], &c, 1) != 1) _exit(2);
     _exit(0);  // no destructor: as if killed
-    return 1;
-  });
-  ASSERT_EQ(rc, 0);
+  }
+  char c;
+  ASSERT_EQ(read(ready[0], &c, 1), 1);
   trocar_pose_reader old;
   ASSERT_EQ(trocar_pose_reader_open(&old, o.name.c_str()), TROCAR_SHM_OK);
-  EXPECT_TRUE(trocar_pose_writer_alive(&old));  // it cannot know
+  EXPECT_FALSE(trocar_pose_reader_stale(&old));
+  ASSERT_EQ(write(go[1], "x", 1), 1);
+  waitpid(pid, nullptr, 0);
+  EXPECT_TRUE(trocar_pose_writer_alive(&old));  // the flag cannot know
+  EXPECT_TRUE(trocar_pose_reader_stale(&old));  // the lock does
+  trocar_pose_reader again;
+  EXPECT_EQ(trocar_pose_reader_open(&again, o.name.c_str()), TROCAR_SHM_ENOWRITER);
   PoseShmWriter w(o);
   EXPECT_TRUE(trocar_pose_reader_stale(&old));
   trocar_pose_reader_close(&old);
+  for (int fd : {go[0], go[1], ready[0], ready[1]}) close(fd);
+}
+
+// ------------------------------------------------ issue 12: poses a reader can trust
+
+constexpr uid_t kNobody = 65534;
+
+// A valid-looking segment with a `tracking` pose, made by a process of another user (nobody)
+// that stays alive holding flock(LOCK_EX) on it, as an impostor would. Killed by the destructor.
+struct Impostor {
+  pid_t pid = -1;
+  explicit Impostor(const std::string& name) {
+    int ready[2];
+    if (pipe(ready) != 0) return;
+    pid = fork();
+    if (pid == 0) {
+      close(ready[0]);
+      if (setgid(kNobody) != 0 || setuid(kNobody) != 0) _exit(100);
+      const int fd = shm_open(name.c_str(), O_RDWR | O_CREAT | O_EXCL, 0644);
+      const size_t size = 128 + 4 * 128;
+      if (fd < 0 || ftruncate(fd, static_cast<off_t>(size)) != 0) _exit(101);
+      void* p = mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+      if (p == MAP_FAILED) _exit(102);
+      auto* h = static_cast<trocar_pose_shm_header*>(p);
+      *h = trocar_pose_shm_header{
+          TROCAR_POSE_SHM_MAGIC, 1, 128, 4, 128, size, 1, getpid(), 1, 1, 1, {}};
+      auto* slot = reinterpret_cast<trocar_pose_slot*>(static_cast<char*>(p) + 128 + 128);
+      trocar_pose forged{};
+      forged.seq = 1;
+      forged.t_ns = 1000;
+      forged.t_pub_ns = 2000;
+      forged.q_w_c[3] = 1;
+      forged.quality = 1;
+      forged.status = TROCAR_POSE_TRACKING;
+      std::memcpy(slot->payload, &forged, sizeof(forged));
+      slot->seqlock = 2;
+      flock(fd, LOCK_EX | LOCK_NB);  // as a real writer does: a lock proves nothing by itself
+      if (write(ready[1], "x", 1) != 1) _exit(103);
+      pause();
+      _exit(0);
+    }
+    close(ready[1]);
+    char c;
+    if (read(ready[0], &c, 1) != 1) pid = -1;
+    close(ready[0]);
+  }
+  ~Impostor() {
+    if (pid > 0) {
+      kill(pid, SIGKILL);
+      waitpid(pid, nullptr, 0);
+    }
+  }
+};
+
+TEST(PoseShmTrust, ReaderRefusesASegmentOfAnotherOwnerNamingIt) {
+  if (geteuid() != 0) GTEST_SKIP() << "needs root to be nobody in a child";
+  const std::string name = uniqueName("impostor");
+  Impostor impostor(name);
+  ASSERT_GT(impostor.pid, 0) << "impostor could not create " << name;
+  trocar_pose_reader r;
+  const int rc = trocar_pose_reader_open(&r, name.c_str());  // expects the writer: us (root)
+  EXPECT_EQ(rc, TROCAR_SHM_EOWNER) << "the forged segment was not refused as an impostor's";
+  EXPECT_EQ(r.owner, kNobody);  // so that the caller can name it
+  EXPECT_EQ(r.expected_owner, 0u);
+  EXPECT_EQ(r.base, nullptr);  // never mapped
+  EXPECT_NE(std::string(trocar_pose_shm_strerror(rc)).find("impostor"), std::string::npos);
+  // Asking for the impostor's uid explicitly opens it: the check is the owner, nothing else.
+  ASSERT_EQ(trocar_pose_reader_open_owned(&r, name.c_str(), kNobody), TROCAR_SHM_OK);
+  trocar_pose_reader_close(&r);
+  shm_unlink(name.c_str());
+}
+
+// A writer that may not remove the impostor (trocard as its own user) fails at once naming the
+// owner, instead of "already published" (the impostor holds a lock and names a live pid).
+TEST(PoseShmTrust, WriterThatCannotRemoveAnImpostorSaysWhoOwnsIt) {
+  if (geteuid() != 0) GTEST_SKIP() << "needs root to be two other users in children";
+  PoseShmOptions o;
+  o.name = uniqueName("impostor-u");
+  Impostor impostor(o.name);
+  ASSERT_GT(impostor.pid, 0);
+  int msg[2];
+  ASSERT_EQ(pipe(msg), 0);
+  const int rc = inChild([&] {
+    if (setgid(kNobody - 1) != 0 || setuid(kNobody - 1) != 0) return 100;  // a trocard user
+    try {
+      PoseShmWriter w(o);
+      return 1;
+    } catch (const std::runtime_error& e) {
+      const std::string what = e.what();
+      return write(msg[1], what.data(), what.size()) > 0 ? 0 : 2;
+    }
+  });
+  close(msg[1]);
+  char buf[1024] = {};
+  const ssize_t n = read(msg[0], buf, sizeof(buf) - 1);
+  close(msg[0]);
+  ASSERT_EQ(rc, 0);
+  const std::string what(buf, n > 0 ? static_cast<size_t>(n) : 0);
+  EXPECT_NE(what.find("belongs to uid 65534"), std::string::npos) << what;
+  EXPECT_NE(what.find("impostor"), std::string::npos) << what;
+  EXPECT_EQ(what.find("already published"), std::string::npos) << what;
+  shm_unlink(o.name.c_str());
+}
+
+// The right owner is not enough if others may write: they could forge poses into it.
+TEST(PoseShmTrust, ReaderRefusesASegmentOthersMayWrite) {
+  PoseShmOptions o;
+  o.name = uniqueName("writable");
+  PoseShmWriter w(o);
+  trocar_pose_reader r;
+  const int fd = shm_open(o.name.c_str(), O_RDONLY, 0);
+  ASSERT_GE(fd, 0);
+  for (const mode_t mode : {0660, 0642}) {
+    ASSERT_EQ(fchmod(fd, mode), 0);
+    EXPECT_EQ(trocar_pose_reader_open_owned(&r, o.name.c_str(), geteuid()), TROCAR_SHM_EMODE)
+        << std::oct << mode;
+    EXPECT_EQ(r.mode & 0777, mode);
+  }
+  ASSERT_EQ(fchmod(fd, 0644), 0);
+  EXPECT_EQ(trocar_pose_reader_open_owned(&r, o.name.c_str(), geteuid()), TROCAR_SHM_OK);
+  trocar_pose_reader_close(&r);
+  close(fd);
+}
+
+TEST(PoseShmTrust, WriterReplacesAnImpostorItMayRemove) {
+  if (geteuid() != 0) GTEST_SKIP() << "needs root to be nobody in a child";
+  PoseShmOptions o;
+  o.name = uniqueName("impostor-w");
+  Impostor impostor(o.name);
+  ASSERT_GT(impostor.pid, 0);
+  PoseShmWriter w(o);  // root may unlink nobody's file in sticky /dev/shm: it does, at once
+  trocar_pose_reader r;
+  ASSERT_EQ(trocar_pose_reader_open(&r, o.name.c_str()), TROCAR_SHM_OK);
+  EXPECT_EQ(r.header->writer_pid, getpid());
+  trocar_pose p;
+  EXPECT_EQ(trocar_pose_read_latest(&r, &p), 0);  // the forged pose is gone with its segment
+  trocar_pose_reader_close(&r);
+}
+
+// The liveness of a writer is the kernel's lock, not a pid that may have been reused.
+TEST(PoseShmTrust, StaleSegmentWhosePidIsAliveIsReplaced) {
+  PoseShmOptions o;
+  o.name = uniqueName("reused-pid");
+  ASSERT_EQ(inChild([&] {
+              PoseShmWriter w(o);
+              w.publish(poseFor(1));
+              _exit(0);  // crashed: writer_alive stays 1
+              return 1;
+            }),
+            0);
+  const int fd = shm_open(o.name.c_str(), O_RDWR, 0);
+  ASSERT_GE(fd, 0);
+  auto* h = static_cast<trocar_pose_shm_header*>(
+      mmap(nullptr, sizeof(trocar_pose_shm_header), PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0));
+  ASSERT_NE(h, MAP_FAILED);
+  h->writer_pid = getppid();  // its pid now belongs to an unrelated live process
+  munmap(h, sizeof(*h));
+  close(fd);
+  try {
+    PoseShmWriter w(o);
+    EXPECT_EQ(w.publish(poseFor(1)), 1u);
+  } catch (const std::runtime_error& e) {
+    ADD_FAILURE() << "a dead writer's segment blocks the start: " << e.what();
+  }
+}
+
+TEST(PoseShmTrust, RunningWriterIsNamedByItsPid) {
+  PoseShmOptions o;
+  o.name = uniqueName("running");
+  PoseShmWriter first(o);
+  const pid_t me = getpid();
+  const int rc = inChild([&] {
+    try {
+      PoseShmWriter second(o);
+      return 1;
+    } catch (const std::runtime_error& e) {
+      const std::string want =
+          "already published by a running trocard (pid " + std::to_string(me) + ")";
+      return std::string(e.what()).find(want) != std::string::npos ? 0 : 2;
+    }
+  });
+  EXPECT_EQ(rc, 0);
+}
+
+// A /dev/shm with less room than the segment: a clear error at start, not SIGBUS. The child
+// gets a private mount namespace with a 64 KiB tmpfs on /dev/shm.
+TEST(PoseShmTrust, FullDevShmIsAClearErrorAtStart) {
+  int msg[2];
+  ASSERT_EQ(pipe(msg), 0);
+  const int rc = inChild([&] {
+    close(msg[0]);
+    if (unshare(CLONE_NEWNS) != 0 || mount(nullptr, "/", nullptr, MS_REC | MS_PRIVATE, nullptr) ||
+        mount("tmpfs", "/dev/shm", "tmpfs", 0, "size=64k") != 0)
+      return 77;
+    PoseShmOptions o;
+    o.name = "/trocar-test-full";
+    o.slot_count = 1024;  // 128 KiB + 128
+    try {
+      PoseShmWriter w(o);
+      return 1;
+    } catch (const std::runtime_error& e) {
+      const std::string what = e.what();
+      if (write(msg[1], what.data(), what.size()) < 0) return 3;
+      return 0;
+    }
+  });
+  close(msg[1]);
+  char buf[512] = {};
+  const ssize_t n = read(msg[0], buf, sizeof(buf) - 1);
+  close(msg[0]);
+  if (rc == 77) GTEST_SKIP() << "cannot mount a small tmpfs here (no CAP_SYS_ADMIN?)";
+  ASSERT_EQ(rc, 0) << "exit/signal " << rc << " (128 + 7 = SIGBUS)";
+  const std::string what(buf, n > 0 ? static_cast<size_t>(n) : 0);
+  EXPECT_NE(what.find("no room for 131200 bytes"), std::string::npos) << what;
+  EXPECT_NE(what.find("posix_fallocate"), std::string::npos) << what;
+}
+
+// A pose a reader takes must be sane: a sequence number near 2^64 (2 * seq wraps) or an
+// all-zero payload is not a pose.
+TEST(PoseShmTrust, HugeSequenceNumbersAreRefused) {
+  PoseShmOptions o;
+  o.name = uniqueName("wrap");
+  o.slot_count = 4;
+  PoseShmWriter w(o);
+  w.publish(poseFor(1));
+  const int fd = shm_open(o.name.c_str(), O_RDWR, 0);
+  ASSERT_GE(fd, 0);
+  const size_t size = 128 + 4 * 128;
+  auto* base =
+      static_cast<unsigned char*>(mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0));
+  ASSERT_NE(base, MAP_FAILED);
+  auto* h = reinterpret_cast<trocar_pose_shm_header*>(base);
+  trocar_pose_reader r;
+  ASSERT_EQ(trocar_pose_reader_open(&r, o.name.c_str()), TROCAR_SHM_OK);
+  // seq = 2^63 + 1: 2 * seq wraps to 2, the seqlock of pose 1 in slot 1.
+  const uint64_t huge = (uint64_t{1} << 63) + 1;
+  h->latest_seq = huge;
+  trocar_pose p;
+  EXPECT_EQ(trocar_pose_read_seq(&r, huge, &p), TROCAR_POSE_INVALID);
+  EXPECT_EQ(trocar_pose_latest_seq(&r), 0u);
+  EXPECT_EQ(trocar_pose_read_latest(&r, &p), 0);
+  h->latest_seq = ~uint64_t{0};
+  EXPECT_EQ(trocar_pose_read_latest(&r, &p), 0);
+  trocar_pose_reader again;  // and a new reader does not take such a segment at all
+  EXPECT_EQ(trocar_pose_reader_open(&again, o.name.c_str()), TROCAR_SHM_ELAYOUT);
+  trocar_pose_reader_close(&r);
+  munmap(base, size);
+  close(fd);
+}
+
+TEST(PoseShmTrust, InvalidPosesAreRefused) {
+  PoseShmOptions o;
+  o.name = uniqueName("invalid");
+  o.slot_count = 64;
+  PoseShmWriter w(o);
+  trocar_pose_reader r;
+  ASSERT_EQ(trocar_pose_reader_open(&r, o.name.c_str()), TROCAR_SHM_OK);
+  std::vector<std::pair<std::string, trocar_pose>> bad;
+  bad.emplace_back("all zero", trocar_pose{});
+  auto with = [&](const char* what, auto change) {
+    trocar_pose p = poseFor(1);
+    change(p);
+    bad.emplace_back(what, p);
+  };
+  with("zero quaternion", [](trocar_pose& p) { std::memset(p.q_w_c, 0, sizeof(p.q_w_c)); });
+  with("non-unit quaternion", [](trocar_pose& p) { p.q_w_c[3] *= 1.01; });
+  with("NaN quaternion", [](trocar_pose& p) { p.q_w_c[0] = NAN; });
+  with("infinite translation", [](trocar_pose& p) { p.t_w_c[1] = INFINITY; });
+  with("1e308 translation", [](trocar_pose& p) { p.t_w_c[2] = 1e308; });
+  with("NaN trocar point", [](trocar_pose& p) { p.p_w_trocar[0] = NAN; });
+  with("NaN quality", [](trocar_pose& p) { p.quality = NAN; });
+  with("quality 2", [](trocar_pose& p) { p.quality = 2; });
+  with("status 4", [](trocar_pose& p) { p.status = 4; });
+  with("trocar_trusted 7", [](trocar_pose& p) { p.trocar_trusted = 7; });
+  with("t_ns 0", [](trocar_pose& p) { p.t_ns = 0; });
+  with("t_ns after now", [](trocar_pose& p) { p.t_ns = INT64_MAX; });
+  for (const auto& [what, pose] : bad) {
+    const uint64_t seq = w.publish(pose);
+    trocar_pose p;
+    EXPECT_EQ(trocar_pose_read_seq(&r, seq, &p), TROCAR_POSE_INVALID) << what;
+    EXPECT_EQ(trocar_pose_read_latest(&r, &p), 0) << what;
+  }
+  const uint64_t good = w.publish(poseFor(1));  // control: a valid pose is taken
+  trocar_pose p;
+  EXPECT_EQ(trocar_pose_read_seq(&r, good, &p), TROCAR_POSE_READ_OK);
+  trocar_pose_reader_close(&r);
 }
 
 }  // namespace
