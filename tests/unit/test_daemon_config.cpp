@@ -1,15 +1,21 @@
 // trocard's configuration: the shipped files load (trocard.yaml to exactly the defaults), every
 // class of bad input names the right file, line and key, and reloadableDiff reports every key
 // that needs a restart.
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <future>
 #include <set>
 #include <string>
 
+#include "core/frontend/lk_tracker.h"
 #include "core/odometry/odometry_options_yaml.h"
 #include "core/util/error.h"
 #include "daemon/config.h"
@@ -280,7 +286,7 @@ TEST(DaemonConfig, UnknownKeysNameTheirLine) {
   expectError("sourc:\n  kind: replay\n", 1, "sourc", "unknown key");
   expectError("# comment\npublish:\n  igtl:\n    port: 1\n    prot: 2\n", 5, "publish.igtl.prot",
               "unknown key");
-  expectError("odometry:\n  min_inliers: 3\n  lk.windw: 3\n", 3, "odometry.lk.windw",
+  expectError("odometry:\n  min_inliers: 30\n  lk.windw: 3\n", 3, "odometry.lk.windw",
               "unknown option");
   expectError("run:\n  seconds: 1\n  seconds: 2\n", 3, "run.seconds", "duplicate key");
   expectError("odometry:\n  variant: V2\n", 2, "odometry.variant", "top-level 'variant'");
@@ -410,6 +416,85 @@ TEST(DaemonConfig, UnreadableFilesAreConfigErrors) {
   expectError("- a\n- b\n", 1, "", "expected a map");
 }
 
+// Every odometry option has a range, checked with the rest: what passes the check cannot
+// fail at start (LkTracker throws for a window or pyramid it cannot run; max_landmarks sizes
+// buffers reserved at start).
+TEST(DaemonConfig, OdometryOptionsHaveRanges) {
+  expectError("odometry:\n  lk.window: 4\n", 2, "odometry.lk.window", "5..31");
+  expectError("odometry:\n  lk.window: 16\n", 2, "odometry.lk.window", "odd");
+  expectError("odometry:\n  lk.window: 33\n", 2, "odometry.lk.window", "5..31");
+  expectError("odometry:\n  lk.levels: 100\n", 2, "odometry.lk.levels", "0..6");
+  expectError("odometry:\n  max_landmarks: 1000000000\n", 2, "odometry.max_landmarks",
+              "out of range");
+  expectError("odometry:\n  max_landmarks: 1e9\n", 2, "odometry.max_landmarks",
+              "expected an integer");
+  expectError("odometry:\n  min_inliers: 3\n", 2, "odometry.min_inliers", "out of range");
+  expectError("odometry:\n  ransac_px: 0\n", 2, "odometry.ransac_px", "out of range");
+  expectError("odometry:\n  attitude_blend: 1.5\n", 2, "odometry.attitude_blend", "0..1");
+}
+
+// Invariant: every number and integer option refuses a value far outside any sane range.
+TEST(DaemonConfig, EveryOdometryNumberRefusesFarOutOfRange) {
+  for (const std::string& k : odometryOptionKeys()) {
+    if (k == "variant" || k == "gyro_attitude") continue;
+    for (const char* v : {"-1000000000", "1000000000"})
+      expectError("odometry:\n  " + k + ": " + v + "\n", 2, "odometry." + k, "out of range");
+  }
+}
+
+// Invariant: the configuration accepts exactly the LK windows and pyramids LkTracker runs.
+TEST(DaemonConfig, LkRangesAreWhatTheTrackerAccepts) {
+  const auto tracker_ok = [](const LkOptions& o) {
+    try {
+      LkTracker t(o);
+      return true;
+    } catch (const std::invalid_argument&) {
+      return false;
+    }
+  };
+  const auto config_ok = [](const std::string& key, int v) {
+    try {
+      loadDaemonConfig(writeConfig("odometry:\n  " + key + ": " + std::to_string(v) + "\n"));
+      return true;
+    } catch (const ConfigError&) {
+      return false;
+    }
+  };
+  for (int w = -1; w <= 40; ++w) {
+    LkOptions o;
+    o.window = w;
+    EXPECT_EQ(config_ok("lk.window", w), tracker_ok(o)) << "lk.window " << w;
+  }
+  for (int l = -2; l <= 10; ++l) {
+    LkOptions o;
+    o.levels = l;
+    EXPECT_EQ(config_ok("lk.levels", l), tracker_ok(o)) << "lk.levels " << l;
+  }
+}
+
+// Options that contradict each other: vision could never support a pose, or every frame
+// would be a keyframe.
+TEST(DaemonConfig, OdometryOptionsAgree) {
+  expectError("odometry:\n  max_landmarks: 20\n", 2, "odometry.max_landmarks", "min_inliers");
+  expectError("odometry:\n  min_inliers: 50\n  max_landmarks: 40\n", 3, "odometry.max_landmarks",
+              "min_inliers 50");
+  expectError("odometry:\n  keyframe_min_tracked: 400\n", 2, "odometry.keyframe_min_tracked",
+              "max_landmarks 300");
+}
+
+TEST(DaemonConfig, OdometryRefusesNonFiniteHexAndDuplicates) {
+  expectError("odometry:\n  ransac_px: .nan\n", 2, "odometry.ransac_px", "expected a number");
+  expectError("odometry:\n  attitude_gain: .inf\n", 2, "odometry.attitude_gain",
+              "expected a number");
+  expectError("odometry:\n  ransac_px: 1e308\n", 2, "odometry.ransac_px", "out of range");
+  expectError("odometry:\n  min_inliers: 0x1E\n", 2, "odometry.min_inliers", "expected an integer");
+  expectError("odometry:\n  lk.window: 017\n", 2, "odometry.lk.window", "expected an integer");
+  expectError("odometry:\n  min_inliers: 30\n  min_inliers: 40\n", 3, "odometry.min_inliers",
+              "duplicate key");
+  expectError("odometry:\n  gyro_attitude: \"true\"\n", 2, "odometry.gyro_attitude",
+              "expected true or false");
+}
+
 // The key table trocar replay --config uses: with no prefix, its messages are unchanged.
 TEST(OdometryOptionsYaml, ReplayMessagesAndValues) {
   OdometryOptions o;
@@ -429,10 +514,17 @@ TEST(OdometryOptionsYaml, ReplayMessagesAndValues) {
     }
     return std::string("(no error)");
   };
-  EXPECT_EQ(message("min_inliers: 1\nlk.windw: 3\n", ""), "f.yaml:2: lk.windw: unknown option");
-  EXPECT_EQ(message("min_inliers: 2.5\n", ""), "f.yaml:1: min_inliers: wrong type");
+  EXPECT_EQ(message("min_inliers: 30\nlk.windw: 3\n", ""), "f.yaml:2: lk.windw: unknown option");
+  EXPECT_EQ(message("min_inliers: 2.5\n", ""),
+            "f.yaml:1: min_inliers: wrong type: expected an integer, got '2.5'");
   EXPECT_EQ(message("min_inliers: 2.5\n", "odometry."),
-            "f.yaml:1: odometry.min_inliers: wrong type");
+            "f.yaml:1: odometry.min_inliers: wrong type: expected an integer, got '2.5'");
+  // A bad value leaves the options as they were.
+  OdometryOptions q;
+  EXPECT_THROW(applyOdometryOptions(YAML::Load("min_inliers: 30\nlk.window: 4\n"), "f.yaml", "",
+                                    &q),
+               InputError);
+  EXPECT_EQ(q.min_inliers, OdometryOptions{}.min_inliers);
   EXPECT_EQ(message("[1]\n", ""), "f.yaml: expected a map of option: value");
   EXPECT_NE(message("variant: V9\n", "").find("f.yaml:1: variant: unknown variant 'V9'"),
             std::string::npos);
