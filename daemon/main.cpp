@@ -4,11 +4,11 @@
 // Exit codes: 0 clean stop (also when asked to stop while starting), 1 runtime failure (also:
 // the trajectory could not be written at exit), 2 usage, 78 configuration error (EX_CONFIG).
 #include <signal.h>
-#include <unistd.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/sinks/systemd_sink.h>
 #include <spdlog/spdlog.h>
 #include <systemd/sd-daemon.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cerrno>
@@ -314,8 +314,7 @@ int loadConfig(const Args& args, DaemonConfig* config) {
   if (!config->run.trajectory.empty() && (args.check || args.trajectory.empty())) {
     const std::string why = unwritableTrajectory(config->run.trajectory);
     if (!why.empty()) {
-      std::fprintf(stderr, "trocard: %s: run.trajectory: %s\n", config->path.c_str(),
-                   why.c_str());
+      std::fprintf(stderr, "trocard: %s: run.trajectory: %s\n", config->path.c_str(), why.c_str());
       return kExitConfig;
     }
   }

@@ -2,10 +2,15 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <charconv>
 #include <cmath>
 #include <fstream>
+#include <initializer_list>
+#include <limits>
+#include <set>
 #include <sstream>
 
+#include "core/io/csv.h"
 #include "core/util/error.h"
 
 namespace trocar {
@@ -36,71 +41,121 @@ void emitCamera(YAML::Emitter& e, const PinholeRadtan& c) {
   e << YAML::EndMap;
 }
 
-/// Strict accessors: a missing or malformed field names the file, line and key.
+// Sane ranges: wide enough for any real or simulated rig, narrow enough that a typo (or a
+// value in the wrong unit) is caught here rather than as a wrong pose.
+constexpr double kMaxFocalPx = 1e5;
+constexpr double kMaxDistortion = 10;  // |k1..k3|, |p1|, |p2|
+constexpr int kMaxImageSide = 16384;
+constexpr int64_t kMaxTimeOffsetNs = 3'600'000'000'000;  // ±1 hour (also: no int64 overflow)
+constexpr double kMaxTranslationM = 10;                  // extrinsics, shaft point, trocar
+constexpr double kMaxRateHz = 10000;
+
+/// Strict accessors, as strict as trocard's configuration: a missing, unknown, duplicate,
+/// malformed or out-of-range field names the file, the line and the key.
 class Fields {
  public:
-  Fields(std::string file) : file_(std::move(file)) {}
+  explicit Fields(std::string file) : file_(std::move(file)) {}
+
+  /// `n` is a map whose keys are all among `known` (an empty list: any key), each once.
+  void keys(const YAML::Node& n, const std::string& path,
+            std::initializer_list<const char*> known) const {
+    if (!n.IsMap()) fail(n, path, "expected a map");
+    std::set<std::string> seen;
+    for (const auto& kv : n) {
+      const std::string key = kv.first.Scalar();
+      const std::string at = join(path, key);
+      if (!seen.insert(key).second) fail(kv.first, at, "duplicate key");
+      bool ok = known.size() == 0;
+      for (const char* k : known) ok |= key == k;
+      if (!ok) fail(kv.first, at, "unknown key");
+    }
+  }
   YAML::Node child(const YAML::Node& n, const std::string& key, const std::string& path) const {
     if (!n.IsMap()) fail(n, path, "expected a map");
     YAML::Node c = n[key];
-    if (!c) fail(n, path.empty() ? key : path + "." + key, "missing");
+    if (!c) fail(n, join(path, key), "missing");
     return c;
   }
-  double num(const YAML::Node& n, const std::string& key, const std::string& path) const {
+  /// A plain (unquoted) finite number in [lo, hi].
+  double num(const YAML::Node& n, const std::string& key, const std::string& path, double lo,
+             double hi) const {
     const YAML::Node c = child(n, key, path);
-    try {
-      const double v = c.as<double>();
-      if (!std::isfinite(v)) fail(c, join(path, key), "must be finite");
-      return v;
-    } catch (const YAML::Exception&) {
-      fail(c, join(path, key), "expected a number");
-    }
+    return number(c, join(path, key), lo, hi);
   }
-  Eigen::VectorXd vec(const YAML::Node& n, const std::string& key, const std::string& path,
-                      int size) const {
-    const YAML::Node c = child(n, key, path);
-    if (!c.IsSequence() || static_cast<int>(c.size()) != size) {
-      fail(c, join(path, key), "expected a list of " + std::to_string(size) + " numbers");
-    }
-    Eigen::VectorXd v(size);
-    for (int i = 0; i < size; ++i) {
-      try {
-        v[i] = c[i].as<double>();
-      } catch (const YAML::Exception&) {
-        fail(c, join(path, key), "expected numbers");
-      }
-      if (!std::isfinite(v[i])) fail(c, join(path, key), "must be finite");
-    }
+  /// As num, and > 0.
+  double positive(const YAML::Node& n, const std::string& key, const std::string& path,
+                  double hi) const {
+    const double v = num(n, key, path, 0, hi);
+    if (v <= 0) fail(n[key], join(path, key), "must be > 0");
     return v;
   }
+  /// A decimal integer in [lo, hi] (read as an integer: no rounding through a double).
+  int64_t integer(const YAML::Node& c, const std::string& at, int64_t lo, int64_t hi) const {
+    const std::string& s = plain(c) ? c.Scalar() : std::string();
+    int64_t v = 0;
+    const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+    if (s.empty() || ec == std::errc::invalid_argument || end != s.data() + s.size())
+      fail(c, at, "expected an integer, got " + shown(c));
+    if (ec == std::errc::result_out_of_range || v < lo || v > hi)
+      fail(c, at,
+           "out of range: " + s + " (expected " + std::to_string(lo) + ".." + std::to_string(hi) +
+               ")");
+    return v;
+  }
+  int64_t timeOffset(const YAML::Node& n, const std::string& key, const std::string& path) const {
+    return integer(child(n, key, path), join(path, key), -kMaxTimeOffsetNs, kMaxTimeOffsetNs);
+  }
+  /// A list of `size` numbers, each within ±max_abs.
+  Eigen::VectorXd vec(const YAML::Node& n, const std::string& key, const std::string& path,
+                      int size, double max_abs) const {
+    const YAML::Node c = child(n, key, path);
+    const std::string at = join(path, key);
+    if (!c.IsSequence() || static_cast<int>(c.size()) != size)
+      fail(c, at, "expected a list of " + std::to_string(size) + " numbers");
+    Eigen::VectorXd v(size);
+    for (int i = 0; i < size; ++i) v[i] = number(c[i], at, -max_abs, max_abs, "must be within ±");
+    return v;
+  }
+  /// A 4x4 rigid transform: finite, its rotation orthonormal, its last row 0 0 0 1.
   SE3d pose(const YAML::Node& n, const std::string& key, const std::string& path) const {
     const YAML::Node c = child(n, key, path);
-    if (!c.IsSequence() || c.size() != 4) fail(c, join(path, key), "expected a 4x4 matrix");
+    const std::string at = join(path, key);
+    if (!c.IsSequence() || c.size() != 4) fail(c, at, "expected a 4x4 matrix");
     Eigen::Matrix4d M;
     for (int r = 0; r < 4; ++r) {
-      YAML::Node row = c[r];
-      if (!row.IsSequence() || row.size() != 4) fail(c, join(path, key), "expected a 4x4 matrix");
-      for (int k = 0; k < 4; ++k) M(r, k) = row[k].as<double>();
+      const YAML::Node row = c[r];
+      if (!row.IsSequence() || row.size() != 4) fail(c, at, "expected a 4x4 matrix");
+      for (int k = 0; k < 4; ++k) M(r, k) = number(row[k], at, -kMaxTranslationM, kMaxTranslationM);
     }
     const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
-    if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-6 || R.determinant() < 0) {
-      fail(c, join(path, key), "rotation part is not a rotation");
-    }
+    if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-6 || R.determinant() < 0)
+      fail(c, at, "rotation part is not a rotation");
+    if ((M.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
+      fail(c, at, "last row must be 0 0 0 1");
     return SE3d::fromMatrix(M);
   }
-  PinholeRadtan camera(const YAML::Node& n, const std::string& key) const {
-    const YAML::Node c = child(n, key, "");
+  /// Resolution and pinhole intrinsics of camera `key` (no distortion yet).
+  PinholeRadtan pinhole(const YAML::Node& c, const std::string& key) const {
     PinholeRadtan cam;
-    const Eigen::VectorXd res = vec(c, "resolution", key, 2);
-    cam.width = static_cast<int>(res[0]), cam.height = static_cast<int>(res[1]);
-    if (cam.width <= 0 || cam.height <= 0) fail(c, key + ".resolution", "must be positive");
-    const Eigen::VectorXd k = vec(c, "intrinsics", key, 4);
+    const YAML::Node res = child(c, "resolution", key);
+    if (!res.IsSequence() || res.size() != 2)
+      fail(res, key + ".resolution", "expected a list of 2 integers");
+    cam.width = static_cast<int>(integer(res[0], key + ".resolution", 1, kMaxImageSide));
+    cam.height = static_cast<int>(integer(res[1], key + ".resolution", 1, kMaxImageSide));
+    const Eigen::VectorXd k = vec(c, "intrinsics", key, 4, std::numeric_limits<double>::max());
     cam.fx = k[0], cam.fy = k[1], cam.cx = k[2], cam.cy = k[3];
-    if (cam.fx <= 0 || cam.fy <= 0) fail(c, key + ".intrinsics", "focal lengths must be > 0");
-    const Eigen::VectorXd d = vec(c, "distortion_k1_k2_p1_p2_k3", key, 5);
-    cam.k1 = d[0], cam.k2 = d[1], cam.p1 = d[2], cam.p2 = d[3], cam.k3 = d[4];
-    cam.finalize();
+    const YAML::Node at = c["intrinsics"];
+    if (!(cam.fx > 0 && cam.fx <= kMaxFocalPx && cam.fy > 0 && cam.fy <= kMaxFocalPx))
+      fail(at, key + ".intrinsics", "focal lengths must be in (0, 1e5] px");
+    const double w = cam.width, h = cam.height;
+    if (std::abs(cam.cx - w / 2) > 2.5 * w || std::abs(cam.cy - h / 2) > 2.5 * h)
+      fail(at, key + ".intrinsics", "principal point must lie within 2 image sizes of the image");
     return cam;
+  }
+  /// `n` distortion coefficients, each |k| < 10.
+  Eigen::VectorXd distortion(const YAML::Node& c, const std::string& key, const std::string& path,
+                             int n) const {
+    return vec(c, key, path, n, kMaxDistortion);
   }
   [[noreturn]] void fail(const YAML::Node& n, const std::string& key, const std::string& msg) const {
     throw InputError(where(file_, n.Mark().line + 1, key) + ": " + msg);
@@ -110,6 +165,30 @@ class Fields {
   }
 
  private:
+  // Numbers must be plain: a quoted "42" is a string, so a typo shows (as in trocard.yaml).
+  static bool plain(const YAML::Node& c) { return c.IsScalar() && c.Tag() != "!"; }
+  static std::string shown(const YAML::Node& c) {
+    if (c.IsNull()) return "nothing";
+    if (c.IsMap()) return "a map";
+    if (c.IsSequence()) return "a list";
+    const std::string s = c.Scalar().size() > 40 ? c.Scalar().substr(0, 40) + "..." : c.Scalar();
+    return (c.Tag() == "!" ? "the string '" : "'") + s + "'";
+  }
+  double number(const YAML::Node& c, const std::string& at, double lo, double hi,
+                const char* within = nullptr) const {
+    double v = 0;
+    if (!plain(c) || !YAML::convert<double>::decode(c, v))
+      fail(c, at, "expected a number, got " + shown(c));
+    if (!std::isfinite(v)) fail(c, at, "must be finite");
+    if (v < lo || v > hi) {
+      if (within) fail(c, at, within + formatDouble(hi) + ", got " + c.Scalar());
+      fail(c, at,
+           "out of range: " + c.Scalar() + " (expected " + formatDouble(lo) + ".." +
+               formatDouble(hi) + ")");
+    }
+    return v;
+  }
+
   std::string file_;
 };
 
@@ -171,79 +250,116 @@ void writeCalibration(const std::string& path, const SequenceCalibration& c) {
   if (!out) throw InputError(path + ": cannot write");
 }
 
-SequenceCalibration readCalibration(const std::string& path) {
+namespace {
+
+// The file's one YAML document (a second one would be silently ignored: refused).
+YAML::Node loadDocument(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw InputError(path + ": missing calibration (cannot open)");
   std::stringstream ss;
   ss << in.rdbuf();
-  YAML::Node root;
+  std::vector<YAML::Node> docs;
   try {
-    root = YAML::Load(ss.str());
+    docs = YAML::LoadAll(ss.str());
   } catch (const YAML::ParserException& e) {
     throw InputError(where(path, e.mark.line + 1) + ": " + e.msg);
   }
+  if (docs.empty()) throw InputError(path + ": empty (expected a calibration)");
+  if (docs.size() > 1) {
+    throw InputError(where(path, docs[1].Mark().line + 1) +
+                     ": a second document (one calibration per file)");
+  }
+  return docs[0];
+}
+
+PinholeRadtan ourCamera(const Fields& f, const YAML::Node& root, const std::string& key) {
+  const YAML::Node c = f.child(root, key, "");
+  f.keys(c, key, {"resolution", "intrinsics", "distortion_k1_k2_p1_p2_k3"});
+  PinholeRadtan cam = f.pinhole(c, key);
+  const Eigen::VectorXd d = f.distortion(c, "distortion_k1_k2_p1_p2_k3", key, 5);
+  cam.k1 = d[0], cam.k2 = d[1], cam.p1 = d[2], cam.p2 = d[3], cam.k3 = d[4];
+  cam.finalize();
+  return cam;
+}
+
+ImuCalibration readImu(const Fields& f, const YAML::Node& n, const std::string& p) {
+  f.keys(n, p,
+         {"T_c_i", "time_offset_ns", "rate_hz", "mag_rate_hz", "b_g", "b_a", "d_a", "b_m", "d_m",
+          "gyro_noise_density", "gyro_random_walk", "accel_noise_density", "accel_random_walk",
+          "mag_noise_ut"});
+  ImuCalibration imu;
+  imu.T_c_i = f.pose(n, "T_c_i", p);
+  imu.time_offset_ns = f.timeOffset(n, "time_offset_ns", p);
+  imu.rate_hz = f.positive(n, "rate_hz", p, kMaxRateHz);
+  imu.mag_rate_hz = f.positive(n, "mag_rate_hz", p, kMaxRateHz);
+  imu.intrinsics.b_g = f.vec(n, "b_g", p, 3, 10);    // rad/s
+  imu.intrinsics.b_a = f.vec(n, "b_a", p, 3, 50);    // m/s²
+  imu.intrinsics.d_a = f.num(n, "d_a", p, 0.5, 2);   // scale divisors, as the simulator's
+  imu.intrinsics.b_m = f.vec(n, "b_m", p, 3, 1000);  // µT
+  imu.intrinsics.d_m = f.num(n, "d_m", p, 0.5, 2);
+  // >= 0, not > 0: a noiseless simulation writes 0 (nothing divides by them).
+  imu.noise.gyro_noise_density = f.num(n, "gyro_noise_density", p, 0, 1);
+  imu.noise.gyro_random_walk = f.num(n, "gyro_random_walk", p, 0, 1);
+  imu.noise.accel_noise_density = f.num(n, "accel_noise_density", p, 0, 10);
+  imu.noise.accel_random_walk = f.num(n, "accel_random_walk", p, 0, 10);
+  imu.noise.mag_noise_ut = f.num(n, "mag_noise_ut", p, 0, 100);
+  return imu;
+}
+
+SequenceCalibration readOurs(const std::string& path, const YAML::Node& root) {
   const Fields f(path);
-  if (!root.IsMap()) f.fail(root, "", "expected a map");
+  f.keys(root, "",
+         {"format", "camera_rate_hz", "cam0", "cam1", "T_c0_c1", "shaft", "p_w_trocar", "g_w",
+          "m_w_ut", "ir_time_offset_ns", "imus"});
+  const YAML::Node format = f.child(root, "format", "");
+  if (!format.IsScalar() || format.Scalar() != "trocar-calibration-1")
+    f.fail(format, "format",
+           "expected trocar-calibration-1, got '" + format.as<std::string>("") + "'");
   SequenceCalibration c;
-  c.camera_rate_hz = f.num(root, "camera_rate_hz", "");
-  if (c.camera_rate_hz <= 0) f.fail(root["camera_rate_hz"], "camera_rate_hz", "must be > 0");
-  c.rig.cam0 = f.camera(root, "cam0");
-  c.rig.cam1 = f.camera(root, "cam1");
+  c.camera_rate_hz = f.positive(root, "camera_rate_hz", "", 1000);
+  c.rig.cam0 = ourCamera(f, root, "cam0");
+  c.rig.cam1 = ourCamera(f, root, "cam1");
   c.rig.T_c0_c1 = f.pose(root, "T_c0_c1", "");
   const YAML::Node shaft = f.child(root, "shaft", "");
-  const Eigen::Vector3d d_c = f.vec(shaft, "d_c", "shaft", 3);
+  f.keys(shaft, "shaft", {"o_c", "d_c"});
+  const Eigen::Vector3d d_c = f.vec(shaft, "d_c", "shaft", 3, 1e3);
   if (d_c.norm() < 1e-6) f.fail(shaft, "shaft.d_c", "must not be zero");
-  c.constraint = TrocarConstraint(f.vec(shaft, "o_c", "shaft", 3), d_c);
-  c.p_w_trocar = f.vec(root, "p_w_trocar", "", 3);
-  c.g_w = f.vec(root, "g_w", "", 3);
-  c.m_w = f.vec(root, "m_w_ut", "", 3);
-  c.ir_time_offset_ns = static_cast<int64_t>(f.num(root, "ir_time_offset_ns", ""));
+  c.constraint = TrocarConstraint(f.vec(shaft, "o_c", "shaft", 3, kMaxTranslationM), d_c);
+  c.p_w_trocar = f.vec(root, "p_w_trocar", "", 3, kMaxTranslationM);
+  c.g_w = f.vec(root, "g_w", "", 3, 20);
+  if (c.g_w.norm() < 9 || c.g_w.norm() > 10.5)
+    f.fail(root["g_w"], "g_w",
+           "|g| must be in [9, 10.5] m/s² (Earth's gravity), got " + formatDouble(c.g_w.norm()));
+  c.m_w = f.vec(root, "m_w_ut", "", 3, 1000);
+  c.ir_time_offset_ns = f.timeOffset(root, "ir_time_offset_ns", "");
   const YAML::Node imus = f.child(root, "imus", "");
   if (!imus.IsSequence()) f.fail(imus, "imus", "expected a list");
-  for (size_t k = 0; k < imus.size(); ++k) {
-    const std::string p = "imus[" + std::to_string(k) + "]";
-    const YAML::Node n = imus[k];
-    ImuCalibration imu;
-    imu.T_c_i = f.pose(n, "T_c_i", p);
-    imu.time_offset_ns = static_cast<int64_t>(f.num(n, "time_offset_ns", p));
-    imu.rate_hz = f.num(n, "rate_hz", p);
-    imu.mag_rate_hz = f.num(n, "mag_rate_hz", p);
-    if (imu.rate_hz <= 0 || imu.mag_rate_hz <= 0) f.fail(n, p + ".rate_hz", "rates must be > 0");
-    imu.intrinsics.b_g = f.vec(n, "b_g", p, 3);
-    imu.intrinsics.b_a = f.vec(n, "b_a", p, 3);
-    imu.intrinsics.d_a = f.num(n, "d_a", p);
-    imu.intrinsics.b_m = f.vec(n, "b_m", p, 3);
-    imu.intrinsics.d_m = f.num(n, "d_m", p);
-    if (imu.intrinsics.d_a <= 0 || imu.intrinsics.d_m <= 0) f.fail(n, p + ".d_a", "scales must be > 0");
-    imu.noise.gyro_noise_density = f.num(n, "gyro_noise_density", p);
-    imu.noise.gyro_random_walk = f.num(n, "gyro_random_walk", p);
-    imu.noise.accel_noise_density = f.num(n, "accel_noise_density", p);
-    imu.noise.accel_random_walk = f.num(n, "accel_random_walk", p);
-    imu.noise.mag_noise_ut = f.num(n, "mag_noise_ut", p);
-    c.imus.push_back(imu);
-  }
+  for (size_t k = 0; k < imus.size(); ++k)
+    c.imus.push_back(readImu(f, imus[k], "imus[" + std::to_string(k) + "]"));
   return c;
+}
+
+}  // namespace
+
+SequenceCalibration readCalibration(const std::string& path) {
+  return readOurs(path, loadDocument(path));
 }
 
 namespace {
 
-// One camera of a Kalibr camchain: pinhole with radtan (k1 k2 r1 r2) or no distortion.
+// One camera of a Kalibr camchain: pinhole with radtan (k1 k2 r1 r2) or no distortion. Its
+// other keys (rostopic, T_cam_imu, ...) are not ours to refuse; duplicates are.
 PinholeRadtan kalibrCamera(const Fields& f, const YAML::Node& root, const std::string& key) {
   const YAML::Node c = f.child(root, key, "");
+  f.keys(c, key, {});
   const YAML::Node model = f.child(c, "camera_model", key);
   if (model.as<std::string>("") != "pinhole")
     f.fail(model, key + ".camera_model", "only pinhole cameras are supported, got '" + model.as<std::string>("") + "'");
-  PinholeRadtan cam;
-  const Eigen::VectorXd res = f.vec(c, "resolution", key, 2);
-  cam.width = static_cast<int>(res[0]), cam.height = static_cast<int>(res[1]);
-  if (cam.width <= 0 || cam.height <= 0) f.fail(c, key + ".resolution", "must be positive");
-  const Eigen::VectorXd k = f.vec(c, "intrinsics", key, 4);
-  cam.fx = k[0], cam.fy = k[1], cam.cx = k[2], cam.cy = k[3];
-  if (cam.fx <= 0 || cam.fy <= 0) f.fail(c, key + ".intrinsics", "focal lengths must be > 0");
+  PinholeRadtan cam = f.pinhole(c, key);
   const YAML::Node dm = c["distortion_model"];
   const std::string model_name = dm ? dm.as<std::string>("") : "none";
   if (model_name == "radtan") {
-    const Eigen::VectorXd d = f.vec(c, "distortion_coeffs", key, 4);
+    const Eigen::VectorXd d = f.distortion(c, "distortion_coeffs", key, 4);
     cam.k1 = d[0], cam.k2 = d[1], cam.p1 = d[2], cam.p2 = d[3];
   } else if (model_name != "none") {
     f.fail(dm, key + ".distortion_model", "only radtan (or none) is supported, got '" + model_name + "'");
@@ -254,6 +370,7 @@ PinholeRadtan kalibrCamera(const Fields& f, const YAML::Node& root, const std::s
 
 SequenceCalibration readKalibrCamchain(const std::string& path, const YAML::Node& root) {
   const Fields f(path);
+  f.keys(root, "", {});
   SequenceCalibration c;
   c.rig.cam0 = kalibrCamera(f, root, "cam0");
   c.rig.cam1 = kalibrCamera(f, root, "cam1");
@@ -264,15 +381,8 @@ SequenceCalibration readKalibrCamchain(const std::string& path, const YAML::Node
 }  // namespace
 
 SequenceCalibration readRigCalibration(const std::string& path) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw InputError(path + ": missing calibration (cannot open)");
-  } catch (const YAML::ParserException& e) {
-    throw InputError(where(path, e.mark.line + 1) + ": " + e.msg);
-  }
-  if (root.IsMap() && root["format"]) return readCalibration(path);
+  const YAML::Node root = loadDocument(path);
+  if (root.IsMap() && root["format"]) return readOurs(path, root);
   if (root.IsMap() && root["cam0"] && root["cam0"].IsMap() && root["cam0"]["camera_model"])
     return readKalibrCamchain(path, root);
   throw InputError(path + ": neither a trocar-calibration-1 file (format:) nor a Kalibr camchain "

@@ -1,8 +1,12 @@
 #pragma once
 // Calibration of a sequence: stereo rig, shaft line (trocar constraint), IMU extrinsics,
 // sensor errors and time offsets, and the world's references (gravity, magnetic field).
-// Stored as mav0/trocar.yaml beside the EuRoC files; read strictly (InputError names
-// file, line and key).
+// Stored as mav0/trocar.yaml beside the EuRoC files; read as strictly as trocard's
+// configuration (InputError names file, line and key): `format: trocar-calibration-1`, no
+// unknown or duplicate key, one YAML document, plain numbers, each in a sane range (focal
+// lengths (0, 1e5] px, the principal point within 2 image sizes of the image, distortion
+// |k| <= 10, rotations finite and orthonormal, translations within 10 m, time offsets integer
+// ns within ±1 hour, noise figures >= 0, |g_w| in [9, 10.5] m/s²).
 #include <Eigen/Core>
 #include <cstdint>
 #include <string>

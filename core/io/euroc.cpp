@@ -1,6 +1,7 @@
 #include "core/io/euroc.h"
 
 #include <cinttypes>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
@@ -39,6 +40,16 @@ std::string quatFields(const SO3d& R) {
 
 std::string vecFields(const Eigen::Vector3d& v) {
   return formatDouble(v.x()) + "," + formatDouble(v.y()) + "," + formatDouble(v.z());
+}
+
+// A row's quaternion (w x y z from field q) must be unit to 1e-3 (rounding in a text file;
+// poseFrom normalises it): a zero or scaled one has no rotation to give.
+void checkUnitQuaternion(const CsvReader& csv, const std::vector<double>& v, size_t q) {
+  const double n = Eigen::Vector4d(v[q], v[q + 1], v[q + 2], v[q + 3]).norm();
+  if (std::abs(n - 1.0) > 1e-3) {
+    throw InputError(where(csv.path(), csv.line()) +
+                     ": quaternion is not unit (|q| = " + formatDouble(n) + ")");
+  }
 }
 
 SE3d poseFrom(const std::vector<double>& v, size_t p, size_t q) {
@@ -275,6 +286,8 @@ EurocReader::EurocReader(const std::string& dir) : dir_(dir) {
     gt_ = std::make_unique<CsvReader>(m + "/state_groundtruth_estimate0/data.csv", 8, 17);
   }
   for (auto& s : streams_) advance(*s);
+  // Nothing to run on: an error, not a replay of "0 frames".
+  if (!cam->valid) throw InputError(m + "/cam0/data.csv: no frames");
 }
 
 EurocReader::~EurocReader() = default;
@@ -322,11 +335,7 @@ bool EurocReader::advance(Stream& s) {
       break;
     case SequenceEvent::Kind::kIr: {
       if (!s.csv->next(&t, &v)) return false;
-      const double qn = Eigen::Vector4d(v[3], v[4], v[5], v[6]).norm();
-      if (std::abs(qn - 1.0) > 1e-3) {
-        throw InputError(where(s.csv->path(), s.csv->line()) + ": quaternion is not unit (|q| = " +
-                         formatDouble(qn) + ")");
-      }
+      checkUnitQuaternion(*s.csv, v, 3);
       s.ev.ir.t_ns = t;
       s.ev.ir.T_w_c = poseFrom(v, 0, 3);
       break;
@@ -371,6 +380,7 @@ bool EurocReader::nextGroundTruth(GroundTruthSample* g) {
   int64_t t = 0;
   std::vector<double> v;
   if (!gt_->next(&t, &v)) return false;
+  checkUnitQuaternion(*gt_, v, 3);
   g->t_ns = t;
   g->T_w_i0 = poseFrom(v, 0, 3);
   if (v.size() >= 16) {

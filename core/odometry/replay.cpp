@@ -1,7 +1,9 @@
 #include "core/odometry/replay.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -12,6 +14,44 @@
 namespace trocar {
 
 namespace {
+// An output written as PATH.partial and moved into place by commit(); removed when it never
+// was (a failed replay leaves nothing behind that could pass for a result).
+class PartialFile {
+ public:
+  explicit PartialFile(std::string path)
+      : path_(std::move(path)), partial_(path_ + ".partial"), out_(partial_) {
+    if (!out_)
+      throw InputError(path_ + ": cannot write " + partial_ + " (" + std::strerror(errno) + ")");
+  }
+  ~PartialFile() {
+    if (committed_) return;
+    out_.close();
+    std::error_code ec;
+    std::filesystem::remove(partial_, ec);
+  }
+  PartialFile(const PartialFile&) = delete;
+  PartialFile& operator=(const PartialFile&) = delete;
+
+  std::ofstream& out() { return out_; }
+  /// Flushes and closes; throws InputError if any write failed (a full disk).
+  void close() {
+    out_.close();
+    if (!out_) throw InputError(path_ + ": write failed (disk full?)");
+  }
+  void commit() {
+    std::error_code ec;
+    std::filesystem::rename(partial_, path_, ec);
+    if (ec)
+      throw InputError(path_ + ": cannot move " + partial_ + " into place (" + ec.message() + ")");
+    committed_ = true;
+  }
+
+ private:
+  std::string path_, partial_;
+  std::ofstream out_;
+  bool committed_ = false;
+};
+
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -31,8 +71,8 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
   std::string stem = out;
   if (stem.size() > 4 && stem.substr(stem.size() - 4) == ".tum") stem.resize(stem.size() - 4);
   sum.status_path = stem + ".status.csv";
-  std::ofstream tum(out + ".partial"), st(sum.status_path + ".partial");
-  if (!tum || !st) throw InputError(out + ": cannot write");
+  PartialFile tum_file(out), st_file(sum.status_path);
+  std::ofstream &tum = tum_file.out(), &st = st_file.out();
   tum << "# trocar replay " << toString(opt.variant) << ": T_w_c0, t[s] tx ty tz qx qy qz qw\n";
   st << "#t_ns,status,quality,tracked,p_w_trocar_x,p_w_trocar_y,p_w_trocar_z,rejection\n";
   std::vector<double> ms;
@@ -74,11 +114,10 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
     }
   }
   for (const StereoFrame& f : queue) run(f);  // the end: no more IMU data will come
-  tum.close();
-  st.close();
-  if (!tum || !st) throw InputError(out + ": write failed");
-  std::filesystem::rename(out + ".partial", out);
-  std::filesystem::rename(sum.status_path + ".partial", sum.status_path);
+  tum_file.close();
+  st_file.close();
+  tum_file.commit();
+  st_file.commit();
   sum.median_ms = percentile(ms, 0.5);
   sum.p99_ms = percentile(ms, 0.99);
   return sum;

@@ -22,7 +22,8 @@ struct ReplaySummary {
 enum class ReplayStreams : uint8_t { kAll, kWithoutIr, kFramesOnly };
 
 /// `tum_path` ".tum" → status beside it as ".status.csv". Both are written as *.partial and
-/// renamed when complete. Throws InputError on bad input.
+/// renamed when complete; a failed replay removes them. Throws InputError on bad input (a
+/// sequence without frames included) and when the outputs cannot be written.
 ReplaySummary replaySequence(const std::string& sequence_dir, const OdometryOptions& options,
                              const std::string& tum_path,
                              ReplayStreams streams = ReplayStreams::kAll);

@@ -9,6 +9,8 @@
 #include <functional>
 #include <random>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "core/eval/metrics.h"
 #include "core/eval/plots.h"
@@ -380,4 +382,49 @@ TEST(EvalCli, SimulatedSequenceWithOneMillimetreOffset) {
   fs::remove_all(seq);
   fs::remove_all(est);
   fs::remove_all(plots);
+}
+
+// A ground-truth row whose quaternion is zero or far from unit has no rotation: refused with
+// file:line. One that is unit to 1e-3 (rounding in a text file) is normalised, as in readTum.
+TEST(GroundTruth, ANonUnitQuaternionIsRefusedWithFileAndLine) {
+  const std::string seq = tempPath("gtq");
+  fs::remove_all(seq);
+  int rc = -1;
+  const std::string sim =
+      run("simulate --scenario sweep --seconds 0.3 --resolution 96x64 --set scene.texture_size=64 "
+          "--quiet --out " +
+              seq,
+          &rc);
+  ASSERT_EQ(rc, 0) << sim;
+  const std::string csv = seq + "/mav0/state_groundtruth_estimate0/data.csv";
+  std::ifstream in(csv);
+  std::vector<std::string> rows;
+  for (std::string l; std::getline(in, l);) rows.push_back(l);
+  in.close();
+  ASSERT_GT(rows.size(), 4u);
+  // Row 4 (line 4): fields 5..8 are q_w, q_x, q_y, q_z.
+  const auto withQuaternion = [&](const std::string& q) {
+    std::vector<std::string> f;
+    std::stringstream ss(rows[3]);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    std::string line = f[0] + "," + f[1] + "," + f[2] + "," + f[3] + "," + q;
+    for (size_t k = 8; k < f.size(); ++k) line += "," + f[k];
+    std::string text;
+    for (size_t i = 0; i < rows.size(); ++i) text += (i == 3 ? line : rows[i]) + "\n";
+    write(csv, text);
+  };
+  for (const char* q : {"0,0,0,0", "2,0,0,0", "0.99,0,0,0"}) {
+    withQuaternion(q);
+    const std::string e = errorOf([&] { readGroundTruth(seq); });
+    EXPECT_NE(e.find("state_groundtruth_estimate0/data.csv:4: quaternion is not unit"),
+              std::string::npos)
+        << q << ": " << e;
+    const std::string out =
+        run("eval --gt " + seq + " --est " + seq + "/groundtruth_cam0.tum", &rc);
+    EXPECT_EQ(rc, 2) << out;
+  }
+  withQuaternion("1.0005,0,0,0");
+  const Trajectory gt = readGroundTruth(seq);
+  EXPECT_NEAR(gt.T_w_c[3].so3().quaternion().norm(), 1.0, 1e-12);
+  fs::remove_all(seq);
 }

@@ -2,6 +2,7 @@
 // nothing that looks complete.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -117,6 +118,135 @@ TEST(Calibration, RoundTripsAndRejectsBadFields) {
   fs::remove(p);
 }
 
+namespace {
+
+// A calibration whose emitted text is predictable, so a test can change one value in it.
+SequenceCalibration plainCalibration() {
+  SequenceCalibration c;
+  PinholeRadtan& k = c.rig.cam0;
+  k.width = 640, k.height = 360, k.fx = k.fy = 500, k.cx = 320, k.cy = 180, k.k1 = -0.25;
+  k.finalize();
+  c.rig.cam1 = k;
+  c.rig.T_c0_c1 = SE3d(SO3d(), Eigen::Vector3d(0.5, 0, 0));
+  c.imus.emplace_back();
+  c.imus[0].time_offset_ns = 166'000'000;
+  return c;
+}
+
+// plainCalibration() written with `from` replaced by `to`: the error reading it ("" if none).
+std::string calibrationErrorWith(const std::string& from, const std::string& to) {
+  const std::string p = tempPath("strict") + ".yaml";
+  writeCalibration(p, plainCalibration());
+  std::ifstream in(p);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t at = text.find(from);
+  if (at == std::string::npos) return "test error: '" + from + "' not in\n" + text;
+  text.replace(at, from.size(), to);
+  write(p, text);
+  std::string e;
+  try {
+    readCalibration(p);
+  } catch (const InputError& x) {
+    e = x.what();
+  }
+  fs::remove(p);
+  return e;
+}
+
+}  // namespace
+
+// As strict as trocard's configuration: every refusal names file, line and key.
+TEST(Calibration, UnknownDuplicateAndMalformedKeysAreRefused) {
+  const auto has = [](const std::string& e, const std::string& part) {
+    return e.find(part) != std::string::npos;
+  };
+  EXPECT_EQ(calibrationErrorWith("camera_rate_hz: 60", "camera_rate_hz: 60"), "");
+  std::string e = calibrationErrorWith("camera_rate_hz: 60", "camera_rate_hz: 60\ncolour: blue");
+  EXPECT_TRUE(has(e, ".yaml:4: colour: unknown key")) << e;
+  e = calibrationErrorWith("camera_rate_hz: 60", "camera_rate_hz: 60\ncamera_rate_hz: 30");
+  EXPECT_TRUE(has(e, ".yaml:4: camera_rate_hz: duplicate key")) << e;
+  e = calibrationErrorWith("    rate_hz: 220", "    rate_hz: 220\n    rate_hx: 200");
+  EXPECT_TRUE(has(e, "imus[0].rate_hx: unknown key")) << e;
+  e = calibrationErrorWith("  intrinsics: [500", "  focal: 1\n  intrinsics: [500");
+  EXPECT_TRUE(has(e, "cam0.focal: unknown key")) << e;
+  e = calibrationErrorWith("format: trocar-calibration-1", "format: trocar-calibration-2");
+  EXPECT_TRUE(has(e, ".yaml:2: format: expected trocar-calibration-1")) << e;
+  e = calibrationErrorWith("format: trocar-calibration-1\n", "");
+  EXPECT_TRUE(has(e, "format: missing")) << e;
+  e = calibrationErrorWith("camera_rate_hz: 60", "camera_rate_hz: \"60\"");
+  EXPECT_TRUE(has(e, ".yaml:3: camera_rate_hz: expected a number")) << e;
+  e = calibrationErrorWith("T_c0_c1:\n  - [1, 0, 0, 0.5]", "T_c0_c1:\n  - [1, x, 0, 0.5]");
+  EXPECT_TRUE(has(e, "T_c0_c1: expected a number, got 'x'")) << e;
+  e = calibrationErrorWith("mag_noise_ut: 0.40000000000000002",
+                           "mag_noise_ut: 0.4\n---\nformat: other");
+  EXPECT_TRUE(has(e, "a second document")) << e;
+}
+
+TEST(Calibration, ValuesOutsideSaneRangesAreRefused) {
+  const auto refused = [](const std::string& from, const std::string& to, const std::string& part) {
+    const std::string e = calibrationErrorWith(from, to);
+    return e.find(part) != std::string::npos && e.find(".yaml:") != std::string::npos
+               ? std::string()
+               : "'" + to + "' gave '" + e + "', expected '" + part + "'";
+  };
+  EXPECT_EQ(refused("T_c0_c1:\n  - [1,", "T_c0_c1:\n  - [.nan,", "T_c0_c1: must be finite"), "");
+  EXPECT_EQ(refused("  - [0, 1, 0, 0]", "  - [0, 2, 0, 0]", "T_c0_c1: rotation part"), "");
+  EXPECT_EQ(refused("  - [0, 0, 0, 1]", "  - [0, 0, 1, 1]", "T_c0_c1: last row"), "");
+  EXPECT_EQ(refused("intrinsics: [500,", "intrinsics: [1e300,", "cam0.intrinsics: focal"), "");
+  EXPECT_EQ(refused("500, 320, 180]", "500, 320, 1e6]", "cam0.intrinsics: principal point"), "");
+  EXPECT_EQ(refused("[-0.25,", "[1e30,", "cam0.distortion_k1_k2_p1_p2_k3: must be within"), "");
+  EXPECT_EQ(refused("resolution: [640,", "resolution: [640.5,", "cam0.resolution: expected"), "");
+  EXPECT_EQ(refused("resolution: [640,", "resolution: [1000000,", "cam0.resolution: out of"), "");
+  EXPECT_EQ(refused("gyro_noise_density: 0.00012", "gyro_noise_density: -0.00012",
+                    "imus[0].gyro_noise_density: out of range"),
+            "");
+  EXPECT_EQ(refused("time_offset_ns: 166000000", "time_offset_ns: 9223372036854775807",
+                    "imus[0].time_offset_ns: out of range"),
+            "");
+  EXPECT_EQ(refused("time_offset_ns: 166000000", "time_offset_ns: 1.5e8",
+                    "imus[0].time_offset_ns: expected an integer"),
+            "");
+  EXPECT_EQ(refused("ir_time_offset_ns: 0", "ir_time_offset_ns: -3600000000001",
+                    "ir_time_offset_ns: out of range"),
+            "");
+  EXPECT_EQ(refused("camera_rate_hz: 60", "camera_rate_hz: 1e300", "camera_rate_hz: out of"), "");
+  EXPECT_EQ(refused("g_w: [0, 0, -9.81", "g_w: [0, 0, -98.1", "g_w: "), "");
+  EXPECT_EQ(refused("d_a: 1", "d_a: 1e9", "imus[0].d_a: out of range"), "");
+  EXPECT_EQ(refused("b_g: [0,", "b_g: [1e9,", "imus[0].b_g: "), "");
+}
+
+// The strict reader still takes what we write: the simulator's calibration and its Kalibr
+// camchain, and a bare rig calibration (no IMU) as trocard's live tests write it.
+TEST(Calibration, WhatTheSimulatorWritesStillLoads) {
+  const std::string d = tempPath("simcal");
+  const auto sc = loadScenario(
+      "sweep", {"duration_s=0.1", "camera.width=96", "camera.height=64", "scene.texture_size=64"});
+  simulateToEuroc(sc, d, true);
+  EXPECT_EQ(readCalibration(d + "/mav0/trocar.yaml").imus.size(), 2u);
+  EXPECT_EQ(readRigCalibration(d + "/mav0/trocar.yaml").imus.size(), 2u);
+  const SequenceCalibration k = readRigCalibration(d + "/camchain-imucam.yaml");
+  EXPECT_EQ(k.rig.cam0.width, 96);
+  SequenceCalibration rig;
+  rig.rig.cam0.width = rig.rig.cam1.width = 320;
+  rig.rig.cam0.height = rig.rig.cam1.height = 180;
+  rig.rig.cam0.fx = rig.rig.cam0.fy = rig.rig.cam1.fx = rig.rig.cam1.fy = 256;
+  writeCalibration(d + "/rig.yaml", rig);
+  EXPECT_EQ(readRigCalibration(d + "/rig.yaml").rig.cam0.width, 320);
+  // A Kalibr camchain gets the same ranges.
+  std::ifstream in(d + "/camchain-imucam.yaml");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t fx = text.find("intrinsics: [") + 13;
+  text.replace(fx, text.find(',', fx) - fx, "1e300");
+  write(d + "/bad-chain.yaml", text);
+  try {
+    readRigCalibration(d + "/bad-chain.yaml");
+    ADD_FAILURE() << "fx = 1e300 accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("cam0.intrinsics: focal"), std::string::npos) << e.what();
+  }
+  fs::remove_all(d);
+}
+
 TEST(EurocReader, MissingCalibrationAndBrokenRowsAreClearErrors) {
   const std::string d = tempPath("seq");
   const auto sc = loadScenario(
@@ -183,5 +313,48 @@ TEST(Cli, BadInputExitsTwoAndWritesNothing) {
   EXPECT_TRUE(fs::exists(out + "/t.status.csv"));
   EXPECT_EQ(run("study variants --scenario nope --out " + out + "/study"), 2);
   EXPECT_EQ(run("study frobnicate"), 2);
+  fs::remove_all(out);
+}
+
+namespace {
+// A simulated sequence in `out` for the replay tests below.
+void simulateSmall(const std::string& out) {
+  fs::remove_all(out);
+  ASSERT_EQ(run("simulate --scenario sweep --seconds 0.3 --resolution 96x64 --set "
+                "scene.texture_size=64 --quiet --out " +
+                out),
+            0);
+}
+}  // namespace
+
+TEST(Cli, ReplayOfASequenceWithoutFramesIsAnError) {
+  const std::string out = tempPath("noframes");
+  simulateSmall(out);
+  write(out + "/mav0/cam0/data.csv", "#timestamp [ns],filename\n");
+  write(out + "/mav0/cam1/data.csv", "#timestamp [ns],filename\n");
+  EXPECT_EQ(run("replay " + out + " --quiet --out " + out + "/t.tum"), 2);
+  try {
+    EurocReader r(out);
+    ADD_FAILURE() << "a sequence without frames was read";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("cam0/data.csv: no frames"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(out + "/t.tum"));
+  fs::remove_all(out);
+}
+
+TEST(Cli, AFailedReplayLeavesNoPartialFiles) {
+  const std::string out = tempPath("replayfail");
+  simulateSmall(out);
+  // An image missing half way: the replay fails after it has started writing.
+  std::vector<fs::path> images;
+  for (const auto& e : fs::directory_iterator(out + "/mav0/cam1/data")) images.push_back(e.path());
+  ASSERT_GT(images.size(), 4u);
+  std::sort(images.begin(), images.end());
+  fs::remove(images[images.size() / 2]);
+  EXPECT_EQ(run("replay " + out + " --quiet --out " + out + "/t.tum"), 2);
+  for (const char* f : {"/t.tum", "/t.tum.partial", "/t.status.csv", "/t.status.csv.partial"})
+    EXPECT_FALSE(fs::exists(out + f)) << f;
   fs::remove_all(out);
 }
