@@ -12,7 +12,9 @@ source:
     scenario: sweep          # built-in name (trocar simulate --list) or a scenario YAML file
     resolution: 1920x1080    # WxH of each camera, even, 64x64..7680x4320
     seed: 1                  # random seed of the scenario (same seed: same images)
-    clip_seconds: 4.0        # clip pre-rendered at start, held in memory, played back and forth (0.1..60)
+    clip_seconds: 4.0        # clip pre-rendered at start, held in memory, played back and forth (0.1..60);
+                             # W x H x 2 eyes x clip_seconds x the scenario's rate bytes, at most 8 GiB
+                             # (or half the memory): 1080p, 4 s at 60 Hz is 0.93 GiB
     overrides: []            # scenario overrides as in `trocar simulate --set`, e.g. ["render.noise_sigma=3"]
   replay:
     path: ""                 # sequence directory in our EuRoC layout; required for kind: replay
@@ -58,36 +60,37 @@ variant: V4                  # V1 gyro only | V2 vision only | V3 both, trocar g
 max_imu_extrapolation_ms: 5.0  # live sources: how far past the last gyro sample a frame may be (0..100)
 
 # Odometry tuning, the same flat keys as `trocar replay --config` (docs/odometry.md); the
-# variant is the top-level key above.
+# variant is the top-level key above. Each key's range is checked with the rest of the file:
+# decimal numbers only (no hex, .nan or .inf), each key once.
 odometry:
-  min_inliers: 25                  # fewer inliers: vision does not support the pose
-  keyframe_min_tracked: 150        # fewer live landmarks: new keyframe
-  keyframe_max_interval_s: 0.5     # new keyframe at least this often
-  keyframe_max_rotation_deg: 8.0   # or after this much rotation
-  max_landmarks: 300               # landmarks kept
-  ransac_px: 2.0                   # RANSAC inlier threshold, pixels
-  ransac_iterations: 60            # RANSAC hypotheses per frame
-  sanity_rotation_deg: 1.5         # refined rotation vs gyro prediction, larger: rejected
-  sanity_pivot_m: 0.003            # PnP translation vs the trocar constraint, larger: rejected
-  max_rms_px: 1.5                  # reprojection RMS above this: degraded
+  min_inliers: 25                  # fewer inliers: vision does not support the pose (4..2000, at most max_landmarks)
+  keyframe_min_tracked: 150        # fewer live landmarks: new keyframe (0..max_landmarks)
+  keyframe_max_interval_s: 0.5     # new keyframe at least this often (0.01..60)
+  keyframe_max_rotation_deg: 8.0   # or after this much rotation (0.1..90)
+  max_landmarks: 300               # landmarks kept (10..2000; each costs LK time every frame)
+  ransac_px: 2.0                   # RANSAC inlier threshold, pixels (0.1..50)
+  ransac_iterations: 60            # RANSAC hypotheses per frame (1..1000)
+  sanity_rotation_deg: 1.5         # refined rotation vs gyro prediction, larger: rejected (0.01..45)
+  sanity_pivot_m: 0.003            # PnP translation vs the trocar constraint, larger: rejected (1e-05..0.1)
+  max_rms_px: 1.5                  # reprojection RMS above this: degraded (0.1..50)
   gyro_attitude: true              # rotation from the gyro, corrected slowly by vision
-  attitude_gain: 0.0016666666666666668  # per frame, pull of vision on that attitude (10 s at 60 Hz)
-  attitude_blend: 0.1              # gyro_attitude false: pull of the gyro attitude on the prior
-  initial_insertion_m: 0.085       # without an IR tracker: nominal insertion depth at start
+  attitude_gain: 0.0016666666666666668  # per frame, pull of vision on that attitude (10 s at 60 Hz) (1e-06..1)
+  attitude_blend: 0.1              # gyro_attitude false: pull of the gyro attitude on the prior (0..1)
+  initial_insertion_m: 0.085       # without an IR tracker: nominal insertion depth at start (0..0.5)
   lk.window: 15                    # LK patch side, pixels of the tracked level (odd, 5..31)
-  lk.levels: 3                     # LK pyramid levels above the tracked one
-  lk.fb_max_px: 0.5                # LK forward-backward error limit, full-resolution pixels
-  stereo.max_features: 600         # FAST corners in the left image
-  stereo.max_hamming: 64           # ORB descriptor distance limit, of 256 bits
-  stereo.ratio: 0.85               # best / second-best descriptor distance
-  stereo.epipolar_max: 0.002       # distance from the epipolar line, normalised plane
-  refine.sigma_px: 1.0             # pose refinement: pixel noise
-  refine.huber: 2.0                # pose refinement: Huber threshold on the normalised error
-  refine.sigma_pivot_m: 0.0005     # pose refinement: how tightly the trocar constraint holds
-  refine.sigma_rot_rad: 0.0005     # pose refinement: trust in the gyro rotation per frame
-  trocar.min_lines: 8              # trocar estimate: shaft lines needed
-  trocar.min_eigenvalue: 0.02      # trocar estimate: spread of the lines needed
-  trocar.max_rms_m: 0.003          # trocar estimate: lines must meet within this to be trusted
+  lk.levels: 3                     # LK pyramid levels above the tracked one (0..6)
+  lk.fb_max_px: 0.5                # LK forward-backward error limit, full-resolution pixels (0.01..20)
+  stereo.max_features: 600         # FAST corners in the left image (40..5000)
+  stereo.max_hamming: 64           # ORB descriptor distance limit, of 256 bits (0..256)
+  stereo.ratio: 0.85               # best / second-best descriptor distance (0.1..1)
+  stereo.epipolar_max: 0.002       # distance from the epipolar line, normalised plane (1e-05..0.1)
+  refine.sigma_px: 1.0             # pose refinement: pixel noise (0.01..100)
+  refine.huber: 2.0                # pose refinement: Huber threshold on the normalised error (0.1..100)
+  refine.sigma_pivot_m: 0.0005     # pose refinement: how tightly the trocar constraint holds (1e-06..0.1)
+  refine.sigma_rot_rad: 0.0005     # pose refinement: trust in the gyro rotation per frame (1e-06..1)
+  trocar.min_lines: 8              # trocar estimate: shaft lines needed (2..200)
+  trocar.min_eigenvalue: 0.02      # trocar estimate: spread of the lines needed (0..1)
+  trocar.max_rms_m: 0.003          # trocar estimate: lines must meet within this to be trusted (1e-05..0.1)
 
 publish:
   device_name: CameraToTrocar      # OpenIGTLink device name of T_w_c (at most 20 bytes)
@@ -96,10 +99,12 @@ publish:
     name: /trocar-poses            # POSIX shm name, /dev/shm/trocar-poses; unlinked on clean stop
     slots: 256                     # poses kept for readers to catch up, power of two (2..65536)
     mode: "0640"                   # octal, quoted; owner rw, group/others at most r (readers map it read-only)
-    group: ""                      # group owning the segment (name or number); "": trocard's group
+    group: ""                      # group owning the segment (name or number 0..4294967294); "": trocard's group
   udp:                             # OpenIGTLink TRANSFORM as UDP datagrams (docs/openigtlink.md)
     enabled: false
     destinations: []               # "host:port" (IPv4 or host name, unicast or multicast); reloadable
+                                   # at most 16: each is a sendto per pose on the publishing path
+                                   # (~4 us; 10,000 dropped trocard to 23 Hz); many receivers: multicast
     multicast_ttl: 1               # 0..255; 1: this subnet only
     multicast_loopback: true       # also deliver multicast to listeners on this host
     multicast_interface: ""        # IPv4 address of the sending interface; "": routing decides

@@ -1,13 +1,20 @@
 #include "daemon/config.h"
 
 #include <arpa/inet.h>
+#include <fcntl.h>
 #include <grp.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
+#include <cerrno>
 #include <charconv>
+#include <climits>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <functional>
 #include <optional>
@@ -26,6 +33,34 @@ namespace {
 std::string join(const std::string& prefix, const std::string& key) {
   return prefix.empty() ? key : prefix + "." + key;
 }
+
+// A value as a message shows it: at most 80 bytes (then "…"), control bytes escaped, so a
+// 2 MB value or a NUL byte neither floods the log nor breaks its one line.
+std::string echo(const std::string& s) {
+  constexpr size_t kMax = 80;
+  std::string out;
+  size_t i = 0;
+  for (; i < s.size() && out.size() < kMax; ++i) {
+    const unsigned char c = static_cast<unsigned char>(s[i]);
+    if (c < 0x20 || c == 0x7f) {
+      char b[8];
+      std::snprintf(b, sizeof(b), "\\x%02x", c);
+      out += b;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  if (i < s.size()) {
+    // Cut at a character boundary: drop a partial UTF-8 sequence.
+    while (!out.empty() && (static_cast<unsigned char>(out.back()) & 0xC0) == 0x80) out.pop_back();
+    if (!out.empty() && static_cast<unsigned char>(out.back()) >= 0xC0) out.pop_back();
+    out += "…";
+  }
+  return out;
+}
+
+// "'value'", shortened.
+std::string q(const std::string& s) { return "'" + echo(s) + "'"; }
 
 bool isPowerOfTwo(int64_t v) { return v > 0 && (v & (v - 1)) == 0; }
 
@@ -62,7 +97,7 @@ class Field {
   }
 
   [[noreturn]] void fail(const std::string& message) const {
-    throw ConfigError(where(file_, line(), path_) + ": " + message);
+    throw ConfigError(where(file_, line(), echo(path_)) + ": " + message);
   }
 
   /// The map's keys, each handed to `handle`, which returns false for a key it does not know.
@@ -112,12 +147,14 @@ class Field {
     if (!value_.IsScalar()) fail("expected a string");
     const std::string s = value_.Scalar();
     if (s.empty() && !empty_ok) fail("must not be empty");
+    // Names reach C APIs (shm_open, open, getgrnam) that would stop at the NUL.
+    if (s.find('\0') != std::string::npos) fail("contains a NUL byte: " + q(s));
     return s;
   }
 
   bool asBool() const {
     bool b = false;
-    if (!plainScalar() || !YAML::convert<bool>::decode(value_, b))
+    if (!plainScalar("bool") || !YAML::convert<bool>::decode(value_, b))
       fail("expected true or false, got " + shown());
     return b;
   }
@@ -125,13 +162,13 @@ class Field {
   /// A decimal integer in [lo, hi] (no hex, no octal: "0640" would silently be 416).
   int64_t asInt(int64_t lo, int64_t hi) const {
     int64_t v = 0;
-    const std::string& s = plainScalar() ? value_.Scalar() : std::string();
+    const std::string& s = plainScalar("int") ? value_.Scalar() : std::string();
     const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
     if (s.empty() || ec == std::errc::invalid_argument || end != s.data() + s.size())
       fail("expected an integer, got " + shown());
     if (ec == std::errc::result_out_of_range || v < lo || v > hi)
-      fail("out of range: " + s + " (expected " + std::to_string(lo) + ".." + std::to_string(hi) +
-           ")");
+      fail("out of range: " + echo(s) + " (expected " + std::to_string(lo) + ".." +
+           std::to_string(hi) + ")");
     return v;
   }
 
@@ -143,22 +180,27 @@ class Field {
 
   double asDouble(double lo, double hi) const {
     double v = 0;
-    if (!plainScalar() || !YAML::convert<double>::decode(value_, v) || !std::isfinite(v))
+    if (!(plainScalar("float") || plainScalar("int")) || !YAML::convert<double>::decode(value_, v) ||
+        !std::isfinite(v))
       fail("expected a number, got " + shown());
     if (v < lo || v > hi)
-      fail("out of range: " + value_.Scalar() + " (expected " + YAML::Node(lo).Scalar() + ".." +
+      fail("out of range: " + echo(value_.Scalar()) + " (expected " + YAML::Node(lo).Scalar() + ".." +
            YAML::Node(hi).Scalar() + ")");
     return v;
   }
 
  private:
-  // Numbers and booleans must be plain: a quoted "42" is a string, so a typo shows.
-  bool plainScalar() const { return value_.IsScalar() && value_.Tag() != "!"; }
+  // Numbers and booleans must be plain (or carry their own core-schema tag): a quoted "42" or
+  // a `!!str 42` is a string, so a typo shows.
+  bool plainScalar(const char* type) const {
+    return value_.IsScalar() &&
+           (value_.Tag() == "?" || value_.Tag() == std::string("tag:yaml.org,2002:") + type);
+  }
   std::string shown() const {
     if (isNull()) return "nothing";
     if (value_.IsMap()) return "a map";
     if (value_.IsSequence()) return "a list";
-    return (value_.Tag() == "!" ? "the string '" : "'") + value_.Scalar() + "'";
+    return (value_.Tag() == "?" ? "" : "the string ") + q(value_.Scalar());
   }
 
   const std::string& file_;
@@ -170,29 +212,29 @@ uint16_t parsePort(const Field& f, const std::string& text, int lo) {
   int64_t v = -1;
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
   if (text.empty() || ec != std::errc() || end != text.data() + text.size() || v < lo || v > 65535)
-    f.fail("bad port '" + text + "' (expected " + std::to_string(lo) + "..65535)");
+    f.fail("bad port " + q(text) + " (expected " + std::to_string(lo) + "..65535)");
   return static_cast<uint16_t>(v);
 }
 
 void checkDestination(const Field& f, const std::string& d) {
   const size_t colon = d.rfind(':');
-  if (colon == std::string::npos) f.fail("expected host:port, got '" + d + "'");
+  if (colon == std::string::npos) f.fail("expected host:port, got " + q(d));
   const std::string host = d.substr(0, colon);
   if (!isIpv4(host) && !isHostName(host))
-    f.fail("'" + host + "' is not an IPv4 address or a host name (expected host:port)");
+    f.fail(q(host) + " is not an IPv4 address or a host name (expected host:port)");
   parsePort(f, d.substr(colon + 1), 1);
 }
 
 void checkCidr(const Field& f, const std::string& e) {
   const size_t slash = e.find('/');
   if (!isIpv4(e.substr(0, slash)))
-    f.fail("'" + e + "' is not an IPv4 address or CIDR block (e.g. 10.0.0.0/8)");
+    f.fail(q(e) + " is not an IPv4 address or CIDR block (e.g. 10.0.0.0/8)");
   if (slash == std::string::npos) return;
   const std::string bits = e.substr(slash + 1);
   int v = -1;
   const auto [end, ec] = std::from_chars(bits.data(), bits.data() + bits.size(), v);
   if (bits.empty() || ec != std::errc() || end != bits.data() + bits.size() || v < 0 || v > 32)
-    f.fail("'" + e + "': prefix length must be 0..32");
+    f.fail(q(e) + ": prefix length must be 0..32");
 }
 
 // Relative input paths are taken from the configuration file's directory, so a file works
@@ -224,19 +266,40 @@ void parseResolution(const Field& f, int* width, int* height) {
   };
   int w = 0, h = 0;
   if (x == std::string::npos || !number(r.substr(0, x), &w) || !number(r.substr(x + 1), &h))
-    f.fail("expected WxH, e.g. 1920x1080, got '" + r + "'");
+    f.fail("expected WxH, e.g. 1920x1080, got " + q(r));
   if (w < 64 || h < 64 || w > 7680 || h > 4320 || w % 2 != 0 || h % 2 != 0)
     f.fail("resolution " + r + ": width and height must be even, 64x64..7680x4320");
   *width = w;
   *height = h;
 }
 
-void readSimulator(const Field& section, const std::string& file, SimulatorSourceConfig* s) {
+// The scenario's error, blamed on the key that caused it: an override's message starts with
+// "--set KEY=VALUE" (core/sim/scenario.h); anything else is the scenario's own.
+const Field& scenarioBlame(const InputError& e, const Field& section,
+                           const std::optional<Field>& scenario_at,
+                           const std::optional<Field>& overrides_at) {
+  const bool from_override = std::string(e.what()).rfind("--set ", 0) == 0;
+  if (from_override && overrides_at) return *overrides_at;
+  if (scenario_at) return *scenario_at;
+  return overrides_at ? *overrides_at : section;
+}
+
+// A path: at most PATH_MAX bytes (a longer one cannot be opened, and would be echoed whole by
+// the messages of the code that tries).
+std::string asPath(const Field& f, bool empty_ok) {
+  std::string p = f.asString(empty_ok);
+  if (p.size() >= PATH_MAX)
+    f.fail("path longer than " + std::to_string(PATH_MAX - 1) + " bytes: " + q(p));
+  return p;
+}
+
+void readSimulator(const Field& section, const std::string& file, SimulatorSourceConfig* s,
+                   double* rate_hz) {
   std::optional<Field> scenario_at, overrides_at;
   section.forEachKey([&](const Field& f) {
     const std::string k = leaf(section, f);
     if (k == "scenario") {
-      s->scenario = f.asString();
+      s->scenario = asPath(f, /*empty_ok=*/false);
       scenario_at.emplace(f);
     } else if (k == "resolution") {
       parseResolution(f, &s->width, &s->height);
@@ -247,7 +310,7 @@ void readSimulator(const Field& section, const std::string& file, SimulatorSourc
     } else if (k == "overrides") {
       s->overrides = f.asStringList([](const Field& item, const std::string& v) {
         if (v.find('=') == std::string::npos || v.front() == '=')
-          item.fail("expected KEY=VALUE, got '" + v + "'");
+          item.fail("expected KEY=VALUE, got " + q(v));
       });
       overrides_at.emplace(f);
     } else {
@@ -258,25 +321,40 @@ void readSimulator(const Field& section, const std::string& file, SimulatorSourc
   // The scenario and its overrides must load now, not once the daemon is half started.
   if (!isBuiltinScenario(s->scenario)) s->scenario = besideConfig(file, s->scenario);
   try {
-    (void)loadScenario(s->scenario, s->overrides);
+    *rate_hz = loadScenario(s->scenario, s->overrides).camera.rate_hz;
   } catch (const InputError& e) {
-    const Field& at = scenario_at && !overrides_at ? *scenario_at
-                      : overrides_at               ? *overrides_at
-                                                   : section;
-    at.fail(e.what());
+    scenarioBlame(e, section, scenario_at, overrides_at).fail(e.what());
   }
+}
+
+// The clip is rendered at start and held, locked by mlockall, in memory: grey images of both
+// eyes, clip_seconds at the scenario's frame rate. 8 GiB, or half of this machine's memory.
+void checkClipMemory(const Field& at, const SimulatorSourceConfig& s, double rate_hz) {
+  const double frames = std::max(2.0, std::floor(s.clip_seconds * rate_hz));
+  const double bytes = static_cast<double>(s.width) * s.height * 2 * frames;
+  const double pages = static_cast<double>(sysconf(_SC_PHYS_PAGES));
+  const double half_ram = pages > 0 ? 0.5 * pages * static_cast<double>(sysconf(_SC_PAGESIZE)) : 0;
+  const double gib = 1024.0 * 1024 * 1024;
+  const double limit = half_ram > 0 ? std::min(8 * gib, half_ram) : 8 * gib;
+  if (bytes <= limit) return;
+  char b[256];
+  std::snprintf(b, sizeof(b),
+                "the clip needs %.1f GiB of memory (%dx%d x 2 eyes x %.0f frames: %g s at %g Hz), "
+                "more than %.1f GiB (8 GiB or half the memory): lower clip_seconds or resolution",
+                bytes / gib, s.width, s.height, frames, s.clip_seconds, rate_hz, limit / gib);
+  at.fail(b);
 }
 
 void readReplay(const Field& section, const std::string& file, ReplaySourceConfig* r) {
   section.forEachKey([&](const Field& f) {
     const std::string k = leaf(section, f);
     if (k == "path") {
-      r->path = f.asString(/*empty_ok=*/true);
+      r->path = asPath(f, /*empty_ok=*/true);
       if (r->path.empty()) return true;
       r->path = besideConfig(file, r->path);
       std::error_code ec;
       if (!std::filesystem::is_directory(r->path, ec))
-        f.fail("no such sequence directory '" + r->path + "'");
+        f.fail("no such sequence directory " + q(r->path));
     } else if (k == "realtime") {
       r->realtime = f.asBool();
     } else if (k == "loop") {
@@ -294,13 +372,13 @@ void readCamera(const Field& section, LiveCameraConfig* c) {
     const std::string key = leaf(section, f);
     if (key == "layout") {
       if (!parseStereoLayout(f.asString(), &k.layout))
-        f.fail("expected two-devices, side-by-side, top-bottom or line-interleaved, got '" +
-               f.asString() + "'");
+        f.fail("expected two-devices, side-by-side, top-bottom or line-interleaved, got " +
+               q(f.asString()));
     } else if (key == "left" || key == "right") {
       (key == "left" ? k.left : k.right) = f.asString(/*empty_ok=*/true);
     } else if (key == "format") {
       if (!parsePixelFormat(f.asString(), &k.format))
-        f.fail("expected yuyv, uyvy, nv12, grey or mjpeg, got '" + f.asString() + "'");
+        f.fail("expected yuyv, uyvy, nv12, grey or mjpeg, got " + q(f.asString()));
     } else if (key == "resolution") {
       parseResolution(f, &k.width, &k.height);
     } else if (key == "fps") {
@@ -326,12 +404,12 @@ void readEmulator(const Field& section, const std::string& file, LiveEmulatorCon
   section.forEachKey([&](const Field& f) {
     const std::string k = leaf(section, f);
     if (k == "sequence") {
-      e->sequence = f.asString(/*empty_ok=*/true);
+      e->sequence = asPath(f, /*empty_ok=*/true);
       if (e->sequence.empty()) return true;
       e->sequence = besideConfig(file, e->sequence);
       std::error_code ec;
       if (!std::filesystem::is_directory(e->sequence, ec))
-        f.fail("no such sequence directory '" + e->sequence + "'");
+        f.fail("no such sequence directory " + q(e->sequence));
     } else if (k == "stamp_jitter_us") {
       e->stamp_jitter_us = f.asDouble(0, 5000);
     } else if (k == "right_offset_us") {
@@ -412,7 +490,7 @@ void readLive(const Field& section, const std::string& file, LiveSourceConfig* l
   section.forEachKey([&](const Field& f) {
     const std::string k = leaf(section, f);
     if (k == "calibration") {
-      l->calibration = f.asString(/*empty_ok=*/true);
+      l->calibration = asPath(f, /*empty_ok=*/true);
       if (!l->calibration.empty()) l->calibration = besideConfig(file, l->calibration);
       calibration_at->emplace(f);
     } else if (k == "camera") {
@@ -466,7 +544,7 @@ void checkImus(const Field& at, const SourceConfig& s) {
   for (size_t i = 0; i < l.imus.size(); ++i) {
     const LiveImuConfig& b = l.imus[i];
     const std::string where = "imus[" + std::to_string(i) + "]";
-    if (!names.insert(b.name).second) at.fail(where + ".name: '" + b.name + "' is used twice");
+    if (!names.insert(b.name).second) at.fail(where + ".name: " + q(b.name) + " is used twice");
     if (b.transport == LiveImuConfig::Transport::kEmulator && !l.emulated())
       at.fail(where + ".emulator: emulated boards live in the emulated camera's world "
               "(emulator:... camera devices)");
@@ -495,11 +573,12 @@ void checkLive(const Field& at, const Field* calibration_at, const SourceConfig&
         "camera.resolution: top-bottom and line-interleaved need a height "
         "divisible by 4");
   if (two && c.left == c.right)
-    at.fail("camera.left and camera.right are the same device '" + c.left + "'");
+    at.fail("camera.left and camera.right are the same device " + q(c.left));
   std::error_code ec;
   if (two && !l.emulated() &&
       std::filesystem::equivalent(c.left, c.right, ec))  // /dev/v4l/by-id/... -> /dev/videoN
-    at.fail("camera.left '" + c.left + "' and camera.right '" + c.right + "' are the same device");
+    at.fail("camera.left " + q(c.left) + " and camera.right " + q(c.right) +
+            " are the same device");
   // The pairing tolerance must stay under half a frame period, or eyes pair across frames.
   const double period_ms = 1000.0 / c.fps;
   if (two && c.pair_tolerance_ns * 1e-6 >= 0.5 * period_ms)
@@ -555,7 +634,8 @@ void checkLive(const Field& at, const Field* calibration_at, const SourceConfig&
 }
 
 void readSource(const Field& section, const std::string& file, SourceConfig* s) {
-  std::optional<Field> kind_at, live_at, calibration_at;
+  std::optional<Field> kind_at, live_at, calibration_at, simulator_at;
+  double rate_hz = 0;
   section.forEachKey([&](const Field& f) {
     const std::string k = leaf(section, f);
     if (k == "kind") {
@@ -567,11 +647,12 @@ void readSource(const Field& section, const std::string& file, SourceConfig* s) 
       } else if (v == "live") {
         s->kind = SourceKind::kLive;
       } else {
-        f.fail("expected simulator, replay or live, got '" + v + "'");
+        f.fail("expected simulator, replay or live, got " + q(v));
       }
       kind_at.emplace(f);
     } else if (k == "simulator") {
-      readSimulator(f, file, &s->simulator);
+      readSimulator(f, file, &s->simulator, &rate_hz);
+      simulator_at.emplace(f);
     } else if (k == "replay") {
       readReplay(f, file, &s->replay);
     } else if (k == "live") {
@@ -590,6 +671,21 @@ void readSource(const Field& section, const std::string& file, SourceConfig* s) 
     const Field& at = live_at ? *live_at : *kind_at;
     checkLive(at, calibration_at ? &*calibration_at : nullptr, *s);
   }
+  // The defaults fit; the clip is rendered for the simulator and the emulator's own world.
+  const bool renders = s->kind == SourceKind::kSimulator ||
+                       (s->kind == SourceKind::kLive && s->live.emulated() &&
+                        s->live.emulator.sequence.empty());
+  if (simulator_at && renders) checkClipMemory(*simulator_at, s->simulator, rate_hz);
+}
+
+// A numeric group is a gid_t; (gid_t)-1 is chown's "leave the group", not a group.
+void checkGroupId(const Field& f, const std::string& g) {
+  constexpr uint64_t kMaxGid = UINT32_MAX - 1;
+  uint64_t v = 0;
+  const auto [end, ec] = std::from_chars(g.data(), g.data() + g.size(), v);
+  if (ec != std::errc() || end != g.data() + g.size() || v > kMaxGid)
+    f.fail("group id out of range: " + echo(g) + " (expected 0.." + std::to_string(kMaxGid) +
+           "; 4294967295 is chown's \"no change\")");
 }
 
 void readShm(const Field& section, ShmPublishConfig* s) {
@@ -601,8 +697,8 @@ void readShm(const Field& section, ShmPublishConfig* s) {
       s->name = f.asString();
       if (s->name.size() < 2 || s->name.size() > 255 || s->name[0] != '/' ||
           s->name.find('/', 1) != std::string::npos)
-        f.fail("expected a POSIX shm name: '/' then up to 254 characters without '/', got '" +
-               s->name + "'");
+        f.fail("expected a POSIX shm name: '/' then up to 254 characters without '/', got " +
+               q(s->name));
     } else if (k == "slots") {
       s->slots = static_cast<uint32_t>(f.asPowerOfTwo(2, 65536));
     } else if (k == "mode") {
@@ -610,7 +706,7 @@ void readShm(const Field& section, ShmPublishConfig* s) {
       const std::string m = f.asString();
       if (m.size() < 3 || m.size() > 4 || m.find_first_not_of("01234567") != std::string::npos ||
           (m.size() == 4 && m[0] != '0'))
-        f.fail("expected an octal permission mode like \"0640\", got '" + m + "'");
+        f.fail("expected an octal permission mode like \"0640\", got " + q(m));
       s->mode = static_cast<uint32_t>(std::stoul(m, nullptr, 8));
       if ((s->mode & 0600) != 0600) f.fail("mode " + m + ": the owner (trocard) needs rw (06xx)");
       // Readers map the segment read-only; anyone with write access could forge poses.
@@ -620,14 +716,20 @@ void readShm(const Field& section, ShmPublishConfig* s) {
       s->group = f.asString(/*empty_ok=*/true);
       const bool numeric =
           !s->group.empty() && s->group.find_first_not_of("0123456789") == std::string::npos;
+      if (numeric) checkGroupId(f, s->group);
       if (!s->group.empty() && !numeric && getgrnam(s->group.c_str()) == nullptr)
-        f.fail("no such group '" + s->group + "'");
+        f.fail("no such group " + q(s->group));
     } else {
       return false;
     }
     return true;
   });
 }
+
+// Each destination is a sendto per pose, 60 a second, on the publishing path: 10,000 of them
+// dropped trocard to 23 Hz (~43 ms a frame: ~4 us a sendto on loopback). 16 cost ~0.07 ms,
+// under 0.5 % of a 60 Hz frame; more receivers can join one multicast group.
+constexpr size_t kMaxUdpDestinations = 16;
 
 void readUdp(const Field& section, UdpPublishConfig* u) {
   section.forEachKey([&](const Field& f) {
@@ -636,6 +738,10 @@ void readUdp(const Field& section, UdpPublishConfig* u) {
       u->enabled = f.asBool();
     } else if (k == "destinations") {
       u->destinations = f.asStringList(checkDestination);
+      if (u->destinations.size() > kMaxUdpDestinations)
+        f.fail("at most " + std::to_string(kMaxUdpDestinations) + " destinations, got " +
+               std::to_string(u->destinations.size()) +
+               ": each is a sendto per pose on the publishing path (use a multicast group)");
     } else if (k == "multicast_ttl") {
       u->multicast_ttl = static_cast<int>(f.asInt(0, 255));
     } else if (k == "multicast_loopback") {
@@ -643,7 +749,7 @@ void readUdp(const Field& section, UdpPublishConfig* u) {
     } else if (k == "multicast_interface") {
       u->multicast_interface = f.asString(/*empty_ok=*/true);
       if (!u->multicast_interface.empty() && !isIpv4(u->multicast_interface))
-        f.fail("expected the IPv4 address of an interface, got '" + u->multicast_interface + "'");
+        f.fail("expected the IPv4 address of an interface, got " + q(u->multicast_interface));
     } else {
       return false;
     }
@@ -658,7 +764,7 @@ void readIgtl(const Field& section, IgtlPublishConfig* g) {
       g->enabled = f.asBool();
     } else if (k == "bind") {
       g->bind = f.asString();
-      if (!isIpv4(g->bind)) f.fail("expected an IPv4 address, got '" + g->bind + "'");
+      if (!isIpv4(g->bind)) f.fail("expected an IPv4 address, got " + q(g->bind));
     } else if (k == "port") {
       g->port = static_cast<uint16_t>(f.asInt(0, 65535));
     } else if (k == "allowlist") {
@@ -680,7 +786,7 @@ void readPublish(const Field& section, PublishConfig* p) {
     if (k == "device_name") {
       p->device_name = f.asString();
       if (p->device_name.size() > 20)
-        f.fail("'" + p->device_name + "' is longer than OpenIGTLink's 20-byte device name");
+        f.fail(q(p->device_name) + " is longer than OpenIGTLink's 20-byte device name");
     } else if (k == "shm") {
       readShm(f, &p->shm);
     } else if (k == "udp") {
@@ -724,7 +830,7 @@ void readRings(const Field& section, RingConfig* r) {
       } else if (v == "drop-newest") {
         r->frames_overflow = RingOverflow::kDropNewest;
       } else {
-        f.fail("expected drop-oldest or drop-newest, got '" + v + "'");
+        f.fail("expected drop-oldest or drop-newest, got " + q(v));
       }
     } else if (k == "imu") {
       r->imu = static_cast<uint32_t>(f.asPowerOfTwo(16, 65536));
@@ -745,12 +851,58 @@ void readRun(const Field& section, RunConfig* r) {
     } else if (k == "summary") {
       r->summary = f.asBool();
     } else if (k == "trajectory") {
-      r->trajectory = f.asString(/*empty_ok=*/true);
+      r->trajectory = asPath(f, /*empty_ok=*/true);
     } else {
       return false;
     }
     return true;
   });
+}
+
+// The whole file, refused before reading unless it is a regular file (a FIFO would block,
+// /dev/zero never end). O_NONBLOCK: opening a FIFO does not wait for a writer.
+std::string readConfigFile(const std::string& path) {
+  constexpr off_t kMaxBytes = 16 << 20;
+  const int fd = open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  // A missing file is a configuration error too: exit 78, so systemd does not restart-loop.
+  if (fd < 0 && errno == ENOENT) throw ConfigError(path + ": cannot open");
+  if (fd < 0) throw ConfigError(path + ": cannot open: " + std::strerror(errno));
+  const auto refuse = [&](const std::string& why) {
+    close(fd);
+    throw ConfigError(path + ": " + why);
+  };
+  struct stat st {};
+  if (fstat(fd, &st) != 0) refuse(std::string("cannot stat: ") + std::strerror(errno));
+  if (S_ISDIR(st.st_mode)) refuse("is a directory");
+  if (!S_ISREG(st.st_mode)) refuse("not a regular file");
+  if (st.st_size > kMaxBytes) refuse("larger than 16 MiB: not a configuration");
+  std::string text(static_cast<size_t>(st.st_size), '\0');
+  size_t got = 0;
+  while (got < text.size()) {
+    const ssize_t n = read(fd, text.data() + got, text.size() - got);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) refuse(std::string("cannot read: ") + std::strerror(errno));
+    if (n == 0) break;
+    got += static_cast<size_t>(n);
+  }
+  close(fd);
+  text.resize(got);
+  return text;
+}
+
+// One YAML document (a second one would be silently ignored by YAML::Load).
+YAML::Node parseConfigFile(const std::string& path) {
+  const std::string text = readConfigFile(path);
+  std::vector<YAML::Node> docs;
+  try {
+    docs = YAML::LoadAll(text);
+  } catch (const YAML::ParserException& e) {
+    throw ConfigError(where(path, e.mark.line + 1) + ": " + e.msg);
+  }
+  if (docs.size() > 1)
+    throw ConfigError(where(path, docs[1].Mark().line + 1) +
+                      ": a second YAML document: one document per file (remove the '---')");
+  return docs.empty() ? YAML::Node() : docs[0];
 }
 
 }  // namespace
@@ -760,29 +912,18 @@ bool LiveSourceConfig::emulated() const { return camera.capture.left.rfind("emul
 DaemonConfig loadDaemonConfig(const std::string& path) {
   DaemonConfig c;
   c.path = path;
-  YAML::Node root;
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw ConfigError(path + ": is a directory");
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    // A missing file is a configuration error too: exit 78, so systemd does not restart-loop.
-    throw ConfigError(path + ": cannot open");
-  } catch (const YAML::ParserException& e) {
-    throw ConfigError(where(path, e.mark.line + 1) + ": " + e.msg);
-  } catch (const std::exception& e) {  // e.g. a read error after the open succeeded
-    throw ConfigError(path + ": cannot read: " + e.what());
-  }
+  const YAML::Node root = parseConfigFile(path);
   const Field top(path, "", YAML::Node(), root);
   top.forEachKey([&](const Field& f) {
     const std::string& k = f.path();
     if (k == "source") {
       readSource(f, path, &c.source);
     } else if (k == "variant") {
+      const std::string v = f.asString();
       try {
-        c.variant = parseVariant(f.asString());
-      } catch (const InputError& e) {
-        f.fail(e.what());
+        c.variant = parseVariant(v);
+      } catch (const InputError&) {  // its message would echo the value whole
+        f.fail("unknown variant " + q(v) + " (expected V1, V2, V3 or V4)");
       }
     } else if (k == "odometry") {
       if (f.node().IsMap() && f.node()["variant"])
@@ -807,7 +948,7 @@ DaemonConfig loadDaemonConfig(const std::string& path) {
       c.log_level = f.asString();
       if (c.log_level != "trace" && c.log_level != "debug" && c.log_level != "info" &&
           c.log_level != "warn" && c.log_level != "error")
-        f.fail("expected trace, debug, info, warn or error, got '" + c.log_level + "'");
+        f.fail("expected trace, debug, info, warn or error, got " + q(c.log_level));
     } else {
       return false;
     }

@@ -1,9 +1,13 @@
 #include "core/sim/scenario.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
+#include <cerrno>
 #include <cmath>
-#include <fstream>
+#include <cstring>
 #include <map>
 #include <set>
 #include <sstream>
@@ -17,6 +21,14 @@ namespace trocar {
 extern const std::map<std::string, std::string>& builtinScenarioTexts();
 
 namespace {
+
+// At most 80 bytes of a value in a message (then "…"), so a 2 MB override is not echoed whole.
+std::string shorten(const std::string& s) {
+  if (s.size() <= 80) return s;
+  size_t n = 80;
+  while (n > 0 && (static_cast<unsigned char>(s[n]) & 0xC0) == 0x80) --n;  // a UTF-8 boundary
+  return s.substr(0, n) + "…";
+}
 
 // ---- One list of fields per struct, shared by the reader and the writer. ----
 template <class V> void visit(V& v, Ramp& r) {
@@ -179,7 +191,7 @@ class Reader {
       try {
         value = n.as<T>();
       } catch (const YAML::Exception&) {
-        fail(n, path, "'" + n.Scalar() + "' is not " + typeName<T>());
+        fail(n, path, "'" + shorten(n.Scalar()) + "' is not " + typeName<T>());
       }
       if constexpr (std::is_floating_point_v<T>) {
         if (!std::isfinite(value)) fail(n, path, "must be finite");
@@ -199,7 +211,7 @@ class Reader {
     return a.empty() ? b : a + "." + b;
   }
   [[noreturn]] void fail(const YAML::Node& n, const std::string& path, const std::string& msg) {
-    throw InputError(trocar::where(origin_, n.Mark().line + 1, path) + ": " + msg);
+    throw InputError(trocar::where(origin_, n.Mark().line + 1, shorten(path)) + ": " + msg);
   }
 
   std::string origin_;
@@ -317,6 +329,39 @@ void validate(const Scenario& s, const std::map<std::string, std::string>& where
         "must be in [1, 16]");
 }
 
+// A scenario file's text; anything but a regular file is refused before reading (a FIFO would
+// block, /dev/zero never end, a directory read as empty). Throws InputError; false: no file.
+bool readScenarioFile(const std::string& path, std::string* text) {
+  constexpr off_t kMaxBytes = 16 << 20;
+  const int fd = open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0 && errno == ENOENT) return false;
+  if (fd < 0) throw InputError("'" + shorten(path) + "': cannot open: " + std::strerror(errno));
+  struct stat st {};
+  const char* bad = nullptr;
+  if (fstat(fd, &st) != 0 || S_ISDIR(st.st_mode)) {
+    bad = "not a regular file (a directory)";
+  } else if (!S_ISREG(st.st_mode)) {
+    bad = "not a regular file";
+  } else if (st.st_size > kMaxBytes) {
+    bad = "larger than 16 MiB: not a scenario";
+  }
+  text->assign(bad ? 0 : static_cast<size_t>(st.st_size), '\0');
+  size_t got = 0;
+  while (got < text->size()) {
+    const ssize_t n = read(fd, text->data() + got, text->size() - got);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      if (n < 0) bad = "cannot read";
+      break;
+    }
+    got += static_cast<size_t>(n);
+  }
+  close(fd);
+  if (bad) throw InputError("'" + shorten(path) + "': " + bad);
+  text->resize(got);
+  return true;
+}
+
 YAML::Node parseYaml(const std::string& text, const std::string& origin) {
   try {
     YAML::Node n = YAML::Load(text);
@@ -342,7 +387,7 @@ Scenario parseScenario(const std::string& yaml, const std::string& origin,
   Reader(origin, &where_set).readStruct(parseYaml(yaml, origin), "", s);
   for (const std::string& o : overrides) {
     const auto eq = o.find('=');
-    const std::string origin_o = "--set " + o;
+    const std::string origin_o = "--set " + shorten(o);
     if (eq == std::string::npos || eq == 0) {
       throw InputError(origin_o + ": expected key.path=value");
     }
@@ -372,16 +417,14 @@ Scenario loadScenario(const std::string& name_or_path, const std::vector<std::st
   if (it != builtin.end()) {
     return parseScenario(it->second, "config/scenarios/" + it->first + ".yaml", overrides);
   }
-  std::ifstream in(name_or_path);
-  if (!in) {
+  std::string text;
+  if (!readScenarioFile(name_or_path, &text)) {
     std::string names;
     for (const auto& kv : builtin) names += (names.empty() ? "" : ", ") + kv.first;
-    throw InputError("unknown scenario '" + name_or_path + "' (not a file; built-in: " + names +
-                     ")");
+    throw InputError("unknown scenario '" + shorten(name_or_path) + "' (not a file; built-in: " +
+                     names + ")");
   }
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return parseScenario(ss.str(), name_or_path, overrides);
+  return parseScenario(text, shorten(name_or_path), overrides);
 }
 
 std::string scenarioToYaml(const Scenario& s) {

@@ -495,6 +495,121 @@ TEST(DaemonConfig, OdometryRefusesNonFiniteHexAndDuplicates) {
               "expected true or false");
 }
 
+// Each destination costs a sendto per pose on the publishing path (~4 us on loopback: 10,000
+// of them took 40 ms a pose, 23 Hz).
+TEST(DaemonConfig, UdpDestinationsAreBounded) {
+  std::string list;
+  for (int i = 0; i < 16; ++i) list += (i ? ", " : "") + std::string("127.0.0.1:") + std::to_string(5000 + i);
+  EXPECT_EQ(loadDaemonConfig(writeConfig("publish:\n  udp:\n    destinations: [" + list + "]\n"))
+                .publish.udp.destinations.size(),
+            16u);
+  expectError("publish:\n  udp:\n    destinations: [" + list + ", 127.0.0.1:6000]\n", 3,
+              "publish.udp.destinations", "at most 16");
+}
+
+// Loads `path` on another thread; a load that blocks on a FIFO is released by opening the
+// FIFO's write end, so a regression fails instead of hanging the suite.
+std::string errorWithin(const std::function<void()>& load, const std::string& fifo) {
+  auto done = std::async(std::launch::async, [&]() -> std::string {
+    try {
+      load();
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "(no error)";
+  });
+  if (done.wait_for(std::chrono::seconds(3)) != std::future_status::ready) {
+    const int fd = open(fifo.c_str(), O_WRONLY);
+    if (fd >= 0) close(fd);
+    done.wait();
+    return "(hung)";
+  }
+  return done.get();
+}
+
+TEST(DaemonConfig, NonRegularFilesAreRefusedBeforeReading) {
+  const std::string dir = std::filesystem::path(writeConfig("")).parent_path().string();
+  const std::string fifo = dir + "/fifo.yaml";
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  std::string e = errorWithin([&] { loadDaemonConfig(fifo); }, fifo);
+  EXPECT_EQ(e, fifo + ": not a regular file");
+  const std::string path = writeConfig("source:\n  simulator:\n    scenario: " + fifo + "\n");
+  e = errorWithin([&] { loadDaemonConfig(path); }, fifo);
+  EXPECT_EQ(e.rfind(path + ":3: source.simulator.scenario: ", 0), 0u) << e;
+  EXPECT_NE(e.find("not a regular file"), std::string::npos) << e;
+  if (e == "(hung)") return;  // /dev/zero would not stop: it fills memory
+  expectError("source:\n  simulator:\n    scenario: /dev/zero\n", 3, "source.simulator.scenario",
+              "not a regular file");
+  expectError("source:\n  simulator:\n    scenario: " + dir + "\n", 3,
+              "source.simulator.scenario", "not a regular file");
+}
+
+TEST(DaemonConfig, OneDocumentPerFile) {
+  expectError("log_level: info\n---\nlog_level: debug\n", 3, "", "one document");
+  EXPECT_NE(errorOf("log_level: info\n---\n").find("one document"), std::string::npos);
+}
+
+// A tagged or quoted scalar is a string: it is no number and no boolean.
+TEST(DaemonConfig, TaggedStringsAreNotNumbers) {
+  expectError("publish:\n  igtl:\n    port: !!str 5\n", 3, "publish.igtl.port",
+              "expected an integer");
+  expectError("run:\n  seconds: !!str 5\n", 2, "run.seconds", "expected a number");
+  expectError("threads:\n  mlockall: !!str true\n", 2, "threads.mlockall",
+              "expected true or false");
+  expectError("odometry:\n  min_inliers: !!str 30\n", 2, "odometry.min_inliers",
+              "expected an integer");
+  expectError("odometry:\n  ransac_px: !!str 2\n", 2, "odometry.ransac_px", "expected a number");
+  // Core-schema tags of the right type are fine.
+  EXPECT_EQ(loadDaemonConfig(writeConfig("publish:\n  igtl:\n    port: !!int 5\n")).publish.igtl.port,
+            5);
+}
+
+TEST(DaemonConfig, NulBytesInNamesAreRefused) {
+  expectError("publish:\n  shm:\n    name: \"/trocar\\0x\"\n", 3, "publish.shm.name", "NUL");
+  expectError("publish:\n  device_name: \"Cam\\0era\"\n", 2, "publish.device_name", "NUL");
+  expectError("source:\n  live:\n    camera:\n      left: \"/dev/video0\\0\"\n", 4,
+              "source.live.camera.left", "NUL");
+}
+
+// The clip is rendered at start and held (locked) in memory: 8 bits x 2 eyes x frames.
+TEST(DaemonConfig, SimulatorClipMustFitInMemory) {
+  expectError("source:\n  simulator:\n    resolution: 7680x4320\n    clip_seconds: 60\n", 2,
+              "source.simulator", "222.5 GiB");
+  // The default clip (1080p, 4 s at 60 Hz: 0.93 GiB) fits.
+  EXPECT_NO_THROW(loadDaemonConfig(writeConfig("source:\n  simulator:\n    clip_seconds: 4\n")));
+}
+
+TEST(DaemonConfig, GroupIdsAreInRange) {
+  expectError("publish:\n  shm:\n    group: \"4294967295\"\n", 3, "publish.shm.group",
+              "0..4294967294");
+  expectError("publish:\n  shm:\n    group: \"99999999999999999999\"\n", 3, "publish.shm.group",
+              "0..4294967294");
+  EXPECT_EQ(loadDaemonConfig(writeConfig("publish:\n  shm:\n    group: \"0\"\n")).publish.shm.group,
+            "0");
+}
+
+TEST(DaemonConfig, LongValuesAreShortenedInMessages) {
+  const std::string big(2 << 20, 'a');
+  for (const std::string& text :
+       {"log_level: " + big + "\n", "publish:\n  shm:\n    name: /" + big + "\n",
+        "publish:\n  igtl:\n    port: " + big + "\n", "? " + big + "\n: 1\n",
+        "source:\n  simulator:\n    overrides: [\"" + big + "=1\"]\n",
+        "source:\n  simulator:\n    scenario: /" + big + "\n"}) {
+    const std::string e = errorOf(text);
+    EXPECT_LT(e.size(), 600u) << e.substr(0, 600);
+    EXPECT_NE(e.find("…"), std::string::npos) << e.substr(0, 600) << "\nconfig: " << text.substr(0, 60);
+  }
+}
+
+TEST(DaemonConfig, ScenarioErrorsBlameTheirOwnKey) {
+  expectError("source:\n  simulator:\n    scenario: no-such-scenario\n    overrides: [seed=3]\n", 3,
+              "source.simulator.scenario", "no-such-scenario");
+  expectError("source:\n  simulator:\n    overrides: [seed=3]\n    scenario: no-such-scenario\n", 4,
+              "source.simulator.scenario", "no-such-scenario");
+  expectError("source:\n  simulator:\n    scenario: sweep\n    overrides: [\"render.nosie=3\"]\n", 4,
+              "source.simulator.overrides", "nosie");
+}
+
 // The key table trocar replay --config uses: with no prefix, its messages are unchanged.
 TEST(OdometryOptionsYaml, ReplayMessagesAndValues) {
   OdometryOptions o;
