@@ -61,6 +61,8 @@ double percentile(std::vector<double> v, double p) {
 
 ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
                              const std::string& out, ReplayStreams streams) {
+  // Found out before the run, not at its end (the rename onto a directory would fail).
+  if (std::filesystem::is_directory(out)) throw InputError(out + ": is a directory");
   EurocReader reader(dir);
   Odometry odo(reader.calibration(), opt);
   const bool frames_only = streams == ReplayStreams::kFramesOnly;

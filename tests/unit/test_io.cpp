@@ -356,5 +356,8 @@ TEST(Cli, AFailedReplayLeavesNoPartialFiles) {
   EXPECT_EQ(run("replay " + out + " --quiet --out " + out + "/t.tum"), 2);
   for (const char* f : {"/t.tum", "/t.tum.partial", "/t.status.csv", "/t.status.csv.partial"})
     EXPECT_FALSE(fs::exists(out + f)) << f;
+  // An output that is a directory is refused before the run.
+  EXPECT_EQ(run("replay " + out + " --quiet --out " + out + "/mav0"), 2);
+  EXPECT_FALSE(fs::exists(out + "/mav0.partial"));
   fs::remove_all(out);
 }
