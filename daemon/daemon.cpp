@@ -62,6 +62,10 @@ Daemon::Daemon(const DaemonConfig& c) : config_(c) {
     io.allowlist = p.igtl.allowlist;
     io.max_clients = p.igtl.max_clients;
     io.client_buffer_bytes = static_cast<size_t>(p.igtl.client_buffer_kb) * 1024;
+    // The kernel's send buffer as large as ours (it doubles it), not autotuned up to MBs:
+    // what a client can be behind by stays ~3x client_buffer_kb (docs/openigtlink.md).
+    io.socket_send_buffer_bytes = static_cast<int>(io.client_buffer_bytes);
+    // io.idle_timeout_ms: the server's default (10 s) until the configuration has a key for it.
     igtl_ = std::make_unique<IgtlServer>(io);
   }
   udp_live_ = udp_.get();
@@ -109,6 +113,7 @@ void Daemon::stop() {
   if (matcher_thread_.joinable()) matcher_thread_.join();
   if (igtl_) igtl_->wake();
   if (publisher_thread_.joinable()) publisher_thread_.join();
+  if (igtl_) spdlog::info("OpenIGTLink clients: {}", igtlCounts());  // the journal's copy
   if (shm_) shm_->close();  // readers see writer_alive = 0; the name is unlinked
   running_ = false;
 }
@@ -304,7 +309,7 @@ DaemonStats Daemon::stats() const {
     s.igtl_queue_full = c.queue_full;
     s.igtl_clients = static_cast<uint64_t>(c.clients);
     s.igtl_refused = c.refused_allowlist + c.refused_limit;
-    s.igtl_dropped = c.dropped_slow;
+    s.igtl_dropped = c.dropped_slow + c.dropped_stalled + c.dropped_idle;
     s.igtl_port = igtl_->port();
   }
   s.latency_median_ms = latency_.quantileMs(0.5);
@@ -339,17 +344,37 @@ std::string Daemon::statusLine() const {
   const int n =
       std::snprintf(buf, sizeof(buf),
                     "%s, %.1f Hz, latency p50 %.1f p99 %.1f ms, drops: frames %llu, samples %llu, "
-                    "igtl clients %llu",
+                    "igtl clients %llu (refused %llu, dropped %llu)",
                     s.frames_processed ? names[s.last_status] : "waiting for frames", s.rate_hz,
                     s.latency_median_ms, s.latency_p99_ms,
                     static_cast<unsigned long long>(s.frames_dropped_ring + s.frames_no_slot),
                     static_cast<unsigned long long>(s.sensors_dropped),
-                    static_cast<unsigned long long>(s.igtl_clients));
+                    static_cast<unsigned long long>(s.igtl_clients),
+                    static_cast<unsigned long long>(s.igtl_refused),
+                    static_cast<unsigned long long>(s.igtl_dropped));
   std::string line(buf, static_cast<size_t>(std::clamp(n, 0, static_cast<int>(sizeof(buf)) - 1)));
   if (!source_->hasImu()) line += ", vision only (no IMU)";
   const std::string h = source_->health();
   if (!h.empty()) line += "; " + h;
   return line;
+}
+
+std::string Daemon::igtlSummary() const {
+  return igtl_ ? "  igtl clients   " + igtlCounts() + "\n" : "";
+}
+
+std::string Daemon::igtlCounts() const {
+  const IgtlServer::Counters c = igtl_->counters();
+  const auto u = [](uint64_t v) { return static_cast<unsigned long long>(v); };
+  char buf[256];
+  const int n = std::snprintf(
+      buf, sizeof(buf),
+      "accepted %llu, refused %llu (allowlist %llu, limit %llu), dropped %llu "
+      "(slow %llu, stalled %llu, silent %llu)",
+      u(c.accepted), u(c.refused_allowlist + c.refused_limit), u(c.refused_allowlist),
+      u(c.refused_limit), u(c.dropped_slow + c.dropped_stalled + c.dropped_idle),
+      u(c.dropped_slow), u(c.dropped_stalled), u(c.dropped_idle));
+  return std::string(buf, static_cast<size_t>(std::clamp(n, 0, static_cast<int>(sizeof(buf)) - 1)));
 }
 
 DaemonAccuracy Daemon::accuracy() const {

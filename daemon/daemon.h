@@ -38,7 +38,7 @@ struct DaemonStats {
   uint64_t processed_without_imu = 0;  ///< frames the gyro did not reach in time (IMU loss)
   uint64_t status[4] = {0, 0, 0, 0};   ///< by TrackingStatus
   uint64_t shm_published = 0, udp_sent = 0, udp_errors = 0, igtl_published = 0, igtl_queue_full = 0,
-           igtl_clients = 0, igtl_refused = 0, igtl_dropped = 0;
+           igtl_clients = 0, igtl_refused = 0, igtl_dropped = 0;  ///< refused/dropped: all causes
   uint16_t igtl_port = 0;  ///< the port the OpenIGTLink server listens on (0 when disabled)
   double latency_median_ms = 0, latency_p99_ms = 0, latency_max_ms = 0;
   double step_median_ms = 0, step_p99_ms = 0, step_max_ms = 0;  ///< Odometry::track() alone
@@ -81,6 +81,8 @@ class Daemon {
   DaemonStats stats() const;
   /// One line for systemd's STATUS= and the log.
   std::string statusLine() const;
+  /// The summary's OpenIGTLink line ("  igtl clients   accepted ..."), empty when disabled.
+  std::string igtlSummary() const;
   DaemonAccuracy accuracy() const;
   /// Writes the published poses (TUM) to path; false if there are none.
   bool writeTrajectory(const std::string& path) const;
@@ -109,6 +111,7 @@ class Daemon {
   void matcherLoop();
   void publisherLoop();
   void publish(const struct OdometryEstimate& e);
+  std::string igtlCounts() const;  ///< igtl_ set
 
   DaemonConfig config_;
   std::unique_ptr<Source> source_;

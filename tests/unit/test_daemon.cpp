@@ -168,4 +168,29 @@ TEST(Daemon, SighupMovesUdpDestinationsAndAppliesTheAllowlistToConnectedClients)
   close(tcp), close(a), close(b);
 }
 
+// STATUS= (and the log's status line) shows the OpenIGTLink clients refused and dropped, and
+// the summary has a line for them: a refusal is not only a counter nobody reads.
+TEST(Daemon, StatusLineCountsRefusedAndDroppedClients) {
+  DaemonConfig c = smallConfig("igtl-status");
+  c.publish.udp.enabled = false;
+  c.publish.igtl.allowlist = {"127.0.0.2/32"};  // not 127.0.0.1
+  Daemon d(c);
+  d.start();
+  const int tcp = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in s{};
+  s.sin_family = AF_INET;
+  s.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  s.sin_port = htons(d.stats().igtl_port);
+  ASSERT_EQ(connect(tcp, reinterpret_cast<sockaddr*>(&s), sizeof(s)), 0);
+  for (int i = 0; i < 100 && d.stats().igtl_refused == 0; ++i) runFor(0.02);
+  EXPECT_EQ(d.stats().igtl_refused, 1u);
+  const std::string line = d.statusLine();
+  EXPECT_NE(line.find("igtl clients 0 (refused 1, dropped 0)"), std::string::npos) << line;
+  const std::string summary = d.igtlSummary();
+  EXPECT_NE(summary.find("refused 1 (allowlist 1, limit 0)"), std::string::npos) << summary;
+  EXPECT_NE(summary.find("dropped 0 (slow 0, stalled 0, silent 0)"), std::string::npos) << summary;
+  d.stop();
+  close(tcp);
+}
+
 }  // namespace
