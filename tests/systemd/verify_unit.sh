@@ -42,4 +42,18 @@ grep -Eq '^WatchdogSec=[1-9]' "$unit" || fail "no WatchdogSec="
 grep -Eq '^LimitRTPRIO=[1-9]' "$unit" || fail "no LimitRTPRIO="
 grep -q '^RestrictRealtime=' "$unit" && fail "RestrictRealtime= forbids SCHED_FIFO"
 grep -q '^DynamicUser=' "$unit" && fail "DynamicUser= implies RemoveIPC= (pose segment)"
+# Publish-only on loopback (docs/daemon.md: a drop-in allows the AR display's subnet).
+need 'IPAddressDeny=any'
+need 'IPAddressAllow=localhost'
+need 'MemoryDenyWriteExecute=yes'
+# The MetaMotion boards' additions stay.
+need 'Wants=bluetooth.service'
+need 'SupplementaryGroups=video dialout'
+need 'DeviceAllow=char-ttyACM rw'
+# The exposure score, offline, must not regress (2.0 before issue 12, 1.9 with its additions).
+if score=$(SYSTEMD_LOG_COLOR=0 systemd-analyze security --offline=true --no-pager "$copy" 2>/dev/null |
+  sed -n 's/.*Overall exposure level for [^:]*: *\([0-9.]*\).*/\1/p'); [ -n "$score" ]; then
+  awk -v s="$score" 'BEGIN { exit !(s <= 1.9) }' || fail "systemd-analyze security: $score > 1.9"
+  echo "exposure: $score"
+fi
 echo "ok: $unit verified (ExecStart stand-in: $exe)"
