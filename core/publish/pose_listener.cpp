@@ -4,6 +4,7 @@
 #include <netdb.h>
 #include <netinet/in.h>
 #include <poll.h>
+#include <pwd.h>
 #include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
@@ -74,6 +75,31 @@ void fromShm(const trocar_pose& p, ReceivedPose* r) {
   r->p_w_trocar = Eigen::Vector3d(p.p_w_trocar[0], p.p_w_trocar[1], p.p_w_trocar[2]);
 }
 
+std::string uidText(uid_t uid) {
+  std::vector<char> buf(4096);
+  passwd pw;
+  passwd* found = nullptr;
+  std::string s = "uid " + std::to_string(uid);
+  if (getpwuid_r(uid, &pw, buf.data(), buf.size(), &found) == 0 && found)
+    s += std::string(" (") + found->pw_name + ")";
+  return s;
+}
+
+/// A user name or number; the default (the service user) falls back to our own uid.
+uid_t resolveOwner(const std::string& owner) {
+  if (!owner.empty() && owner.find_first_not_of("0123456789") == std::string::npos &&
+      owner.size() <= 10 && std::stoull(owner) < uint64_t(uid_t(-1)))
+    return uid_t(std::stoull(owner));
+  if (owner == TROCAR_POSE_SHM_SERVICE_USER) return trocar_pose_shm_default_owner();
+  std::vector<char> buf(4096);
+  passwd pw;
+  passwd* found = nullptr;
+  if (owner.empty() || getpwnam_r(owner.c_str(), &pw, buf.data(), buf.size(), &found) != 0 ||
+      !found)
+    throw InputError("owner '" + owner + "': no such user (expected a user name or uid)");
+  return found->pw_uid;
+}
+
 std::string toText(in_addr a, uint16_t port) {
   char buf[INET_ADDRSTRLEN] = {};
   inet_ntop(AF_INET, &a, buf, sizeof(buf));
@@ -104,6 +130,7 @@ PoseListener::PoseListener(const PoseListenerOptions& options) : options_(option
       throw InputError("shared memory name '" + name +
                        "': expected /NAME with no further '/' (e.g. /trocar-poses)");
     stats_.publish_latency_ms.reserve(options_.reserve_samples);
+    owner_uid_ = resolveOwner(options_.owner);
     last_progress_ns_ = nowNs();
     openShm(false);
     return;
@@ -214,10 +241,23 @@ void PoseListener::deliver(ReceivedPose& p, const Callback& cb) {
 
 bool PoseListener::openShm(bool reopen) {
   const std::string& name = options_.address;
-  const int rc = trocar_pose_reader_open(&reader_, name.c_str());
+  const int rc = trocar_pose_reader_open_owned(&reader_, name.c_str(), owner_uid_);
   if (rc != TROCAR_SHM_OK) {
-    // Absent or still being set up: wait for it. Anything else will not fix itself.
-    if (rc == -ENOENT || rc == TROCAR_SHM_ENOTREADY) {
+    if (rc == TROCAR_SHM_EOWNER || rc == TROCAR_SHM_EMODE) {
+      const std::string why =
+          "shared memory " + name + ": " +
+          (rc == TROCAR_SHM_EOWNER
+               ? "owned by " + uidText(reader_.owner) + ", expected " + uidText(owner_uid_) +
+                     ": not trocard's segment (an impostor?), refused"
+               : "mode " + std::to_string((reader_.mode >> 6) & 7) +
+                     std::to_string((reader_.mode >> 3) & 7) + std::to_string(reader_.mode & 7) +
+                     ": writable by others than its owner, refused");
+      if (!shm_opened_once_) throw InputError(why);
+      setState(State::kWaiting, why);  // after a restart: the real one may yet come back
+      return false;
+    }
+    // Absent, being set up, or its writer dead: wait. Anything else will not fix itself.
+    if (rc == -ENOENT || rc == TROCAR_SHM_ENOTREADY || rc == TROCAR_SHM_ENOWRITER) {
       setState(State::kWaiting, "waiting for " + name + ": " + trocar_pose_shm_strerror(rc));
       return false;
     }
@@ -240,6 +280,7 @@ bool PoseListener::openShm(bool reopen) {
     ++stats_.reopens;
   }
   shm_opened_once_ = true;
+  last_t_ns_ = 0;
   last_progress_ns_ = last_stale_check_ns_ = nowNs();
   setState(State::kReceiving, "");
   return true;
@@ -250,19 +291,53 @@ void PoseListener::closeShm() {
   shm_open_ = false;
 }
 
+// The writer never shrinks the segment; if it did shrink, the next read would raise SIGBUS:
+// stop first. One fstat per read (a read every pose or every 1 ms idle).
+bool PoseListener::shmIntact() {
+  const int rc = trocar_pose_reader_check(&reader_);
+  if (rc == TROCAR_SHM_OK) return true;
+  closeShm();
+  setState(State::kClosed, "shared memory " + options_.address +
+                               (rc == TROCAR_SHM_ETRUNCATED
+                                    ? " truncated under the reader (replaced or tampered with)"
+                                    : ": " + std::string(trocar_pose_shm_strerror(rc))) +
+                               "; stopped reading");
+  return false;
+}
+
+// A valid pose (trocar_pose_read_seq checked it) must also not go back in time.
+bool PoseListener::takeShm(const trocar_pose& p) {
+  if (p.t_ns < last_t_ns_) {
+    ++stats_.invalid;
+    return false;
+  }
+  last_t_ns_ = p.t_ns;
+  return true;
+}
+
 size_t PoseListener::pollShm(int64_t timeout_ns, const Callback& cb) {
   const int64_t deadline = nowNs() + timeout_ns;
   size_t n = 0;
   trocar_pose p;
   for (;;) {
     const int64_t now = nowNs();
+    if (state_ == State::kClosed) {
+      sleepNs(std::min<int64_t>(timeout_ns, 10 * kMs));  // callers looping on us must not spin
+      return n;
+    }
     if (!shm_open_) {
       if (openShm(shm_opened_once_)) continue;
       if (now >= deadline) return n;
       sleepNs(std::min<int64_t>(10 * kMs, deadline - now));
       continue;
     }
+    if (!shmIntact()) return n;
     const int rc = trocar_pose_read_seq(&reader_, next_seq_, &p);
+    if (rc == TROCAR_POSE_INVALID || (rc == TROCAR_POSE_READ_OK && !takeShm(p))) {
+      stats_.invalid += rc == TROCAR_POSE_INVALID;
+      ++next_seq_;
+      continue;
+    }
     if (rc == TROCAR_POSE_READ_OK) {
       ReceivedPose& r = scratch_;
       fromShm(p, &r);
@@ -290,13 +365,19 @@ size_t PoseListener::pollShm(int64_t timeout_ns, const Callback& cb) {
       last_stale_check_ns_ = now;
       if (trocar_pose_reader_stale(&reader_)) {
         // The writer may have published its last poses just before stopping: take them.
-        while (trocar_pose_read_seq(&reader_, next_seq_, &p) == TROCAR_POSE_READ_OK) {
+        while (shmIntact() &&
+               trocar_pose_read_seq(&reader_, next_seq_, &p) == TROCAR_POSE_READ_OK) {
+          if (!takeShm(p)) {
+            ++next_seq_;
+            continue;
+          }
           ReceivedPose& r = scratch_;
           fromShm(p, &r);
           ++next_seq_;
           ++n;
           deliver(r, cb);
         }
+        if (!shm_open_) return n;  // truncated: closed
         const bool stopped = !trocar_pose_writer_alive(&reader_);
         closeShm();
         setState(State::kWaiting, "writer of " + options_.address +

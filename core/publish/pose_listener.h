@@ -9,6 +9,10 @@
 //           pose is lost and no core is loaded. Overruns are detected and counted as missed.
 //           A missing segment is waited for (state kWaiting); a stale one (writer stopped or
 //           restarted) is reopened, continuing from the oldest pose the new ring still holds.
+//           Trust (docs/shared-memory.md): a segment of another owner than `owner`, or that
+//           others may write, is refused (InputError); poses that fail trocar_pose_valid or go
+//           back in time are counted as `invalid`, never delivered; a segment truncated under
+//           us ends the stream (kClosed) before a read could raise SIGBUS.
 //   kUdp  - OpenIGTLink datagrams on a bound [ADDR:]PORT (ADDR multicast: the group is joined).
 //   kIgtl - an OpenIGTLink TCP client of HOST:PORT; the stream is framed by the header.
 // OpenIGTLink has no sequence number and no status: poses are numbered by arrival, and missed
@@ -41,7 +45,10 @@ struct PoseListenerOptions {
   std::string address = TROCAR_POSE_SHM_DEFAULT_NAME;
   int connect_timeout_ms = 2000;         ///< kIgtl
   int64_t stale_check_ns = 100'000'000;  ///< kShm: check for a restart after this long idle
-  size_t reserve_samples = 1 << 16;      ///< latency samples preallocated (18 min at 60 Hz)
+  /// kShm: the user (name or uid) the segment must belong to; the default, the service user,
+  /// means this process's own uid on a host without that user.
+  std::string owner = TROCAR_POSE_SHM_SERVICE_USER;
+  size_t reserve_samples = 1 << 16;  ///< latency samples preallocated (18 min at 60 Hz)
 };
 
 /// One received pose. Times on this host's CLOCK_MONOTONIC.
@@ -64,6 +71,7 @@ struct PoseListenerStats {
   uint64_t missed = 0;          ///< kShm: skipped sequence numbers; OpenIGTLink: from stamp gaps
   uint64_t overruns = 0;        ///< kShm: times the writer lapped us (their poses are in `missed`)
   uint64_t reopens = 0;         ///< kShm: segments reopened after a writer restart
+  uint64_t invalid = 0;         ///< kShm: poses refused (trocar_pose_valid, time going back)
   uint64_t decode_errors = 0;   ///< OpenIGTLink: malformed messages (bad CRC, size, ...)
   uint64_t other_messages = 0;  ///< OpenIGTLink: well-formed, not TRANSFORM (e.g. POSITION)
   uint64_t no_timestamp = 0;    ///< OpenIGTLink: TRANSFORMs with stamp 0 (no latency sample)
@@ -109,6 +117,8 @@ class PoseListener {
   size_t pollUdp(int64_t timeout_ns, const Callback& cb);
   size_t pollIgtl(int64_t timeout_ns, const Callback& cb);
   bool openShm(bool reopen);
+  bool shmIntact();
+  bool takeShm(const trocar_pose& p);
   void closeShm();
   void handleIgtlMessage(const uint8_t* data, size_t size, const Callback& cb);
   void deliver(ReceivedPose& p, const Callback& cb);
@@ -125,7 +135,9 @@ class PoseListener {
   trocar_pose_reader reader_{};
   bool shm_open_ = false;
   bool shm_opened_once_ = false;
+  uid_t owner_uid_ = 0;
   uint64_t next_seq_ = 1;
+  int64_t last_t_ns_ = 0;  ///< the newest delivered pose's time: poses must not go back
   int64_t last_progress_ns_ = 0;
   int64_t last_stale_check_ns_ = 0;
 

@@ -2,8 +2,10 @@
 // and IgtlServer in this process, decoded equal to what was sent, latency against stamps set
 // a known 20 ms in the past, gaps and restarts counted; bad arguments; the CLI's exit codes.
 #include <arpa/inet.h>
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <sys/mman.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -190,6 +192,67 @@ TEST(PoseListenerShm, OverrunIsCountedAsMissed) {
   EXPECT_EQ(s.received + s.missed, 100u);  // every sequence number is one or the other
 }
 
+// Runs `fn` in a child process and returns its exit status, or 128 + the signal that killed it.
+template <typename Fn>
+int inChild(Fn fn) {
+  const pid_t pid = fork();
+  if (pid == 0) _exit(fn());
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+// The segment truncated under a reading listener: it stops with an error, never SIGBUS. In a
+// child, so that a SIGBUS fails this test instead of killing the test binary.
+TEST(PoseListenerShm, TruncatedSegmentStopsTheReaderWithAnError) {
+  const int rc = inChild([] {
+    PoseShmOptions wo;
+    wo.name = segmentName("truncated");
+    PoseShmWriter writer(wo);
+    PoseListenerOptions o;
+    o.address = wo.name;
+    PoseListener listener(o);
+    writer.publish(PoseListener::nowNs(), poseK(0), PoseStatus::kTracking, 1,
+                   Eigen::Vector3d::Zero(), true);
+    if (listener.poll(50 * kMs) != 1) return 10;
+    const int fd = shm_open(wo.name.c_str(), O_RDWR, 0);
+    if (fd < 0 || ftruncate(fd, 0) != 0) return 11;
+    listener.poll(50 * kMs);
+    int result = 0;
+    if (listener.state() != PoseListener::State::kClosed)
+      result = 12;
+    else if (listener.stateMessage().find("truncated") == std::string::npos)
+      result = 13;
+    // The writer would fault too on its next store (nothing but its owner or root can shrink
+    // the segment): give the size back before it closes.
+    if (ftruncate(fd, 128 + 256 * 128) != 0) return 14;
+    close(fd);
+    return result;
+  });
+  EXPECT_EQ(rc, 0) << "exit/signal " << rc << " (128 + 7 = SIGBUS)";
+}
+
+// Invalid poses (trocar_pose_valid) and poses going back in time are counted, never delivered.
+TEST(PoseListenerShm, InvalidPosesAreCountedNotDelivered) {
+  PoseShmOptions wo;
+  wo.name = segmentName("invalid");
+  PoseShmWriter writer(wo);
+  PoseListenerOptions o;
+  o.address = wo.name;
+  PoseListener listener(o);
+  const int64_t t = PoseListener::nowNs() - kAge;
+  writer.publish(t, poseK(0), PoseStatus::kTracking, 1, Eigen::Vector3d::Zero(), true);
+  writer.publish(trocar_pose{});  // all zero
+  writer.publish(t - kMs, poseK(1), PoseStatus::kTracking, 1, Eigen::Vector3d::Zero(), true);
+  writer.publish(t + kMs, poseK(2), PoseStatus::kTracking, 1, Eigen::Vector3d::Zero(), true);
+  const std::vector<ReceivedPose> got = receive(listener, 2, 1);
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ(got[0].seq, 1u);
+  EXPECT_EQ(got[1].seq, 4u);
+  EXPECT_EQ(listener.stats().invalid, 2u);
+  EXPECT_EQ(listener.stats().missed, 0u);
+}
+
 TEST(PoseListenerUdp, AllDatagramsOnLoopbackDecodedInMetres) {
   PoseListenerOptions o;
   o.source = PoseListenerOptions::Source::kUdp;
@@ -308,7 +371,9 @@ TEST(PoseListenerIgtl, AllPosesOverTcp) {
 }
 
 TEST(PoseListenerIgtl, ServerClosingEndsTheStream) {
-  auto server = std::make_unique<IgtlServer>(IgtlServerOptions{.port = 0});
+  IgtlServerOptions so;
+  so.port = 0;
+  auto server = std::make_unique<IgtlServer>(so);
   PoseListenerOptions o;
   o.source = PoseListenerOptions::Source::kIgtl;
   o.address = "127.0.0.1:" + std::to_string(server->port());
@@ -395,9 +460,53 @@ TEST(ListenCli, BadArgumentsExitTwoWithOneLine) {
   r = runTrocar("--shm " + segmentName("absent") + " --seconds 0.3");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("did not appear within 0.3 s"), std::string::npos) << r.err;
+  r = runTrocar("--udp 0 --owner root");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--owner: only with --shm"), std::string::npos) << r.err;
+  r = runTrocar("--shm --owner no-such-user-trocar --seconds 0.3");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("owner 'no-such-user-trocar': no such user"), std::string::npos) << r.err;
   r = runTrocar("--shm --seconds -1");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("--seconds: must be > 0"), std::string::npos) << r.err;
+}
+
+// A segment of another owner than --owner is not trocard's: refused naming both (exit 2).
+TEST(ListenCli, SegmentOfAnotherOwnerIsRefusedNamingIt) {
+  PoseShmOptions wo;
+  wo.name = segmentName("owner");
+  PoseShmWriter writer(wo);
+  const std::string me = std::to_string(geteuid());
+  CliRun r = runTrocar("--shm " + wo.name + " --owner 65534 --seconds 0.3");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("owned by uid " + me), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("expected uid 65534"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("impostor"), std::string::npos) << r.err;
+  r = runTrocar("--shm " + wo.name + " --owner " + me + " --seconds 0.3");
+  EXPECT_EQ(r.code, 1) << r.err;  // taken; just no poses
+  EXPECT_NE(r.err.find("no poses received"), std::string::npos) << r.err;
+}
+
+// Truncated under a running `trocar listen`: it says so and exits non-zero, no SIGBUS.
+TEST(ListenCli, TruncatedSegmentEndsTheListenerWithAnError) {
+  PoseShmOptions wo;
+  wo.name = segmentName("cli-truncated");
+  PoseShmWriter writer(wo);
+  writer.publish(PoseListener::nowNs(), poseK(0), PoseStatus::kTracking, 1, Eigen::Vector3d::Zero(),
+                 true);
+  std::thread truncate([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // listen is up by then
+    const int fd = shm_open(wo.name.c_str(), O_RDWR, 0);
+    if (fd >= 0 && ftruncate(fd, 64) == 0) close(fd);
+  });
+  const CliRun r = runTrocar("--shm " + wo.name + " --seconds 5");
+  truncate.join();
+  const int fd = shm_open(wo.name.c_str(), O_RDWR, 0);  // the writer's own stores would fault
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(ftruncate(fd, 128 + 256 * 128), 0);
+  close(fd);
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("truncated under the reader"), std::string::npos) << r.err;
 }
 
 TEST(ListenCli, JsonSummaryOfALiveSegment) {

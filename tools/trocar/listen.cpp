@@ -27,7 +27,7 @@ volatile std::sig_atomic_t g_stop = 0;
 void onSignal(int) { g_stop = 1; }
 
 constexpr const char* kUsage =
-    "usage: trocar listen (--shm [NAME] | --udp [ADDR:]PORT | --igtl HOST:PORT)\n"
+    "usage: trocar listen (--shm [NAME] [--owner USER] | --udp [ADDR:]PORT | --igtl HOST:PORT)\n"
     "                     [--seconds S] [--all] [--quiet] [--json] [--latency-csv FILE]\n\n"
     "Receives the poses the daemon publishes, as a client would, and prints them (one line\n"
     "per 0.5 s; --all: every pose), a summary each second and one at the end: rate, count,\n"
@@ -36,7 +36,12 @@ constexpr const char* kUsage =
     "  --shm [NAME]        the shared-memory ring (default /trocar-poses); every sequence\n"
     "                      number is read, gaps are counted exactly. A missing segment is\n"
     "                      waited for (with --seconds: error if it does not appear in time);\n"
-    "                      a restarted daemon is followed.\n"
+    "                      a restarted daemon is followed. Poses that fail validation (see\n"
+    "                      docs/shared-memory.md) are counted as invalid, never shown; a\n"
+    "                      segment truncated under the reader ends it (exit 1).\n"
+    "  --owner USER|UID    the user the segment must belong to (default: trocar, the service\n"
+    "                      user; on a host without it, your own uid). Another owner's, or one\n"
+    "                      others may write, is refused (exit 2): it is not trocard's.\n"
     "  --udp [ADDR:]PORT   OpenIGTLink datagrams on PORT (ADDR: a local address or a multicast\n"
     "                      group to join; default any)\n"
     "  --igtl HOST:PORT    connect to the OpenIGTLink TCP server (e.g. 127.0.0.1:18944)\n"
@@ -85,7 +90,8 @@ void jsonLatency(FILE* f, const char* key, const LatencyStats::Summary& s) {
 int listen(int argc, char** argv) {
   std::string shm_arg;
   std::vector<char*> av = withShmDefault(argc, argv, &shm_arg);
-  const Args a(int(av.size()), av.data(), 2, {"shm", "udp", "igtl", "seconds", "latency-csv"},
+  const Args a(int(av.size()), av.data(), 2,
+               {"shm", "udp", "igtl", "seconds", "latency-csv", "owner"},
                {"help", "all", "quiet", "json"});
   if (a.has("help")) {
     std::fputs(kUsage, stdout);
@@ -95,6 +101,7 @@ int listen(int argc, char** argv) {
     throw InputError("unexpected argument '" + a.positional()[0] + "' (see --help)");
   const int sources = int(a.has("shm")) + int(a.has("udp")) + int(a.has("igtl"));
   if (sources != 1) throw InputError("give exactly one of --shm, --udp, --igtl (see --help)");
+  if (a.has("owner") && !a.has("shm")) throw InputError("--owner: only with --shm");
   const bool timed = a.has("seconds");
   const double seconds = a.number("seconds", 0);
   if (timed && !(seconds > 0 && std::isfinite(seconds)))
@@ -105,6 +112,7 @@ int listen(int argc, char** argv) {
   if (a.has("shm")) {
     o.source = PoseListenerOptions::Source::kShm;
     o.address = a.get("shm");
+    if (a.has("owner")) o.owner = a.get("owner");
   } else if (a.has("udp")) {
     o.source = PoseListenerOptions::Source::kUdp;
     o.address = a.get("udp");
@@ -226,10 +234,11 @@ int listen(int argc, char** argv) {
                      a.get("seconds") + " s (is trocard running, is the name right?)");
 
   if (!quiet || !json) printSummary("total:", s.rateHz(), 0);
-  if (shm && (s.overruns || s.reopens) && !json)
-    std::fprintf(out, "  overruns %llu  reopens %llu\n",
+  if (shm && (s.overruns || s.reopens || s.invalid) && !json)
+    std::fprintf(out, "  overruns %llu  reopens %llu  invalid %llu\n",
                  static_cast<unsigned long long>(s.overruns),
-                 static_cast<unsigned long long>(s.reopens));
+                 static_cast<unsigned long long>(s.reopens),
+                 static_cast<unsigned long long>(s.invalid));
   if (!shm && (s.decode_errors || s.other_messages || s.no_timestamp) && !json)
     std::fprintf(out, "  decode errors %llu  other messages %llu  without timestamp %llu\n",
                  static_cast<unsigned long long>(s.decode_errors),
@@ -251,9 +260,10 @@ int listen(int argc, char** argv) {
     if (shm) {
       std::printf(", ");
       jsonLatency(stdout, "publish_latency_ms", s.publish_latency_ms.summarize());
-      std::printf(", \"overruns\": %llu, \"reopens\": %llu, \"status\": {",
+      std::printf(", \"overruns\": %llu, \"reopens\": %llu, \"invalid\": %llu, \"status\": {",
                   static_cast<unsigned long long>(s.overruns),
-                  static_cast<unsigned long long>(s.reopens));
+                  static_cast<unsigned long long>(s.reopens),
+                  static_cast<unsigned long long>(s.invalid));
       for (uint32_t k = 0; k < 4; ++k)
         std::printf("%s\"%s\": %llu", k ? ", " : "", statusName(k),
                     static_cast<unsigned long long>(s.status[k]));
