@@ -180,12 +180,12 @@ class Field {
 
   double asDouble(double lo, double hi) const {
     double v = 0;
-    if (!(plainScalar("float") || plainScalar("int")) || !YAML::convert<double>::decode(value_, v) ||
-        !std::isfinite(v))
+    if (!(plainScalar("float") || plainScalar("int")) ||
+        !YAML::convert<double>::decode(value_, v) || !std::isfinite(v))
       fail("expected a number, got " + shown());
     if (v < lo || v > hi)
-      fail("out of range: " + echo(value_.Scalar()) + " (expected " + YAML::Node(lo).Scalar() + ".." +
-           YAML::Node(hi).Scalar() + ")");
+      fail("out of range: " + echo(value_.Scalar()) + " (expected " + YAML::Node(lo).Scalar() +
+           ".." + YAML::Node(hi).Scalar() + ")");
     return v;
   }
 
@@ -672,9 +672,9 @@ void readSource(const Field& section, const std::string& file, SourceConfig* s) 
     checkLive(at, calibration_at ? &*calibration_at : nullptr, *s);
   }
   // The defaults fit; the clip is rendered for the simulator and the emulator's own world.
-  const bool renders = s->kind == SourceKind::kSimulator ||
-                       (s->kind == SourceKind::kLive && s->live.emulated() &&
-                        s->live.emulator.sequence.empty());
+  const bool renders =
+      s->kind == SourceKind::kSimulator ||
+      (s->kind == SourceKind::kLive && s->live.emulated() && s->live.emulator.sequence.empty());
   if (simulator_at && renders) checkClipMemory(*simulator_at, s->simulator, rate_hz);
 }
 

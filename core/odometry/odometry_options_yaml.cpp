@@ -33,7 +33,7 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"sanity_rotation_deg", &o->sanity_rotation_deg, 0.01, 45},
       {"sanity_pivot_m", &o->sanity_pivot_m, 1e-5, 0.1},
       {"max_rms_px", &o->max_rms_px, 0.1, 50},
-      {"attitude_blend", &o->attitude_blend, 0, 1},  // a fraction of the way
+      {"attitude_blend", &o->attitude_blend, 0, 1},   // a fraction of the way
       {"attitude_gain", &o->attitude_gain, 1e-6, 1},  // 1 / gain is a count of frames (an int)
       {"initial_insertion_m", &o->initial_insertion_m, 0, 0.5},
       {"lk.fb_max_px", &o->lk.fb_max_px, 0.01, 20},
@@ -57,9 +57,9 @@ std::vector<Entry<I>> intFields(O* o) {
       // (~25 us: 200 took 5.3 ms at 1080p, docs/odometry.md), so 2000 is already far past a
       // 60 Hz frame on that machine.
       {"max_landmarks", &o->max_landmarks, 10, 2000},
-      {"ransac_iterations", &o->ransac_iterations, 1, 1000},  // on the real-time thread
-      {"lk.window", &o->lk.window, 5, 31, /*odd=*/true},      // LkTracker's kernels
-      {"lk.levels", &o->lk.levels, 0, 6},                     // LkTracker's pyramid
+      {"ransac_iterations", &o->ransac_iterations, 1, 1000},       // on the real-time thread
+      {"lk.window", &o->lk.window, 5, 31, /*odd=*/true},           // LkTracker's kernels
+      {"lk.levels", &o->lk.levels, 0, 6},                          // LkTracker's pyramid
       {"stereo.max_features", &o->stereo.max_features, 40, 5000},  // >= 1 per grid cell (8x5)
       {"stereo.max_hamming", &o->stereo.max_hamming, 0, 256},      // of 256 bits
       {"trocar.min_lines", &o->trocar.min_lines, 2, 200},          // the estimator keeps 200
@@ -88,8 +88,10 @@ std::string fmt(double v) {
 
 // A value as the message shows it: at most 80 bytes (then "…"), control bytes escaped.
 std::string echo(const std::string& s) {
+  constexpr size_t kMax = 80;
   std::string out;
-  for (size_t i = 0; i < s.size() && out.size() < 80; ++i) {
+  size_t i = 0;
+  for (; i < s.size() && out.size() < kMax; ++i) {
     const unsigned char c = static_cast<unsigned char>(s[i]);
     if (c < 0x20 || c == 0x7f) {
       char b[8];
@@ -99,7 +101,8 @@ std::string echo(const std::string& s) {
       out += static_cast<char>(c);
     }
   }
-  if (out.size() < s.size() && out.size() >= 80) {
+  if (i < s.size()) {
+    // Cut at a character boundary: drop a partial UTF-8 sequence.
     while (!out.empty() && (static_cast<unsigned char>(out.back()) & 0xC0) == 0x80) out.pop_back();
     if (!out.empty() && static_cast<unsigned char>(out.back()) >= 0xC0) out.pop_back();
     out += "…";
@@ -116,7 +119,8 @@ class Value {
     throw InputError(at_ + ": " + message);
   }
   bool tagged(const char* type) const {
-    return n_.IsScalar() && (n_.Tag() == "?" || n_.Tag() == std::string("tag:yaml.org,2002:") + type);
+    return n_.IsScalar() &&
+           (n_.Tag() == "?" || n_.Tag() == std::string("tag:yaml.org,2002:") + type);
   }
   std::string shown() const {
     if (n_.IsNull()) return "nothing";
@@ -139,7 +143,8 @@ class Value {
         (s.size() > 2 && s[0] == '-' && s[1] == '0'))
       fail("wrong type: expected an integer, got " + shown());
     range(e, ec == std::errc::result_out_of_range ? -HUGE_VAL : static_cast<double>(v), s);
-    if (e.odd && v % 2 == 0) fail("must be odd, got " + s + " (" + fmt(e.lo) + ".." + fmt(e.hi) + ")");
+    if (e.odd && v % 2 == 0)
+      fail("must be odd, got " + s + " (" + fmt(e.lo) + ".." + fmt(e.hi) + ")");
     return static_cast<int>(v);
   }
   double asDouble(const Entry<double>& e) const {

@@ -421,8 +421,8 @@ Scenario loadScenario(const std::string& name_or_path, const std::vector<std::st
   if (!readScenarioFile(name_or_path, &text)) {
     std::string names;
     for (const auto& kv : builtin) names += (names.empty() ? "" : ", ") + kv.first;
-    throw InputError("unknown scenario '" + shorten(name_or_path) + "' (not a file; built-in: " +
-                     names + ")");
+    throw InputError("unknown scenario '" + shorten(name_or_path) +
+                     "' (not a file; built-in: " + names + ")");
   }
   return parseScenario(text, shorten(name_or_path), overrides);
 }

@@ -495,11 +495,12 @@ TEST(DaemonConfig, OdometryRefusesNonFiniteHexAndDuplicates) {
               "expected true or false");
 }
 
-// Each destination costs a sendto per pose on the publishing path (~4 us on loopback: 10,000
-// of them took 40 ms a pose, 23 Hz).
+// Each destination is a sendto per pose on the publishing path: 10,000 of them dropped trocard
+// to 23 Hz.
 TEST(DaemonConfig, UdpDestinationsAreBounded) {
   std::string list;
-  for (int i = 0; i < 16; ++i) list += (i ? ", " : "") + std::string("127.0.0.1:") + std::to_string(5000 + i);
+  for (int i = 0; i < 16; ++i)
+    list += (i ? ", " : "") + std::string("127.0.0.1:") + std::to_string(5000 + i);
   EXPECT_EQ(loadDaemonConfig(writeConfig("publish:\n  udp:\n    destinations: [" + list + "]\n"))
                 .publish.udp.destinations.size(),
             16u);
@@ -540,8 +541,8 @@ TEST(DaemonConfig, NonRegularFilesAreRefusedBeforeReading) {
   if (e == "(hung)") return;  // /dev/zero would not stop: it fills memory
   expectError("source:\n  simulator:\n    scenario: /dev/zero\n", 3, "source.simulator.scenario",
               "not a regular file");
-  expectError("source:\n  simulator:\n    scenario: " + dir + "\n", 3,
-              "source.simulator.scenario", "not a regular file");
+  expectError("source:\n  simulator:\n    scenario: " + dir + "\n", 3, "source.simulator.scenario",
+              "not a regular file");
 }
 
 TEST(DaemonConfig, OneDocumentPerFile) {
@@ -560,8 +561,8 @@ TEST(DaemonConfig, TaggedStringsAreNotNumbers) {
               "expected an integer");
   expectError("odometry:\n  ransac_px: !!str 2\n", 2, "odometry.ransac_px", "expected a number");
   // Core-schema tags of the right type are fine.
-  EXPECT_EQ(loadDaemonConfig(writeConfig("publish:\n  igtl:\n    port: !!int 5\n")).publish.igtl.port,
-            5);
+  EXPECT_EQ(
+      loadDaemonConfig(writeConfig("publish:\n  igtl:\n    port: !!int 5\n")).publish.igtl.port, 5);
 }
 
 TEST(DaemonConfig, NulBytesInNamesAreRefused) {
@@ -597,7 +598,8 @@ TEST(DaemonConfig, LongValuesAreShortenedInMessages) {
         "source:\n  simulator:\n    scenario: /" + big + "\n"}) {
     const std::string e = errorOf(text);
     EXPECT_LT(e.size(), 600u) << e.substr(0, 600);
-    EXPECT_NE(e.find("…"), std::string::npos) << e.substr(0, 600) << "\nconfig: " << text.substr(0, 60);
+    EXPECT_NE(e.find("…"), std::string::npos)
+        << e.substr(0, 600) << "\nconfig: " << text.substr(0, 60);
   }
 }
 
@@ -606,11 +608,11 @@ TEST(DaemonConfig, ScenarioErrorsBlameTheirOwnKey) {
               "source.simulator.scenario", "no-such-scenario");
   expectError("source:\n  simulator:\n    overrides: [seed=3]\n    scenario: no-such-scenario\n", 4,
               "source.simulator.scenario", "no-such-scenario");
-  expectError("source:\n  simulator:\n    scenario: sweep\n    overrides: [\"render.nosie=3\"]\n", 4,
-              "source.simulator.overrides", "nosie");
+  expectError("source:\n  simulator:\n    scenario: sweep\n    overrides: [\"render.nosie=3\"]\n",
+              4, "source.simulator.overrides", "nosie");
 }
 
-// The key table trocar replay --config uses: with no prefix, its messages are unchanged.
+// The key table trocar replay --config uses: with no prefix, its messages name the bare key.
 TEST(OdometryOptionsYaml, ReplayMessagesAndValues) {
   OdometryOptions o;
   applyOdometryOptions(YAML::Load("min_inliers: 30\nlk.window: 21\nvariant: v2\n"), "f.yaml", "",
@@ -636,9 +638,9 @@ TEST(OdometryOptionsYaml, ReplayMessagesAndValues) {
             "f.yaml:1: odometry.min_inliers: wrong type: expected an integer, got '2.5'");
   // A bad value leaves the options as they were.
   OdometryOptions q;
-  EXPECT_THROW(applyOdometryOptions(YAML::Load("min_inliers: 30\nlk.window: 4\n"), "f.yaml", "",
-                                    &q),
-               InputError);
+  EXPECT_THROW(
+      applyOdometryOptions(YAML::Load("min_inliers: 30\nlk.window: 4\n"), "f.yaml", "", &q),
+      InputError);
   EXPECT_EQ(q.min_inliers, OdometryOptions{}.min_inliers);
   EXPECT_EQ(message("[1]\n", ""), "f.yaml: expected a map of option: value");
   EXPECT_NE(message("variant: V9\n", "").find("f.yaml:1: variant: unknown variant 'V9'"),
