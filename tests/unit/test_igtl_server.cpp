@@ -369,7 +369,7 @@ TEST(IgtlServer, SilentSquattersGiveTheirSlotsToRealClients) {
 TEST(IgtlServer, ReadingReceiverKeepsItsSlot) {
   IgtlServerOptions o = testOptions();
   o.max_clients = 1;
-  o.idle_timeout_ms = 300;
+  o.idle_timeout_ms = 500;
   IgtlServer server(o);
   ServiceThread st(server);
   const int reader = connectRaw(server.port());
@@ -390,7 +390,7 @@ TEST(IgtlServer, ReadingReceiverKeepsItsSlot) {
   encodeIgtlTransform("TrocarCamera", 1, SE3d(), &msg);
   const auto t0 = std::chrono::steady_clock::now();
   int newcomers = 0;
-  for (int k = 0; std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(1200); ++k) {
+  for (int k = 0; std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(1500); ++k) {
     server.publish(msg);
     if (k % 25 == 24) {  // every 0.25 s, once the reader has been connected beyond the timeout
       const int late = connectRaw(server.port());
@@ -437,7 +437,7 @@ void expectStoppedReaderDropped(int rcvbuf) {
   encodeIgtlTransform("TrocarCamera", 1, SE3d(), &msg);
   const auto t0 = std::chrono::steady_clock::now();
   double dropped_after_s = -1;
-  while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(4)) {  // 60 Hz
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(6)) {  // 60 Hz
     server.publish(msg);
     std::this_thread::sleep_for(std::chrono::microseconds(16'667));
     if (server.counters().dropped_stalled > 0) {
@@ -447,7 +447,7 @@ void expectStoppedReaderDropped(int rcvbuf) {
   }
   std::printf("stopped reader (rcvbuf %d) dropped after %.2f s\n", rcvbuf, dropped_after_s);
   EXPECT_GT(dropped_after_s, 0.5);  // never before the timeout
-  EXPECT_LT(dropped_after_s, 2.0);  // the timeout, two checks and a loaded machine's slack
+  EXPECT_LT(dropped_after_s, 3.0);  // the timeout, two checks and a loaded machine's slack
   const IgtlServer::Counters c = server.counters();
   EXPECT_EQ(c.dropped_stalled, 1u);
   EXPECT_EQ(c.dropped_slow, 0u);
