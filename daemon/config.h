@@ -27,7 +27,8 @@ struct SimulatorSourceConfig {
   std::string scenario = "sweep";   ///< built-in name or a scenario YAML file
   int width = 1920, height = 1080;  ///< "resolution: 1920x1080"
   uint64_t seed = 1;
-  double clip_seconds = 4.0;           ///< pre-rendered, held in memory, played back and forth
+  /// Pre-rendered, held in memory (at most 8 GiB or half the RAM), played back and forth.
+  double clip_seconds = 4.0;
   std::vector<std::string> overrides;  ///< scenario overrides, as `trocar simulate --set`
 };
 
@@ -93,13 +94,14 @@ struct ShmPublishConfig {
   std::string name = "/trocar-poses";
   uint32_t slots = 256;  ///< power of two
   uint32_t mode = 0640;  ///< octal in YAML ("0640")
-  std::string group;     ///< empty: the daemon's group
+  std::string group;     ///< a name or a gid 0..4294967294; empty: the daemon's group
 };
 
 struct UdpPublishConfig {
   bool enabled = false;
-  std::vector<std::string> destinations;  ///< "host:port", unicast or multicast IPv4
-  int multicast_ttl = 1;                  ///< 0..255
+  /// "host:port", unicast or multicast IPv4; at most 16 (a sendto each per pose).
+  std::vector<std::string> destinations;
+  int multicast_ttl = 1;  ///< 0..255
   bool multicast_loopback = true;
   std::string multicast_interface;  ///< IPv4 address of the interface, empty: default
 };
@@ -153,8 +155,9 @@ struct DaemonConfig {
   std::string log_level = "info";  ///< trace debug info warn error
 };
 
-/// Parses and validates a trocard YAML file; throws ConfigError with "FILE:LINE: KEY: ..."
-/// messages, also when the file cannot be read (a missing file is a configuration error: 78).
+/// Parses and validates a trocard YAML file (a regular file of one YAML document); throws
+/// ConfigError with "FILE:LINE: KEY: ..." messages (values shown shortened to 80 bytes), also
+/// when the file cannot be read (a missing file is a configuration error: 78).
 /// Relative paths in it (scenario file, replay sequence) are taken from the file's directory
 /// and stored resolved. A built-in or file scenario and its overrides are loaded once to check
 /// them; a replay sequence must be an existing directory; a shm group must exist.
