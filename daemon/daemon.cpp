@@ -367,13 +367,13 @@ std::string Daemon::igtlCounts() const {
   const IgtlServer::Counters c = igtl_->counters();
   const auto u = [](uint64_t v) { return static_cast<unsigned long long>(v); };
   char buf[256];
-  const int n = std::snprintf(
-      buf, sizeof(buf),
-      "accepted %llu, refused %llu (allowlist %llu, limit %llu), dropped %llu "
-      "(slow %llu, stalled %llu, silent %llu)",
-      u(c.accepted), u(c.refused_allowlist + c.refused_limit), u(c.refused_allowlist),
-      u(c.refused_limit), u(c.dropped_slow + c.dropped_stalled + c.dropped_idle),
-      u(c.dropped_slow), u(c.dropped_stalled), u(c.dropped_idle));
+  const int n =
+      std::snprintf(buf, sizeof(buf),
+                    "accepted %llu, refused %llu (allowlist %llu, limit %llu), dropped %llu "
+                    "(slow %llu, stalled %llu, silent %llu)",
+                    u(c.accepted), u(c.refused_allowlist + c.refused_limit), u(c.refused_allowlist),
+                    u(c.refused_limit), u(c.dropped_slow + c.dropped_stalled + c.dropped_idle),
+                    u(c.dropped_slow), u(c.dropped_stalled), u(c.dropped_idle));
   return std::string(buf, static_cast<size_t>(std::clamp(n, 0, static_cast<int>(sizeof(buf)) - 1)));
 }
 

@@ -32,8 +32,8 @@ namespace {
 }
 
 constexpr size_t kScratchBytes = 4096;
-constexpr int kMaxReadsPerService = 16;  // a chatty client cannot starve the others
-constexpr int64_t kCheckNs = 100'000'000;       // stall checks at most this far apart
+constexpr int kMaxReadsPerService = 16;           // a chatty client cannot starve the others
+constexpr int64_t kCheckNs = 100'000'000;         // stall checks at most this far apart
 constexpr int64_t kLogWindowNs = 10'000'000'000;  // log_burst lines per window
 
 std::string addressName(uint32_t addr_host_order, uint16_t port) {
@@ -345,9 +345,9 @@ void IgtlServer::acceptAll() {
     if (fd < 0) return;  // EAGAIN: none left; ECONNABORTED, EMFILE, ...: retried next call
     const std::string name = addressName(ntohl(peer.sin_addr.s_addr), ntohs(peer.sin_port));
     if (!allowed(ntohl(peer.sin_addr.s_addr))) {
-      refused_allowlist_.fetch_add(1, std::memory_order_relaxed);  // counted and logged
+      refused_allowlist_.fetch_add(1, std::memory_order_relaxed);       // counted and logged
       note("OpenIGTLink: refused " + name + ": not in the allowlist");  // before the peer
-      close(fd);                                                         // can see the close
+      close(fd);                                                        // can see the close
       continue;
     }
     Client* slot = nullptr;

@@ -27,11 +27,11 @@
 #include <poll.h>
 
 #include <atomic>
-#include <mutex>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <span>
 #include <string>
 #include <vector>
@@ -101,14 +101,14 @@ class IgtlServer {
     std::unique_ptr<uint8_t[]> buf;  ///< client_buffer_bytes, allocated once
     size_t begin = 0;                ///< unsent bytes are buf[begin, end)
     size_t end = 0;
-    uint16_t port = 0;                ///< peer port, host byte order (for the log)
-    bool heard = false;               ///< it has sent us at least one byte
-    uint64_t handed = 0;              ///< bytes given to its socket by send()
-    uint64_t acked = 0;               ///< of those, acknowledged by its kernel (last probe)
-    int64_t active_ns = 0;            ///< connected, or last seen acknowledging (monotonic)
-    int64_t backlog_since_ns = 0;     ///< first check whose backlog did not shrink; 0 = none
-    size_t last_backlog = 0;          ///< at the previous check
-    uint32_t local_addr = 0;          ///< our end, host byte order (the peer's diag lookup)
+    uint16_t port = 0;             ///< peer port, host byte order (for the log)
+    bool heard = false;            ///< it has sent us at least one byte
+    uint64_t handed = 0;           ///< bytes given to its socket by send()
+    uint64_t acked = 0;            ///< of those, acknowledged by its kernel (last probe)
+    int64_t active_ns = 0;         ///< connected, or last seen acknowledging (monotonic)
+    int64_t backlog_since_ns = 0;  ///< first check whose backlog did not shrink; 0 = none
+    size_t last_backlog = 0;       ///< at the previous check
+    uint32_t local_addr = 0;       ///< our end, host byte order (the peer's diag lookup)
     uint16_t local_port = 0;
   };
   struct Cidr {
@@ -121,7 +121,7 @@ class IgtlServer {
   bool allowed(uint32_t addr_host_order) const;
   void recheckAllowlist();
   int pollTimeout(int timeout_ms) const;
-  size_t probe(Client& c, int64_t now);  ///< bytes it has not consumed; updates acked/active
+  size_t probe(Client& c, int64_t now);       ///< bytes it has not consumed; updates acked/active
   int64_t peerUnread(const Client& c) const;  ///< a local peer's unread bytes; -1 unknown
   void checkStalled(int64_t now);
   Client* evictSilent(const std::string& newcomer);
@@ -135,7 +135,7 @@ class IgtlServer {
   void closeClient(Client& c);
 
   IgtlServerOptions options_;
-  std::vector<Cidr> allowlist_;     ///< guarded by allow_mutex_ (never the odometry's lock)
+  std::vector<Cidr> allowlist_;  ///< guarded by allow_mutex_ (never the odometry's lock)
   mutable std::mutex allow_mutex_;
   std::atomic<bool> recheck_{false};
   int listen_fd_ = -1;
@@ -152,8 +152,8 @@ class IgtlServer {
   uint64_t log_suppressed_ = 0;   ///< lines not logged in it
 
   std::atomic<uint64_t> published_{0}, queue_full_{0}, accepted_{0}, refused_allowlist_{0},
-      refused_limit_{0}, dropped_slow_{0}, dropped_stalled_{0}, dropped_idle_{0},
-      disconnected_{0}, messages_to_clients_{0}, bytes_sent_{0};
+      refused_limit_{0}, dropped_slow_{0}, dropped_stalled_{0}, dropped_idle_{0}, disconnected_{0},
+      messages_to_clients_{0}, bytes_sent_{0};
   std::atomic<int> clients_now_{0};
 };
 

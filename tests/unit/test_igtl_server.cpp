@@ -331,7 +331,8 @@ TEST(IgtlServer, SilentSquattersGiveTheirSlotsToRealClients) {
   const int early = connectRaw(server.port());  // before the timeout: refused
   EXPECT_TRUE(closedByServer(early));
   EXPECT_EQ(server.counters().refused_limit, 1u);
-  EXPECT_EQ(log.count({"refused", localAddress(early)}), 1) << ::testing::PrintToString(log.lines());
+  EXPECT_EQ(log.count({"refused", localAddress(early)}), 1)
+      << ::testing::PrintToString(log.lines());
   close(early);
 
   std::this_thread::sleep_for(std::chrono::milliseconds(700));
@@ -404,7 +405,8 @@ TEST(IgtlServer, ReadingReceiverKeepsItsSlot) {
   EXPECT_EQ(c.dropped_idle + c.dropped_stalled + c.dropped_slow, 0u);
   EXPECT_EQ(c.refused_limit, uint64_t(newcomers));
   EXPECT_EQ(c.clients, 1);
-  EXPECT_TRUE(eventually([&] { return bytes.load() == c.messages_to_clients * kIgtlTransformMessageSize; }));
+  EXPECT_TRUE(eventually(
+      [&] { return bytes.load() == c.messages_to_clients * kIgtlTransformMessageSize; }));
   stop.store(true);
   read_thread.join();
   close(reader);
@@ -441,7 +443,8 @@ void expectStoppedReaderDropped(int rcvbuf) {
     server.publish(msg);
     std::this_thread::sleep_for(std::chrono::microseconds(16'667));
     if (server.counters().dropped_stalled > 0) {
-      dropped_after_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      dropped_after_s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       break;
     }
   }
