@@ -315,6 +315,28 @@ bool PoseListener::takeShm(const trocar_pose& p) {
   return true;
 }
 
+// The writer stopped, died or restarted. It may have published its last poses just before:
+// take them, then close and wait for the next segment. Returns how many were delivered.
+size_t PoseListener::leaveStale(const Callback& cb) {
+  size_t n = 0;
+  trocar_pose p;
+  while (shmIntact() && trocar_pose_read_seq(&reader_, next_seq_, &p) == TROCAR_POSE_READ_OK) {
+    ++next_seq_;
+    if (!takeShm(p)) continue;
+    ReceivedPose& r = scratch_;
+    fromShm(p, &r);
+    ++n;
+    deliver(r, cb);
+  }
+  if (!shm_open_) return n;  // truncated: closed by shmIntact
+  const char* what = !trocar_pose_writer_alive(&reader_)          ? " stopped"
+                     : !trocar_pose_shm_writer_locked(reader_.fd) ? " died"
+                                                                  : " restarted";
+  closeShm();
+  setState(State::kWaiting, "writer of " + options_.address + what + "; reopening");
+  return n;
+}
+
 size_t PoseListener::pollShm(int64_t timeout_ns, const Callback& cb) {
   const int64_t deadline = nowNs() + timeout_ns;
   size_t n = 0;
@@ -364,24 +386,8 @@ size_t PoseListener::pollShm(int64_t timeout_ns, const Callback& cb) {
         now - last_stale_check_ns_ >= options_.stale_check_ns) {
       last_stale_check_ns_ = now;
       if (trocar_pose_reader_stale(&reader_)) {
-        // The writer may have published its last poses just before stopping: take them.
-        while (shmIntact() &&
-               trocar_pose_read_seq(&reader_, next_seq_, &p) == TROCAR_POSE_READ_OK) {
-          if (!takeShm(p)) {
-            ++next_seq_;
-            continue;
-          }
-          ReceivedPose& r = scratch_;
-          fromShm(p, &r);
-          ++next_seq_;
-          ++n;
-          deliver(r, cb);
-        }
-        if (!shm_open_) return n;  // truncated: closed
-        const bool stopped = !trocar_pose_writer_alive(&reader_);
-        closeShm();
-        setState(State::kWaiting, "writer of " + options_.address +
-                                      (stopped ? " stopped" : " restarted") + "; reopening");
+        n += leaveStale(cb);
+        if (state_ == State::kClosed) return n;  // truncated
         continue;
       }
     }

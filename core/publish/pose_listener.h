@@ -119,6 +119,7 @@ class PoseListener {
   bool openShm(bool reopen);
   bool shmIntact();
   bool takeShm(const trocar_pose& p);
+  size_t leaveStale(const Callback& cb);
   void closeShm();
   void handleIgtlMessage(const uint8_t* data, size_t size, const Callback& cb);
   void deliver(ReceivedPose& p, const Callback& cb);
