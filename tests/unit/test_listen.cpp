@@ -232,6 +232,42 @@ TEST(PoseListenerShm, TruncatedSegmentStopsTheReaderWithAnError) {
   EXPECT_EQ(rc, 0) << "exit/signal " << rc << " (128 + 7 = SIGBUS)";
 }
 
+// A writer killed without a clean stop: the listener learns it from the writer's lock (the
+// name and writer_alive unchanged) and waits for the next one.
+TEST(PoseListenerShm, WriterThatDiedIsNoticedByItsLock) {
+  PoseShmOptions wo;
+  wo.name = segmentName("died");
+  int go[2], ready[2];
+  ASSERT_EQ(pipe(go), 0);
+  ASSERT_EQ(pipe(ready), 0);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    PoseShmWriter w(wo);
+    w.publish(PoseListener::nowNs(), poseK(0), PoseStatus::kTracking, 1, Eigen::Vector3d::Zero(),
+              true);
+    char c = 'x';
+    if (write(ready[1], &c, 1) != 1 || read(go[0], &c, 1) != 1) _exit(2);
+    _exit(0);  // no destructor: as if killed
+  }
+  char c;
+  ASSERT_EQ(read(ready[0], &c, 1), 1);
+  PoseListenerOptions o;
+  o.address = wo.name;
+  o.stale_check_ns = 20 * kMs;
+  PoseListener listener(o);
+  EXPECT_EQ(receive(listener, 1, 1).size(), 1u);
+  ASSERT_EQ(write(go[1], "x", 1), 1);
+  waitpid(pid, nullptr, 0);
+  const int64_t end = PoseListener::nowNs() + 1000 * kMs;
+  while (listener.state() == PoseListener::State::kReceiving && PoseListener::nowNs() < end)
+    listener.poll(20 * kMs);
+  EXPECT_EQ(listener.state(), PoseListener::State::kWaiting);
+  EXPECT_NE(listener.stateMessage().find("no running writer"), std::string::npos)
+      << listener.stateMessage();
+  shm_unlink(wo.name.c_str());
+  for (int fd : {go[0], go[1], ready[0], ready[1]}) close(fd);
+}
+
 // Invalid poses (trocar_pose_valid) and poses going back in time are counted, never delivered.
 TEST(PoseListenerShm, InvalidPosesAreCountedNotDelivered) {
   PoseShmOptions wo;
