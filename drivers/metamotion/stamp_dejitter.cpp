@@ -115,11 +115,17 @@ int StampDejitter::afterStall(int64_t arrival_ns, int n, double expected) {
   const double gap = static_cast<double>(arrival_ns - point(count_ - 1).a);
   if (gap > 2.0 * packet + opt_.latency_spread_ns) {
     draining_ = true;
+    confirmed_ = 0;
+    least_excess_ = std::numeric_limits<double>::infinity();
     return 0;
   }
-  if (!draining_ || gap < 0.75 * packet) return 0;
+  if (!draining_ || (confirmed_ == 0 && gap < 0.75 * packet)) return 0;
+  // The backlog is over. Three packets in a row above the spread: one late packet is the host
+  // (a busy machine delays a read by milliseconds), three are the board's lost samples.
+  least_excess_ = std::min(least_excess_, static_cast<double>(arrival_ns) - expected);
+  if (++confirmed_ < kConfirmPackets) return 0;
   draining_ = false;
-  const double excess = static_cast<double>(arrival_ns) - expected;
+  const double excess = least_excess_;
   if (excess <= opt_.latency_spread_ns) return 0;
   const int64_t m = n * std::llround((excess - 0.5 * opt_.latency_spread_ns) / packet);
   if (m <= 0) return 0;

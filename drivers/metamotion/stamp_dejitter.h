@@ -79,6 +79,9 @@ class StampDejitter {
   int64_t next_k_ = 0;      ///< index of the next sample
   int64_t last_stamp_ = 0;  ///< stamps stay strictly increasing
   bool draining_ = false;   ///< a stall ended: its backlog is arriving
+  static constexpr int kConfirmPackets = 3;
+  int confirmed_ = 0;        ///< packets at normal spacing since the backlog
+  double least_excess_ = 0;  ///< their least height above the envelope
   DejitterCounters counters_;
 };
 

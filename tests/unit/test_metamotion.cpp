@@ -431,7 +431,7 @@ TEST_F(MetaMotionOverBle, SamplesLostOnTheBoardAreCounted) {
   // The gyro's and the accelerometer's; a loss is rounded to whole notifications.
   EXPECT_GE(static_cast<double>(c.lost.load()), 2.0 * static_cast<double>(t.missing) - 6);
   EXPECT_LE(static_cast<double>(c.lost.load()), 2.5 * static_cast<double>(t.missing) + 6);
-  EXPECT_LT(static_cast<double>(off), 0.05 * static_cast<double>(got.size()));
+  EXPECT_LT(static_cast<double>(off), 0.10 * static_cast<double>(got.size()));
 }
 
 TEST_F(MetaMotionOverBle, AForcedDisconnectStreamsAgainWithinThreeSecondsAndIsReported) {
