@@ -88,6 +88,7 @@ void printSummary(const Daemon& d) {
               static_cast<unsigned long long>(s.udp_errors),
               static_cast<unsigned long long>(s.igtl_published),
               static_cast<unsigned long long>(s.igtl_queue_full));
+  std::printf("%s", d.igtlSummary().c_str());
   std::printf("%s", d.source().summary().c_str());
   std::printf("  keyframes      %llu handed off, %llu received\n",
               static_cast<unsigned long long>(s.keyframes_sent),

@@ -602,6 +602,9 @@ TEST(StereoCapture, AStalledStreamTimesOutWithoutBlocking) {
   ASSERT_EQ(rig.cap->wait(500), StereoCapture::Next::kPair);
   rig.cap->release();
   rig.emu.setStalled("emulator:stereo", true);
+  // A frame the emulated DMA had finished before the stall is still delivered (a loaded
+  // machine saw one 6 ms later): take it, then time the silence.
+  while (rig.cap->wait(50) == StereoCapture::Next::kPair) rig.cap->release();
   const int64_t t0 = monotonicNs();
   EXPECT_EQ(rig.cap->wait(100), StereoCapture::Next::kTimeout);
   const int64_t waited = monotonicNs() - t0;
