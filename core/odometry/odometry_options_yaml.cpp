@@ -86,29 +86,7 @@ std::string fmt(double v) {
   return b;
 }
 
-// A value as the message shows it: at most 80 bytes (then "…"), control bytes escaped.
-std::string echo(const std::string& s) {
-  constexpr size_t kMax = 80;
-  std::string out;
-  size_t i = 0;
-  for (; i < s.size() && out.size() < kMax; ++i) {
-    const unsigned char c = static_cast<unsigned char>(s[i]);
-    if (c < 0x20 || c == 0x7f) {
-      char b[8];
-      std::snprintf(b, sizeof(b), "\\x%02x", c);
-      out += b;
-    } else {
-      out += static_cast<char>(c);
-    }
-  }
-  if (i < s.size()) {
-    // Cut at a character boundary: drop a partial UTF-8 sequence.
-    while (!out.empty() && (static_cast<unsigned char>(out.back()) & 0xC0) == 0x80) out.pop_back();
-    if (!out.empty() && static_cast<unsigned char>(out.back()) >= 0xC0) out.pop_back();
-    out += "…";
-  }
-  return out;
-}
+std::string echo(const std::string& s) { return echoValue(s); }
 
 // One option's value: plain (or core-schema tagged) scalars only, as the daemon's
 // configuration reads them. A quoted or !!str-tagged "5" is a string, not a number.

@@ -22,13 +22,7 @@ extern const std::map<std::string, std::string>& builtinScenarioTexts();
 
 namespace {
 
-// At most 80 bytes of a value in a message (then "…"), so a 2 MB override is not echoed whole.
-std::string shorten(const std::string& s) {
-  if (s.size() <= 80) return s;
-  size_t n = 80;
-  while (n > 0 && (static_cast<unsigned char>(s[n]) & 0xC0) == 0x80) --n;  // a UTF-8 boundary
-  return s.substr(0, n) + "…";
-}
+std::string shorten(const std::string& s) { return echoValue(s); }
 
 // ---- One list of fields per struct, shared by the reader and the writer. ----
 template <class V> void visit(V& v, Ramp& r) {

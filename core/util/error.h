@@ -1,6 +1,7 @@
 #pragma once
 // Errors of bad input (files, keys, command lines). Thrown only by offline code
 // (configuration, I/O, tools); the real-time path never throws.
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 
@@ -18,6 +19,30 @@ inline std::string where(const std::string& file, int line, const std::string& k
   if (line > 0) s += ":" + std::to_string(line);
   if (!key.empty()) s += ": " + key;
   return s;
+}
+
+/// A value as a message shows it: at most `max` bytes (then "…", cut at a UTF-8 boundary),
+/// control bytes escaped, so a 2 MB value or a NUL byte neither floods the log nor breaks its
+/// one line.
+inline std::string echoValue(const std::string& s, size_t max = 80) {
+  std::string out;
+  size_t i = 0;
+  for (; i < s.size() && out.size() < max; ++i) {
+    const unsigned char c = static_cast<unsigned char>(s[i]);
+    if (c < 0x20 || c == 0x7f) {
+      char b[8];
+      std::snprintf(b, sizeof(b), "\\x%02x", c);
+      out += b;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  if (i < s.size()) {
+    while (!out.empty() && (static_cast<unsigned char>(out.back()) & 0xC0) == 0x80) out.pop_back();
+    if (!out.empty() && static_cast<unsigned char>(out.back()) >= 0xC0) out.pop_back();
+    out += "…";
+  }
+  return out;
 }
 
 }  // namespace trocar
