@@ -24,11 +24,16 @@ struct BoardRingSink final : BoardSampleSink {
   void push(const SensorMsg& m) {
     if (ring->try_push(m)) {
       counters->sensors.fetch_add(1, std::memory_order_relaxed);
+      pushed = true;
     } else {
       counters->sensors_dropped.fetch_add(1, std::memory_order_relaxed);
     }
-    doorbell->ring();
   }
+  void flush() override {  // one wake-up (a futex syscall) per notification, not per sample
+    if (pushed) doorbell->ring();
+    pushed = false;
+  }
+  bool pushed = false;
   void imu(const ImuSample& s, int64_t) override {
     SensorMsg m;
     m.kind = SensorMsg::Kind::kImu;

@@ -244,6 +244,7 @@ bool MetaMotionBoard::streamOnce() {
     while (!stop_) {
       if (link->read(&p, 100)) {
         session.process(p, *sink_);
+        sink_->flush();
         last = p.t_ns;
         publish(base, sc);
       } else if (monotonicNs() - last > int64_t{config_.stall_timeout_ms} * 1'000'000) {

@@ -44,6 +44,8 @@ class BoardSampleSink {
   /// arrival_ns: when the notification carrying the sample arrived (s.t_ns is de-jittered).
   virtual void imu(const ImuSample& s, int64_t arrival_ns) = 0;
   virtual void mag(const MagSample& s, int64_t arrival_ns) = 0;
+  /// A notification's samples are all in (up to three): wake the consumer once for them.
+  virtual void flush() {}
 };
 
 struct BoardIdentity {
