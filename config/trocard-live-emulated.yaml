@@ -4,8 +4,11 @@
 # the same world's motion, delivering as BLE does (7.5 ms connection events). The summary shows
 # the accuracy against the world's ground truth.
 #   trocard --config config/trocard-live-emulated.yaml
-# With `imus: []` the odometry runs vision only (V2): its poses start where the first frame is,
-# so the summary aligns the first pose before comparing. Every other key keeps its default
+# Without an IR tracker V4 starts from gravity and the field, taken while the scope moves, and
+# a nominal depth: its absolute error here (about 8 mm, 1 degree over 10 s) is that start's, which
+# the windowed optimisation is to remove. With `imus: []` the odometry runs vision only (V2):
+# its poses start where the first frame is, so the summary aligns the first pose before
+# comparing (about 0.6 mm). Every other key keeps its default
 # (config/trocard.yaml documents them all).
 source:
   kind: live
