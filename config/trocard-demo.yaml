@@ -14,3 +14,8 @@ run:
 
 threads:
   odometry_priority: 50        # without CAP_SYS_NICE: one warning, normal scheduling
+
+publish:
+  shm:
+    name: /trocar-poses        # run by hand, not as the unit: POSIX shm (/dev/shm/trocar-poses);
+                               # `trocar listen --shm /trocar-poses` reads it

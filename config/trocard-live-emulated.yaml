@@ -37,3 +37,8 @@ variant: V4
 run:
   seconds: 10
   summary: true
+
+publish:
+  shm:
+    name: /trocar-poses        # run by hand, not as the unit: POSIX shm (/dev/shm/trocar-poses);
+                               # `trocar listen --shm /trocar-poses` reads it

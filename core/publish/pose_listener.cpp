@@ -126,9 +126,10 @@ PoseListener::PoseListener(const PoseListenerOptions& options) : options_(option
     std::string& name = options_.address;
     if (name.empty()) name = TROCAR_POSE_SHM_DEFAULT_NAME;
     if (name[0] != '/') name = "/" + name;
-    if (name.size() < 2 || name.find('/', 1) != std::string::npos || name.size() > 255)
+    if (!trocar_pose_shm_name_valid(name.c_str()))
       throw InputError("shared memory name '" + name +
-                       "': expected /NAME with no further '/' (e.g. /trocar-poses)");
+                       "': expected /NAME (POSIX shm, e.g. /trocar-poses) or an absolute path "
+                       "(e.g. " TROCAR_POSE_SHM_DEFAULT_NAME ")");
     stats_.publish_latency_ms.reserve(options_.reserve_samples);
     owner_uid_ = resolveOwner(options_.owner);
     last_progress_ns_ = nowNs();

@@ -40,7 +40,8 @@ namespace trocar {
 struct PoseListenerOptions {
   enum class Source { kShm, kUdp, kIgtl };
   Source source = Source::kShm;
-  /// kShm: segment name ("/trocar-poses"; a missing leading '/' is added);
+  /// kShm: segment name (the service's /run/trocar/poses, or POSIX shm "/trocar-poses"; a
+  /// missing leading '/' is added);
   /// kUdp: "[ADDR:]PORT" (PORT 0: ephemeral, see port()); kIgtl: "HOST:PORT".
   std::string address = TROCAR_POSE_SHM_DEFAULT_NAME;
   int connect_timeout_ms = 2000;         ///< kIgtl

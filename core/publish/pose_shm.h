@@ -3,8 +3,10 @@
  * This file is meant to be copied into AR applications: it needs only a C11 or C++ compiler
  * (GCC or Clang: the __atomic builtins) and POSIX shm (link -lrt on glibc < 2.34). No trocar code.
  *
- * The trocar daemon publishes every camera pose into a POSIX shared-memory segment (default
- * name "/trocar-poses", i.e. /dev/shm/trocar-poses): a header, then a ring of `slot_count`
+ * The trocar daemon publishes every camera pose into a shared-memory segment (default
+ * "/run/trocar/poses", a file on tmpfs in the directory systemd makes for the service; a name
+ * without a directory, like "/trocar-poses", is POSIX shm, /dev/shm/trocar-poses; see
+ * trocar_pose_shm_is_path): a header, then a ring of `slot_count`
  * slots (a power of two). Pose number n (n = 1, 2, ...) goes to slot n & (slot_count - 1).
  * Each slot is a seqlock: its `seqlock` word is 2n - 1 while pose n is being written and 2n once
  * it is complete, so a reader can tell exactly which pose a slot holds, whether it is torn,
@@ -24,8 +26,9 @@
  * take from the header (never from sizeof), so old readers keep working. Anything else bumps
  * TROCAR_POSE_SHM_VERSION, and a reader refuses a version it does not know.
  *
- * Trust (docs/shared-memory.md, "What a reader must check"): anyone may create a file in /dev/shm,
- * so trocar_pose_reader_open() takes a segment only if its owner is the expected writer's uid
+ * Trust (docs/shared-memory.md, "What a reader must check"): anyone may create a file in /dev/shm
+ * (and an impostor may have made the directory of a path name on a host where trocard does not
+ * run as a service), so trocar_pose_reader_open() takes a segment only if its owner is the expected writer's uid
  * (the user "trocar", or this process's own uid on a host without that user;
  * trocar_pose_reader_open_owned() names another), it is a regular file no one but its owner can
  * write, and its writer is alive: the writer holds flock(LOCK_EX) on it for its lifetime, which
@@ -60,7 +63,8 @@
 #define TROCAR_SHM_STATIC_ASSERT(c, m) _Static_assert(c, m)
 #endif
 
-#define TROCAR_POSE_SHM_DEFAULT_NAME "/trocar-poses"
+/** Where the service publishes: its RuntimeDirectory= (systemd/trocard.service). */
+#define TROCAR_POSE_SHM_DEFAULT_NAME "/run/trocar/poses"
 /** "TROCPOSE" in memory (little-endian). */
 #define TROCAR_POSE_SHM_MAGIC 0x45534f50434f5254ull
 #define TROCAR_POSE_SHM_VERSION 1u
@@ -229,6 +233,36 @@ static inline const char* trocar_pose_shm_strerror(int code) {
   }
 }
 
+/** 1 if `name` is a path with a directory ("/run/trocar/poses"): the segment is that file, in a
+ * directory that only the writer can write (the unit's RuntimeDirectory=), so nobody can take
+ * the name before the writer starts. 0 for "/NAME" (one '/', the first): POSIX shm, the file
+ * /dev/shm/NAME, which any local user can create first. */
+static inline int trocar_pose_shm_is_path(const char* name) {
+  return name[0] == '/' && strchr(name + 1, '/') != NULL;
+}
+
+/** 1 if `name` is a valid segment name: shorter than 256 bytes, and either "/NAME" (NAME not
+ * empty, not "." or "..") or an absolute path whose components are all such NAMEs (no "//",
+ * no trailing '/'). */
+static inline int trocar_pose_shm_name_valid(const char* name) {
+  const char* c = name;
+  if (name[0] != '/' || strlen(name) >= 256) return 0;
+  while (*c == '/') {
+    const char* end = strchr(c + 1, '/');
+    const size_t n = end ? (size_t)(end - c - 1) : strlen(c + 1);
+    if (n == 0 || (n == 1 && c[1] == '.') || (n == 2 && c[1] == '.' && c[2] == '.')) return 0;
+    c += 1 + n;
+  }
+  return 1;
+}
+
+/** open() for a path name (no symbolic link followed: the last component must be the file
+ * itself), shm_open() for a POSIX name. */
+static inline int trocar_pose_shm_open_file(const char* name, int flags, mode_t mode) {
+  if (trocar_pose_shm_is_path(name)) return open(name, flags | O_NOFOLLOW | O_CLOEXEC, mode);
+  return shm_open(name, flags, mode);
+}
+
 static inline void trocar_pose_reader_close(trocar_pose_reader* r) {
   if (r->base) munmap((void*)r->base, r->size);
   if (r->fd >= 0) close(r->fd);
@@ -305,7 +339,7 @@ static inline int trocar_pose_reader_open_owned(trocar_pose_reader* r, const cha
   r->expected_owner = owner;
   if (strlen(name) >= sizeof(r->name)) return -ENAMETOOLONG;
   strcpy(r->name, name);
-  r->fd = shm_open(name, O_RDONLY, 0);
+  r->fd = trocar_pose_shm_open_file(name, O_RDONLY, 0);
   if (r->fd < 0) return -errno;
   if (fstat(r->fd, &st) != 0) {
     rc = -errno;
@@ -445,7 +479,7 @@ static inline int trocar_pose_reader_stale(const trocar_pose_reader* r) {
   if (!trocar_pose_writer_alive(r) || trocar_pose_reader_check(r) != TROCAR_SHM_OK ||
       !trocar_pose_shm_writer_locked(r->fd))
     return 1;
-  fd = shm_open(r->name, O_RDONLY, 0);
+  fd = trocar_pose_shm_open_file(r->name, O_RDONLY, 0);
   if (fd < 0) return errno == ENOENT;
   same = fstat(fd, &st) == 0 && st.st_dev == r->dev && st.st_ino == r->ino;
   close(fd);

@@ -52,16 +52,32 @@ std::string uidText(uid_t uid) {
   return s;
 }
 
+// The file behind the name, and its directory: /dev/shm for a POSIX name.
+std::string filePath(const std::string& name) {
+  return trocar_pose_shm_is_path(name.c_str()) ? name : "/dev/shm" + name;
+}
+
+std::string directoryOf(const std::string& name) {
+  const std::string path = filePath(name);
+  return path.substr(0, path.rfind('/'));
+}
+
+int unlinkFile(const std::string& name) {
+  return trocar_pose_shm_is_path(name.c_str()) ? unlink(name.c_str()) : shm_unlink(name.c_str());
+}
+
 // Another user's file under our name: not a segment of ours, whatever it holds (its lock and
 // pid prove nothing). Removed if we may (root), else a clear error at once, not a retry loop.
 void removeForeign(const std::string& name, const struct stat& st) {
-  if (shm_unlink(name.c_str()) == 0 || errno == ENOENT) return;
+  if (unlinkFile(name) == 0 || errno == ENOENT) return;
   const int err = errno;
-  throw std::runtime_error("pose shm " + name + ": /dev/shm" + name + " belongs to " +
-                           uidText(st.st_uid) + ", not to this daemon's " + uidText(geteuid()) +
-                           ": not a trocard segment (an impostor?), and it cannot be removed "
-                           "(shm_unlink: " +
-                           std::strerror(err) + "); remove it as root (docs/shared-memory.md)");
+  throw std::runtime_error(
+      "pose shm " + name + ": " + filePath(name) + " belongs to " + uidText(st.st_uid) +
+      ", not to this daemon's " + uidText(geteuid()) +
+      ": not a trocard segment (an impostor?), and it cannot be removed (unlink: " +
+      std::strerror(err) +
+      "); remove it as root, and publish in a directory only trocard can write, such as the "
+      "unit's /run/trocar (docs/shared-memory.md)");
 }
 
 pid_t writerPid(int fd, const struct stat& st) {
@@ -78,14 +94,14 @@ pid_t writerPid(int fd, const struct stat& st) {
 // if its pid now belongs to another process: unlink it. Readers probe with a brief LOCK_SH, so
 // a held lock is retried for 100 ms before it counts as a running writer.
 void removeStale(const std::string& name) {
-  const int fd = shm_open(name.c_str(), O_RDONLY, 0);
+  const int fd = trocar_pose_shm_open_file(name.c_str(), O_RDONLY, 0);
   if (fd < 0) {
     if (errno == ENOENT) return;
     const int err = errno;  // e.g. another user's with mode 0: remove it if we may
-    if (shm_unlink(name.c_str()) == 0 || errno == ENOENT) return;
+    if (unlinkFile(name) == 0 || errno == ENOENT) return;
     fail(name,
          "a segment in the way cannot be opened (" + std::string(std::strerror(err)) +
-             ") nor removed (shm_unlink)",
+             ") nor removed (unlink)",
          errno);
   }
   struct stat st;
@@ -109,7 +125,21 @@ void removeStale(const std::string& name) {
   if (locked)
     throw std::runtime_error("pose shm " + name + ": already published by a running trocard (pid " +
                              std::to_string(pid) + ")");
-  if (shm_unlink(name.c_str()) != 0 && errno != ENOENT) fail(name, "shm_unlink (stale)", errno);
+  if (unlinkFile(name) != 0 && errno != ENOENT) fail(name, "unlink (stale)", errno);
+}
+
+// A path name's directory must exist: systemd makes /run/trocar for the unit (RuntimeDirectory=);
+// trocard does not make one itself (an impostor could have made it first on a host without the
+// unit, and only the unit's directory is one nobody else can write).
+void checkDirectory(const std::string& name) {
+  if (!trocar_pose_shm_is_path(name.c_str())) return;
+  const std::string dir = directoryOf(name);
+  struct stat st;
+  if (stat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) return;
+  throw std::runtime_error(
+      "pose shm " + name + ": no directory " + dir +
+      " (systemd makes /run/trocar for trocard.service, RuntimeDirectory=trocar; running by "
+      "hand, set publish.shm.name to a POSIX name such as /trocar-poses, docs/shared-memory.md)");
 }
 
 }  // namespace
@@ -122,10 +152,15 @@ PoseShmWriter::PoseShmWriter(const PoseShmOptions& options) : options_(options) 
                              std::to_string(n));
   const gid_t gid =
       options_.group.empty() ? static_cast<gid_t>(-1) : resolve_group(name, options_.group);
+  if (!trocar_pose_shm_name_valid(name.c_str()))
+    throw std::runtime_error("pose shm " + name +
+                             ": not a segment name (/NAME, or an absolute path such as " +
+                             TROCAR_POSE_SHM_DEFAULT_NAME + ")");
+  checkDirectory(name);
   removeStale(name);
 
-  fd_ = shm_open(name.c_str(), O_RDWR | O_CREAT | O_EXCL, options_.mode & 0777);
-  if (fd_ < 0) fail(name, "shm_open", errno);
+  fd_ = trocar_pose_shm_open_file(name.c_str(), O_RDWR | O_CREAT | O_EXCL, options_.mode & 0777);
+  if (fd_ < 0) fail(name, "creating " + filePath(name), errno);
   // From here on failures also remove what was created.
   auto undo = [&](const char* what) {
     const int err = errno;
@@ -144,7 +179,7 @@ PoseShmWriter::PoseShmWriter(const PoseShmOptions& options) : options_(options) 
   // Reserve every page now: on a full /dev/shm the first touch would raise SIGBUS instead.
   if (const int err = posix_fallocate(fd_, 0, static_cast<off_t>(size_)); err != 0) {
     close();
-    throw std::runtime_error("pose shm " + name + ": /dev/shm: no room for " +
+    throw std::runtime_error("pose shm " + name + ": " + directoryOf(name) + ": no room for " +
                              std::to_string(size_) +
                              " bytes (posix_fallocate: " + std::strerror(err) + ")");
   }
@@ -223,7 +258,7 @@ void PoseShmWriter::close() noexcept {
   header_ = nullptr;
   if (fd_ >= 0) {
     // Unlink while we hold the lock: once it is free a new writer may already own the name.
-    shm_unlink(options_.name.c_str());  // only a segment we created: fd_ >= 0
+    unlinkFile(options_.name);  // only a segment we created: fd_ >= 0
     ::close(fd_);
     fd_ = -1;
   }

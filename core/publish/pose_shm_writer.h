@@ -2,13 +2,17 @@
 // The daemon's side of the pose shared memory (layout and reader: core/publish/pose_shm.h,
 // protocol and restart semantics: docs/shared-memory.md).
 //
+// Where: options.name is a path ("/run/trocar/poses", the default: a file in a directory that
+// must exist and that only this daemon's user should be able to write, the unit's
+// RuntimeDirectory=) or a POSIX shm name ("/trocar-poses", /dev/shm/trocar-poses).
+//
 // Lifetime: the constructor creates a fresh segment and takes flock(LOCK_EX) on it for its whole
 // life (the kernel drops it when the process dies: that, not writer_pid, is how readers and the
 // next writer tell a running writer from a dead one). A segment already under the name is
 // replaced if it is ours and unlocked (a crashed daemon's), refused if locked ("already
 // published by a running trocard (pid N)"), and, if another user's (an impostor), removed when
 // we may (root) or refused at once naming its owner. It then sets the mode and group, reserves
-// the space with posix_fallocate (a full /dev/shm is an error here, not a SIGBUS later), maps
+// the space with posix_fallocate (a full tmpfs is an error here, not a SIGBUS later), maps
 // and marks it ready. publish() is real-time safe: no allocation, lock, system call or
 // exception (the clock is read through the vDSO). close() (or the destructor) marks the segment
 // writer_alive = 0 and unlinks the name, so new readers get ENOENT until the daemon is back and

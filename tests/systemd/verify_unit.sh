@@ -46,6 +46,13 @@ grep -q '^DynamicUser=' "$unit" && fail "DynamicUser= implies RemoveIPC= (pose s
 need 'IPAddressDeny=any'
 need 'IPAddressAllow=localhost'
 need 'MemoryDenyWriteExecute=yes'
+# The pose segment's directory, which no other user can write (the shipped configuration
+# publishes there: docs/shared-memory.md).
+need 'RuntimeDirectory=trocar'
+need 'RuntimeDirectoryMode=0755'
+shipped=$(dirname "$unit")/../config/trocard.yaml
+grep -Eq '^    name: /run/trocar/poses( |$)' "$shipped" ||
+  fail "$shipped does not publish in the unit's RuntimeDirectory (/run/trocar/poses)"
 # The MetaMotion boards' additions stay.
 need 'Wants=bluetooth.service'
 need 'SupplementaryGroups=video dialout'

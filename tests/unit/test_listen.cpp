@@ -449,7 +449,7 @@ TEST(PoseListener, BadArgumentsAreOneLineInputErrors) {
       [&] { make(Source::kIgtl, "127.0.0.1:" + std::to_string(deadPort(SOCK_STREAM))); });
   EXPECT_NE(refused.find("Connection refused"), std::string::npos) << refused;
   EXPECT_EQ(refused.find('\n'), std::string::npos);
-  EXPECT_NE(inputError([&] { make(Source::kShm, "/a/b"); }).find("no further '/'"),
+  EXPECT_NE(inputError([&] { make(Source::kShm, "/a/../b"); }).find("absolute path"),
             std::string::npos);
 }
 

@@ -365,15 +365,20 @@ TEST(PoseShm, GroupGivesItsMembersAccess) {
 
 TEST(PoseShm, CreationErrorsNameTheSegmentAndTheCause) {
   PoseShmOptions o;
-  o.name = "/trocar-test/has-a-slash";  // shm_open: EINVAL
+  char dir[] = "/tmp/trocar-test-creation-XXXXXX";
+  ASSERT_NE(mkdtemp(dir), nullptr);
+  o.name = std::string(dir) + "/poses";
+  ASSERT_EQ(mkdir(o.name.c_str(), 0700), 0);  // a directory in the way: cannot be replaced
   try {
     PoseShmWriter w(o);
     FAIL() << "created " << o.name;
   } catch (const std::runtime_error& e) {
     const std::string what = e.what();
     EXPECT_NE(what.find(o.name), std::string::npos) << what;
-    EXPECT_NE(what.find(std::strerror(EINVAL)), std::string::npos) << what;
+    EXPECT_NE(what.find(std::strerror(EISDIR)), std::string::npos) << what;
   }
+  rmdir(o.name.c_str());
+  rmdir(dir);
   o.name = uniqueName("group");
   o.group = "no-such-group-trocar";
   EXPECT_THROW(PoseShmWriter{o}, std::runtime_error);
@@ -484,7 +489,7 @@ struct Impostor {
     if (pid == 0) {
       close(ready[0]);
       if (setgid(kNobody) != 0 || setuid(kNobody) != 0) _exit(100);
-      const int fd = shm_open(name.c_str(), O_RDWR | O_CREAT | O_EXCL, 0644);
+      const int fd = trocar_pose_shm_open_file(name.c_str(), O_RDWR | O_CREAT | O_EXCL, 0644);
       const size_t size = 128 + 4 * 128;
       if (fd < 0 || ftruncate(fd, static_cast<off_t>(size)) != 0) _exit(101);
       void* p = mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
@@ -752,6 +757,98 @@ TEST(PoseShmTrust, InvalidPosesAreRefused) {
   trocar_pose p;
   EXPECT_EQ(trocar_pose_read_seq(&r, good, &p), TROCAR_POSE_READ_OK);
   trocar_pose_reader_close(&r);
+}
+
+std::string tempDir() {
+  std::string t = testing::TempDir();
+  while (t.size() > 1 && t.back() == '/') t.pop_back();
+  return t;
+}
+
+// A directory the writer owns (the unit's RuntimeDirectory=, here a temporary one).
+std::string writerDirectory(uid_t owner) {
+  std::string dir = tempDir() + "/trocar-rundir-XXXXXX";
+  if (!mkdtemp(dir.data())) return "";
+  if (chmod(dir.c_str(), 0755) != 0 || chown(dir.c_str(), owner, owner) != 0) return "";
+  return dir;
+}
+
+TEST(PoseShmPath, NamesAreValidatedOnce) {
+  for (const char* good : {"/trocar-poses", "/run/trocar/poses", "/a/b", "/x.y"})
+    EXPECT_TRUE(trocar_pose_shm_name_valid(good)) << good;
+  for (const char* bad : {"", "/", "trocar-poses", "//x", "/run/trocar/", "/run//poses", "/./x",
+                          "/run/../etc/passwd", "/.."})
+    EXPECT_FALSE(trocar_pose_shm_name_valid(bad)) << bad;
+  EXPECT_FALSE(trocar_pose_shm_name_valid(("/" + std::string(255, 'x')).c_str()));
+  EXPECT_TRUE(trocar_pose_shm_is_path("/run/trocar/poses"));
+  EXPECT_FALSE(trocar_pose_shm_is_path("/trocar-poses"));
+  PoseShmOptions o;
+  o.name = "/run/../poses";
+  EXPECT_THROW(PoseShmWriter w(o), std::runtime_error);
+}
+
+// The default name is a file in a directory, not POSIX shm: writer, reader and restart.
+TEST(PoseShmPath, WriterAndReaderMeetAtAPathName) {
+  const std::string dir = writerDirectory(geteuid());
+  ASSERT_FALSE(dir.empty());
+  PoseShmOptions o;
+  o.name = dir + "/poses";
+  trocar_pose_reader r;
+  {
+    PoseShmWriter w(o);
+    const uint64_t seq = w.publish(poseFor(1));
+    ASSERT_EQ(trocar_pose_reader_open_owned(&r, o.name.c_str(), geteuid()), TROCAR_SHM_OK);
+    trocar_pose p;
+    ASSERT_EQ(trocar_pose_read_seq(&r, seq, &p), TROCAR_POSE_READ_OK);
+    EXPECT_TRUE(consistent(p));
+    EXPECT_FALSE(trocar_pose_reader_stale(&r));
+  }
+  EXPECT_TRUE(trocar_pose_reader_stale(&r));  // stopped: the file is gone
+  trocar_pose_reader_close(&r);
+  EXPECT_NE(access(o.name.c_str(), F_OK), 0);
+  EXPECT_EQ(trocar_pose_reader_open_owned(&r, o.name.c_str(), geteuid()), -ENOENT);
+  rmdir(dir.c_str());
+}
+
+TEST(PoseShmPath, MissingDirectorySaysWhatMakesIt) {
+  PoseShmOptions o;
+  o.name = tempDir() + "/no-such-trocar-rundir/poses";
+  try {
+    PoseShmWriter w(o);
+    ADD_FAILURE() << "created a segment in a missing directory";
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("no directory"), std::string::npos) << what;
+    EXPECT_NE(what.find("RuntimeDirectory"), std::string::npos) << what;
+  }
+}
+
+// The fix for the impostor who takes the name first: in a directory only the writer's user
+// can write, an unprivileged user cannot create the name, and the writer starts.
+TEST(PoseShmPath, ImpostorCannotTakeANameInTheWritersDirectory) {
+  if (geteuid() != 0) GTEST_SKIP() << "needs root to be two other users in children";
+  const uid_t trocard = kNobody - 1;
+  const std::string dir = writerDirectory(trocard);
+  ASSERT_FALSE(dir.empty());
+  PoseShmOptions o;
+  o.name = dir + "/poses";
+  Impostor impostor(o.name);
+  EXPECT_LE(impostor.pid, 0) << "an unprivileged user created " << o.name;
+  const int rc = inChild([&] {
+    if (setgid(trocard) != 0 || setuid(trocard) != 0) return 100;
+    try {
+      PoseShmWriter w(o);
+      trocar_pose_reader r;
+      if (trocar_pose_reader_open_owned(&r, o.name.c_str(), trocard) != TROCAR_SHM_OK) return 2;
+      trocar_pose_reader_close(&r);
+      return 0;
+    } catch (const std::runtime_error&) {
+      return 1;
+    }
+  });
+  EXPECT_EQ(rc, 0) << "the writer did not start in its own directory";
+  unlink(o.name.c_str());
+  rmdir(dir.c_str());
 }
 
 }  // namespace
