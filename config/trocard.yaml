@@ -96,7 +96,9 @@ publish:
   device_name: CameraToTrocar      # OpenIGTLink device name of T_w_c (at most 20 bytes)
   shm:                             # shared-memory pose ring (docs/shared-memory.md)
     enabled: true
-    name: /trocar-poses            # POSIX shm name, /dev/shm/trocar-poses; unlinked on clean stop
+    name: /run/trocar/poses        # a file in the unit's RuntimeDirectory=, which only trocard can
+                                   # write; or a POSIX shm name (/trocar-poses: /dev/shm/trocar-poses,
+                                   # which any local user can take first). Unlinked on clean stop
     slots: 256                     # poses kept for readers to catch up, power of two (2..65536)
     mode: "0640"                   # octal, quoted; owner rw, group/others at most r (readers map it read-only)
     group: ""                      # group owning the segment (name or number 0..4294967294); "": trocard's group
@@ -115,6 +117,8 @@ publish:
     allowlist: [127.0.0.0/8]       # IPv4 addresses or CIDR blocks admitted; []: nobody; reloadable
     max_clients: 4                 # 1..64; more are refused at accept
     client_buffer_kb: 64           # per-client send buffer (1..65536); a client that fills it is dropped
+    idle_timeout_s: 10             # 0..3600; a client whose backlog does not clear, or that has sent and
+                                   # read nothing, for this long is dropped (docs/openigtlink.md); 0: never
 
 threads:
   odometry_priority: 50            # SCHED_FIFO priority of the odometry thread, 1..99; 0: normal scheduling

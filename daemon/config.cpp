@@ -24,6 +24,7 @@
 
 #include "core/io/calibration.h"
 #include "core/odometry/odometry_options_yaml.h"
+#include "core/publish/pose_shm.h"
 #include "core/sim/scenario.h"
 #include "core/util/error.h"
 
@@ -672,10 +673,9 @@ void readShm(const Field& section, ShmPublishConfig* s) {
       s->enabled = f.asBool();
     } else if (k == "name") {
       s->name = f.asString();
-      if (s->name.size() < 2 || s->name.size() > 255 || s->name[0] != '/' ||
-          s->name.find('/', 1) != std::string::npos)
-        f.fail("expected a POSIX shm name: '/' then up to 254 characters without '/', got " +
-               q(s->name));
+      if (!trocar_pose_shm_name_valid(s->name.c_str()))
+        f.fail("expected a POSIX shm name ('/' then up to 254 characters without '/') or an "
+               "absolute path (" TROCAR_POSE_SHM_DEFAULT_NAME "), got " + q(s->name));
     } else if (k == "slots") {
       s->slots = static_cast<uint32_t>(f.asPowerOfTwo(2, 65536));
     } else if (k == "mode") {
@@ -750,6 +750,8 @@ void readIgtl(const Field& section, IgtlPublishConfig* g) {
       g->max_clients = static_cast<int>(f.asInt(1, 64));
     } else if (k == "client_buffer_kb") {
       g->client_buffer_kb = static_cast<uint32_t>(f.asInt(1, 65536));
+    } else if (k == "idle_timeout_s") {
+      g->idle_timeout_s = static_cast<int>(f.asInt(0, 3600));
     } else {
       return false;
     }
@@ -1036,6 +1038,7 @@ std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfi
   // publish.igtl.allowlist: reloadable.
   differs("publish.igtl.max_clients", p.igtl.max_clients != q.igtl.max_clients);
   differs("publish.igtl.client_buffer_kb", p.igtl.client_buffer_kb != q.igtl.client_buffer_kb);
+  differs("publish.igtl.idle_timeout_s", p.igtl.idle_timeout_s != q.igtl.idle_timeout_s);
   const ThreadConfig &t = a.threads, &u = b.threads;
   differs("threads.odometry_priority", t.odometry_priority != u.odometry_priority);
   differs("threads.odometry_cpu", t.odometry_cpu != u.odometry_cpu);

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/odometry/odometry.h"
+#include "core/publish/pose_shm.h"
 #include "drivers/metamotion/metawear_codec.h"
 #include "drivers/v4l2/stereo_capture.h"
 
@@ -91,7 +92,7 @@ struct SourceConfig {
 
 struct ShmPublishConfig {
   bool enabled = true;
-  std::string name = "/trocar-poses";
+  std::string name = TROCAR_POSE_SHM_DEFAULT_NAME;  ///< in the unit's RuntimeDirectory=
   uint32_t slots = 256;  ///< power of two
   uint32_t mode = 0640;  ///< octal in YAML ("0640")
   std::string group;     ///< a name or a gid 0..4294967294; empty: the daemon's group
@@ -113,6 +114,7 @@ struct IgtlPublishConfig {
   std::vector<std::string> allowlist = {"127.0.0.0/8"};  ///< IPv4 addresses or CIDR blocks
   int max_clients = 4;                                   ///< 1..64
   uint32_t client_buffer_kb = 64;                        ///< per client; full: client dropped
+  int idle_timeout_s = 10;  ///< 0..3600; a client stalled or silent this long is dropped; 0: never
 };
 
 struct PublishConfig {

@@ -65,7 +65,7 @@ Daemon::Daemon(const DaemonConfig& c) : config_(c) {
     // The kernel's send buffer as large as ours (it doubles it), not autotuned up to MBs:
     // what a client can be behind by stays ~3x client_buffer_kb (docs/openigtlink.md).
     io.socket_send_buffer_bytes = static_cast<int>(io.client_buffer_bytes);
-    // io.idle_timeout_ms: the server's default (10 s) until the configuration has a key for it.
+    io.idle_timeout_ms = p.igtl.idle_timeout_s * 1000;
     igtl_ = std::make_unique<IgtlServer>(io);
   }
   udp_live_ = udp_.get();

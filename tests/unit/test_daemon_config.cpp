@@ -160,6 +160,7 @@ publish:
     allowlist: [10.0.0.0/8]
     max_clients: 2
     client_buffer_kb: 128
+    idle_timeout_s: 30
 threads:
   odometry_priority: 0
   odometry_cpu: 1
@@ -319,6 +320,10 @@ TEST(DaemonConfig, OutOfRangeValuesNameTheirLine) {
   expectError("rings:\n  frames: 1\n", 2, "rings.frames", "out of range");
   expectError("publish:\n  shm:\n    slots: 3\n", 3, "publish.shm.slots", "power of two");
   expectError("publish:\n  igtl:\n    max_clients: 0\n", 3, "publish.igtl.max_clients", "1..64");
+  expectError("publish:\n  igtl:\n    idle_timeout_s: 3601\n", 3, "publish.igtl.idle_timeout_s",
+              "0..3600");
+  expectError("publish:\n  igtl:\n    idle_timeout_s: -1\n", 3, "publish.igtl.idle_timeout_s",
+              "0..3600");
   expectError("publish:\n  udp:\n    multicast_ttl: 256\n", 3, "publish.udp.multicast_ttl",
               "0..255");
   expectError("source:\n  simulator:\n    clip_seconds: 0\n", 3, "source.simulator.clip_seconds",
@@ -339,6 +344,11 @@ TEST(DaemonConfig, BadFormatsNameTheirLine) {
   expectError("publish:\n  shm:\n    mode: \"0666\"\n", 3, "publish.shm.mode", "write access");
   expectError("publish:\n  shm:\n    mode: \"0440\"\n", 3, "publish.shm.mode", "owner");
   expectError("publish:\n  shm:\n    name: trocar-poses\n", 3, "publish.shm.name", "POSIX shm");
+  expectError("publish:\n  shm:\n    name: /run/../etc/poses\n", 3, "publish.shm.name",
+              "absolute path");
+  EXPECT_EQ(loadDaemonConfig(writeConfig("publish:\n  shm:\n    name: /run/trocar/x\n"))
+                .publish.shm.name,
+            "/run/trocar/x");
   expectError("rings:\n  frames_overflow: drop-middle\n", 2, "rings.frames_overflow",
               "drop-oldest or drop-newest");
   expectError("\nvariant: V5\n", 2, "variant", "V1, V2, V3 or V4");
