@@ -15,7 +15,7 @@ add_library(trocar_core STATIC ${TROCAR_CORE_SOURCES})
 target_include_directories(trocar_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(trocar_core
   PUBLIC Eigen3::Eigen
-  PRIVATE trocar_warnings ${OpenCV_LIBS} yaml-cpp spdlog::spdlog)
+  PRIVATE trocar_warnings ${OpenCV_LIBS} yaml-cpp spdlog::spdlog Ceres::ceres)
 target_include_directories(trocar_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 
 # Built-in scenarios: config/scenarios/*.yaml compiled into the library, so `trocar simulate
