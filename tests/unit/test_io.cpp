@@ -1,17 +1,21 @@
 // The streaming reader refuses bad input with the file and line, and the CLI exits 2 leaving
 // nothing that looks complete.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <utility>
+#include <vector>
 
 #include "core/io/calibration.h"
 #include "core/io/csv.h"
 #include "core/io/euroc.h"
 #include "core/sim/export.h"
 #include "core/util/error.h"
+#include "tests/unit/run_command.h"
 
 namespace fs = std::filesystem;
 using namespace trocar;
@@ -359,5 +363,40 @@ TEST(Cli, AFailedReplayLeavesNoPartialFiles) {
   // An output that is a directory is refused before the run.
   EXPECT_EQ(run("replay " + out + " --quiet --out " + out + "/mav0"), 2);
   EXPECT_FALSE(fs::exists(out + "/mav0.partial"));
+  fs::remove_all(out);
+}
+
+// --config (odometry options) is read as strictly as trocard's file: a FIFO (YAML::LoadFile
+// blocked on it for ever), a directory and a second YAML document (silently dropped) are
+// refused before anything runs, with one line naming the file; exit 2 as other bad input.
+TEST(Cli, ReplayAndStudyRefuseAConfigThatIsNotOneDocumentInARegularFile) {
+  const std::string out = tempPath("badconfig");
+  simulateSmall(out);
+  const std::string fifo = out + "/fifo.yaml", dir = out + "/dir.yaml", two = out + "/two.yaml";
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  fs::create_directories(dir);
+  write(two, "lk.window: 21\n---\nlk.window: 9\n");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {fifo, fifo + ": not a regular file"},
+      {dir, dir + ": is a directory"},
+      {two, two + ":3: a second YAML document"}};
+  for (const auto& [path, message] : cases) {
+    for (const std::string& args :
+         {"replay " + out + " --quiet --out " + out + "/t.tum --config " + path,
+          "study variants --seconds 0.3 --resolution 96x64 --quiet --out " + out +
+              "/study --config " + path}) {
+      // The timeout stands in for the hang on the FIFO.
+      const CommandResult r =
+          runCommand("timeout -s KILL 30 " + std::string(TROCAR_BIN_DIR) + "/trocar " + args);
+      EXPECT_EQ(r.code, 2) << args << ": " << r.out;
+      EXPECT_NE(r.out.find(message), std::string::npos) << args << ": " << r.out;
+      EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
+    }
+  }
+  EXPECT_FALSE(fs::exists(out + "/t.tum"));
+  EXPECT_FALSE(fs::exists(out + "/study"));
+  // The same options in one document of a regular file are taken.
+  write(two, "lk.window: 21\n");
+  EXPECT_EQ(run("replay " + out + " --quiet --out " + out + "/t.tum --config " + two), 0);
   fs::remove_all(out);
 }

@@ -1,30 +1,22 @@
 // trocar replay: runs the odometry as fast as it can over a recorded or simulated sequence.
 #include "core/odometry/replay.h"
 
-#include <yaml-cpp/yaml.h>
-
 #include <cstdio>
 #include <string>
 
 #include "core/odometry/odometry.h"
 #include "core/odometry/odometry_options_yaml.h"
 #include "core/util/error.h"
+#include "core/util/yaml_file.h"
 #include "tools/trocar/args.h"
 #include "tools/trocar/commands.h"
 
 namespace trocar::cli {
 
-/// Odometry options from a YAML file of flat keys (core/odometry/odometry_options_yaml.h).
+/// Odometry options from a YAML file of flat keys (core/odometry/odometry_options_yaml.h),
+/// read as strictly as trocard's configuration.
 void loadOdometryOptions(const std::string& path, OdometryOptions* o) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw InputError(path + ": cannot open");
-  } catch (const YAML::ParserException& e) {
-    throw InputError(where(path, e.mark.line + 1) + ": " + e.msg);
-  }
-  applyOdometryOptions(root, path, "", o);
+  applyOdometryOptions(loadYamlDocument(path, "file of odometry options"), path, "", o);
 }
 
 int replay(int argc, char** argv) {
