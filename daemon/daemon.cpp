@@ -2,7 +2,10 @@
 
 #include <spdlog/spdlog.h>
 
+#include <cerrno>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <fstream>
 
 #include "core/io/euroc.h"
@@ -414,8 +417,14 @@ DaemonAccuracy Daemon::accuracy() const {
 
 bool Daemon::writeTrajectory(const std::string& path) const {
   const size_t n = pose_count_.load(std::memory_order_acquire);
-  std::ofstream out(path + ".partial");
-  if (!out) throw InputError(path + ": cannot write");
+  const std::string partial = path + ".partial";
+  // Every failure removes the .partial: nothing that looks like a trajectory is left.
+  const auto fail = [&](const std::string& why) {
+    std::remove(partial.c_str());
+    throw InputError(path + ": " + why);
+  };
+  std::ofstream out(partial);
+  if (!out) fail(std::string("cannot write ") + partial + " (" + std::strerror(errno) + ")");
   out << "# trocard: T_w_c0, t[s] tx ty tz qx qy qz qw\n";
   size_t written = 0;
   for (size_t i = 0; i < n; ++i) {
@@ -424,8 +433,9 @@ bool Daemon::writeTrajectory(const std::string& path) const {
     ++written;
   }
   out.close();
-  if (!out) throw InputError(path + ": write failed");
-  std::rename((path + ".partial").c_str(), path.c_str());
+  if (!out) fail("write failed");
+  if (std::rename(partial.c_str(), path.c_str()) != 0)
+    fail("cannot move " + partial + " into place (" + std::strerror(errno) + ")");
   return written > 0;
 }
 

@@ -84,7 +84,9 @@ class Daemon {
   /// The summary's OpenIGTLink line ("  igtl clients   accepted ..."), empty when disabled.
   std::string igtlSummary() const;
   DaemonAccuracy accuracy() const;
-  /// Writes the published poses (TUM) to path; false if there are none.
+  /// Writes the published poses (TUM) to path, as path.partial renamed into place; false if
+  /// there are none. Throws InputError naming path and why (a failed write or rename),
+  /// leaving no .partial behind.
   bool writeTrajectory(const std::string& path) const;
   /// SIGHUP: applies what may change at run time (log level, UDP destinations, the
   /// OpenIGTLink allowlist, the wall-clock offset of OpenIGTLink stamps) and returns the keys

@@ -72,13 +72,15 @@ std::shared_ptr<EmulatedBoard> emulatedBoard(const LiveSourceConfig& c, int i,
   return std::make_shared<EmulatedBoard>(std::move(board), "emulator:" + spec.name);
 }
 
-LinkFactory linkFactory(const LiveImuConfig& b, std::shared_ptr<EmulatedBoard> emulated) {
+LinkFactory linkFactory(const LiveImuConfig& b, std::shared_ptr<EmulatedBoard> emulated,
+                        const std::atomic<bool>* stopping) {
   switch (b.transport) {
     case LiveImuConfig::Transport::kBle: {
       BleLinkOptions o;
       o.address = b.address;
       o.adapter = b.adapter;
       o.scan_timeout_ms = b.scan_timeout_ms;
+      o.cancel = stopping;
       return [o] { return connectBle(o); };
     }
     case LiveImuConfig::Transport::kUsb: {
@@ -105,7 +107,7 @@ LiveImus::LiveImus(const LiveSourceConfig& c, std::shared_ptr<const SimSensorCli
     bc.name = b.name;
     bc.imu = static_cast<int>(i);
     bc.stream = b.stream;
-    boards_.push_back(std::make_unique<MetaMotionBoard>(bc, linkFactory(b, e)));
+    boards_.push_back(std::make_unique<MetaMotionBoard>(bc, linkFactory(b, e, &stopping_)));
     emulated_.push_back(std::move(e));
     usb_.push_back(b.transport == LiveImuConfig::Transport::kUsb);
     sinks_.push_back(std::make_unique<BoardRingSink>());
@@ -115,6 +117,7 @@ LiveImus::LiveImus(const LiveSourceConfig& c, std::shared_ptr<const SimSensorCli
 LiveImus::~LiveImus() { stop(); }
 
 void LiveImus::start(SensorRing* const* rings, Doorbell* doorbell, SourceCounters* counters) {
+  stopping_ = false;
   std::vector<MetaMotionBoard*> usb;
   for (size_t i = 0; i < boards_.size(); ++i) {
     sinks_[i]->ring = rings[i];
@@ -134,6 +137,7 @@ void LiveImus::start(SensorRing* const* rings, Doorbell* doorbell, SourceCounter
 }
 
 void LiveImus::stop() {
+  stopping_ = true;
   hotplug_.reset();
   for (auto& b : boards_) b->stop();
 }

@@ -5,6 +5,7 @@
 // "emulator" boards are in-process look-alikes living in the emulated camera's world (the
 // simulator's samples of the same clip, on the same rig clock). A board that drops out is
 // reconnected by its thread; health() names it and how long it has been missing.
+#include <atomic>
 #include <memory>
 #include <string>
 #include <vector>
@@ -46,6 +47,9 @@ class LiveImus {
   std::vector<bool> usb_;
   std::vector<std::unique_ptr<BoardRingSink>> sinks_;
   std::unique_ptr<UsbHotplugWatcher> hotplug_;  ///< with USB boards: wakes them on arrival
+  /// Set by stop() before the boards' threads are joined: a BLE scan or connection under way
+  /// gives up (a missing board is scanned for up to scan_timeout_ms, 10 s by default).
+  std::atomic<bool> stopping_{false};
 };
 
 }  // namespace trocar

@@ -35,7 +35,7 @@ std::unique_ptr<V4l2Emulator> buildEmulator(const LiveSourceConfig& c,
     if (emulatedBoards(c)) *world = std::make_shared<SimSensorClip>(clip);
     feed = simulatorFeed(std::move(clip), w.scenario);
   } else {
-    feed = sequenceFeed(c.emulator.sequence);
+    feed = sequenceFeed(c.emulator.sequence, &startupStopRequested());
     if (emulatedBoards(c)) *world = SimSensorClip::fromSequence(c.emulator.sequence);
   }
   auto emu = std::make_unique<V4l2Emulator>(feed);
@@ -77,6 +77,7 @@ LiveSource::LiveSource(const LiveSourceConfig& c, const SimulatorSourceConfig& w
   std::shared_ptr<const SimSensorClip> sensors;
   if (c.emulated()) {
     emulator_ = buildEmulator(c, world, &sensors);
+    emulator_->setCancel(&stop_);  // stop() does not wait for an open's MJPEG encoding
     calib_ = emulator_->feed().calibration();
     // The emulated boards deliver the world's samples at their true time (plus the link's
     // latency, which the de-jittered stamps keep as their least value: about zero).
@@ -185,7 +186,7 @@ bool LiveSource::tryOpen(int64_t now) {
   try {
     capture_->open();
   } catch (const V4l2Error& e) {
-    fault(e.fault(), e.what(), now);
+    if (!stop_) fault(e.fault(), e.what(), now);  // (an open abandoned by stop() is no fault)
     return false;
   }
   camera_.opens.fetch_add(1, std::memory_order_relaxed);

@@ -21,7 +21,6 @@
 
 #include "core/odometry/odometry.h"
 #include "core/rt/clock.h"
-#include "core/sim/clip.h"
 #include "core/util/error.h"
 #include "daemon/config.h"
 #include "daemon/daemon.h"
@@ -121,21 +120,13 @@ std::string unwritableTrajectory(const std::string& path) {
   return {};
 }
 
-// The trajectory at exit; false, with nothing left behind, if it could not be written.
+// The trajectory at exit; false if it could not be written (Daemon::writeTrajectory leaves
+// nothing behind then).
 bool writeTrajectoryFile(const Daemon& daemon, const std::string& path) {
-  const std::string partial = path + ".partial";
-  std::error_code ec;
   try {
     daemon.writeTrajectory(path);
   } catch (const std::exception& e) {
     spdlog::error("{}; no trajectory written", e.what());
-    std::filesystem::remove(partial, ec);
-    return false;
-  }
-  // Daemon::writeTrajectory does not check its rename: a .partial still there is one that failed.
-  if (std::filesystem::exists(partial, ec)) {
-    spdlog::error("{}: cannot move {} into place; no trajectory written", path, partial);
-    std::filesystem::remove(partial, ec);
     return false;
   }
   spdlog::info("trajectory written to {}", path);
@@ -143,9 +134,10 @@ bool writeTrajectoryFile(const Daemon& daemon, const std::string& path) {
 }
 
 // SIGTERM/SIGINT while trocard starts. The main thread is busy then (the simulator renders
-// its clip, up to a minute at 1080p under load), so this thread takes them and asks the render
-// to stop at its next frame (startupStopRequested). The signals stay blocked in every thread,
-// as runUntilStopped expects; SIGHUP stays pending for it.
+// its clip, up to a minute at 1080p under load; the emulated cameras load their sequence; a
+// replay reads its ground truth), so this thread takes them and asks that step to stop at its
+// next frame or row (startupStopRequested; Cancelled). The signals stay blocked in every
+// thread, as runUntilStopped expects; SIGHUP stays pending for it.
 class StartupStopWatcher {
  public:
   StartupStopWatcher() : thread_([this] { watch(); }) {}
@@ -348,9 +340,8 @@ int startDaemon(const DaemonConfig& config, std::unique_ptr<Daemon>* daemon, boo
       if (!lockAllMemory(&why)) spdlog::warn("{}; pages may fault on the real-time path", why);
     }
     (*daemon)->start();
-  } catch (const ClipCancelled&) {
-    spdlog::info("{} during start-up: stopping (the clip's render abandoned)",
-                 signalName(watcher.finish()));
+  } catch (const Cancelled& e) {  // a render or a load, abandoned at its next frame
+    spdlog::info("{} during start-up: stopping ({})", signalName(watcher.finish()), e.what());
     return 0;
   } catch (const InputError& e) {
     spdlog::error("{}", e.what());

@@ -7,14 +7,20 @@
 #include "core/rt/clock.h"
 #include "core/util/error.h"
 #include "daemon/realtime.h"
+#include "daemon/simulator_source.h"
 
 namespace trocar {
 
 ReplaySource::ReplaySource(const ReplaySourceConfig& c) : config_(c) {
   if (c.path.empty()) throw InputError("source.replay.path: no sequence given");
   reader_ = std::make_unique<EurocReader>(c.path);
+  // Read whole (an hour at 200 Hz: ~2 s, 220 MB): a stop request is served at every row.
   GroundTruthSample g;
-  while (reader_->nextGroundTruth(&g)) truth_.push_back(g);
+  while (reader_->nextGroundTruth(&g)) {
+    if (cancelRequested(&startupStopRequested()))
+      throw Cancelled("reading the ground truth of " + c.path + " abandoned");
+    truth_.push_back(g);
+  }
   EurocReader probe(c.path);
   SequenceEvent e;
   if (!probe.next(&e)) throw InputError(c.path + ": the sequence holds no samples");

@@ -18,7 +18,8 @@ namespace trocar {
 
 class ReplaySource : public Source {
  public:
-  /// Opens the sequence (InputError naming the file if it cannot be read).
+  /// Opens the sequence (InputError naming the file if it cannot be read; Cancelled when
+  /// startupStopRequested() is set while its ground truth is read).
   explicit ReplaySource(const ReplaySourceConfig& config);
   ~ReplaySource() override;
 

@@ -19,9 +19,10 @@ namespace trocar {
 class Simulator;
 
 /// Set by trocard when it is asked to stop while it starts: a clip being rendered for a source
-/// (this one's, or the V4L2 emulator's in LiveSource) is abandoned at its next frame
-/// (ClipCancelled, core/sim/clip.h). Process-wide because the sources are built inside
-/// Daemon's constructor, which takes only the configuration.
+/// (this one's, or the V4L2 emulator's in LiveSource), a sequence being loaded into the
+/// emulator and a replay's ground truth being read are abandoned at their next frame or row
+/// (Cancelled, core/util/error.h). Process-wide because the sources are built inside Daemon's
+/// constructor, which takes only the configuration.
 std::atomic<bool>& startupStopRequested();
 
 class SimulatorSource : public Source {

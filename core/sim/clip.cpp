@@ -17,8 +17,7 @@ SimClip& SimClip::operator=(SimClip&&) noexcept = default;
 
 namespace {
 void throwIfCancelled(const ClipSpec& c) {
-  if (c.cancel && c.cancel->load(std::memory_order_relaxed))
-    throw ClipCancelled("simulator: clip render cancelled");
+  if (cancelRequested(c.cancel)) throw ClipCancelled();
 }
 }  // namespace
 

@@ -11,6 +11,7 @@
 
 #include "core/io/calibration.h"
 #include "core/types/messages.h"
+#include "core/util/error.h"
 
 namespace trocar {
 
@@ -27,9 +28,9 @@ struct ClipSpec {
 };
 
 /// Thrown by renderClip when its spec's `cancel` was set.
-class ClipCancelled : public std::runtime_error {
+class ClipCancelled : public Cancelled {
  public:
-  using std::runtime_error::runtime_error;
+  ClipCancelled() : Cancelled("the clip's render abandoned") {}
 };
 
 struct SimClip {

@@ -1,6 +1,8 @@
 #pragma once
-// Errors of bad input (files, keys, command lines). Thrown only by offline code
-// (configuration, I/O, tools); the real-time path never throws.
+// Errors of bad input (files, keys, command lines), and start-up steps abandoned for a stop.
+// Thrown only by offline code (configuration, I/O, tools, start-up); the real-time path never
+// throws.
+#include <atomic>
 #include <cstdio>
 #include <stdexcept>
 #include <string>
@@ -12,6 +14,18 @@ class InputError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+/// A long start-up step (a clip's render, a sequence's load) abandoned because a stop was
+/// requested meanwhile: not a failure (trocard exits 0). what(): "<the step> abandoned".
+class Cancelled : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// A step's cancel flag is set (null: it has none). One relaxed load: cheap for every frame.
+inline bool cancelRequested(const std::atomic<bool>* flag) {
+  return flag && flag->load(std::memory_order_relaxed);
+}
 
 /// "file:line: key: message" with the parts that are known.
 inline std::string where(const std::string& file, int line, const std::string& key = {}) {

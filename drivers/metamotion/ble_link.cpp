@@ -19,6 +19,7 @@
 #include <functional>
 #include <map>
 #include <mutex>
+#include <optional>
 
 namespace trocar {
 namespace {
@@ -143,8 +144,10 @@ class BluezClient {
     std::lock_guard lock(m_);
     return objects_;
   }
-  /// Waits until pred holds for the objects (re-checked at each change), up to timeout_ms.
-  bool waitFor(const std::function<bool(const Objects&)>& pred, int timeout_ms);
+  /// Waits until pred holds for the objects (re-checked at each change), up to timeout_ms or
+  /// until *cancel is set (looked at every 50 ms: nobody notifies it).
+  bool waitFor(const std::function<bool(const Objects&)>& pred, int timeout_ms,
+               const std::atomic<bool>* cancel = nullptr);
   sdbus::IProxy& proxy(const std::string& path);
   void setSink(BusSink* sink) {
     std::lock_guard lock(m_);
@@ -220,10 +223,18 @@ void BluezClient::loadObjects() {
   objects_ = std::move(objects);
 }
 
-bool BluezClient::waitFor(const std::function<bool(const Objects&)>& pred, int timeout_ms) {
+bool BluezClient::waitFor(const std::function<bool(const Objects&)>& pred, int timeout_ms,
+                          const std::atomic<bool>* cancel) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point deadline =
+      Clock::now() + std::chrono::milliseconds(std::max(timeout_ms, 0));
   std::unique_lock lock(m_);
-  return cv_.wait_for(lock, std::chrono::milliseconds(std::max(timeout_ms, 0)),
-                      [&] { return pred(objects_); });
+  while (!pred(objects_)) {
+    const Clock::time_point now = Clock::now();
+    if (now >= deadline || (cancel && cancel->load(std::memory_order_relaxed))) return false;
+    cv_.wait_until(lock, std::min(deadline, now + std::chrono::milliseconds(50)));
+  }
+  return true;
 }
 
 sdbus::IProxy& BluezClient::proxy(const std::string& path) {
@@ -391,8 +402,10 @@ std::string findDevice(BluezClient& bus, const std::string& adapter, const BleLi
         [&](const Objects& objects) {
           return !(found = matchDevice(objects, adapter, o.address)).empty();
         },
-        o.scan_timeout_ms);
+        o.scan_timeout_ms, o.cancel);
   }
+  if (found.empty() && o.cancel && o.cancel->load())
+    throw LinkError(LinkFault::kCancelled, "scan for " + o.address + " cancelled");
   if (found.empty()) {
     char secs[32];
     std::snprintf(secs, sizeof secs, "%.1f", o.scan_timeout_ms / 1000.0);
@@ -468,6 +481,8 @@ class BleLink final : public MetaWearLink, private BusSink {
   void onValue(const std::vector<uint8_t>& value, int64_t t_ns) override;
   void onDisconnected() override;
   void connectDevice();
+  void callConnect();
+  void connectFailed(const sdbus::Error& e) const;
   void readDeviceInfo(const GattPaths& g);
   void startNotifications(const GattPaths& g);
   bool popQueued(LinkPacket* p);
@@ -514,39 +529,80 @@ void BleLink::open() {
   startNotifications(g);
 }
 
+// What a failed Device1.Connect means (AlreadyConnected is no failure: returns).
+void BleLink::connectFailed(const sdbus::Error& e) const {
+  const std::string& n = e.getName();
+  if (isTimeout(n)) {
+    throw LinkError(LinkFault::kTimeout,
+                    "connecting to " + mac_ + " timed out after " +
+                        std::to_string(opt_.connect_timeout_ms) +
+                        " ms: is the board in range and awake (press its button)?");
+  }
+  if (n.rfind("org.bluez.Error.", 0) == 0 && n != "org.bluez.Error.AlreadyConnected") {
+    throw LinkError(LinkFault::kRefused, "BlueZ could not connect to " + mac_ + ": " +
+                                             oneLine(e.getMessage()) + " (" + n +
+                                             "); retry, or reset the board (press its button)");
+  }
+  if (n != "org.bluez.Error.AlreadyConnected") throw fromDbus(e, "connecting to " + mac_);
+}
+
+// Device1.Connect, asynchronously: a cancel (a stop) need not wait out connect_timeout_ms
+// while BlueZ tries, or sits on the call. The reply is shared with the bus thread's callback,
+// which may still run after a cancel.
+void BleLink::callConnect() {
+  struct Reply {
+    std::mutex m;
+    std::condition_variable cv;
+    bool done = false;
+    std::optional<sdbus::Error> error;
+  };
+  auto reply = std::make_shared<Reply>();
+  sdbus::PendingAsyncCall call;
+  try {
+    call = bus_->proxy(device_)
+               .callMethodAsync("Connect")
+               .onInterface(kDeviceIf)
+               .withTimeout(std::chrono::milliseconds(opt_.connect_timeout_ms))
+               .uponReplyInvoke([reply](const sdbus::Error* e) {
+                 std::lock_guard lock(reply->m);
+                 if (e) reply->error = *e;
+                 reply->done = true;
+                 reply->cv.notify_all();
+               });
+  } catch (const sdbus::Error& e) {  // not even sent
+    connectFailed(e);
+    return;
+  }
+  std::unique_lock lock(reply->m);
+  while (!reply->done) {
+    if (opt_.cancel && opt_.cancel->load()) {
+      lock.unlock();
+      call.cancel();
+      throw LinkError(LinkFault::kCancelled, "connecting to " + mac_ + " cancelled");
+    }
+    reply->cv.wait_for(lock, std::chrono::milliseconds(50));
+  }
+  if (reply->error) connectFailed(*reply->error);
+}
+
 void BleLink::connectDevice() {
   bus_->setSink(this);
-  try {
-    bus_->proxy(device_).callMethod("Connect").onInterface(kDeviceIf).withTimeout(
-        std::chrono::milliseconds(opt_.connect_timeout_ms));
-  } catch (const sdbus::Error& e) {
-    const std::string& n = e.getName();
-    if (isTimeout(n)) {
-      throw LinkError(LinkFault::kTimeout,
-                      "connecting to " + mac_ + " timed out after " +
-                          std::to_string(opt_.connect_timeout_ms) +
-                          " ms: is the board in range and awake (press its button)?");
-    }
-    if (n.rfind("org.bluez.Error.", 0) == 0 && n != "org.bluez.Error.AlreadyConnected") {
-      throw LinkError(LinkFault::kRefused, "BlueZ could not connect to " + mac_ + ": " +
-                                               oneLine(e.getMessage()) + " (" + n +
-                                               "); retry, or reset the board (press its button)");
-    }
-    if (n != "org.bluez.Error.AlreadyConnected") throw fromDbus(e, "connecting to " + mac_);
-  }
+  callConnect();
   const bool resolved = bus_->waitFor(
       [this](const Objects& objects) {
         auto it = objects.find(sdbus::ObjectPath(device_));
         const Props* d = it == objects.end() ? nullptr : findIface(it->second, kDeviceIf);
         return lost_ || (d && prop<bool>(*d, "ServicesResolved"));
       },
-      opt_.connect_timeout_ms);
+      opt_.connect_timeout_ms, opt_.cancel);
   if (lost_) {
     throw LinkError(LinkFault::kRefused,
                     mac_ +
                         " dropped the connection while BlueZ resolved its services: "
                         "retry, or reset the board (press its button)");
   }
+  if (!resolved && opt_.cancel && opt_.cancel->load())
+    throw LinkError(LinkFault::kCancelled, "connecting to " + mac_ + " cancelled");
   if (!resolved) {
     throw LinkError(LinkFault::kTimeout,
                     mac_ + " connected but BlueZ did not resolve its GATT services within " +

@@ -19,6 +19,7 @@
 // notifications at Linux's default wmem, ~0.9 s at 300/s, measured on the look-alike's
 // socketpair): read() must keep up.
 // write() and read() may be called from two threads; each from one thread at a time.
+#include <atomic>
 #include <memory>
 #include <string>
 #include <vector>
@@ -33,6 +34,9 @@ struct BleLinkOptions {
   int scan_timeout_ms = 10'000;
   int connect_timeout_ms = 10'000;  ///< Device1.Connect, then ServicesResolved, each
   bool prefer_acquire_notify = true;  ///< false: StartNotify + PropertiesChanged even if offered
+  /// Set (by a stopping owner): a scan or a wait for the services ends within 50 ms
+  /// (LinkFault::kCancelled). BlueZ's Connect call itself still takes up to connect_timeout_ms.
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 /// Connects (discovering first when needed). Throws LinkError.

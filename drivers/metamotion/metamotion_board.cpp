@@ -254,6 +254,7 @@ bool MetaMotionBoard::streamOnce() {
     }
     session.stop(*link);
   } catch (const LinkError& e) {
+    if (e.fault() == LinkFault::kCancelled) return streamed;  // stopping: no fault to report
     fault(fmt::format("{}: {}", toString(e.fault()), e.what()));
   } catch (const std::exception& e) {
     fault(e.what());

@@ -14,6 +14,7 @@ const char* toString(LinkFault f) {
     case LinkFault::kLost: return "disconnected";
     case LinkFault::kTimeout: return "timeout";
     case LinkFault::kProtocol: return "protocol";
+    case LinkFault::kCancelled: return "cancelled";
   }
   return "?";
 }

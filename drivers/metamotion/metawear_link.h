@@ -23,6 +23,7 @@ enum class LinkFault : uint8_t {
   kLost,        ///< an established connection went away (disconnect, unplug, HUP)
   kTimeout,     ///< the board did not answer in time
   kProtocol,    ///< the board is not a MetaWear board (no MetaWear service, a bad reply)
+  kCancelled,   ///< the caller gave up (a stop while connecting)
 };
 const char* toString(LinkFault f);
 

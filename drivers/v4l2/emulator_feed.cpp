@@ -37,12 +37,13 @@ class SimulatorFeed final : public EmulatorFeed {
 
 class SequenceFeed final : public EmulatorFeed {
  public:
-  explicit SequenceFeed(const std::string& dir) : dir_(dir) {
+  SequenceFeed(const std::string& dir, const std::atomic<bool>* cancel) : dir_(dir) {
     EurocReader reader(dir);
     calib_ = reader.calibration();
     SequenceEvent e;
     while (reader.next(&e)) {
       if (e.kind != SequenceEvent::Kind::kFrame) continue;
+      if (cancelRequested(cancel)) throw Cancelled("loading " + dir + " abandoned");
       frames_.emplace_back();
       reader.loadFrame(e, &frames_.back());
       frames_.back().t_ns = e.t_ns;
@@ -91,8 +92,9 @@ std::unique_ptr<EmulatorFeed> simulatorFeed(SimClip clip, const std::string& sce
   return std::make_unique<SimulatorFeed>(std::move(clip), scenario);
 }
 
-std::unique_ptr<EmulatorFeed> sequenceFeed(const std::string& dir) {
-  return std::make_unique<SequenceFeed>(dir);
+std::unique_ptr<EmulatorFeed> sequenceFeed(const std::string& dir,
+                                           const std::atomic<bool>* cancel) {
+  return std::make_unique<SequenceFeed>(dir, cancel);
 }
 
 }  // namespace trocar

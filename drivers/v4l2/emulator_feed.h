@@ -2,6 +2,7 @@
 // What an emulated stereo camera films: a clip of the built-in simulator (played back and
 // forth without end, as the live simulator source does) or a recorded sequence (played once,
 // then the stream ends), with the exact pose of every frame.
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -34,8 +35,10 @@ class EmulatorFeed {
 std::unique_ptr<EmulatorFeed> simulatorFeed(const ClipSpec& spec);
 /// A clip rendered already (its sensor samples may have been taken for emulated IMU boards).
 std::unique_ptr<EmulatorFeed> simulatorFeed(SimClip clip, const std::string& scenario);
-/// A recorded sequence (our EuRoC layout), loaded into memory now: keep it short at 1080p.
-/// Throws InputError naming the file.
-std::unique_ptr<EmulatorFeed> sequenceFeed(const std::string& dir);
+/// A recorded sequence (our EuRoC layout), loaded into memory now: keep it short at 1080p
+/// (~75 ms a frame). Throws InputError naming the file, Cancelled once *cancel is set (checked
+/// at every frame).
+std::unique_ptr<EmulatorFeed> sequenceFeed(const std::string& dir,
+                                           const std::atomic<bool>* cancel = nullptr);
 
 }  // namespace trocar

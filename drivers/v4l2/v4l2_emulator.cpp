@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "core/rt/clock.h"
+#include "core/util/error.h"
 
 namespace trocar {
 
@@ -469,7 +470,11 @@ int V4l2Emulator::requestBuffers(Lock&, Device& d, int fd, v4l2_requestbuffers* 
     d.buffers.push_back(std::move(b));
   }
   d.owner = fd;
-  if (d.format == PixelFormat::kMjpeg) encodeJpegs(d);
+  if (d.format == PixelFormat::kMjpeg && !encodeJpegs(d)) {
+    d.buffers.clear();
+    d.owner = -1;
+    return -ECANCELED;
+  }
   return 0;
 }
 
@@ -684,19 +689,26 @@ const ImageU8& V4l2Emulator::view(Device& d, int64_t index) {
   return d.resized;
 }
 
-void V4l2Emulator::encodeJpegs(Device& d) {
+// False: abandoned (cancel_), nothing kept.
+bool V4l2Emulator::encodeJpegs(Device& d) {
   // Encoding a 1080p frame takes longer than a frame period on these machines: encode the
   // feed once (at REQBUFS, which may take time on real drivers too), then stream copies.
-  if (d.jpeg_w == d.width && d.jpeg_h == d.height && !d.jpegs.empty()) return;
+  if (d.jpeg_w == d.width && d.jpeg_h == d.height && !d.jpegs.empty()) return true;
   d.jpegs.assign(static_cast<size_t>(feed_->frames()), {});
   std::vector<uint8_t> tmp(imageBytes(PixelFormat::kMjpeg, d.width, d.height));
   for (int64_t i = 0; i < feed_->frames(); ++i) {
+    if (cancelRequested(cancel_)) {
+      d.jpegs.clear();
+      d.jpeg_w = d.jpeg_h = 0;
+      return false;
+    }
     const size_t n =
         greyToFormat(PixelFormat::kMjpeg, view(d, i), tmp.data(), tmp.size(), d.spec.jpeg_quality);
     d.jpegs[static_cast<size_t>(i)].assign(tmp.begin(), tmp.begin() + static_cast<ptrdiff_t>(n));
   }
   d.jpeg_w = d.width;
   d.jpeg_h = d.height;
+  return true;
 }
 
 uint32_t V4l2Emulator::fill(Device& d, int64_t index, Buffer& b) {

@@ -24,6 +24,7 @@
 // The fds it returns are eventfds, so a poll() mixing them with real fds is never needed.
 #include <linux/videodev2.h>
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <map>
@@ -72,6 +73,10 @@ class V4l2Emulator final : public V4l2Sys {
 
   void addDevice(const EmulatedDeviceSpec& spec);
   std::vector<std::string> paths() const;
+  /// Once *flag is set, a REQBUFS encoding the feed for MJPEG (seconds at 1080p) gives up at
+  /// the next frame and fails with ECANCELED, its buffers freed: a source being stopped does
+  /// not wait for it. Set before any device is opened.
+  void setCancel(const std::atomic<bool>* flag) { cancel_ = flag; }
   const EmulatorFeed& feed() const { return *feed_; }
 
   // ---- faults ----
@@ -132,10 +137,11 @@ class V4l2Emulator final : public V4l2Sys {
   void dmaLoop(Device* d);
   uint32_t fill(Device& d, int64_t index, Buffer& b);
   const ImageU8& view(Device& d, int64_t index);
-  void encodeJpegs(Device& d);
+  bool encodeJpegs(Device& d);
   void signal(Device& d, int fd);
 
   std::shared_ptr<const EmulatorFeed> feed_;
+  const std::atomic<bool>* cancel_ = nullptr;
   int64_t t0_ = 0;  ///< the rig's frame clock (from the first STREAMON): frame k ends at t0_ + (k +
                     ///< 1) * period
   mutable std::mutex mu_;

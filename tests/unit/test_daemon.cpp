@@ -6,11 +6,18 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <thread>
 
 #include "core/publish/pose_shm.h"
 #include "core/rt/clock.h"
+#include "core/sim/export.h"
+#include "core/sim/scenario.h"
+#include "core/util/error.h"
 #include "daemon/daemon.h"
 #include "daemon/simulator_source.h"
 
@@ -44,8 +51,9 @@ TEST(Daemon, StreamsPosesThroughEveryChannelAndStopsCleanly) {
   d.start();
   runFor(3.0);
   // A reader process would see this: the segment, poses with consecutive sequence numbers.
+  // Owned by us, the writer here (not the service user a host may have).
   trocar_pose_reader r;
-  ASSERT_EQ(trocar_pose_reader_open(&r, c.publish.shm.name.c_str()), 0);
+  ASSERT_EQ(trocar_pose_reader_open_owned(&r, c.publish.shm.name.c_str(), geteuid()), 0);
   trocar_pose p;
   ASSERT_EQ(trocar_pose_read_latest(&r, &p), 1);
   EXPECT_EQ(p.status, static_cast<uint32_t>(TROCAR_POSE_TRACKING));
@@ -81,7 +89,70 @@ TEST(Daemon, StreamsPosesThroughEveryChannelAndStopsCleanly) {
   EXPECT_LT(stop_s, 3.0);  // the requirement is 1 s; a loaded test machine gets slack
   // The segment is gone after a clean stop: new readers get ENOENT.
   trocar_pose_reader r2;
-  EXPECT_EQ(trocar_pose_reader_open(&r2, c.publish.shm.name.c_str()), -ENOENT);
+  EXPECT_EQ(trocar_pose_reader_open_owned(&r2, c.publish.shm.name.c_str(), geteuid()), -ENOENT);
+}
+
+// A stop requested while trocard starts (SIGTERM during start-up) abandons reading a replay's
+// sequence, as it does the simulator's render: an exception main takes for a clean stop.
+TEST(Daemon, AStopRequestedDuringStartUpAbandonsLoadingAReplay) {
+  namespace fs = std::filesystem;
+  const fs::path seq =
+      fs::temp_directory_path() / ("trocar-test-replay-stop-" + std::to_string(getpid()));
+  fs::remove_all(seq);
+  Scenario sc =
+      loadScenario("sweep", {"camera.width=96", "camera.height=64", "scene.texture_size=64"});
+  sc.duration_s = 0.3;
+  simulateToEuroc(sc, seq.string(), false);
+  DaemonConfig c = smallConfig("replay-stop");
+  c.source.kind = SourceKind::kReplay;
+  c.source.replay.path = seq.string();
+  startupStopRequested().store(true);
+  bool cancelled = false;
+  std::string what = "(no exception)";
+  try {
+    Daemon d(c);
+  } catch (const Cancelled& e) {
+    cancelled = true;
+    what = e.what();
+  } catch (const std::exception& e) {
+    what = e.what();
+  }
+  startupStopRequested().store(false);
+  EXPECT_TRUE(cancelled) << what;
+  EXPECT_NE(what.find(seq.string() + " abandoned"), std::string::npos) << what;
+  EXPECT_NO_THROW(Daemon{c}) << "without a stop request the same sequence loads";
+  fs::remove_all(seq);
+}
+
+// The trajectory is written as path.partial and renamed: a rename that fails (the path is a
+// non-empty directory) is reported, naming the path and why, and leaves no .partial behind.
+TEST(Daemon, ATrajectoryThatCannotBeMovedIntoPlaceIsReportedAndLeavesNothing) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("trocar-test-traj-" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  const fs::path target = dir / "poses.tum";
+  fs::create_directories(target);
+  std::ofstream(target / "keep") << "not a trajectory\n";
+  DaemonConfig c = smallConfig("traj");
+  c.publish.udp.enabled = false;
+  Daemon d(c);
+  d.start();
+  runFor(1.0);
+  d.stop();
+  std::string what;
+  try {
+    d.writeTrajectory(target.string());
+  } catch (const InputError& e) {
+    what = e.what();
+  }
+  EXPECT_NE(what.find(target.string()), std::string::npos) << what;
+  EXPECT_NE(what.find(std::strerror(EISDIR)), std::string::npos) << what;
+  EXPECT_FALSE(fs::exists(target.string() + ".partial"));
+  EXPECT_TRUE(fs::exists(target / "keep")) << "the directory in the way is left as it was";
+  // The same daemon writes where it can.
+  EXPECT_TRUE(d.writeTrajectory((dir / "ok.tum").string()));
+  EXPECT_FALSE(fs::exists((dir / "ok.tum.partial")));
+  fs::remove_all(dir);
 }
 
 TEST(Daemon, SurvivesACameraStallAndAnImuLoss) {

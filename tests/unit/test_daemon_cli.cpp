@@ -12,6 +12,7 @@
 #include <fstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "tests/unit/run_command.h"
 
@@ -129,6 +130,64 @@ TEST(TrocardCli, SigtermDuringTheStartUpRenderStopsPromptly) {
   EXPECT_EQ(WEXITSTATUS(st), 0) << text;
   EXPECT_NE(text.find("rendering"), std::string::npos) << text;
   EXPECT_NE(text.find("SIGTERM during start-up"), std::string::npos) << text;
+  EXPECT_EQ(text.find("ready"), std::string::npos) << text;
+  EXPECT_LT(s, 2.0) << text;
+}
+
+// A short 640x360 sequence whose frame lists name its images again and again (`frames` rows):
+// loading it into the emulated cameras decodes `frames` stereo pairs (~8 ms each), several
+// seconds from a few MB on disk.
+std::string longSequence(const std::string& dir, int frames) {
+  const std::string seq = dir + "/seq";
+  const Result r = run(kBin + "/trocar simulate --scenario sweep --seconds 0.3 --resolution " +
+                       "640x360 --quiet --out " + seq);
+  if (r.code != 0) return "(simulate failed: " + r.out + ")";
+  for (const char* cam : {"cam0", "cam1"}) {
+    const std::string csv = seq + "/mav0/" + cam + "/data.csv";
+    std::ifstream in(csv);
+    std::string header, line;
+    std::getline(in, header);
+    std::vector<std::string> images;
+    long long t0 = -1;
+    while (std::getline(in, line)) {
+      if (line.empty()) continue;
+      if (t0 < 0) t0 = std::stoll(line);
+      images.push_back(line.substr(line.find(',') + 1));
+    }
+    in.close();
+    std::ofstream out(csv);
+    out << header << "\n";
+    for (int k = 0; k < frames; ++k)
+      out << t0 + k * 16'666'667LL << "," << images[static_cast<size_t>(k) % images.size()] << "\n";
+  }
+  return seq;
+}
+
+// Loading the emulated cameras' sequence (source.live.emulator.sequence) takes seconds: a stop
+// request abandons it at the next frame, as the render.
+TEST(TrocardCli, SigtermWhileTheEmulatorLoadsItsSequenceStopsPromptly) {
+  const std::string d = tmpDir("term-load");
+  const std::string seq = longSequence(d, 900);
+  ASSERT_TRUE(std::filesystem::is_directory(seq)) << seq;
+  const std::string cfg = d + "/trocard.yaml";
+  std::ofstream(cfg) << "source:\n  kind: live\n  live:\n"
+                     << "    camera: {left: \"emulator:left\", right: \"emulator:right\", "
+                     << "resolution: 640x360}\n"
+                     << "    emulator: {sequence: " << seq << "}\n"
+                     << "publish:\n  shm:\n    name: /trocard-cli-load-" << getpid() << "\n"
+                     << "  igtl:\n    port: 0\n"
+                     << "threads:\n  odometry_priority: 0\n  mlockall: false\n";
+  const pid_t pid = spawnTrocard(cfg, d + "/log");
+  ASSERT_GE(pid, 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  int st = 0;
+  const double s = terminate(pid, &st);
+  const std::string text = readFile(d + "/log");
+  std::printf("SIGTERM while loading the sequence to exit: %.3f s\n", s);
+  ASSERT_TRUE(WIFEXITED(st)) << text;
+  EXPECT_EQ(WEXITSTATUS(st), 0) << text;
+  EXPECT_NE(text.find("SIGTERM during start-up"), std::string::npos) << text;
+  EXPECT_EQ(text.find("loaded"), std::string::npos) << "the load ran to its end: " << text;
   EXPECT_EQ(text.find("ready"), std::string::npos) << text;
   EXPECT_LT(s, 2.0) << text;
 }

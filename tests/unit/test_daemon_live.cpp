@@ -359,6 +359,60 @@ double liveAte(const std::string& seq, int w, int h, uint64_t frames) {
   return a.ate_rmse_mm;
 }
 
+// Opening an emulated MJPEG camera encodes its whole clip (seconds at 1080p; real drivers'
+// opens take seconds too): a stop meanwhile abandons the open instead of waiting for its end.
+TEST(LiveSource, AStopWhileTheCameraOpensIsPrompt) {
+  DaemonConfig c = liveConfig("open-stop");
+  c.source.simulator.width = 1920;
+  c.source.simulator.height = 1080;
+  c.source.simulator.clip_seconds = 2.5;
+  StereoCaptureConfig& k = c.source.live.camera.capture;
+  k.width = 1920;
+  k.height = 1080;
+  k.format = PixelFormat::kMjpeg;
+  Daemon d(c);
+  auto* live = dynamic_cast<LiveSource*>(&d.source());
+  ASSERT_NE(live, nullptr);
+  d.start();
+  for (int i = 0; i < 500 && live->cameraCounters().attempts.load() == 0; ++i) runFor(0.01);
+  runFor(0.3);
+  ASSERT_EQ(live->cameraCounters().opens.load(), 0u) << "opened before the stop: nothing tested";
+  const int64_t t0 = monotonicNs();
+  d.stop();
+  const double s = (monotonicNs() - t0) * 1e-9;
+  std::printf("stop while the MJPEG camera opens: %.3f s\n", s);
+  EXPECT_LT(s, 1.0);
+  EXPECT_EQ(live->cameraCounters().opens.load(), 0u);
+  EXPECT_EQ(live->cameraCounters().faults.load(), 0u) << "a stop is not a camera fault";
+}
+
+// A BLE board that is not there is scanned for up to scan_timeout_ms (10 s by default, as long
+// as systemd waits for a stop): a stop during the scan ends it at once, and ends it cleanly.
+TEST(LiveSource, AStopWhileABoardIsScannedForIsPrompt) {
+  if (!PrivateBus::available()) GTEST_SKIP() << "dbus-daemon is not installed";
+  PrivateBus bus;
+  ASSERT_TRUE(bus.ok()) << bus.error();
+  BluezLookalike bluez;  // no board in range
+  DaemonConfig c = liveConfig("scan-stop");
+  LiveImuConfig b;
+  b.transport = LiveImuConfig::Transport::kBle;
+  b.address = "C8:4B:00:00:00:99";
+  b.scan_timeout_ms = 10'000;
+  c.source.live.imus.push_back(b);
+  Daemon d(c);
+  d.start();
+  ASSERT_TRUE(bluez.waitFor([](const BluezLookalikeStats& s) { return s.discovering; }, 5000));
+  runFor(0.3);
+  const int64_t t0 = monotonicNs();
+  d.stop();
+  const double s = (monotonicNs() - t0) * 1e-9;
+  std::printf("stop while a board is scanned for: %.3f s\n", s);
+  EXPECT_LT(s, 1.0);
+  const BluezLookalikeStats st = bluez.stats();
+  EXPECT_EQ(st.stop_discovery, st.start_discovery);
+  EXPECT_FALSE(st.discovering);
+}
+
 TEST(LiveSource, AccuracyThroughTheLivePathEqualsReplaysOnTheSameData) {
   const char* given = std::getenv("TROCAR_LIVE_EQ_SEQUENCE");
   const char* runs_env = std::getenv("TROCAR_LIVE_EQ_RUNS");

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
@@ -11,6 +12,7 @@
 #include <ctime>
 #include <functional>
 #include <mutex>
+#include <thread>
 #include <vector>
 
 #include "drivers/metamotion/ble_link.h"
@@ -580,6 +582,34 @@ TEST_F(BleLinkTest, StalledBluezTimesOut) {
   std::printf("[ stall    ] connect gave up after %.0f ms (timeout 300 ms + teardown)\n", ms);
   EXPECT_LT(ms, 2000.0);
   EXPECT_NE(what.find("timed out"), std::string::npos) << what;
+}
+
+// A stop (the owner's cancel flag) ends a connection attempt at once: a scan for a board that
+// is not there, and a Connect that bluetoothd sits on (without it, up to connect_timeout_ms
+// each); the teardown's Disconnect adds at most its 1 s bound.
+TEST_F(BleLinkTest, ACancelEndsAScanAndAWedgedConnectAtOnce) {
+  start();
+  LookalikeDeviceSpec spec;
+  spec.stall_connect_ms = 3000;
+  addBoard(kMac1, spec);
+  for (const char* mac : {"C8:4B:00:00:00:99", kMac1}) {
+    BleLinkOptions o = byAddress(mac);
+    o.scan_timeout_ms = o.connect_timeout_ms = 10'000;
+    std::atomic<bool> cancel{false};
+    o.cancel = &cancel;
+    std::thread stopper([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      cancel = true;
+    });
+    const int64_t t0 = nowNs();
+    std::string what;
+    EXPECT_EQ(faultOf(o, &what), LinkFault::kCancelled) << mac << ": " << what;
+    const double ms = (nowNs() - t0) * 1e-6;
+    stopper.join();
+    std::printf("[ cancel   ] %s: gave up %.0f ms after the start (cancelled at 300 ms)\n", mac,
+                ms);
+    EXPECT_LT(ms, 1600.0) << mac;
+  }
 }
 
 TEST_F(BleLinkTest, NotAMetaWearBoard) {
