@@ -11,7 +11,7 @@
 #include "core/optimization/gyro_residual.h"
 #include "core/optimization/pivot_residual.h"
 #include "core/optimization/pose_manifold.h"
-#include "core/optimization/reprojection_residual.h"
+#include "core/optimization/reprojection_cost.h"
 
 namespace trocar {
 
@@ -222,10 +222,8 @@ void WindowProblem::addReprojection() {
               new AnchorReprojectionResidual{base}),
           loss, x);
     } else {
-      id = problem_.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<ReprojectionResidual, 2, 7, 7, 3>(
-              new ReprojectionResidual(base)),
-          loss, pose(o.keyframe), pose(anchor), x);
+      id = problem_.AddResidualBlock(new ReprojectionCost(base), loss, pose(o.keyframe),
+                                     pose(anchor), x);
     }
     add(ResidualType::kReprojection, id);
     if (!opt_.optimise_landmarks) problem_.SetParameterBlockConstant(x);
