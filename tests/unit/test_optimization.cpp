@@ -210,7 +210,7 @@ TEST(WindowOptimizer, RecoversPerturbedPosesLandmarksAndTheGyroBias) {
   // 0.3 °/s bias (0.06° per 0.2 s) invisible; this gyro is exact up to its bias, so say so.
   o.var_gyro = 1e-6;
   // No idea of the bias. With the paper's α (1/N on reprojection) vision weighs little against
-  // any whitened term: a prior of even 3 °/s held the estimate 10 % short of the truth.
+  // any whitened term: a prior of even 3 °/s held the estimate 7 % short of the truth.
   s.w.bias_prior_sigma = {1.0, 1.0};
   const WindowResult r = WindowOptimizer(s.rig, s.constraint, o).process(s.w);
   ASSERT_TRUE(r.ok) << r.why;
