@@ -1,6 +1,9 @@
 #include "core/io/calibration.h"
 
+#include <sys/stat.h>
 #include <yaml-cpp/yaml.h>
+
+#include <cerrno>
 
 #include <charconv>
 #include <cmath>
@@ -12,6 +15,7 @@
 
 #include "core/io/csv.h"
 #include "core/util/error.h"
+#include "core/util/yaml_file.h"
 
 namespace trocar {
 
@@ -253,14 +257,16 @@ void writeCalibration(const std::string& path, const SequenceCalibration& c) {
 namespace {
 
 // The file's one YAML document (a second one would be silently ignored: refused).
+// Read as trocard reads its configuration: a FIFO (which would block start-up for ever), a
+// device or a directory is refused before a byte is read.
 YAML::Node loadDocument(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path + ": missing calibration (cannot open)");
-  std::stringstream ss;
-  ss << in.rdbuf();
+  struct stat st {};
+  if (stat(path.c_str(), &st) != 0 && errno == ENOENT)
+    throw InputError(path + ": missing calibration (cannot open)");
+  const std::string text = readRegularFile(path, "calibration", size_t{1} << 20);
   std::vector<YAML::Node> docs;
   try {
-    docs = YAML::LoadAll(ss.str());
+    docs = YAML::LoadAll(text);
   } catch (const YAML::ParserException& e) {
     throw InputError(where(path, e.mark.line + 1) + ": " + e.msg);
   }

@@ -287,6 +287,15 @@ TEST(EurocReader, MissingCalibrationAndBrokenRowsAreClearErrors) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("missing calibration"), std::string::npos) << e.what();
   }
+  // A FIFO in its place is refused at once (it used to block the reader, and trocard's start,
+  // until something wrote to it).
+  ASSERT_EQ(mkfifo((d + "/mav0/trocar.yaml").c_str(), 0600), 0);
+  try {
+    EurocReader r(d);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("not a regular file"), std::string::npos) << e.what();
+  }
   fs::remove_all(d);
 }
 
