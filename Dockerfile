@@ -56,8 +56,8 @@ FROM debian:12
 # Runtime libraries: OpenCV, yaml-cpp, spdlog/fmt (trocar, trocard); libsystemd0 (trocard's
 # sd_notify and journal sink); libsdbus-c++1 (BlueZ) and libusb-1.0-0 (MetaMotion S over USB)
 # for the IMU drivers; libjpeg62-turbo (the V4L2 driver decodes MJPEG with libjpeg);
-# libbenchmark1debian (trocar-bench links libbenchmark.so). Nothing links Ceres yet: add
-# libceres3 when core/optimization does.
+# libbenchmark1debian (trocar-bench links libbenchmark.so); libceres3 (core/optimization's
+# window solver, in trocar_core: every binary links it).
 RUN rm -f /etc/apt/apt.conf.d/docker-clean \
  && echo 'Binary::apt::APT::Keep-Downloaded-Packages "true";' >/etc/apt/apt.conf.d/keep-cache
 RUN --mount=type=cache,id=trocar-apt-cache,target=/var/cache/apt \
@@ -66,7 +66,7 @@ RUN --mount=type=cache,id=trocar-apt-cache,target=/var/cache/apt \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 libopencv-video406 \
       libopencv-features2d406 libopencv-calib3d406 libyaml-cpp0.7 libspdlog1.10 libfmt9 \
-      libsystemd0 libsdbus-c++1 libusb-1.0-0 libjpeg62-turbo libbenchmark1debian \
+      libsystemd0 libsdbus-c++1 libusb-1.0-0 libjpeg62-turbo libbenchmark1debian libceres3 \
  && useradd --system --user-group --create-home --home-dir /var/lib/trocar \
       --shell /usr/sbin/nologin trocar
 COPY --from=build /build/bin/ /usr/local/bin/
