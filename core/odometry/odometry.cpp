@@ -273,257 +273,293 @@ bool Odometry::runKeyframeJob() {
   return true;
 }
 
-OdometryEstimate Odometry::track(const StereoFrame& f) {
-  OdometryEstimate out;
-  out.t_ns = f.t_ns;
+// The first frame the odometry can place (Algorithm 1's input): it starts the map.
+OdometryEstimate Odometry::startTracking(const StereoFrame& f, const SE3d& T) {
   const int64_t t = f.t_ns;
+  initialised_ = true;
+  ir_.clear();
+  t_prev_ = t;
+  T_c_w_prev_ = T;
+  R_att_c_w_ = T.so3();
+  lk_[0]->push(f.left);
+  lk_[1]->push(f.right);
+  deferKeyframe(t, T, opt_.variant == Variant::kV4);
+  OdometryEstimate out;
+  out.t_ns = t;
+  out.T_w_c = T.inverse();
+  out.status = TrackingStatus::kTracking;
+  out.quality = 1;
+  out.keyframe = true;
+  out.p_w_trocar = trocar();
+  out.trocar_trusted = trocarKnown();
+  return out;
+}
+
+OdometryEstimate Odometry::track(const StereoFrame& f) {
   if (f.left.empty() || f.right.empty())
-    throw InputError("frame " + std::to_string(t) + ": empty image");
+    throw InputError("frame " + std::to_string(f.t_ns) + ": empty image");
   if (!initialised_) {
     SE3d T;
-    if (!initialise(t, &T)) {
-      lk_[0]->push(f.left);
-      lk_[1]->push(f.right);
-      out.status = TrackingStatus::kInitialising;
-      return out;
-    }
-    initialised_ = true;
-    ir_.clear();
-    t_prev_ = t;
-    T_c_w_prev_ = T;
-    R_att_c_w_ = T.so3();
+    if (initialise(f.t_ns, &T)) return startTracking(f, T);
     lk_[0]->push(f.left);
     lk_[1]->push(f.right);
-    deferKeyframe(t, T, opt_.variant == Variant::kV4);
-    out.T_w_c = T.inverse();
-    out.status = TrackingStatus::kTracking;
-    out.quality = 1;
-    out.keyframe = true;
-    out.p_w_trocar = trocar();
-    out.trocar_trusted = trocarKnown();
+    OdometryEstimate out;
+    out.t_ns = f.t_ns;
+    out.status = TrackingStatus::kInitialising;
     return out;
   }
+  FrameStep s;
+  s.t = f.t_ns;
+  predict(&s);
+  if (usesVision()) {
+    trackLandmarks(f, &s);
+    SE3d T_pnp;
+    if (solvePnp(s, &T_pnp, &s.why) && pivotSane(T_pnp, &s.why)) refinePose(T_pnp, &s);
+    if (s.why == Rejection::kNone) {
+      s.status = TrackingStatus::kTracking;
+    } else {
+      s.T = s.T_pred;
+    }
+  }
+  if (usesImu() && !s.have_gyro) {
+    // The gyro missed this frame (a gap): its attitude restarts from the pose, and is averaged
+    // with vision's quickly again, as after an initialisation without the IR tracker.
+    R_att_c_w_ = s.T.so3();
+    attitude_updates_ = 0;
+  }
+  const bool keyframe = decideKeyframe(s);
+  t_prev_ = s.t;
+  T_c_w_prev_ = s.T;
+  return estimate(s, keyframe);
+}
 
-  // 1. Gyro update on the sphere about the trocar (eq. update_imu). Before V4 trusts its
-  // estimate it still pivots about the best guess: the estimate once a few shaft lines exist,
-  // else the point the nominal insertion depth puts behind the lens. Pivoting about the lens
-  // itself would be a guess wrong by the whole insertion depth.
-  SE3d T_pred = T_c_w_prev_;
+// 1. Gyro update on the sphere about the trocar (eq. update_imu). Before V4 trusts its
+// estimate it still pivots about the best guess: the estimate once a few shaft lines exist,
+// else the point the nominal insertion depth puts behind the lens. Pivoting about the lens
+// itself would be a guess wrong by the whole insertion depth.
+void Odometry::predict(FrameStep* s) {
+  s->T_pred = T_c_w_prev_;
   SO3d dR;
-  const bool have_gyro = usesImu() && gyro_.integrate(t_prev_, t, &dR);
-  if (have_gyro) {
+  s->have_gyro = usesImu() && gyro_.integrate(t_prev_, s->t, &dR);
+  if (s->have_gyro) {
     R_att_c_w_ = dR.inverse() * R_att_c_w_;
     Eigen::Vector3d pivot = trocar();
     if (!trocarKnown() && trocar_est_.lines() < 3) {
       pivot = T_c_w_prev_.inverse() * (calib_.constraint.o_c() + opt_.initial_insertion_m * calib_.constraint.d_c());
     }
     const SE3d T_w_t(SO3d(), pivot);
-    T_pred = calib_.constraint.propagate(T_c_w_prev_ * T_w_t, dR) * T_w_t.inverse();
+    s->T_pred = calib_.constraint.propagate(T_c_w_prev_ * T_w_t, dR) * T_w_t.inverse();
   }
-  gyro_.prune(t);
-  TrackingStatus status = have_gyro ? TrackingStatus::kDegraded : TrackingStatus::kLost;
-  SE3d T = T_pred;
-  double rms = 0;
-  int inliers = 0;
-  Rejection why = Rejection::kNone;
+  gyro_.prune(s->t);
+  s->status = s->have_gyro ? TrackingStatus::kDegraded : TrackingStatus::kLost;
+  s->T = s->T_pred;
+}
 
-  if (usesVision()) {
-    Scratch& sc = *scratch_;
-    const bool ok0 = lk_[0]->push(f.left), ok1 = lk_[1]->push(f.right);
-    // 2. LK tracking from the previous frame, initialised by the predicted projections.
-    const SE3d T_c1_w = calib_.rig.T_c0_c1.inverse() * T_pred;
-    for (int k = 0; k < 2 && ok0 && ok1; ++k) {
-      sc.prev.clear();
-      sc.cur.clear();
-      sc.idx.clear();
-      const PinholeRadtan& cam = k == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
-      const SE3d& Tk = k == 0 ? T_pred : T_c1_w;
-      for (size_t j = 0; j < lms_.size(); ++j) {
-        if (!lms_[j].seen[k]) continue;
-        Eigen::Vector2d u;
-        if (!cam.project(Tk * lms_[j].p_w, &u, nullptr)) u = lms_[j].u[k].cast<double>();
-        sc.prev.push_back(lms_[j].u[k]);
-        sc.cur.push_back(u.cast<float>());
-        sc.idx.push_back(static_cast<int>(j));
-      }
-      if (!sc.prev.empty()) lk_[k]->track(sc.prev, &sc.cur, &sc.status);
-      for (size_t i = 0; i < sc.idx.size(); ++i) {
-        Landmark& l = lms_[sc.idx[i]];
-        l.seen[k] = sc.status[i] != 0;
-        if (l.seen[k]) l.u[k] = sc.cur[i];
-      }
-    }
-    lms_.erase(std::remove_if(lms_.begin(), lms_.end(),
-                              [](const Landmark& l) { return !l.seen[0] && !l.seen[1]; }),
-               lms_.end());
-    if (ok0 && ok1 && job_->state.load(std::memory_order_acquire) == KeyframeJob::kDone)
-      mergeKeyframe(T_pred);
-    // 3. PnP in RANSAC on the left eye. With the gyro, the rotation is the prediction's and
-    // RANSAC searches the translation only (KnownRotationPnp); without it (V2, a gyro gap),
-    // OpenCV's general PnP-RANSAC, initialised by the previous pose.
-    sc.p_w.clear();
-    sc.x_n.clear();
-    sc.pidx.clear();
+// 2. LK tracking of every live landmark from the previous frame in each eye, initialised by
+// the predicted projections; landmarks lost in both eyes die; a finished keyframe's points join.
+void Odometry::trackLandmarks(const StereoFrame& f, FrameStep* s) {
+  Scratch& sc = *scratch_;
+  const bool ok0 = lk_[0]->push(f.left), ok1 = lk_[1]->push(f.right);
+  s->images_ok = ok0 && ok1;
+  const SE3d T_c1_w = calib_.rig.T_c0_c1.inverse() * s->T_pred;
+  for (int k = 0; k < 2 && s->images_ok; ++k) {
+    sc.prev.clear();
+    sc.cur.clear();
+    sc.idx.clear();
+    const PinholeRadtan& cam = k == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
+    const SE3d& Tk = k == 0 ? s->T_pred : T_c1_w;
     for (size_t j = 0; j < lms_.size(); ++j) {
-      if (!lms_[j].seen[0]) continue;
-      Eigen::Vector2d xn;
-      if (!calib_.rig.cam0.undistort(lms_[j].u[0].cast<double>(), &xn)) continue;
-      sc.p_w.push_back(lms_[j].p_w);
-      sc.x_n.push_back(xn);
-      sc.pidx.push_back(static_cast<int>(j));
+      if (!lms_[j].seen[k]) continue;
+      Eigen::Vector2d u;
+      if (!cam.project(Tk * lms_[j].p_w, &u, nullptr)) u = lms_[j].u[k].cast<double>();
+      sc.prev.push_back(lms_[j].u[k]);
+      sc.cur.push_back(u.cast<float>());
+      sc.idx.push_back(static_cast<int>(j));
     }
-    bool accepted = false;
-    SE3d T_pnp;
-    bool pnp = false;
-    if (!ok0 || !ok1) {
-      why = Rejection::kImages;
-    } else if (static_cast<int>(sc.p_w.size()) < opt_.min_inliers) {
-      why = Rejection::kFewTracks;
-    } else {
-      if (have_gyro) {
-        pnp = pnp_.solve(sc.p_w, sc.x_n, T_pred.so3(), &T_pnp, &sc.in) >= opt_.min_inliers;
-      } else {
-        pnp = generalPnp(T_pred, &T_pnp);
-      }
-      if (!pnp) why = Rejection::kPnp;
-    }
-    if (pnp) {
-      // Sanity checks (paper §IV-B): rotation against the gyro (here on the refined pose,
-      // below), translation against the constraint. A pose locked on instruments or moving
-      // tissue fails them.
-      bool sane = true;
-      if (trocarKnown() && usesImu()) {
-        sane &= calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() <
-                opt_.sanity_pivot_m;
-      }
-      if (!sane) why = Rejection::kPivot;
-      if (sane) {
-        sc.obs.clear();
-        sc.who.clear();
-        for (size_t i = 0; i < sc.in.size(); ++i) {
-          if (!sc.in[i]) continue;
-          const int j = sc.pidx[i];
-          const Landmark& l = lms_[j];
-          sc.obs.push_back({l.p_w, l.u[0].cast<double>(), 0});
-          sc.who.push_back(j);
-          if (l.seen[1]) sc.obs.push_back({l.p_w, l.u[1].cast<double>(), 1}), sc.who.push_back(j);
-        }
-        T = have_gyro ? T_pred : T_pnp;
-        const bool prior = usesImu() && trocarKnown();
-        // Rotation prior: the prediction (with gyro_attitude that is the fused attitude
-        // propagated by the gyro; without, pulled towards the gyro-only attitude).
-        const SO3d R_pred =
-            opt_.gyro_attitude ? T_pred.so3()
-                               : SO3d::interpolate(T_pred.so3(), R_att_c_w_, opt_.attitude_blend);
-        rms = refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(),
-                              have_gyro ? &R_pred : nullptr, &T, &sc.good);
-        // The per-frame gyro prior is tight (refine.sigma_rot_rad): when the fused attitude has
-        // drifted from what the scene says, it holds the pose off the landmarks and every frame
-        // fails on RMS (a 10-minute run: 24 s degraded at a stretch). Vision's own rotation, as
-        // far as the rotation check allows, decides instead; the attitude then re-converges.
-        bool attitude_drift = false;
-        if (have_gyro && opt_.gyro_attitude && rms > opt_.max_rms_px) {
-          SE3d T_loose = T_pred;
-          const double rms_loose =
-              refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(), &R_pred,
-                              &T_loose, &sc.good_loose, opt_.sanity_rotation_deg * kDeg / 3);
-          if (rms_loose <= opt_.max_rms_px) {
-            T = T_loose;
-            rms = rms_loose;
-            sc.good.swap(sc.good_loose);
-            attitude_drift = true;
-          }
-        }
-        // Keep only landmarks consistent with the refined pose.
-        sc.keep.assign(lms_.size(), 0);
-        for (size_t j = 0; j < sc.obs.size(); ++j)
-          if (sc.good[j] && sc.obs[j].cam == 0) sc.keep[sc.who[j]] = 1, ++inliers;
-        size_t w = 0;
-        for (size_t j = 0; j < lms_.size(); ++j)
-          if (sc.keep[j] || !lms_[j].seen[0]) lms_[w++] = lms_[j];
-        lms_.resize(w);
-        if (inliers < opt_.min_inliers) {
-          why = Rejection::kInliers;
-        } else if (rms > opt_.max_rms_px) {
-          why = Rejection::kRms;
-        } else if (have_gyro && (T.so3() * T_pred.so3().inverse()).log().norm() >=
-                                    opt_.sanity_rotation_deg * kDeg) {
-          why = Rejection::kRotation;
-        }
-        accepted = why == Rejection::kNone;
-        if (accepted && have_gyro && opt_.gyro_attitude) {
-          // The attitude is the gyro's, corrected towards vision's with a small gain (a
-          // complementary filter, time constant 1 / (gain * rate)): tissue that moves (breathing)
-          // or a slowly biased landmark map cannot turn it, only a persistent disagreement can.
-          // Averaging from the start: the gain begins at 1/2 and decays to attitude_gain.
-          if (attitude_drift)
-            attitude_updates_ = std::min(attitude_updates_, kAttitudeRecoverFrames);
-          ++attitude_updates_;
-          const double gain = std::max(opt_.attitude_gain, 1.0 / (1.0 + attitude_updates_));
-          R_att_c_w_ = SO3d::interpolate(R_att_c_w_, T.so3(), gain);
-          // The translation again, with the rotation held there (same camera centre to start).
-          const Eigen::Vector3d c_w = -(T.so3().inverse() * T.translation());
-          SE3d T_att(R_att_c_w_, -(R_att_c_w_ * c_w));
-          rms = refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(),
-                                &R_att_c_w_, &T_att, &sc.good, 1e-7);
-          T = T_att;
-          accepted = rms <= opt_.max_rms_px;  // vision must support the held attitude too
-          if (!accepted) {
-            // Vision's own pose passed every check but the held attitude does not fit the
-            // scene: the attitude has drifted (gyro bias, the map's own drift), not the tissue.
-            // Re-converge within ~kAttitudeRecoverFrames instead of the filter's 10 s, which
-            // would leave the pose degraded all that time (seen in a 10-minute run: 16 s).
-            why = Rejection::kHeldRms;
-            attitude_updates_ = std::min(attitude_updates_, kAttitudeRecoverFrames);
-          }
-        }
-      }
-    }
-    if (accepted) {
-      status = TrackingStatus::kTracking;
-    } else {
-      T = T_pred;
+    if (!sc.prev.empty()) lk_[k]->track(sc.prev, &sc.cur, &sc.status);
+    for (size_t i = 0; i < sc.idx.size(); ++i) {
+      Landmark& l = lms_[sc.idx[i]];
+      l.seen[k] = sc.status[i] != 0;
+      if (l.seen[k]) l.u[k] = sc.cur[i];
     }
   }
-  if (usesImu() && !have_gyro) {
-    // The gyro missed this frame (a gap): its attitude restarts from the pose, and is averaged
-    // with vision's quickly again, as after an initialisation without the IR tracker.
-    R_att_c_w_ = T.so3();
-    attitude_updates_ = 0;
-  }
+  lms_.erase(std::remove_if(lms_.begin(), lms_.end(),
+                            [](const Landmark& l) { return !l.seen[0] && !l.seen[1]; }),
+             lms_.end());
+  if (s->images_ok && job_->state.load(std::memory_order_acquire) == KeyframeJob::kDone)
+    mergeKeyframe(s->T_pred);
+}
 
-  // 4. Keyframes.
-  const double since_kf = (t - t_kf_) * 1e-9;
-  const double rot_kf = (T.so3() * T_c_w_kf_.so3().inverse()).log().norm();
+// 3a. PnP in RANSAC on the left eye. With the gyro, the rotation is the prediction's and
+// RANSAC searches the translation only (KnownRotationPnp); without it (V2, a gyro gap),
+// OpenCV's general PnP-RANSAC, initialised by the previous pose.
+bool Odometry::solvePnp(const FrameStep& s, SE3d* T_pnp, Rejection* why) {
+  Scratch& sc = *scratch_;
+  sc.p_w.clear();
+  sc.x_n.clear();
+  sc.pidx.clear();
+  for (size_t j = 0; j < lms_.size(); ++j) {
+    if (!lms_[j].seen[0]) continue;
+    Eigen::Vector2d xn;
+    if (!calib_.rig.cam0.undistort(lms_[j].u[0].cast<double>(), &xn)) continue;
+    sc.p_w.push_back(lms_[j].p_w);
+    sc.x_n.push_back(xn);
+    sc.pidx.push_back(static_cast<int>(j));
+  }
+  if (!s.images_ok) {
+    *why = Rejection::kImages;
+    return false;
+  }
+  if (static_cast<int>(sc.p_w.size()) < opt_.min_inliers) {
+    *why = Rejection::kFewTracks;
+    return false;
+  }
+  const bool pnp = s.have_gyro
+                       ? pnp_.solve(sc.p_w, sc.x_n, s.T_pred.so3(), T_pnp, &sc.in) >= opt_.min_inliers
+                       : generalPnp(s.T_pred, T_pnp);
+  if (!pnp) *why = Rejection::kPnp;
+  return pnp;
+}
+
+// 3b. Sanity check of the translation against the constraint (paper §IV-B; the rotation is
+// checked on the refined pose): a pose locked on instruments or moving tissue fails it.
+bool Odometry::pivotSane(const SE3d& T_pnp, Rejection* why) const {
+  if (!trocarKnown() || !usesImu()) return true;
+  const bool sane = calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() <
+                    opt_.sanity_pivot_m;
+  if (!sane) *why = Rejection::kPivot;
+  return sane;
+}
+
+// 3c. Refinement with the pivot and gyro priors on PnP's inliers (both eyes), the landmarks
+// that do not fit dropped, and the checks: inliers, reprojection RMS, rotation against the gyro.
+void Odometry::refinePose(const SE3d& T_pnp, FrameStep* s) {
+  Scratch& sc = *scratch_;
+  sc.obs.clear();
+  sc.who.clear();
+  for (size_t i = 0; i < sc.in.size(); ++i) {
+    if (!sc.in[i]) continue;
+    const int j = sc.pidx[i];
+    const Landmark& l = lms_[j];
+    sc.obs.push_back({l.p_w, l.u[0].cast<double>(), 0});
+    sc.who.push_back(j);
+    if (l.seen[1]) sc.obs.push_back({l.p_w, l.u[1].cast<double>(), 1}), sc.who.push_back(j);
+  }
+  s->T = s->have_gyro ? s->T_pred : T_pnp;
+  const bool prior = usesImu() && trocarKnown();
+  // Rotation prior: the prediction (with gyro_attitude that is the fused attitude propagated by
+  // the gyro; without, pulled towards the gyro-only attitude).
+  const SO3d R_pred = opt_.gyro_attitude
+                          ? s->T_pred.so3()
+                          : SO3d::interpolate(s->T_pred.so3(), R_att_c_w_, opt_.attitude_blend);
+  s->rms = refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(),
+                           s->have_gyro ? &R_pred : nullptr, &s->T, &sc.good);
+  // The per-frame gyro prior is tight (refine.sigma_rot_rad): when the fused attitude has
+  // drifted from what the scene says, it holds the pose off the landmarks and every frame fails
+  // on RMS (a 10-minute run: 24 s degraded at a stretch). Vision's own rotation, as far as the
+  // rotation check allows, decides instead; the attitude then re-converges.
+  bool attitude_drift = false;
+  if (s->have_gyro && opt_.gyro_attitude && s->rms > opt_.max_rms_px) {
+    SE3d T_loose = s->T_pred;
+    const double rms_loose =
+        refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(), &R_pred,
+                        &T_loose, &sc.good_loose, opt_.sanity_rotation_deg * kDeg / 3);
+    if (rms_loose <= opt_.max_rms_px) {
+      s->T = T_loose;
+      s->rms = rms_loose;
+      sc.good.swap(sc.good_loose);
+      attitude_drift = true;
+    }
+  }
+  keepSupportingLandmarks(s);
+  if (s->inliers < opt_.min_inliers) {
+    s->why = Rejection::kInliers;
+  } else if (s->rms > opt_.max_rms_px) {
+    s->why = Rejection::kRms;
+  } else if (s->have_gyro && (s->T.so3() * s->T_pred.so3().inverse()).log().norm() >=
+                                 opt_.sanity_rotation_deg * kDeg) {
+    s->why = Rejection::kRotation;
+  }
+  if (s->why == Rejection::kNone && s->have_gyro && opt_.gyro_attitude)
+    fuseAttitude(attitude_drift, s);
+}
+
+// Keep only landmarks consistent with the refined pose (and those the left eye did not see).
+void Odometry::keepSupportingLandmarks(FrameStep* s) {
+  Scratch& sc = *scratch_;
+  sc.keep.assign(lms_.size(), 0);
+  for (size_t j = 0; j < sc.obs.size(); ++j)
+    if (sc.good[j] && sc.obs[j].cam == 0) sc.keep[sc.who[j]] = 1, ++s->inliers;
+  size_t w = 0;
+  for (size_t j = 0; j < lms_.size(); ++j)
+    if (sc.keep[j] || !lms_[j].seen[0]) lms_[w++] = lms_[j];
+  lms_.resize(w);
+}
+
+// 3d. The attitude is the gyro's, corrected towards vision's with a small gain (a complementary
+// filter, time constant 1 / (gain * rate)): tissue that moves (breathing) or a slowly biased
+// landmark map cannot turn it, only a persistent disagreement can. Averaging from the start:
+// the gain begins at 1/2 and decays to attitude_gain. Then the translation again, with the
+// rotation held there; vision must support the held attitude too.
+void Odometry::fuseAttitude(bool attitude_drift, FrameStep* s) {
+  Scratch& sc = *scratch_;
+  if (attitude_drift) attitude_updates_ = std::min(attitude_updates_, kAttitudeRecoverFrames);
+  ++attitude_updates_;
+  const double gain = std::max(opt_.attitude_gain, 1.0 / (1.0 + attitude_updates_));
+  R_att_c_w_ = SO3d::interpolate(R_att_c_w_, s->T.so3(), gain);
+  const Eigen::Vector3d c_w = -(s->T.so3().inverse() * s->T.translation());  // same centre
+  SE3d T_att(R_att_c_w_, -(R_att_c_w_ * c_w));
+  const bool prior = usesImu() && trocarKnown();
+  s->rms = refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(), &R_att_c_w_,
+                           &T_att, &sc.good, 1e-7);
+  s->T = T_att;
+  if (!(s->rms <= opt_.max_rms_px)) {
+    // Vision's own pose passed every check but the held attitude does not fit the scene: the
+    // attitude has drifted (gyro bias, the map's own drift), not the tissue. Re-converge within
+    // ~kAttitudeRecoverFrames instead of the filter's 10 s, which would leave the pose degraded
+    // all that time (seen in a 10-minute run: 16 s).
+    s->why = Rejection::kHeldRms;
+    attitude_updates_ = std::min(attitude_updates_, kAttitudeRecoverFrames);
+  }
+}
+
+// 4. Keyframes (Algorithm 1 lines 6-7, deferred to runKeyframeJob).
+bool Odometry::decideKeyframe(const FrameStep& s) {
+  const double since_kf = (s.t - t_kf_) * 1e-9;
+  const double rot_kf = (s.T.so3() * T_c_w_kf_.so3().inverse()).log().norm();
   const bool job_idle = job_->state.load(std::memory_order_acquire) == KeyframeJob::kIdle;
   // Plenty of landmarks tracked, yet no sane pose fits them, frame after frame: the map has
   // drifted from the pose (the constraint and the gyro hold the pose; nothing holds the map
   // before the windowed optimisation). Rebuild it at the current pose, as after an occlusion,
   // rather than stay degraded until the old landmarks die out (seen: 24 s in a 10-minute run).
-  map_conflicts_ = why == Rejection::kRms || why == Rejection::kHeldRms ? map_conflicts_ + 1 : 0;
+  map_conflicts_ = s.why == Rejection::kRms || s.why == Rejection::kHeldRms ? map_conflicts_ + 1 : 0;
   const bool refresh = job_idle && map_conflicts_ >= kMapRefreshFrames;
   if (refresh) {
     lms_.clear();
     map_conflicts_ = 0;
   }
   // One keyframe at a time: the next is decided once the last one's landmarks are in.
-  out.keyframe = usesVision() && job_idle &&
-                 (refresh || static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
-                  since_kf > opt_.keyframe_max_interval_s ||
-                  rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
-  if (out.keyframe)
-    deferKeyframe(t, T, opt_.variant == Variant::kV4 && status == TrackingStatus::kTracking);
+  const bool keyframe = usesVision() && job_idle &&
+                        (refresh || static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
+                         since_kf > opt_.keyframe_max_interval_s ||
+                         rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
+  if (keyframe)
+    deferKeyframe(s.t, s.T, opt_.variant == Variant::kV4 && s.status == TrackingStatus::kTracking);
+  return keyframe;
+}
 
-  t_prev_ = t;
-  T_c_w_prev_ = T;
-  out.T_w_c = T.inverse();
-  out.status = status;
-  out.tracked = inliers;
-  out.rms_px = rms;
-  out.rejection = status == TrackingStatus::kTracking ? Rejection::kNone : why;
-  out.quality = status == TrackingStatus::kTracking
-                    ? std::min(1.0, inliers / 100.0) * std::exp(-0.5 * rms * rms)
+OdometryEstimate Odometry::estimate(const FrameStep& s, bool keyframe) const {
+  OdometryEstimate out;
+  out.t_ns = s.t;
+  out.T_w_c = s.T.inverse();
+  out.status = s.status;
+  out.tracked = s.inliers;
+  out.rms_px = s.rms;
+  out.rejection = s.status == TrackingStatus::kTracking ? Rejection::kNone : s.why;
+  out.quality = s.status == TrackingStatus::kTracking
+                    ? std::min(1.0, s.inliers / 100.0) * std::exp(-0.5 * s.rms * s.rms)
                     : 0.0;
+  out.keyframe = keyframe;
   out.p_w_trocar = trocar();
   out.trocar_trusted = trocarKnown();
   return out;

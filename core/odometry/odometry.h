@@ -129,7 +129,29 @@ class Odometry {
     bool seen[2] = {false, false};
   };
   struct Scratch;
+  /// What one frame's steps (Algorithm 1 lines 2-5) hand each other.
+  struct FrameStep {
+    int64_t t = 0;
+    SE3d T_pred;             ///< step 1's prediction
+    bool have_gyro = false;  ///< the gyro covered [t_prev, t]
+    bool images_ok = false;  ///< both pyramids were built
+    SE3d T;                  ///< the pose so far
+    TrackingStatus status = TrackingStatus::kLost;
+    double rms = 0;
+    int inliers = 0;
+    Rejection why = Rejection::kNone;
+  };
   bool initialise(int64_t t, SE3d* T_c_w);
+  OdometryEstimate startTracking(const StereoFrame& f, const SE3d& T_c_w);
+  void predict(FrameStep* s);
+  void trackLandmarks(const StereoFrame& f, FrameStep* s);
+  bool solvePnp(const FrameStep& s, SE3d* T_pnp, Rejection* why);
+  bool pivotSane(const SE3d& T_pnp, Rejection* why) const;
+  void refinePose(const SE3d& T_pnp, FrameStep* s);
+  void keepSupportingLandmarks(FrameStep* s);
+  void fuseAttitude(bool attitude_drift, FrameStep* s);
+  bool decideKeyframe(const FrameStep& s);
+  OdometryEstimate estimate(const FrameStep& s, bool keyframe) const;
   bool generalPnp(const SE3d& T_init, SE3d* T_pnp);
   struct KeyframeJob;
   void deferKeyframe(int64_t t, const SE3d& T_c_w, bool shaft_line);
