@@ -159,6 +159,7 @@ Odometry::Odometry(const SequenceCalibration& calib, const OdometryOptions& o)
           static_cast<size_t>(std::max({o.max_landmarks, o.stereo.max_features, 1})))),
       job_(std::make_unique<KeyframeJob>()) {
   job_->occupied.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
+  record_.reserve(static_cast<size_t>(std::max({o.max_landmarks, o.stereo.max_features, 1})));
   gyro_.setMaxExtrapolation(o.max_gyro_extrapolation_ns);
   lms_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
   pnp_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
@@ -283,7 +284,7 @@ OdometryEstimate Odometry::startTracking(const StereoFrame& f, const SE3d& T) {
   R_att_c_w_ = T.so3();
   lk_[0]->push(f.left);
   lk_[1]->push(f.right);
-  deferKeyframe(t, T, opt_.variant == Variant::kV4);
+  deferKeyframe(t, T, true, opt_.variant == Variant::kV4);
   OdometryEstimate out;
   out.t_ns = t;
   out.T_w_c = T.inverse();
@@ -543,8 +544,8 @@ bool Odometry::decideKeyframe(const FrameStep& s) {
                         (refresh || static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
                          since_kf > opt_.keyframe_max_interval_s ||
                          rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
-  if (keyframe)
-    deferKeyframe(s.t, s.T, opt_.variant == Variant::kV4 && s.status == TrackingStatus::kTracking);
+  const bool tracking = s.status == TrackingStatus::kTracking;
+  if (keyframe) deferKeyframe(s.t, s.T, tracking, opt_.variant == Variant::kV4 && tracking);
   return keyframe;
 }
 
@@ -565,7 +566,7 @@ OdometryEstimate Odometry::estimate(const FrameStep& s, bool keyframe) const {
   return out;
 }
 
-void Odometry::deferKeyframe(int64_t t, const SE3d& T_c_w, bool shaft_line) {
+void Odometry::deferKeyframe(int64_t t, const SE3d& T_c_w, bool tracking, bool shaft_line) {
   // The keyframe policy's clocks start now.
   t_kf_ = t;
   T_c_w_kf_ = T_c_w;
@@ -580,7 +581,27 @@ void Odometry::deferKeyframe(int64_t t, const SE3d& T_c_w, bool shaft_line) {
   const float inv_k = 1.0f / static_cast<float>(1 << down_);
   for (const Landmark& l : lms_)
     if (l.seen[0]) j.occupied.push_back(((l.u[0].array() + 0.5f) * inv_k - 0.5f).cast<double>());
+  startRecord(t, T_c_w, tracking);
   j.state.store(KeyframeJob::kRequested, std::memory_order_release);
+}
+
+// The keyframe's record for the optimisation: what it sees now; mergeKeyframe adds what it made.
+void Odometry::startRecord(int64_t t, const SE3d& T_c_w, bool tracking) {
+  record_.clear();
+  record_ready_ = false;
+  record_.index = keyframes_;
+  record_.t_ns = t;
+  record_.T_c_w = T_c_w;
+  record_.tracking = tracking;
+  for (const Landmark& l : lms_)
+    record_.observed.push_back({l.id, {l.u[0], l.u[1]}, {l.seen[0], l.seen[1]}});
+}
+
+bool Odometry::takeKeyframeRecord(KeyframeRecord* out) {
+  if (!record_ready_) return false;
+  std::swap(*out, record_);
+  record_ready_ = false;
+  return true;
 }
 
 void Odometry::mergeKeyframe(const SE3d& T_pred) {
@@ -618,6 +639,7 @@ void Odometry::mergeKeyframe(const SE3d& T_pred) {
     if (!sc.new_st0[i] && !sc.new_st1[i]) continue;
     const StereoPoint& p = j.points[i];
     Landmark l;
+    l.id = next_landmark_id_++;
     l.x_c = p.p_c0;
     l.p_w = T_w_kf * p.p_c0;
     l.anchor = keyframes_;
@@ -626,7 +648,10 @@ void Odometry::mergeKeyframe(const SE3d& T_pred) {
     l.seen[0] = sc.new_st0[i] != 0;
     l.seen[1] = sc.new_st1[i] != 0;
     lms_.push_back(l);
+    record_.created.push_back({l.id, l.x_c});
+    record_.created_seen.push_back({l.id, {toFull(p.u0), toFull(p.u1)}, {true, true}});
   }
+  record_ready_ = record_.index == keyframes_;
   ++keyframes_;
   j.state.store(KeyframeJob::kIdle, std::memory_order_release);
 }

@@ -18,6 +18,7 @@
 #include "core/frontend/stereo_matcher.h"
 #include "core/io/calibration.h"
 #include "core/odometry/gyro_integrator.h"
+#include "core/odometry/keyframe_record.h"
 #include "core/odometry/known_rotation_pnp.h"
 #include "core/odometry/pose_refiner.h"
 #include "core/odometry/trocar_estimator.h"
@@ -119,9 +120,13 @@ class Odometry {
   /// track() runs; returns false if nothing was requested.
   bool runKeyframeJob();
   bool keyframeJobRequested() const;
+  /// The newest keyframe whose landmarks have been merged, once: swapped into *out (give it a
+  /// record reserved like the odometry's, and nothing allocates). False if none is new.
+  bool takeKeyframeRecord(KeyframeRecord* out);
 
  private:
   struct Landmark {
+    uint32_t id = 0;
     Eigen::Vector3d p_w;
     Eigen::Vector3d x_c;  ///< in the anchor keyframe's camera frame (eq_res2D_new)
     int anchor = 0;       ///< keyframe index
@@ -154,7 +159,8 @@ class Odometry {
   OdometryEstimate estimate(const FrameStep& s, bool keyframe) const;
   bool generalPnp(const SE3d& T_init, SE3d* T_pnp);
   struct KeyframeJob;
-  void deferKeyframe(int64_t t, const SE3d& T_c_w, bool shaft_line);
+  void deferKeyframe(int64_t t, const SE3d& T_c_w, bool tracking, bool shaft_line);
+  void startRecord(int64_t t, const SE3d& T_c_w, bool tracking);
   void mergeKeyframe(const SE3d& T_pred);
   bool usesImu() const { return opt_.variant != Variant::kV2; }
   bool usesVision() const { return opt_.variant != Variant::kV1; }
@@ -183,6 +189,9 @@ class Odometry {
   int map_conflicts_ = 0;  ///< consecutive frames whose landmarks do not fit any sane pose
   int keyframes_ = 0;
   std::unique_ptr<KeyframeJob> job_;
+  uint32_t next_landmark_id_ = 0;
+  KeyframeRecord record_;  ///< being filled (deferKeyframe .. mergeKeyframe)
+  bool record_ready_ = false;
 };
 
 }  // namespace trocar

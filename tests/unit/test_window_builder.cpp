@@ -1,0 +1,125 @@
+// The windowed optimisation fed by the odometry (core/optimization/window_builder.h): keyframe
+// records and IMU samples from a simulated sequence with exact ground truth, windows of 10
+// solved every 10 keyframes, keyframe poses against the truth before and after.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <deque>
+
+#include "core/odometry/odometry.h"
+#include "core/optimization/window_builder.h"
+#include "core/optimization/window_optimizer.h"
+#include "core/sim/export.h"
+#include "core/sim/simulator.h"
+
+using namespace trocar;
+
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+struct KeyframeErrors {
+  double before_deg = 0, after_deg = 0, before_mm = 0, after_mm = 0;
+  int keyframes = 0, windows = 0, solved = 0;
+  std::vector<Eigen::Vector3d> bias, bias_true;
+};
+
+std::string fmtVec(const Eigen::Vector3d& v) {
+  char buf[96];
+  std::snprintf(buf, sizeof(buf), "(%.4f, %.4f, %.4f)", v.x(), v.y(), v.z());
+  return buf;
+}
+
+KeyframeErrors runWindows(const std::vector<std::string>& overrides, const WindowOptions& wo) {
+  Simulator sim(loadScenario("sweep", overrides));
+  const SequenceCalibration calib = calibrationOf(sim);
+  OdometryOptions opt;
+  opt.variant = Variant::kV3;
+  Odometry odo(calib, opt);
+  odo.expectIr(true);
+  WindowBuilder builder(calib, WindowBuilderOptions{});
+  const WindowOptimizer optimizer(calib.rig, calib.constraint, wo);
+  KeyframeRecord record;
+  std::vector<KeyframeRecord> records;
+  KeyframeErrors e;
+  StereoFrame frame;
+  std::deque<int64_t> queue;
+  auto process = [&](int64_t k) {
+    sim.renderFrame(k, frame);
+    odo.process(frame);
+    if (!odo.takeKeyframeRecord(&record)) return;
+    builder.addKeyframe(record);
+    records.push_back(record);
+    if (!builder.due()) return;
+    const Window w = builder.build();
+    const WindowResult r = optimizer.process(w);
+    ++e.windows;
+    e.solved += r.ok;
+    builder.apply(w, r);
+  };
+  SimEvent ev;
+  while (sim.next(ev)) {
+    if (ev.kind == SimEvent::Kind::kImu) odo.addImu(ev.imu), builder.addImu(ev.imu);
+    if (ev.kind == SimEvent::Kind::kMag) odo.addMag(ev.mag), builder.addMag(ev.mag);
+    if (ev.kind == SimEvent::Kind::kIr) odo.addIr(ev.ir);
+    if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
+    while (!queue.empty() && odo.ready(sim.frameTime(queue.front())))
+      process(queue.front()), queue.pop_front();
+  }
+  for (int64_t k : queue) process(k);
+  // Keyframes that windows have covered: all but the newest, not yet in a window.
+  double sb = 0, sa = 0, tb = 0, ta = 0;
+  for (const KeyframeRecord& k : records) {
+    SE3d T;
+    if (!builder.pose(k.index, &T) || k.index >= builder.keyframes() - 10) continue;
+    const SE3d truth = sim.T_w_c(k.t_ns).inverse();
+    sb += std::pow(ominus(truth.so3(), k.T_c_w.so3()).norm() / kDeg, 2);
+    sa += std::pow(ominus(truth.so3(), T.so3()).norm() / kDeg, 2);
+    tb += (k.T_c_w.inverse().translation() - truth.inverse().translation()).squaredNorm() * 1e6;
+    ta += (T.inverse().translation() - truth.inverse().translation()).squaredNorm() * 1e6;
+    ++e.keyframes;
+  }
+  const double n = std::max(1, e.keyframes);
+  e.before_deg = std::sqrt(sb / n), e.after_deg = std::sqrt(sa / n);
+  e.before_mm = std::sqrt(tb / n), e.after_mm = std::sqrt(ta / n);
+  e.bias = builder.bias();
+  for (const SimImu& m : sim.imus()) e.bias_true.push_back(m.intrinsics.b_g);
+  return e;
+}
+
+std::string describe(const KeyframeErrors& e) {
+  char buf[256];
+  std::snprintf(buf, sizeof(buf),
+                "%d keyframes, %d/%d windows solved: rotation RMS %.4f -> %.4f deg, camera "
+                "centre RMS %.3f -> %.3f mm",
+                e.keyframes, e.solved, e.windows, e.before_deg, e.after_deg, e.before_mm,
+                e.after_mm);
+  return buf;
+}
+
+}  // namespace
+
+TEST(WindowBuilder, WindowsOfTheOdometrysKeyframesSolveAndRecoverAGyroBias) {
+  WindowOptions wo;
+  wo.var_gyro = 1e-6;  // the simulator's gyro: exact up to its bias (docs/optimization.md)
+  const KeyframeErrors e = runWindows(
+      {"camera.width=640", "camera.height=360", "duration_s=12", "seed=21",
+       "imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]"},
+      wo);
+  std::printf("sweep, gyro calibration off by (0.3, -0.3, 0.2) deg/s: %s\n", describe(e).c_str());
+  for (size_t b = 0; b < e.bias.size(); ++b)
+    std::printf("  board %zu bias estimate %s, truth %s deg/s\n", b,
+                fmtVec(e.bias[b] / kDeg).c_str(), fmtVec(e.bias_true[b] / kDeg).c_str());
+  ASSERT_GE(e.windows, 2);
+  EXPECT_EQ(e.solved, e.windows);
+  // The odometry's keyframes carry the bias error (0.8° RMS here); the windows take most of it
+  // out (0.17° when this was written) ...
+  EXPECT_LT(e.after_deg, 0.5 * e.before_deg) << describe(e);
+  // ... and estimate each board's bias within 0.1 °/s of the truth (the calibration was 0.47
+  // off; 0.04-0.05 when this was written).
+  for (size_t b = 0; b < e.bias.size(); ++b)
+    EXPECT_LT((e.bias[b] - e.bias_true[b]).norm() / kDeg, 0.1) << "board " << b;
+  // The camera centre is not yet better than the odometry's (1.1 -> 1.5 mm, docs/optimization.md);
+  // at least it must not run away (a lagging IMU mean once put it 6 mm off).
+  EXPECT_LT(e.after_mm, e.before_mm + 1.0) << describe(e);
+}
