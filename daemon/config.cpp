@@ -27,6 +27,7 @@
 #include "core/publish/pose_shm.h"
 #include "core/sim/scenario.h"
 #include "core/util/error.h"
+#include "core/util/yaml_file.h"
 
 namespace trocar {
 namespace {
@@ -838,50 +839,16 @@ void readRun(const Field& section, RunConfig* r) {
   });
 }
 
-// The whole file, refused before reading unless it is a regular file (a FIFO would block,
-// /dev/zero never end). O_NONBLOCK: opening a FIFO does not wait for a writer.
-std::string readConfigFile(const std::string& path) {
-  constexpr off_t kMaxBytes = 16 << 20;
-  const int fd = open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
-  // A missing file is a configuration error too: exit 78, so systemd does not restart-loop.
-  if (fd < 0 && errno == ENOENT) throw ConfigError(path + ": cannot open");
-  if (fd < 0) throw ConfigError(path + ": cannot open: " + std::strerror(errno));
-  const auto refuse = [&](const std::string& why) {
-    close(fd);
-    throw ConfigError(path + ": " + why);
-  };
-  struct stat st {};
-  if (fstat(fd, &st) != 0) refuse(std::string("cannot stat: ") + std::strerror(errno));
-  if (S_ISDIR(st.st_mode)) refuse("is a directory");
-  if (!S_ISREG(st.st_mode)) refuse("not a regular file");
-  if (st.st_size > kMaxBytes) refuse("larger than 16 MiB: not a configuration");
-  std::string text(static_cast<size_t>(st.st_size), '\0');
-  size_t got = 0;
-  while (got < text.size()) {
-    const ssize_t n = read(fd, text.data() + got, text.size() - got);
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) refuse(std::string("cannot read: ") + std::strerror(errno));
-    if (n == 0) break;
-    got += static_cast<size_t>(n);
-  }
-  close(fd);
-  text.resize(got);
-  return text;
-}
-
-// One YAML document (a second one would be silently ignored by YAML::Load).
+// The file's one YAML document, read as strictly as every small input (core/util/yaml_file.h:
+// a regular file of at most 16 MiB, refused before reading otherwise, since a FIFO would block
+// and /dev/zero never end). Its errors, a missing file included, are configuration errors here:
+// exit 78, so systemd does not restart-loop.
 YAML::Node parseConfigFile(const std::string& path) {
-  const std::string text = readConfigFile(path);
-  std::vector<YAML::Node> docs;
   try {
-    docs = YAML::LoadAll(text);
-  } catch (const YAML::ParserException& e) {
-    throw ConfigError(where(path, e.mark.line + 1) + ": " + e.msg);
+    return loadYamlDocument(path, "configuration");
+  } catch (const InputError& e) {
+    throw ConfigError(e.what());
   }
-  if (docs.size() > 1)
-    throw ConfigError(where(path, docs[1].Mark().line + 1) +
-                      ": a second YAML document: one document per file (remove the '---')");
-  return docs.empty() ? YAML::Node() : docs[0];
 }
 
 }  // namespace
