@@ -26,10 +26,10 @@ struct KeyframeLandmark {
 struct KeyframeRecord {
   int index = 0;  ///< keyframes so far (0: the first)
   int64_t t_ns = 0;
-  SE3d T_c_w;     ///< the odometry's pose of the keyframe's frame
-  bool tracking = false;  ///< vision supported that pose
-  std::vector<KeyframeObservation> observed;  ///< older landmarks seen in the keyframe's frame
-  std::vector<KeyframeLandmark> created;      ///< anchored here
+  SE3d T_c_w;                                     ///< the odometry's pose of the keyframe's frame
+  bool tracking = false;                          ///< vision supported that pose
+  std::vector<KeyframeObservation> observed;      ///< older landmarks seen in the keyframe's frame
+  std::vector<KeyframeLandmark> created;          ///< anchored here
   std::vector<KeyframeObservation> created_seen;  ///< their stereo pixels here, same order
 
   void reserve(size_t n) {

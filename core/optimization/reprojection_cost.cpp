@@ -7,9 +7,9 @@ Eigen::Matrix<double, 3, 4> rotatedPointJacobian(const Eigen::Quaterniond& q,
   const Eigen::Vector3d v = q.vec();
   const double w = q.w();
   Eigen::Matrix<double, 3, 4> J;
-  J.leftCols<3>() = 2 * (v * p.transpose() + v.dot(p) * Eigen::Matrix3d::Identity() -
-                         2 * p * v.transpose()) -
-                    2 * w * SO3d::hat(p);
+  J.leftCols<3>() =
+      2 * (v * p.transpose() + v.dot(p) * Eigen::Matrix3d::Identity() - 2 * p * v.transpose()) -
+      2 * w * SO3d::hat(p);
   J.col(3) = 2 * v.cross(p);
   // Storage (x, y, z, w) is the order of q.coeffs(); the normalisation removes the radial part.
   const Eigen::Vector4d c = q.coeffs();

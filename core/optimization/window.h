@@ -25,20 +25,20 @@ struct WindowImuMean {
 
 struct WindowKeyframe {
   int64_t t_ns = 0;
-  SE3d T_c_w;           ///< the odometry's estimate: the initial value
-  bool fixed = false;   ///< held constant (outside the window proper)
+  SE3d T_c_w;          ///< the odometry's estimate: the initial value
+  bool fixed = false;  ///< held constant (outside the window proper)
   std::vector<WindowImuMean> imu;
 };
 
 struct WindowLandmark {
-  int anchor = 0;  ///< keyframe index
+  int anchor = 0;                                 ///< keyframe index
   Eigen::Vector3d x_c = Eigen::Vector3d::Zero();  ///< in the anchor's c0 frame, metres
 };
 
 struct WindowObservation {
   int keyframe = 0;
   int landmark = 0;
-  int eye = 0;  ///< 0: c0, 1: c1
+  int eye = 0;                                  ///< 0: c0, 1: c1
   Eigen::Vector2d u = Eigen::Vector2d::Zero();  ///< distorted pixels, full resolution
 };
 

@@ -29,7 +29,8 @@ void WindowBuilder::addImu(const ImuSample& s) {
 void WindowBuilder::addMag(const MagSample& s) {
   if (s.imu < 0 || s.imu >= static_cast<int>(mag_.size()) || !s.mag_i.allFinite()) return;
   const ImuCalibration& c = calib_.imus[s.imu];
-  mag_[s.imu].push_back({s.t_ns - c.time_offset_ns, c.T_c_i.so3() * c.intrinsics.correctMag(s.mag_i)});
+  mag_[s.imu].push_back(
+      {s.t_ns - c.time_offset_ns, c.T_c_i.so3() * c.intrinsics.correctMag(s.mag_i)});
 }
 
 void WindowBuilder::addKeyframe(const KeyframeRecord& k) {
@@ -47,7 +48,8 @@ void WindowBuilder::addKeyframe(const KeyframeRecord& k) {
 
 // Keyframes beyond the history, their landmarks, and IMU samples older than the oldest kept.
 void WindowBuilder::prune() {
-  while (static_cast<int>(kfs_.size()) > std::max(opt_.kept_keyframes, opt_.window)) kfs_.pop_front();
+  while (static_cast<int>(kfs_.size()) > std::max(opt_.kept_keyframes, opt_.window))
+    kfs_.pop_front();
   const int oldest = kfs_.front().index;
   for (auto it = lms_.begin(); it != lms_.end();)
     it = it->second.anchor < oldest ? lms_.erase(it) : std::next(it);
@@ -81,7 +83,8 @@ std::vector<const WindowBuilder::Kf*> WindowBuilder::keyframesOf(size_t first) c
   for (size_t i = first; i < kfs_.size(); ++i)
     for (const KeyframeObservation& o : kfs_[i].seen) {
       const auto it = lms_.find(o.landmark);
-      if (it != lms_.end() && it->second.anchor < kfs_[first].index) anchors.insert(it->second.anchor);
+      if (it != lms_.end() && it->second.anchor < kfs_[first].index)
+        anchors.insert(it->second.anchor);
     }
   std::vector<const Kf*> out;
   for (int a : anchors)
@@ -90,7 +93,8 @@ std::vector<const WindowBuilder::Kf*> WindowBuilder::keyframesOf(size_t first) c
   return out;
 }
 
-void WindowBuilder::addLandmarksAndObservations(const std::vector<const Kf*>& kfs, Window* w) const {
+void WindowBuilder::addLandmarksAndObservations(const std::vector<const Kf*>& kfs,
+                                                Window* w) const {
   std::map<int, int> pos;  // keyframe index -> position in the window
   for (size_t p = 0; p < kfs.size(); ++p) pos[kfs[p]->index] = static_cast<int>(p);
   std::unordered_map<uint32_t, int> lm_of;
@@ -109,7 +113,8 @@ void WindowBuilder::addLandmarksAndObservations(const std::vector<const Kf*>& kf
       }
       for (int eye = 0; eye < 2; ++eye)
         if (o.seen[eye])
-          w->observations.push_back({static_cast<int>(p), lm->second, eye, o.u[eye].cast<double>()});
+          w->observations.push_back(
+              {static_cast<int>(p), lm->second, eye, o.u[eye].cast<double>()});
     }
   }
   for (size_t p = 0; p < kfs.size() && w->keyframes[p].fixed; ++p)
@@ -118,7 +123,8 @@ void WindowBuilder::addLandmarksAndObservations(const std::vector<const Kf*>& kf
       if (lm == lm_of.end()) continue;
       for (int eye = 0; eye < 2; ++eye)
         if (o.seen[eye])
-          w->observations.push_back({static_cast<int>(p), lm->second, eye, o.u[eye].cast<double>()});
+          w->observations.push_back(
+              {static_cast<int>(p), lm->second, eye, o.u[eye].cast<double>()});
     }
 }
 
@@ -157,7 +163,8 @@ Window WindowBuilder::build() const {
 bool WindowBuilder::preintegrate(int board, int64_t t1, int64_t t2, GyroPreintegration* out) const {
   const std::deque<Imu>& q = imu_[board];
   if (q.empty() || q.front().t > t1 || q.back().t < t2 - kMaxGyroGapNs) return false;
-  auto it = std::upper_bound(q.begin(), q.end(), t1, [](int64_t t, const Imu& s) { return t < s.t; });
+  auto it =
+      std::upper_bound(q.begin(), q.end(), t1, [](int64_t t, const Imu& s) { return t < s.t; });
   --it;
   const ImuCalibration& c = calib_.imus[board];
   GyroPreintegration p(c.T_c_i.so3(), bias_[board], c.noise.gyro_noise_density);

@@ -17,11 +17,16 @@ namespace trocar {
 
 const char* toString(ResidualType t) {
   switch (t) {
-    case ResidualType::kPivot: return "pivot";
-    case ResidualType::kGravity: return "accelerometer";
-    case ResidualType::kField: return "magnetometer";
-    case ResidualType::kReprojection: return "reprojection";
-    case ResidualType::kGyro: return "gyroscope";
+    case ResidualType::kPivot:
+      return "pivot";
+    case ResidualType::kGravity:
+      return "accelerometer";
+    case ResidualType::kField:
+      return "magnetometer";
+    case ResidualType::kReprojection:
+      return "reprojection";
+    case ResidualType::kGyro:
+      return "gyroscope";
   }
   return "?";
 }
@@ -121,11 +126,12 @@ void WindowProblem::addBiases() {
         problem_.SetParameterBlockConstant(bias(k, b));
       } else if (prev < 0) {
         auto* f = new BiasPriorResidual{w_.bias_prior[b], 1.0 / w_.bias_prior_sigma[b]};
-        problem_.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<BiasPriorResidual, 3, 3>(f), nullptr, bias(k, b));
+        problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<BiasPriorResidual, 3, 3>(f),
+                                  nullptr, bias(k, b));
       } else {
         const double dt = 1e-9 * double(w_.keyframes[k].t_ns - w_.keyframes[prev].t_ns);
-        auto* f = new BiasWalkResidual{1.0 / (opt_.gyro_random_walk * std::sqrt(std::max(dt, 1e-3)))};
+        auto* f =
+            new BiasWalkResidual{1.0 / (opt_.gyro_random_walk * std::sqrt(std::max(dt, 1e-3)))};
         problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<BiasWalkResidual, 3, 3, 3>(f),
                                   nullptr, bias(prev, b), bias(k, b));
       }
@@ -150,7 +156,8 @@ bool WindowProblem::fieldUndisturbed(const Eigen::Vector3d& m_c, const Eigen::Ve
   if (!(std::abs(m - m_ref) <= opt_.field_magnitude_tolerance * m_ref)) return false;
   // The angle between field and gravity does not depend on the pose: compare it with the world's.
   const double incl = std::acos(std::clamp(m_c.dot(g_c) / (m * g_c.norm()), -1.0, 1.0));
-  const double incl_ref = std::acos(std::clamp(w_.m_w.dot(w_.g_w) / (m_ref * w_.g_w.norm()), -1.0, 1.0));
+  const double incl_ref =
+      std::acos(std::clamp(w_.m_w.dot(w_.g_w) / (m_ref * w_.g_w.norm()), -1.0, 1.0));
   return std::abs(incl - incl_ref) <= opt_.field_inclination_tolerance_deg * kDegToRad;
 }
 
@@ -165,11 +172,14 @@ void WindowProblem::addImuMeans() {
         ++res_->skipped;
         continue;
       }
-      const bool g_ok = m.has_gravity && std::abs(m.g_c.norm() - g) <= opt_.gravity_magnitude_tolerance;
+      const bool g_ok =
+          m.has_gravity && std::abs(m.g_c.norm() - g) <= opt_.gravity_magnitude_tolerance;
       if (m.has_gravity && !g_ok) ++res_->gated_gravity;
       if (g_ok) grav.push_back(&m);
-      if (m.has_field && !(g_ok && fieldUndisturbed(m.m_c, m.g_c))) ++res_->gated_field;
-      else if (m.has_field) field.push_back(&m);
+      if (m.has_field && !(g_ok && fieldUndisturbed(m.m_c, m.g_c)))
+        ++res_->gated_field;
+      else if (m.has_field)
+        field.push_back(&m);
     }
     for (const WindowImuMean* m : grav) {
       const double alpha = 1.0 / (grav.size() * std::sqrt(opt_.var_gravity));
@@ -236,7 +246,8 @@ void WindowProblem::addGyro() {
   const int n_kf = static_cast<int>(w_.keyframes.size());
   std::vector<int> per_interval(n_kf, 0);
   for (const WindowGyro& g : w_.gyro)
-    if (g.from >= 0 && g.from + 1 < n_kf && g.board >= 0 && g.board < boards()) ++per_interval[g.from];
+    if (g.from >= 0 && g.from + 1 < n_kf && g.board >= 0 && g.board < boards())
+      ++per_interval[g.from];
   for (const WindowGyro& g : w_.gyro) {
     if (!(g.from >= 0 && g.from + 1 < n_kf && g.board >= 0 && g.board < boards())) {
       ++res_->skipped;
@@ -254,7 +265,8 @@ void WindowProblem::addGyro() {
 void WindowProblem::fixGauge() {
   bool any_fixed = false;
   for (const WindowKeyframe& kf : w_.keyframes) any_fixed |= kf.fixed;
-  if (!any_fixed && !any_field_ && !w_.keyframes.empty()) problem_.SetParameterBlockConstant(pose(0));
+  if (!any_fixed && !any_field_ && !w_.keyframes.empty())
+    problem_.SetParameterBlockConstant(pose(0));
 }
 
 void WindowProblem::collect(WindowResult* r) const {
@@ -262,11 +274,13 @@ void WindowProblem::collect(WindowResult* r) const {
   for (const auto& p : poses_) r->T_c_w.push_back(fromPoseBlock(p.data()));
   r->x_c.clear();
   for (const auto& x : landmarks_) r->x_c.emplace_back(x[0], x[1], x[2]);
-  r->bias.assign(poses_.size(), std::vector<Eigen::Vector3d>(biases_.empty() ? 0 : biases_[0].size()));
+  r->bias.assign(poses_.size(),
+                 std::vector<Eigen::Vector3d>(biases_.empty() ? 0 : biases_[0].size()));
   for (size_t k = 0; k < biases_.size(); ++k)
     for (size_t b = 0; b < biases_[k].size(); ++b)
-      r->bias[k][b] = bias_used_[k][b] ? Eigen::Vector3d(biases_[k][b][0], biases_[k][b][1], biases_[k][b][2])
-                                       : Eigen::Vector3d(w_.bias_prior[b]);
+      r->bias[k][b] = bias_used_[k][b]
+                          ? Eigen::Vector3d(biases_[k][b][0], biases_[k][b][1], biases_[k][b][2])
+                          : Eigen::Vector3d(w_.bias_prior[b]);
 }
 
 double typeCost(ceres::Problem& problem, const std::vector<ceres::ResidualBlockId>& ids) {
@@ -306,8 +320,10 @@ WindowResult WindowOptimizer::process(const Window& window) const {
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
   r.iterations = static_cast<int>(summary.iterations.size());
-  for (int t = 0; t < kResidualTypeCount; ++t) r.cost[t].after = typeCost(problem, wp.ids(ResidualType(t)));
-  r.solve_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  for (int t = 0; t < kResidualTypeCount; ++t)
+    r.cost[t].after = typeCost(problem, wp.ids(ResidualType(t)));
+  r.solve_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   if (summary.termination_type == ceres::FAILURE || !std::isfinite(summary.final_cost)) {
     r.why = "no convergence";
   } else if (summary.final_cost > summary.initial_cost) {

@@ -53,15 +53,15 @@ struct WindowOptions {
 };
 
 struct WindowTypeCost {
-  int count = 0;  ///< residual blocks of this type
+  int count = 0;                 ///< residual blocks of this type
   double before = 0, after = 0;  ///< its share of the cost (Ceres' ½ Σ ρ(‖α r‖²))
 };
 
 struct WindowResult {
-  bool ok = false;   ///< false: nothing to apply (see why)
-  std::string why;   ///< "", "too few keyframes", "cost rose", "no convergence", ...
-  std::vector<SE3d> T_c_w;                    ///< per keyframe (fixed ones unchanged)
-  std::vector<Eigen::Vector3d> x_c;           ///< per landmark, in its anchor
+  bool ok = false;          ///< false: nothing to apply (see why)
+  std::string why;          ///< "", "too few keyframes", "cost rose", "no convergence", ...
+  std::vector<SE3d> T_c_w;  ///< per keyframe (fixed ones unchanged)
+  std::vector<Eigen::Vector3d> x_c;                ///< per landmark, in its anchor
   std::vector<std::vector<Eigen::Vector3d>> bias;  ///< [keyframe][board], rad/s
   std::array<WindowTypeCost, kResidualTypeCount> cost{};
   int skipped = 0;  ///< inputs with NaN or bad indices, never given to Ceres

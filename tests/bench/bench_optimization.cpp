@@ -26,7 +26,10 @@ void BM_WindowSolve10(benchmark::State& state) {
   state.counters["landmarks"] = static_cast<double>(s.w.landmarks.size());
   state.counters["solver_iterations"] = iterations;
 }
-BENCHMARK(BM_WindowSolve10)->Unit(benchmark::kMillisecond)->Repetitions(5)->ReportAggregatesOnly(true);
+BENCHMARK(BM_WindowSolve10)
+    ->Unit(benchmark::kMillisecond)
+    ->Repetitions(5)
+    ->ReportAggregatesOnly(true);
 
 }  // namespace
 }  // namespace trocar

@@ -113,7 +113,8 @@ struct SyntheticWindow {
   void addGyro() {
     for (int k = 0; k + 1 < static_cast<int>(truth.size()); ++k) {
       const double dt = 0.2;
-      const Eigen::Vector3d w_c = ominus(truth[k].so3().inverse(), truth[k + 1].so3().inverse()) / dt;
+      const Eigen::Vector3d w_c =
+          ominus(truth[k].so3().inverse(), truth[k + 1].so3().inverse()) / dt;
       for (int b = 0; b < 2; ++b) {
         GyroPreintegration p(R_c_i[b], Eigen::Vector3d::Zero(), 1.2e-4);
         for (int s = 0; s < 40; ++s) p.add(R_c_i[b].inverse() * w_c + bias_true[b], dt / 40);

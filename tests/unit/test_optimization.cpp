@@ -26,7 +26,6 @@ using testing_support::kDeg;
 using testing_support::SyntheticWindow;
 using testing_support::testRig;
 
-
 SE3d somePose(double a, double s) {
   const TrocarConstraint c = TrocarConstraint::zeroDegree();
   return c.pose(SO3d::exp(Eigen::Vector3d(0.3 + a, -0.2 + 0.5 * a, 0.1 - a)), s);
@@ -62,17 +61,22 @@ void expectJacobiansMatch(ceres::CostFunction* cost, std::vector<const ceres::Ma
       for (const double sign : {1.0, -1.0}) {
         d[j] = sign * h;
         std::vector<double> x(n);
-        if (mf) mf->Plus(x0.data(), d.data(), x.data());
-        else for (int k = 0; k < n; ++k) x[k] = x0[k] + d[k];
+        if (mf)
+          mf->Plus(x0.data(), d.data(), x.data());
+        else
+          for (int k = 0; k < n; ++k) x[k] = x0[k] + d[k];
         std::copy(x.begin(), x.end(), params[b]);
-        ASSERT_TRUE(cost->Evaluate(params.data(), sign > 0 ? rp.data() : rm.data(), nullptr)) << what;
+        ASSERT_TRUE(cost->Evaluate(params.data(), sign > 0 ? rp.data() : rm.data(), nullptr))
+            << what;
       }
       std::copy(x0.begin(), x0.end(), params[b]);
       numeric.col(j) = (rp - rm) / (2 * h);
     }
     const double scale = std::max(1.0, analytic.cwiseAbs().maxCoeff());
     EXPECT_LT((analytic - numeric).cwiseAbs().maxCoeff(), 1e-6 * scale)
-        << what << ", block " << b << ":\n" << analytic << "\nnumeric:\n" << numeric;
+        << what << ", block " << b << ":\n"
+        << analytic << "\nnumeric:\n"
+        << numeric;
   }
   delete cost;
 }
@@ -84,7 +88,8 @@ TEST(PoseManifold, InvariantsHold) {
   toPoseBlock(somePose(0.1, 0.07), x);
   toPoseBlock(somePose(-0.2, 0.09), y);
   const Eigen::Map<const Eigen::VectorXd> xv(x, 7), yv(y, 7);
-  const Eigen::VectorXd delta = (Eigen::VectorXd(6) << 0.01, -0.02, 0.03, 1e-3, 2e-3, -1e-3).finished();
+  const Eigen::VectorXd delta =
+      (Eigen::VectorXd(6) << 0.01, -0.02, 0.03, 1e-3, 2e-3, -1e-3).finished();
   EXPECT_THAT_MANIFOLD_INVARIANTS_HOLD(manifold, xv, delta, yv, 1e-9);
 }
 
@@ -110,8 +115,8 @@ TEST(Residuals, JacobiansMatchNumericDifferentiation) {
   GyroPreintegration pre(SO3d::exp(Eigen::Vector3d(0.1, 0.2, -0.3)), Eigen::Vector3d(0.001, 0, 0),
                          1.2e-4);
   for (int k = 0; k < 40; ++k) pre.add(Eigen::Vector3d(0.3, -0.1 * k / 40.0, 0.2), 0.005);
-  expectJacobiansMatch(new ceres::AutoDiffCostFunction<GyroResidual, 3, 7, 7, 3>(new GyroResidual{
-                           pre.dR(), pre.J_bias(), pre.bias0(), 3.0}),
+  expectJacobiansMatch(new ceres::AutoDiffCostFunction<GyroResidual, 3, 7, 7, 3>(
+                           new GyroResidual{pre.dR(), pre.J_bias(), pre.bias0(), 3.0}),
                        {&pm, &pm, nullptr}, {p1, p2, b}, "gyroscope");
   for (int eye = 0; eye < 2; ++eye) {
     const ReprojectionResidual base{eye ? &rig.cam1 : &rig.cam0,
@@ -124,9 +129,9 @@ TEST(Residuals, JacobiansMatchNumericDifferentiation) {
                              new AnchorReprojectionResidual{base}),
                          {nullptr}, {x}, "anchor reprojection");
   }
-  expectJacobiansMatch(new ceres::AutoDiffCostFunction<BiasWalkResidual, 3, 3, 3>(
-                           new BiasWalkResidual{100.0}),
-                       {nullptr, nullptr}, {b, b2}, "bias walk");
+  expectJacobiansMatch(
+      new ceres::AutoDiffCostFunction<BiasWalkResidual, 3, 3, 3>(new BiasWalkResidual{100.0}),
+      {nullptr, nullptr}, {b, b2}, "bias walk");
 }
 
 // The analytic reprojection Jacobians against the functor's automatic differentiation, in the
@@ -186,7 +191,9 @@ TEST(GyroPreintegration, BiasJacobianMatchesReintegration) {
   EXPECT_GT(p0.covariance().trace(), 0);
 }
 
-double rotationErrorDeg(const SE3d& a, const SE3d& b) { return ominus(a.so3(), b.so3()).norm() / kDeg; }
+double rotationErrorDeg(const SE3d& a, const SE3d& b) {
+  return ominus(a.so3(), b.so3()).norm() / kDeg;
+}
 
 TEST(Residuals, AreZeroAtTheTruth) {
   SyntheticWindow s(0.0);
@@ -246,7 +253,8 @@ TEST(WindowOptimizer, BadInputsAreSkippedAndCounted) {
 // An instrument's motor near keyframe 5: its field is 30 % stronger and tilted; gated out.
 TEST(WindowOptimizer, DisturbedFieldIsDropped) {
   SyntheticWindow s;
-  for (WindowImuMean& m : s.w.keyframes[5].imu) m.m_c = 1.3 * (SO3d::exp(Eigen::Vector3d(0.3, 0, 0)) * m.m_c);
+  for (WindowImuMean& m : s.w.keyframes[5].imu)
+    m.m_c = 1.3 * (SO3d::exp(Eigen::Vector3d(0.3, 0, 0)) * m.m_c);
   const WindowResult r = WindowOptimizer(s.rig, s.constraint, WindowOptions{}).process(s.w);
   EXPECT_EQ(r.gated_field, 2);
   EXPECT_EQ(r.cost[int(ResidualType::kField)].count, 16);

@@ -102,10 +102,10 @@ std::string describe(const KeyframeErrors& e) {
 TEST(WindowBuilder, WindowsOfTheOdometrysKeyframesSolveAndRecoverAGyroBias) {
   WindowOptions wo;
   wo.var_gyro = 1e-6;  // the simulator's gyro: exact up to its bias (docs/optimization.md)
-  const KeyframeErrors e = runWindows(
-      {"camera.width=640", "camera.height=360", "duration_s=12", "seed=21",
-       "imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]"},
-      wo);
+  const KeyframeErrors e =
+      runWindows({"camera.width=640", "camera.height=360", "duration_s=12", "seed=21",
+                  "imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]"},
+                 wo);
   std::printf("sweep, gyro calibration off by (0.3, -0.3, 0.2) deg/s: %s\n", describe(e).c_str());
   for (size_t b = 0; b < e.bias.size(); ++b)
     std::printf("  board %zu bias estimate %s, truth %s deg/s\n", b,
