@@ -91,6 +91,26 @@ odometry:
   trocar.min_lines: 8              # trocar estimate: shaft lines needed (2..200)
   trocar.min_eigenvalue: 0.02      # trocar estimate: spread of the lines needed (0..1)
   trocar.max_rms_m: 0.003          # trocar estimate: lines must meet within this to be trusted (1e-05..0.1)
+  # The paper's windowed optimisation (docs/optimization.md) on the keyframe thread, fed back
+  # into the odometry. Off by default: with Table II's weights it is measured worse than V4 on
+  # a calibrated rig (sweep 20 s: ATE 0.43 -> 1.18 mm); it helps when the gyro calibration is
+  # off (rotation 2.2 -> 0.76 deg). docs/optimization.md has the figures.
+  optimization.enabled: false
+  optimization.window: 10          # keyframes optimised together (2..50)
+  optimization.trigger: 10         # a window every this many keyframes (1..window)
+  optimization.gamma: 0.4          # gyroscope (gamma) vs reprojection (1 - gamma) (0..1)
+  optimization.huber_delta: 1.345  # Huber threshold on reprojection, in its standard deviations (0.01..100)
+  optimization.var_reprojection: 9.3767  # Table II variances: px^2 (1e-12..1e6, all five)
+  optimization.var_gyro: 0.0051    # rad^2
+  optimization.var_pivot: 0.4374   # cm^2
+  optimization.var_gravity: 0.0405 # g^2
+  optimization.var_field: 4.2801   # uT^2
+  optimization.gyro_random_walk: 2.0e-05  # gyro bias random walk, rad/s^2/sqrt(Hz) (1e-09..1)
+  optimization.bias_prior_sigma: 1.0      # bias prior each window starts from, rad/s (1e-06..100)
+  optimization.max_iterations: 10  # solver iterations per window (1..100)
+  optimization.estimate_gyro_bias: true
+  optimization.optimise_landmarks: true
+  correction_frames: 10            # a correction reaches the published pose over this many frames (0..600)
 
 publish:
   device_name: CameraToTrocar      # OpenIGTLink device name of T_w_c (at most 20 bytes)

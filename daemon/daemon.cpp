@@ -10,6 +10,7 @@
 
 #include "core/io/euroc.h"
 #include "core/odometry/odometry.h"
+#include "core/optimization/keyframe_optimizer.h"
 #include "core/publish/igtl_clock.h"
 #include "core/publish/igtl_codec.h"
 #include "core/publish/igtl_server.h"
@@ -37,7 +38,6 @@ Daemon::Daemon(const DaemonConfig& c) : config_(c) {
   sensors_ = std::make_unique<SensorRing>(c.rings.imu);
   for (int i = 0; i < source_->boards(); ++i)
     board_rings_.push_back(std::make_unique<SensorRing>(c.rings.imu));
-  keyframes_ = std::make_unique<KeyframeRing>(c.rings.keyframes);
   OdometryOptions o = c.odometry;
   o.variant = c.variant;
   if (!source_->hasImu() && o.variant != Variant::kV2) {
@@ -50,6 +50,18 @@ Daemon::Daemon(const DaemonConfig& c) : config_(c) {
     o.max_gyro_extrapolation_ns = static_cast<int64_t>(c.max_imu_extrapolation_ms * 1e6);
   odometry_ = std::make_unique<Odometry>(source_->calibration(), o);
   odometry_->expectIr(source_->hasIr());
+  // The records' buffers as the odometry reserves its own: swapping them never allocates.
+  handoff_ = std::make_unique<KeyframeHandoff>(
+      c.rings.keyframes,
+      static_cast<size_t>(std::max({o.max_landmarks, o.stereo.max_features, 1})));
+  // The optimisation needs the gyro (its bias, the intervals between keyframes) and vision.
+  if (o.optimise && o.variant != Variant::kV1 && o.variant != Variant::kV2) {
+    optimiser_ = std::make_unique<KeyframeOptimizer>(source_->calibration(), o.optimization);
+    optimiser_sensors_ = std::make_unique<SensorRing>(c.rings.imu);
+  } else if (o.optimise) {
+    spdlog::warn("{}: no windowed optimisation (it needs the gyro and vision)",
+                 toString(o.variant));
+  }
   const PublishConfig& p = c.publish;
   if (p.shm.enabled)
     shm_ = std::make_unique<PoseShmWriter>(
@@ -174,9 +186,11 @@ void Daemon::drainSensors(SensorRing& ring) {
     switch (m.kind) {
       case SensorMsg::Kind::kImu:
         odometry_->addImu(m.imu);
+        if (optimiser_sensors_) optimiser_sensors_->try_push(m);  // dropped: counted
         break;
       case SensorMsg::Kind::kMag:
         odometry_->addMag(m.mag);
+        if (optimiser_sensors_) optimiser_sensors_->try_push(m);
         break;
       case SensorMsg::Kind::kIr:
         odometry_->addIr(m.ir);
@@ -206,8 +220,7 @@ void Daemon::odometryLoop() {
     // Samples first: a frame needs the gyro up to its stamp.
     drainSensors(*sensors_);
     for (auto& r : board_rings_) drainSensors(*r);
-    // The optimiser's latest corrected window (the windowed-optimisation issue applies it).
-    if (corrections_.take()) corrections_seen_.fetch_add(1, std::memory_order_relaxed);
+    applyCorrection();  // between two frames
     if (!have) have = frames_->try_pop(idx);
     if (have) {
       const StereoFrame& f = pool_->frame(idx);
@@ -222,17 +235,9 @@ void Daemon::odometryLoop() {
         before_step_.add(t_begin - f.t_ns);
         rejection_count_[static_cast<int>(e.rejection)].fetch_add(1, std::memory_order_relaxed);
         publish(e);
-        if (e.keyframe) {
-          matcher_bell_.ring();  // the keyframe's stereo matching runs on the matcher thread
-          KeyframeMsg k{kf_sent_.load(std::memory_order_relaxed),
-                        e.t_ns,
-                        e.T_w_c,
-                        static_cast<int>(e.status),
-                        e.tracked,
-                        e.p_w_trocar};
-          if (keyframes_->try_push(k)) kf_sent_.fetch_add(1, std::memory_order_relaxed);
-          keyframe_bell_.ring();
-        }
+        // the keyframe's stereo matching runs on the matcher thread
+        if (e.keyframe) matcher_bell_.ring();
+        handOffKeyframe();
         pool_->release(idx);
         have = false;
         processed_.fetch_add(1, std::memory_order_relaxed);
@@ -244,6 +249,29 @@ void Daemon::odometryLoop() {
     doorbell_.wait(bell, have ? 2'000'000 : kIdleWaitNs);
   }
   drained_ = true;
+}
+
+// A keyframe's record is complete once its stereo points are merged (a frame or more after
+// the keyframe): swapped into a free record of the hand-off, never copied.
+void Daemon::handOffKeyframe() {
+  if (!odometry_->keyframeRecordReady()) return;
+  uint32_t i = 0;
+  KeyframeRecord* slot = handoff_->acquire(&i);
+  if (!slot) return;  // every record in use: dropped, counted; the odometry goes on
+  odometry_->takeKeyframeRecord(slot);
+  handoff_->send(i);
+  keyframe_bell_.ring();
+}
+
+void Daemon::applyCorrection() {
+  const MapCorrection* c = corrections_.take();
+  CorrectionApplied a;
+  if (!c || !odometry_->applyCorrection(*c, &a)) return;
+  corrections_applied_.fetch_add(1, std::memory_order_relaxed);
+  if (a.translation_mm > largest_mm_.load(std::memory_order_relaxed))
+    largest_mm_.store(a.translation_mm, std::memory_order_relaxed);
+  if (a.rotation_deg > largest_deg_.load(std::memory_order_relaxed))
+    largest_deg_.store(a.rotation_deg, std::memory_order_relaxed);
 }
 
 void Daemon::matcherLoop() {
@@ -264,11 +292,41 @@ void Daemon::keyframeLoop() {
   for (;;) {
     const uint32_t bell = keyframe_bell_.value();
     hb_keyframes_.store(monotonicNs(), std::memory_order_relaxed);
-    KeyframeMsg k;
-    while (keyframes_->try_pop(k)) recorder_.consume(k);
-    if (drained_ && keyframes_->empty()) break;
+    SensorMsg m;
+    uint32_t i = 0;
+    for (;;) {
+      // The samples first: a keyframe's window needs the gyro up to it.
+      while (optimiser_sensors_ && optimiser_sensors_->try_pop(m))
+        m.kind == SensorMsg::Kind::kImu ? optimiser_->addImu(m.imu) : optimiser_->addMag(m.mag);
+      const KeyframeRecord* k = handoff_->receive(&i);
+      if (!k) break;
+      kf_received_.fetch_add(1, std::memory_order_relaxed);
+      if (optimiser_) optimise(*k);
+      handoff_->release(i);
+    }
+    if (drained_ && handoff_->empty()) break;
     keyframe_bell_.wait(bell, kIdleWaitNs);
   }
+}
+
+void Daemon::optimise(const KeyframeRecord& k) {
+  const uint64_t before = optimiser_->stats().windows;
+  const bool solved = optimiser_->process(k, &corrections_.back());
+  if (optimiser_->stats().windows == before) return;  // no window was due
+  windows_.fetch_add(1, std::memory_order_relaxed);
+  solve_.add(static_cast<int64_t>(optimiser_->lastResult().solve_ms * 1e6));
+  if (!solved) {
+    // Logged once per reason: a window that does not converge is discarded, not retried.
+    static thread_local std::string last;
+    if (optimiser_->stats().last_why != last)
+      spdlog::warn("windowed optimisation: window discarded ({}); the odometry goes on uncorrected",
+                   last = optimiser_->stats().last_why);
+    return;
+  }
+  corrections_.publish();
+  windows_solved_.fetch_add(1, std::memory_order_relaxed);
+  std::lock_guard<std::mutex> lock(bias_mutex_);
+  bias_ = optimiser_->builder().bias();
 }
 
 void Daemon::publisherLoop() {
@@ -291,10 +349,24 @@ DaemonStats Daemon::stats() const {
   s.frames_processed = processed_.load();
   s.sensors_delivered = sc.sensors.load();
   s.sensors_dropped = sc.sensors_dropped.load();
-  s.keyframes_sent = kf_sent_.load();
-  s.keyframes_dropped = keyframes_->dropped();
-  s.keyframes_received = recorder_.received.load();
-  s.corrections_received = corrections_seen_.load();
+  s.keyframes_sent = handoff_->sent();
+  s.keyframes_dropped = handoff_->dropped();
+  s.keyframes_received = kf_received_.load();
+  s.optimising = optimiser_ != nullptr;
+  s.windows = windows_.load();
+  s.windows_solved = windows_solved_.load();
+  s.windows_discarded = s.windows - s.windows_solved;
+  s.solve_median_ms = solve_.quantileMs(0.5);
+  s.solve_p99_ms = solve_.quantileMs(0.99);
+  s.solve_max_ms = solve_.maxMs();
+  s.corrections_applied = corrections_applied_.load();
+  s.largest_correction_mm = largest_mm_.load();
+  s.largest_correction_deg = largest_deg_.load();
+  if (optimiser_sensors_) s.optimiser_samples_dropped = optimiser_sensors_->dropped();
+  {
+    std::lock_guard<std::mutex> lock(bias_mutex_);
+    s.gyro_bias = bias_;
+  }
   s.processed_without_imu = without_imu_.load();
   for (int i = 0; i < 4; ++i) s.status[i] = status_count_[i].load();
   s.last_status = last_status_.load();

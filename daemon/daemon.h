@@ -9,6 +9,7 @@
 // input).
 #include <atomic>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -21,6 +22,7 @@
 namespace trocar {
 
 class Odometry;
+class KeyframeOptimizer;
 class PoseShmWriter;
 class UdpPublisher;
 class IgtlServer;
@@ -34,7 +36,14 @@ struct DaemonStats {
   uint64_t frames_delivered = 0, frames_processed = 0, frames_dropped_ring = 0, frames_no_slot = 0;
   uint64_t sensors_delivered = 0, sensors_dropped = 0;
   uint64_t keyframes_sent = 0, keyframes_dropped = 0, keyframes_received = 0;
-  uint64_t corrections_received = 0;
+  /// The windowed optimisation on the keyframe thread (docs/optimization.md).
+  bool optimising = false;
+  uint64_t windows = 0, windows_solved = 0, windows_discarded = 0;
+  double solve_median_ms = 0, solve_p99_ms = 0, solve_max_ms = 0;
+  uint64_t corrections_applied = 0;  ///< by the odometry, between frames
+  double largest_correction_mm = 0, largest_correction_deg = 0;
+  std::vector<Eigen::Vector3d> gyro_bias;  ///< the last estimate per board, rad/s
+  uint64_t optimiser_samples_dropped = 0;  ///< IMU samples the keyframe thread did not get
   uint64_t processed_without_imu = 0;  ///< frames the gyro did not reach in time (IMU loss)
   uint64_t status[4] = {0, 0, 0, 0};   ///< by TrackingStatus
   uint64_t shm_published = 0, udp_sent = 0, udp_errors = 0, igtl_published = 0, igtl_queue_full = 0,
@@ -97,8 +106,8 @@ class Daemon {
   const Source& source() const { return *source_; }
   /// The variant the odometry runs (V2 when the source has no IMU).
   Variant variant() const { return variant_; }
+  /// What the keyframe thread publishes and the odometry applies (tests may publish too).
   CorrectionMailbox& corrections() { return corrections_; }
-  const KeyframeRecorder& keyframeRecorder() const { return recorder_; }
 
  private:
   struct PoseRecord {
@@ -108,6 +117,9 @@ class Daemon {
   };
   void odometryLoop();
   void drainSensors(SensorRing& ring);  ///< into the odometry, on its thread
+  void handOffKeyframe();               ///< the odometry's newest record, on its thread
+  void applyCorrection();               ///< the newest solved window, on its thread
+  void optimise(const KeyframeRecord& k);  ///< on the keyframe thread
   bool sensorsEmpty() const;
   void keyframeLoop();
   void matcherLoop();
@@ -122,9 +134,10 @@ class Daemon {
   std::unique_ptr<FrameRing> frames_;
   std::unique_ptr<SensorRing> sensors_;
   std::vector<std::unique_ptr<SensorRing>> board_rings_;  ///< one per live IMU board
-  std::unique_ptr<KeyframeRing> keyframes_;
+  std::unique_ptr<KeyframeHandoff> handoff_;
+  std::unique_ptr<SensorRing> optimiser_sensors_;  ///< the odometry's samples, forwarded
+  std::unique_ptr<KeyframeOptimizer> optimiser_;   ///< the keyframe thread's alone
   CorrectionMailbox corrections_;
-  KeyframeRecorder recorder_;
   Doorbell doorbell_, keyframe_bell_, matcher_bell_;
   std::unique_ptr<Odometry> odometry_;
   std::unique_ptr<PoseShmWriter> shm_;
@@ -135,12 +148,16 @@ class Daemon {
   std::unique_ptr<IgtlClock> clock_;
   std::vector<PoseRecord> poses_;  ///< preallocated: the run's trajectory
   std::atomic<size_t> pose_count_{0};
-  LatencyHistogram latency_, step_, before_step_;
+  LatencyHistogram latency_, step_, before_step_, solve_;
   std::thread odometry_thread_, keyframe_thread_, matcher_thread_, publisher_thread_;
   std::atomic<bool> stop_{false}, running_{false}, drained_{false};
   std::atomic<int64_t> hb_source_{0}, hb_odometry_{0}, hb_keyframes_{0}, hb_publisher_{0},
       hb_matcher_{0};
-  std::atomic<uint64_t> processed_{0}, without_imu_{0}, kf_sent_{0}, corrections_seen_{0};
+  std::atomic<uint64_t> processed_{0}, without_imu_{0}, kf_received_{0}, corrections_applied_{0};
+  std::atomic<uint64_t> windows_{0}, windows_solved_{0};
+  std::atomic<double> largest_mm_{0}, largest_deg_{0};
+  mutable std::mutex bias_mutex_;  ///< the keyframe thread's estimate, for stats()
+  std::vector<Eigen::Vector3d> bias_;
   std::atomic<uint64_t> status_count_[4] = {};
   std::atomic<uint64_t> rejection_count_[kDaemonRejections] = {};
   std::atomic<int> last_status_{0};

@@ -1,46 +1,63 @@
 #pragma once
-// The seam to the windowed optimisation (a later issue): the odometry thread hands every
-// keyframe to a low-priority consumer through an SPSC ring (drop-newest: the optimiser may fall
-// behind, the odometry never waits), and takes the newest corrected window back through a
-// latest-wins mailbox. Until the optimiser lands the consumer only records what it receives.
+// The seam between the real-time odometry thread and the low-priority keyframe thread, which
+// runs the windowed optimisation (core/optimization/keyframe_optimizer.h):
+// - keyframe records go out as indices into a pool of records reserved once. The odometry
+//   thread swaps its filled record into a free one (Odometry::takeKeyframeRecord) and gets that
+//   record's reserved buffers back, so nothing allocates; the keyframe thread hands the index
+//   back when done. With every record in use the keyframe is dropped and counted: the
+//   optimiser may fall behind, the odometry never waits.
+// - corrected windows come back through a latest-wins mailbox (core/rt/latest.h), which the
+//   odometry thread reads in place between two frames.
 #include <atomic>
 #include <cstdint>
+#include <vector>
 
-#include "core/geometry/se3.h"
+#include "core/odometry/keyframe_record.h"
+#include "core/odometry/map_correction.h"
 #include "core/rt/latest.h"
 #include "core/rt/spsc_ring.h"
 
 namespace trocar {
 
-struct KeyframeMsg {
-  uint64_t index = 0;  ///< keyframes handed off so far
-  int64_t t_ns = 0;
-  SE3d T_w_c;
-  int status = 0;     ///< TrackingStatus
-  int landmarks = 0;  ///< supporting the pose
-  Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();
-};
+using CorrectionMailbox = Latest<MapCorrection>;
 
-/// What the optimiser sends back: the corrected pose of its newest keyframe.
-struct WindowCorrection {
-  uint64_t window = 0;  ///< 0: none yet
-  int64_t t_ns = 0;     ///< of that keyframe
-  SE3d T_w_c;
-};
-
-using KeyframeRing = SpscRing<KeyframeMsg, Overflow::kDropNewest>;
-using CorrectionMailbox = Latest<WindowCorrection>;
-
-/// The low-priority end of the ring, for now: counts, keeps the last one, and checks order.
-struct KeyframeRecorder {
-  std::atomic<uint64_t> received{0}, out_of_order{0};
-  std::atomic<int64_t> last_t_ns{0};
-  void consume(const KeyframeMsg& k) {
-    if (k.t_ns <= last_t_ns.load(std::memory_order_relaxed) && received > 0)
-      out_of_order.fetch_add(1, std::memory_order_relaxed);
-    last_t_ns.store(k.t_ns, std::memory_order_relaxed);
-    received.fetch_add(1, std::memory_order_relaxed);
+class KeyframeHandoff {
+ public:
+  /// slots: a power of two (the rings' capacity); reserve: landmarks per record.
+  KeyframeHandoff(size_t slots, size_t reserve) : records_(slots), full_(slots), free_(slots) {
+    for (uint32_t i = 0; i < slots; ++i) {
+      records_[i].reserve(reserve);
+      free_.try_push(i);  // before any thread starts
+    }
   }
+
+  // ---- odometry thread ----
+  /// A free record to swap a keyframe into, or nullptr when all are in use (counted).
+  KeyframeRecord* acquire(uint32_t* index) {
+    if (free_.try_pop(*index)) return &records_[*index];
+    dropped_.fetch_add(1, std::memory_order_relaxed);
+    return nullptr;
+  }
+  void send(uint32_t index) {
+    full_.try_push(index);  // never full: as many slots as records
+    sent_.fetch_add(1, std::memory_order_relaxed);
+  }
+
+  // ---- keyframe thread ----
+  /// The oldest keyframe sent and not yet released, or nullptr.
+  const KeyframeRecord* receive(uint32_t* index) {
+    return full_.try_pop(*index) ? &records_[*index] : nullptr;
+  }
+  void release(uint32_t index) { free_.try_push(index); }
+
+  bool empty() const { return full_.empty(); }
+  uint64_t sent() const { return sent_.load(std::memory_order_relaxed); }
+  uint64_t dropped() const { return dropped_.load(std::memory_order_relaxed); }
+
+ private:
+  std::vector<KeyframeRecord> records_;
+  SpscRing<uint32_t> full_, free_;
+  std::atomic<uint64_t> sent_{0}, dropped_{0};
 };
 
 }  // namespace trocar

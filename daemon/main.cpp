@@ -92,6 +92,23 @@ void printSummary(const Daemon& d) {
   std::printf("  keyframes      %llu handed off, %llu received\n",
               static_cast<unsigned long long>(s.keyframes_sent),
               static_cast<unsigned long long>(s.keyframes_received));
+  if (s.optimising) {
+    std::printf(
+        "  windows        %llu solved of %llu (%llu discarded); solve p50 %.1f, p99 %.1f, max "
+        "%.1f ms\n",
+        static_cast<unsigned long long>(s.windows_solved),
+        static_cast<unsigned long long>(s.windows),
+        static_cast<unsigned long long>(s.windows_discarded), s.solve_median_ms, s.solve_p99_ms,
+        s.solve_max_ms);
+    std::printf("  corrections    %llu applied, largest %.3f mm, %.3f deg; samples dropped %llu\n",
+                static_cast<unsigned long long>(s.corrections_applied), s.largest_correction_mm,
+                s.largest_correction_deg,
+                static_cast<unsigned long long>(s.optimiser_samples_dropped));
+    for (size_t b = 0; b < s.gyro_bias.size(); ++b)
+      std::printf("  gyro bias      board %zu: %.4f %.4f %.4f deg/s\n", b,
+                  s.gyro_bias[b].x() * 180 / M_PI, s.gyro_bias[b].y() * 180 / M_PI,
+                  s.gyro_bias[b].z() * 180 / M_PI);
+  }
   if (a.poses > 0) {
     std::printf(
         "  accuracy       %zu poses vs ground truth%s: ATE %.2f mm, rotation %.3f deg, "

@@ -37,6 +37,11 @@ class GyroIntegrator {
   /// integrate() may run past a board's last sample by this much, holding its rate.
   void setMaxExtrapolation(int64_t ns) { max_extrapolation_ns_ = ns; }
   bool empty() const { return imus_.empty(); }
+  /// A new estimate of a board's gyro bias (rad/s, its frame): samples added from now on are
+  /// corrected with it.
+  void setGyroBias(int board, const Eigen::Vector3d& b_g) {
+    if (board >= 0 && board < static_cast<int>(imus_.size())) imus_[board].intrinsics.b_g = b_g;
+  }
 
  private:
   struct Sample {

@@ -28,6 +28,10 @@ struct KeyframeRecord {
   int64_t t_ns = 0;
   SE3d T_c_w;                                     ///< the odometry's pose of the keyframe's frame
   bool tracking = false;                          ///< vision supported that pose
+  /// The corrections the odometry had applied when it took T_c_w (map_correction.h).
+  SE3d T_total;
+  Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();  ///< the trocar the odometry pivots about
+  bool trocar_known = false;  ///< given, or estimated and trusted (V4)
   std::vector<KeyframeObservation> observed;      ///< older landmarks seen in the keyframe's frame
   std::vector<KeyframeLandmark> created;          ///< anchored here
   std::vector<KeyframeObservation> created_seen;  ///< their stereo pixels here, same order

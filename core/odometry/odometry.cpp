@@ -287,7 +287,7 @@ OdometryEstimate Odometry::startTracking(const StereoFrame& f, const SE3d& T) {
   deferKeyframe(t, T, true, opt_.variant == Variant::kV4);
   OdometryEstimate out;
   out.t_ns = t;
-  out.T_w_c = T.inverse();
+  out.T_w_c = published(T.inverse());
   out.status = TrackingStatus::kTracking;
   out.quality = 1;
   out.keyframe = true;
@@ -331,7 +331,9 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
   const bool keyframe = decideKeyframe(s);
   t_prev_ = s.t;
   T_c_w_prev_ = s.T;
-  return estimate(s, keyframe);
+  OdometryEstimate e = estimate(s, keyframe);
+  e.T_w_c = published(e.T_w_c);
+  return e;
 }
 
 // 1. Gyro update on the sphere about the trocar (eq. update_imu). Before V4 trusts its
@@ -593,6 +595,9 @@ void Odometry::startRecord(int64_t t, const SE3d& T_c_w, bool tracking) {
   record_.t_ns = t;
   record_.T_c_w = T_c_w;
   record_.tracking = tracking;
+  record_.T_total = T_total_;
+  record_.p_w_trocar = trocar();
+  record_.trocar_known = trocarKnown();
   for (const Landmark& l : lms_)
     record_.observed.push_back({l.id, {l.u[0], l.u[1]}, {l.seen[0], l.seen[1]}});
 }
@@ -602,6 +607,56 @@ bool Odometry::takeKeyframeRecord(KeyframeRecord* out) {
   std::swap(*out, record_);
   record_ready_ = false;
   return true;
+}
+
+// Feedback from the windowed optimisation (map_correction.h). D maps the world the odometry
+// is in to the window's: p_w_new = D p_w. Poses T_c_w become T_c_w D^-1.
+bool Odometry::applyCorrection(const MapCorrection& c, CorrectionApplied* out) {
+  if (c.window <= correction_window_) return false;
+  const SE3d D = c.T_total * T_total_.inverse(), D_inv = D.inverse();
+  CorrectionApplied a;
+  a.window = c.window;
+  const Eigen::Vector3d centre = T_c_w_prev_.inverse().translation();
+  a.translation_mm = 1e3 * (D * centre - centre).norm();
+  a.rotation_deg = D.so3().log().norm() / kDeg;
+  for (Landmark& l : lms_) {
+    const auto it = std::lower_bound(
+        c.landmarks.begin(), c.landmarks.end(), l.id,
+        [](const CorrectedLandmark& x, uint32_t id) { return x.id < id; });
+    if (it != c.landmarks.end() && it->id == l.id && it->p_w.allFinite()) {
+      l.p_w = it->p_w;
+      ++a.landmarks;
+    } else {
+      l.p_w = D * l.p_w;
+      ++a.moved;
+    }
+  }
+  T_c_w_prev_ = T_c_w_prev_ * D_inv;
+  T_c_w_kf_ = T_c_w_kf_ * D_inv;
+  R_att_c_w_ = R_att_c_w_ * D_inv.so3();
+  job_->T_c_w = job_->T_c_w * D_inv;  // the odometry thread's alone (the matcher reads images)
+  record_.T_c_w = record_.T_c_w * D_inv;
+  record_.T_total = c.T_total;
+  for (size_t b = 0; b < c.gyro_bias.size(); ++b)
+    if (c.gyro_bias[b].allFinite()) gyro_.setGyroBias(static_cast<int>(b), c.gyro_bias[b]);
+  // The published pose stays where it was and follows over correction_frames.
+  T_blend0_ = (blend_step_ < opt_.correction_frames
+                   ? SE3d::exp((1.0 - double(blend_step_) / opt_.correction_frames) *
+                               T_blend0_.log())
+                   : SE3d()) *
+              D_inv;
+  blend_step_ = 0;
+  T_total_ = c.T_total;
+  correction_window_ = c.window;
+  if (out) *out = a;
+  return true;
+}
+
+SE3d Odometry::published(const SE3d& T_w_c) {
+  if (blend_step_ >= opt_.correction_frames) return T_w_c;
+  ++blend_step_;
+  const double s = 1.0 - double(blend_step_) / opt_.correction_frames;
+  return SE3d::exp(s * T_blend0_.log()) * T_w_c;
 }
 
 void Odometry::mergeKeyframe(const SE3d& T_pred) {

@@ -20,8 +20,10 @@
 #include "core/odometry/gyro_integrator.h"
 #include "core/odometry/keyframe_record.h"
 #include "core/odometry/known_rotation_pnp.h"
+#include "core/odometry/map_correction.h"
 #include "core/odometry/pose_refiner.h"
 #include "core/odometry/trocar_estimator.h"
+#include "core/optimization/optimization_options.h"
 #include "core/types/messages.h"
 
 namespace trocar {
@@ -79,6 +81,13 @@ struct OdometryOptions {
   /// sequences (exact); a live daemon uses a few ms rather than wait up to 4.5 ms (220 Hz) for
   /// the sample after the frame: at 1000 deg/s^2 holding the rate 5 ms costs 0.01 deg.
   int64_t max_gyro_extrapolation_ns = 0;
+  /// A window's correction moves the odometry at once but the published pose over this many
+  /// frames (1/6 s at 60 Hz), so an AR overlay glides instead of jumping.
+  int correction_frames = 10;
+  /// The paper's windowed optimisation (§IV-C) after the keyframes, fed back: "full" is V4 with
+  /// it. The odometry does not run it; whoever wires the stages does (trocar replay, trocard).
+  bool optimise = false;
+  KeyframeOptimizerOptions optimization;
 };
 
 struct OdometryEstimate {
@@ -123,6 +132,13 @@ class Odometry {
   /// The newest keyframe whose landmarks have been merged, once: swapped into *out (give it a
   /// record reserved like the odometry's, and nothing allocates). False if none is new.
   bool takeKeyframeRecord(KeyframeRecord* out);
+  bool keyframeRecordReady() const { return record_ready_; }
+  /// Applies a solved window between two frames (never waits, never allocates): the window's
+  /// landmarks where it holds them, every other live landmark, the pose, the attitude and a
+  /// pending keyframe moved with the window's newest keyframe, and the gyro biases. The
+  /// published pose follows over correction_frames. A correction not newer than the last one
+  /// applied is ignored (false).
+  bool applyCorrection(const MapCorrection& c, CorrectionApplied* out = nullptr);
 
  private:
   struct Landmark {
@@ -157,6 +173,7 @@ class Odometry {
   void fuseAttitude(bool attitude_drift, FrameStep* s);
   bool decideKeyframe(const FrameStep& s);
   OdometryEstimate estimate(const FrameStep& s, bool keyframe) const;
+  SE3d published(const SE3d& T_w_c);
   bool generalPnp(const SE3d& T_init, SE3d* T_pnp);
   struct KeyframeJob;
   void deferKeyframe(int64_t t, const SE3d& T_c_w, bool tracking, bool shaft_line);
@@ -192,6 +209,10 @@ class Odometry {
   uint32_t next_landmark_id_ = 0;
   KeyframeRecord record_;  ///< being filled (deferKeyframe .. mergeKeyframe)
   bool record_ready_ = false;
+  uint64_t correction_window_ = 0;
+  SE3d T_total_;  ///< the corrections applied so far (map_correction.h)
+  SE3d T_blend0_;  ///< published = blend * internal; blend goes from T_blend0_ to identity
+  int blend_step_ = 0;
 };
 
 }  // namespace trocar

@@ -45,6 +45,16 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"refine.sigma_rot_rad", &o->refine.sigma_rot_rad, 1e-6, 1},
       {"trocar.min_eigenvalue", &o->trocar.min_eigenvalue, 0, 1},  // of A / N: ~ sin^2
       {"trocar.max_rms_m", &o->trocar.max_rms_m, 1e-5, 0.1},
+      // The windowed optimisation: variances are divisors (never 0), γ a fraction.
+      {"optimization.var_reprojection", &o->optimization.solver.var_reprojection, 1e-12, 1e6},
+      {"optimization.var_gyro", &o->optimization.solver.var_gyro, 1e-12, 1e6},
+      {"optimization.var_pivot", &o->optimization.solver.var_pivot, 1e-12, 1e6},
+      {"optimization.var_gravity", &o->optimization.solver.var_gravity, 1e-12, 1e6},
+      {"optimization.var_field", &o->optimization.solver.var_field, 1e-12, 1e6},
+      {"optimization.gamma", &o->optimization.solver.gamma, 0, 1},
+      {"optimization.huber_delta", &o->optimization.solver.huber_delta, 0.01, 100},
+      {"optimization.gyro_random_walk", &o->optimization.solver.gyro_random_walk, 1e-9, 1},
+      {"optimization.bias_prior_sigma", &o->optimization.window.bias_prior_sigma, 1e-6, 100},
   };
 }
 
@@ -63,6 +73,11 @@ std::vector<Entry<I>> intFields(O* o) {
       {"stereo.max_features", &o->stereo.max_features, 40, 5000},  // >= 1 per grid cell (8x5)
       {"stereo.max_hamming", &o->stereo.max_hamming, 0, 256},      // of 256 bits
       {"trocar.min_lines", &o->trocar.min_lines, 2, 200},          // the estimator keeps 200
+      {"correction_frames", &o->correction_frames, 0, 600},        // 10 s at 60 Hz
+      // A window needs two keyframes for a gyro interval; 50 is ~0.5 s of solving.
+      {"optimization.window", &o->optimization.window.window, 2, 50},
+      {"optimization.trigger", &o->optimization.window.trigger, 1, 50},
+      {"optimization.max_iterations", &o->optimization.solver.max_iterations, 1, 100},
   };
 }
 
@@ -70,6 +85,9 @@ template <class O, class B = std::conditional_t<std::is_const_v<O>, const bool, 
 std::vector<Entry<B>> boolFields(O* o) {
   return {
       {"gyro_attitude", &o->gyro_attitude, 0, 1},
+      {"optimization.enabled", &o->optimise, 0, 1},
+      {"optimization.estimate_gyro_bias", &o->optimization.solver.estimate_gyro_bias, 0, 1},
+      {"optimization.optimise_landmarks", &o->optimization.solver.optimise_landmarks, 0, 1},
   };
 }
 
@@ -161,6 +179,11 @@ void checkAgreement(const OdometryOptions& o, const std::map<std::string, int>& 
          "keyframe_min_tracked " + std::to_string(o.keyframe_min_tracked) +
              " is above max_landmarks " + std::to_string(o.max_landmarks) +
              ": every frame would be a keyframe");
+  const WindowBuilderOptions& w = o.optimization.window;
+  if (w.trigger > w.window)
+    fail("optimization.trigger", "optimization.window",
+         "optimization.trigger " + std::to_string(w.trigger) + " is above optimization.window " +
+             std::to_string(w.window) + ": keyframes between windows would never be optimised");
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <deque>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 
 #include "core/io/euroc.h"
 #include "core/util/error.h"
@@ -68,14 +69,20 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
   const bool frames_only = streams == ReplayStreams::kFramesOnly;
   const bool ir = streams == ReplayStreams::kAll;
   odo.expectIr(reader.hasIr() && ir);
+  std::unique_ptr<KeyframeOptimizer> kopt;
+  if (opt.optimise)
+    kopt = std::make_unique<KeyframeOptimizer>(reader.calibration(), opt.optimization);
+  KeyframeRecord record;
+  MapCorrection correction;
   ReplaySummary sum;
+  sum.optimised = kopt != nullptr;
   sum.tum_path = out;
   std::string stem = out;
   if (stem.size() > 4 && stem.substr(stem.size() - 4) == ".tum") stem.resize(stem.size() - 4);
   sum.status_path = stem + ".status.csv";
   PartialFile tum_file(out), st_file(sum.status_path);
   std::ofstream &tum = tum_file.out(), &st = st_file.out();
-  tum << "# trocar replay " << toString(opt.variant) << ": T_w_c0, t[s] tx ty tz qx qy qz qw\n";
+  tum << "# trocar replay " << (opt.optimise ? "full " : "") << toString(opt.variant) << ": T_w_c0, t[s] tx ty tz qx qy qz qw\n";
   st << "#t_ns,status,quality,tracked,p_w_trocar_x,p_w_trocar_y,p_w_trocar_z,rejection\n";
   std::vector<double> ms;
   auto run = [&](const StereoFrame& f) {
@@ -83,6 +90,13 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
     const OdometryEstimate e = odo.process(f);
     ms.push_back(
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    CorrectionApplied applied;
+    if (kopt && odo.takeKeyframeRecord(&record) && kopt->process(record, &correction) &&
+        odo.applyCorrection(correction, &applied)) {
+      sum.largest_correction_mm = std::max(sum.largest_correction_mm, applied.translation_mm);
+      sum.largest_correction_deg = std::max(sum.largest_correction_deg, applied.rotation_deg);
+      sum.gyro_bias = correction.gyro_bias;
+    }
     ++sum.status_counts[toString(e.status)];
     if (e.status != TrackingStatus::kInitialising) tum << tumLine(e.t_ns, e.T_w_c);
     st << e.t_ns << "," << toString(e.status) << "," << formatDouble(e.quality) << "," << e.tracked
@@ -97,9 +111,11 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
     switch (ev.kind) {
       case SequenceEvent::Kind::kImu:
         odo.addImu(ev.imu);
+        if (kopt) kopt->addImu(ev.imu);
         break;
       case SequenceEvent::Kind::kMag:
         odo.addMag(ev.mag);
+        if (kopt) kopt->addMag(ev.mag);
         break;
       case SequenceEvent::Kind::kIr:
         odo.addIr(ev.ir);
@@ -122,6 +138,7 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
   st_file.commit();
   sum.median_ms = percentile(ms, 0.5);
   sum.p99_ms = percentile(ms, 0.99);
+  if (kopt) sum.windows = kopt->stats();
   return sum;
 }
 

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "core/odometry/odometry.h"
+#include "core/optimization/keyframe_optimizer.h"
 
 namespace trocar {
 
@@ -15,6 +16,11 @@ struct ReplaySummary {
   std::map<std::string, int> status_counts;
   double median_ms = 0, p99_ms = 0;  ///< process() per frame
   std::string tum_path, status_path;
+  /// With the windowed optimisation (--variant full): what it did.
+  bool optimised = false;
+  KeyframeOptimizerStats windows;
+  double largest_correction_mm = 0, largest_correction_deg = 0;
+  std::vector<Eigen::Vector3d> gyro_bias;  ///< the last estimate per board, rad/s
 };
 
 /// Which of a sequence's streams a replay feeds the odometry: all of them, or what a live rig
@@ -24,6 +30,8 @@ enum class ReplayStreams : uint8_t { kAll, kWithoutIr, kFramesOnly };
 /// `tum_path` ".tum" → status beside it as ".status.csv". Both are written as *.partial and
 /// renamed when complete; a failed replay removes them. Throws InputError on bad input (a
 /// sequence without frames included) and when the outputs cannot be written.
+/// With options.optimise, the windowed optimisation runs inline after every keyframe and its
+/// corrections are applied before the next frame: deterministic, same input same output.
 ReplaySummary replaySequence(const std::string& sequence_dir, const OdometryOptions& options,
                              const std::string& tum_path,
                              ReplayStreams streams = ReplayStreams::kAll);

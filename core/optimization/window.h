@@ -58,6 +58,7 @@ struct Window {
   std::vector<Eigen::Vector3d> bias_prior;
   std::vector<double> bias_prior_sigma;
   Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();
+  bool has_trocar = true;  ///< false: no pivot residuals (V4 before its estimate is trusted)
   Eigen::Vector3d g_w = Eigen::Vector3d(0, 0, -9.81);
   Eigen::Vector3d m_w = Eigen::Vector3d(48.6, 0, 0);
 };

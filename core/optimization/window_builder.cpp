@@ -37,10 +37,13 @@ void WindowBuilder::addKeyframe(const KeyframeRecord& k) {
   Kf kf;
   kf.index = k.index;
   kf.t_ns = k.t_ns;
-  kf.T_c_w = k.T_c_w;
+  // A pose taken before the odometry applied the newest correction is moved into its world.
+  kf.T_c_w = k.T_c_w * (T_total_ * k.T_total.inverse()).inverse();
   kf.seen = k.observed;
   kf.seen.insert(kf.seen.end(), k.created_seen.begin(), k.created_seen.end());
   for (const KeyframeLandmark& l : k.created) lms_[l.id] = {k.index, l.x_c};
+  kf.p_w_trocar = k.p_w_trocar;
+  kf.trocar_known = k.trocar_known;
   kfs_.push_back(std::move(kf));
   ++added_;
   prune();
@@ -130,11 +133,13 @@ void WindowBuilder::addLandmarksAndObservations(const std::vector<const Kf*>& kf
 
 Window WindowBuilder::build() const {
   Window w;
-  w.p_w_trocar = calib_.p_w_trocar;
   w.g_w = calib_.g_w;
   w.m_w = calib_.m_w;
   built_kf_index_.clear();
   if (static_cast<int>(kfs_.size()) < opt_.window) return w;
+  // The trocar the odometry pivots about now (V4: its online estimate).
+  w.p_w_trocar = kfs_.back().p_w_trocar;
+  w.has_trocar = kfs_.back().trocar_known;
   const size_t first = kfs_.size() - static_cast<size_t>(opt_.window);
   const std::vector<const Kf*> kfs = keyframesOf(first);
   for (const Kf* k : kfs) {
@@ -203,9 +208,13 @@ std::vector<WindowImuMean> WindowBuilder::means(int64_t t) const {
   return out;
 }
 
-void WindowBuilder::apply(const Window& w, const WindowResult& r) {
+bool WindowBuilder::apply(const Window& w, const WindowResult& r) {
   last_window_at_ = added_;
-  if (!r.ok || r.T_c_w.size() != w.keyframes.size()) return;
+  if (!r.ok || r.T_c_w.size() != w.keyframes.size() || w.keyframes.empty()) return false;
+  // The newest keyframe's move is the world map the odometry follows: p_new = D p_old.
+  const SE3d D = r.T_c_w.back().inverse() * w.keyframes.back().T_c_w;
+  T_total_ = D * T_total_;
+  ++applied_;
   for (size_t p = 0; p < w.keyframes.size(); ++p) {
     if (w.keyframes[p].fixed) continue;
     for (Kf& k : kfs_)
@@ -219,6 +228,22 @@ void WindowBuilder::apply(const Window& w, const WindowResult& r) {
   if (w.keyframes.size() >= 2 && !r.bias.empty())
     for (size_t b = 0; b < bias_.size() && b < r.bias[w.keyframes.size() - 2].size(); ++b)
       bias_[b] = r.bias[w.keyframes.size() - 2][b];
+  return true;
+}
+
+void WindowBuilder::correction(MapCorrection* out) const {
+  out->window = applied_;
+  out->keyframe = kfs_.empty() ? 0 : kfs_.back().index;
+  out->T_total = T_total_;
+  out->landmarks.clear();
+  for (uint32_t id : built_lm_id_) {
+    const auto it = lms_.find(id);
+    const Kf* a = it == lms_.end() ? nullptr : find(it->second.anchor);
+    if (a) out->landmarks.push_back({id, a->T_c_w.inverse() * it->second.x_c});
+  }
+  std::sort(out->landmarks.begin(), out->landmarks.end(),
+            [](const CorrectedLandmark& a, const CorrectedLandmark& b) { return a.id < b.id; });
+  out->gyro_bias = bias_;
 }
 
 }  // namespace trocar

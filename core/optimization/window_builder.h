@@ -15,21 +15,14 @@
 
 #include "core/io/calibration.h"
 #include "core/odometry/keyframe_record.h"
+#include "core/odometry/map_correction.h"
+#include "core/optimization/optimization_options.h"
 #include "core/optimization/window.h"
 #include "core/optimization/window_optimizer.h"
 #include "core/types/messages.h"
 
 namespace trocar {
 
-struct WindowBuilderOptions {
-  int window = 10;   ///< keyframes optimised together
-  int trigger = 10;  ///< a window every this many keyframes
-  int64_t imu_mean_ns = 100'000'000;
-  /// σ of the bias prior each window starts from (rad/s). Large: with the paper's weights any
-  /// tighter whitened prior outweighs vision (docs/optimization.md).
-  double bias_prior_sigma = 1.0;
-  int kept_keyframes = 40;  ///< history kept for anchors (older ones' landmarks are dropped)
-};
 
 class WindowBuilder {
  public:
@@ -41,8 +34,13 @@ class WindowBuilder {
   /// A window is due: `trigger` keyframes since the last one, and at least `window` in all.
   bool due() const;
   Window build() const;
-  /// Keeps the solution of the window last built (its poses, landmarks, biases).
-  void apply(const Window& w, const WindowResult& r);
+  /// Keeps the solution of the window last built (its poses, landmarks, biases); false if the
+  /// result is not ok (nothing kept).
+  bool apply(const Window& w, const WindowResult& r);
+  /// The feedback of the window last applied (map_correction.h): its landmarks in the world,
+  /// the biases, and every window's world map composed. Fills *out without allocating once
+  /// reserved.
+  void correction(MapCorrection* out) const;
   int keyframes() const { return added_; }
   /// The current estimate of keyframe `index` (false if no longer kept).
   bool pose(int index, SE3d* T_c_w) const;
@@ -54,6 +52,8 @@ class WindowBuilder {
     int64_t t_ns = 0;
     SE3d T_c_w;
     std::vector<KeyframeObservation> seen;
+    Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();
+    bool trocar_known = false;
   };
   struct Lm {
     int anchor = 0;  ///< keyframe index
@@ -85,6 +85,8 @@ class WindowBuilder {
   // The last built window's bookkeeping, for apply().
   mutable std::vector<int> built_kf_index_;
   mutable std::vector<uint32_t> built_lm_id_;
+  SE3d T_total_;  ///< the world map of every window applied (map_correction.h)
+  uint64_t applied_ = 0;
 };
 
 }  // namespace trocar

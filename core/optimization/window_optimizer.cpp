@@ -141,6 +141,7 @@ void WindowProblem::addBiases() {
 }
 
 void WindowProblem::addPivot() {
+  if (!w_.has_trocar) return;
   const double alpha = 1.0 / std::sqrt(opt_.var_pivot);  // β = 1, N = 1
   for (size_t k = 0; k < w_.keyframes.size(); ++k) {
     if (w_.keyframes[k].fixed) continue;

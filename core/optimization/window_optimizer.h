@@ -19,6 +19,7 @@
 
 #include "core/models/camera.h"
 #include "core/models/trocar_constraint.h"
+#include "core/optimization/optimization_options.h"
 #include "core/optimization/window.h"
 
 namespace trocar {
@@ -27,30 +28,6 @@ enum class ResidualType { kPivot, kGravity, kField, kReprojection, kGyro };
 constexpr int kResidualTypeCount = 5;
 const char* toString(ResidualType t);  ///< "pivot", "accelerometer", ...
 
-struct WindowOptions {
-  /// Var[r_k] per type in the paper's units (Table II, measured on real data): px², rad²,
-  /// cm², g², µT² (the table's column is read as variances of one component).
-  double var_reprojection = 9.3767;
-  double var_gyro = 0.0051;
-  double var_pivot = 0.4374;
-  double var_gravity = 0.0405;
-  double var_field = 4.2801;
-  double gamma = 0.4;  ///< gyroscope (γ) vs reprojection (1 - γ), §VI-D; 0.4: all costs fall
-  /// Huber threshold, in standard deviations of one reprojection residual (‖r‖ = δ √Var);
-  /// on ‖α r‖ that is δ β / N. The paper gives no value; 1.345 is Huber's 95 % efficiency.
-  double huber_delta = 1.345;
-  bool optimise_landmarks = true;
-  bool estimate_gyro_bias = true;
-  double gyro_random_walk = 2.0e-5;  ///< rad/s²/√Hz, the calibration's: the bias walk
-  /// The magnetometer gate: a keyframe's field whose magnitude is off |m_w| by more than this
-  /// fraction, or whose angle to gravity is off the world's by more, is disturbed: dropped.
-  double field_magnitude_tolerance = 0.1;
-  double field_inclination_tolerance_deg = 5.0;
-  /// The accelerometer gate: |g_c| off 9.81 by more than this (m/s²): the scope accelerates.
-  double gravity_magnitude_tolerance = 0.5;
-  int max_iterations = 10;
-  int threads = 1;
-};
 
 struct WindowTypeCost {
   int count = 0;                 ///< residual blocks of this type

@@ -57,7 +57,9 @@ TEST(Daemon, StreamsPosesThroughEveryChannelAndStopsCleanly) {
   trocar_pose p;
   ASSERT_EQ(trocar_pose_read_latest(&r, &p), 1);
   EXPECT_EQ(p.status, static_cast<uint32_t>(TROCAR_POSE_TRACKING));
-  d.corrections().publish(WindowCorrection{1, p.t_ns, SE3d()});
+  MapCorrection correction;  // an identity window: applied, changes nothing
+  correction.window = 1;
+  d.corrections().publish(correction);
   runFor(0.5);
   const auto t0 = std::chrono::steady_clock::now();
   d.stop();
@@ -82,14 +84,49 @@ TEST(Daemon, StreamsPosesThroughEveryChannelAndStopsCleanly) {
   EXPECT_GT(s.udp_errors + s.udp_sent, 0u);  // an unreachable destination is counted, no more
   EXPECT_GT(s.keyframes_sent, 0u);
   EXPECT_EQ(s.keyframes_received, s.keyframes_sent);
-  EXPECT_EQ(d.keyframeRecorder().out_of_order.load(), 0u);
-  EXPECT_EQ(s.corrections_received, 1u);
+  EXPECT_EQ(s.keyframes_dropped, 0u);
+  EXPECT_FALSE(s.optimising);
+  EXPECT_EQ(s.corrections_applied, 1u);
   EXPECT_GT(a.tracked, a.poses * 9 / 10);
   EXPECT_LT(a.ate_rmse_mm, 3.0);
   EXPECT_LT(stop_s, 3.0);  // the requirement is 1 s; a loaded test machine gets slack
   // The segment is gone after a clean stop: new readers get ENOENT.
   trocar_pose_reader r2;
   EXPECT_EQ(trocar_pose_reader_open_owned(&r2, c.publish.shm.name.c_str(), geteuid()), -ENOENT);
+}
+
+// The windowed optimisation on the keyframe thread: every keyframe reaches it, its windows
+// are solved and their corrections applied by the odometry between frames.
+TEST(Daemon, TheKeyframeThreadSolvesWindowsAndTheOdometryAppliesThem) {
+  DaemonConfig c = smallConfig("windows");
+  c.odometry.optimise = true;
+  c.odometry.optimization.window.window = 5;  // windows within a short test
+  c.odometry.optimization.window.trigger = 5;
+  Daemon d(c);
+  d.start();
+  runFor(6.0);
+  d.stop();
+  const DaemonStats s = d.stats();
+  const DaemonAccuracy a = d.accuracy();
+  std::printf("windows %llu solved of %llu, solve p50 %.1f max %.1f ms, %llu corrections "
+              "(largest %.3f mm %.3f deg), %llu keyframes, ATE %.2f mm\n",
+              static_cast<unsigned long long>(s.windows_solved),
+              static_cast<unsigned long long>(s.windows), s.solve_median_ms, s.solve_max_ms,
+              static_cast<unsigned long long>(s.corrections_applied), s.largest_correction_mm,
+              s.largest_correction_deg, static_cast<unsigned long long>(s.keyframes_sent),
+              a.ate_rmse_mm);
+  EXPECT_TRUE(s.optimising);
+  EXPECT_GT(s.keyframes_sent, 10u);
+  EXPECT_EQ(s.keyframes_received, s.keyframes_sent);
+  EXPECT_EQ(s.keyframes_dropped, 0u);
+  EXPECT_GE(s.windows, 2u);
+  EXPECT_EQ(s.windows_solved, s.windows);
+  // Latest wins: the odometry may skip a window only if two were solved between two frames.
+  EXPECT_GE(s.corrections_applied + 1, s.windows_solved);
+  EXPECT_GT(s.corrections_applied, 0u);
+  EXPECT_EQ(s.gyro_bias.size(), 2u);
+  EXPECT_EQ(s.optimiser_samples_dropped, 0u);
+  EXPECT_LT(a.ate_rmse_mm, 3.0);
 }
 
 // A stop requested while trocard starts (SIGTERM during start-up) abandons reading a replay's

@@ -139,6 +139,22 @@ odometry:
   trocar.min_lines: 10
   trocar.min_eigenvalue: 0.03
   trocar.max_rms_m: 0.004
+  optimization.enabled: true
+  optimization.window: 8
+  optimization.trigger: 4
+  optimization.gamma: 0.3
+  optimization.huber_delta: 2.0
+  optimization.var_reprojection: 1.0
+  optimization.var_gyro: 0.001
+  optimization.var_pivot: 0.5
+  optimization.var_gravity: 0.05
+  optimization.var_field: 5.0
+  optimization.gyro_random_walk: 3.0e-05
+  optimization.bias_prior_sigma: 0.5
+  optimization.max_iterations: 20
+  optimization.estimate_gyro_bias: false
+  optimization.optimise_landmarks: false
+  correction_frames: 20
 publish:
   device_name: Scope
   shm:
@@ -443,10 +459,38 @@ TEST(DaemonConfig, OdometryOptionsHaveRanges) {
   expectError("odometry:\n  attitude_blend: 1.5\n", 2, "odometry.attitude_blend", "0..1");
 }
 
+// The windowed optimisation's keys (docs/optimization.md): variances are divisors, γ a
+// fraction, a window needs a gyro interval, and a trigger beyond the window would leave
+// keyframes that no window ever optimises.
+TEST(DaemonConfig, OptimisationOptionsHaveRanges) {
+  for (const char* var : {"var_reprojection", "var_gyro", "var_pivot", "var_gravity", "var_field"})
+    for (const char* v : {"0", "-1"})
+      expectError(std::string("odometry:\n  optimization.") + var + ": " + v + "\n", 2,
+                  std::string("odometry.optimization.") + var, "out of range");
+  expectError("odometry:\n  optimization.gamma: 1.5\n", 2, "odometry.optimization.gamma", "0..1");
+  expectError("odometry:\n  optimization.gamma: -0.1\n", 2, "odometry.optimization.gamma",
+              "0..1");
+  expectError("odometry:\n  optimization.window: 1\n", 2, "odometry.optimization.window",
+              "2..50");
+  expectError("odometry:\n  optimization.window: 5\n  optimization.trigger: 6\n", 3,
+              "odometry.optimization.trigger", "never be optimised");
+  expectError("odometry:\n  optimization.window: 4\n", 2, "odometry.optimization.window",
+              "never be optimised");  // the default trigger, 10, is above it
+  expectError("odometry:\n  optimization.enabled: 1\n", 2, "odometry.optimization.enabled",
+              "true or false");
+  const DaemonConfig c = loadDaemonConfig(writeConfig(
+      "odometry:\n  optimization.window: 6\n  optimization.trigger: 3\n  optimization.gamma: 0\n"));
+  EXPECT_EQ(c.odometry.optimization.window.window, 6);
+  EXPECT_EQ(c.odometry.optimization.window.trigger, 3);
+  EXPECT_EQ(c.odometry.optimization.solver.gamma, 0.0);
+}
+
 // Invariant: every number and integer option refuses a value far outside any sane range.
 TEST(DaemonConfig, EveryOdometryNumberRefusesFarOutOfRange) {
   for (const std::string& k : odometryOptionKeys()) {
-    if (k == "variant" || k == "gyro_attitude") continue;
+    if (k == "variant" || k == "gyro_attitude" || k == "optimization.enabled" ||
+        k == "optimization.estimate_gyro_bias" || k == "optimization.optimise_landmarks")
+      continue;  // not numbers
     for (const char* v : {"-1000000000", "1000000000"})
       expectError("odometry:\n  " + k + ": " + v + "\n", 2, "odometry." + k, "out of range");
   }

@@ -378,6 +378,30 @@ TEST(Cli, AFailedReplayLeavesNoPartialFiles) {
 // --config (odometry options) is read as strictly as trocard's file: a FIFO (YAML::LoadFile
 // blocked on it for ever), a directory and a second YAML document (silently dropped) are
 // refused before anything runs, with one line naming the file; exit 2 as other bad input.
+// The windowed optimisation's keys are checked as strictly by trocar as by trocard: exit 2
+// naming file, line and key, and nothing written.
+TEST(Cli, ReplayRefusesBadOptimisationOptions) {
+  const std::string out = tempPath("badwindow");
+  simulateSmall(out);
+  const std::string cfg = out + "/w.yaml";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"optimization.var_gyro: 0\n", cfg + ":1: optimization.var_gyro: out of range"},
+      {"optimization.gamma: 2\n", cfg + ":1: optimization.gamma: out of range"},
+      {"optimization.window: 1\n", cfg + ":1: optimization.window: out of range"},
+      {"optimization.window: 3\noptimization.trigger: 4\n",
+       cfg + ":2: optimization.trigger: optimization.trigger 4 is above optimization.window 3"}};
+  for (const auto& [text, message] : cases) {
+    write(cfg, text);
+    const CommandResult r = runCommand(std::string(TROCAR_BIN_DIR) + "/trocar replay " + out +
+                                       " --quiet --variant full --out " + out +
+                                       "/t.tum --config " + cfg);
+    EXPECT_EQ(r.code, 2) << text << r.out;
+    EXPECT_NE(r.out.find(message), std::string::npos) << r.out;
+  }
+  EXPECT_FALSE(fs::exists(out + "/t.tum"));
+  fs::remove_all(out);
+}
+
 TEST(Cli, ReplayAndStudyRefuseAConfigThatIsNotOneDocumentInARegularFile) {
   const std::string out = tempPath("badconfig");
   simulateSmall(out);

@@ -1,6 +1,8 @@
 // trocar replay: runs the odometry as fast as it can over a recorded or simulated sequence.
 #include "core/odometry/replay.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <string>
 
@@ -19,11 +21,38 @@ void loadOdometryOptions(const std::string& path, OdometryOptions* o) {
   applyOdometryOptions(loadYamlDocument(path, "file of odometry options"), path, "", o);
 }
 
+namespace {
+constexpr double kRadToDeg = 180.0 / M_PI;
+
+double percentileOf(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1) + 0.5))];
+}
+
+void printWindows(const ReplaySummary& r) {
+  const KeyframeOptimizerStats& w = r.windows;
+  std::printf("  windows: %llu solved of %llu (%llu discarded%s%s), %llu keyframes\n",
+              static_cast<unsigned long long>(w.solved),
+              static_cast<unsigned long long>(w.windows),
+              static_cast<unsigned long long>(w.discarded), w.last_why.empty() ? "" : ", last: ",
+              w.last_why.c_str(), static_cast<unsigned long long>(w.keyframes));
+  std::printf("  solve: median %.1f ms, p99 %.1f ms, max %.1f ms\n", percentileOf(w.solve_ms, 0.5),
+              percentileOf(w.solve_ms, 0.99), percentileOf(w.solve_ms, 1.0));
+  std::printf("  largest correction: %.3f mm, %.3f deg\n", r.largest_correction_mm,
+              r.largest_correction_deg);
+  for (size_t b = 0; b < r.gyro_bias.size(); ++b)
+    std::printf("  gyro bias, board %zu: %.4f %.4f %.4f deg/s\n", b,
+                r.gyro_bias[b].x() * kRadToDeg, r.gyro_bias[b].y() * kRadToDeg,
+                r.gyro_bias[b].z() * kRadToDeg);
+}
+}  // namespace
+
 int replay(int argc, char** argv) {
   const Args a(argc, argv, 2, {"out", "variant", "config"}, {"quiet", "help", "frames-only", "no-ir"});
   if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
     std::fputs(
-        "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant V1|V2|V3|V4] [--config FILE] "
+        "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant V1|V2|V3|V4|full] [--config FILE] "
         "[--frames-only | --no-ir] [--quiet]\n\n"
         "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
         "trajectory and, beside it, <out stem>.status.csv "
@@ -31,26 +60,35 @@ int replay(int argc, char** argv) {
         "--frames-only: leave out the IMU, magnetometer and IR streams, as trocard's live source\n"
         "sees a rig of cameras alone (with V2: the same estimates as trocard on that rig).\n"
         "--no-ir: leave out the IR tracker only, as trocard's live source with its MetaMotion\n"
-        "boards sees the rig (V4 starts from gravity, the magnetic field and a nominal depth).\n",
+        "boards sees the rig (V4 starts from gravity, the magnetic field and a nominal depth).\n"
+        "--variant full: V4 with the paper's windowed optimisation run after every keyframe and\n"
+        "its corrections fed back (landmarks, pose, gyro bias); deterministic.\n",
         a.has("help") ? stdout : stderr);
     return a.has("help") ? 0 : 2;
   }
   OdometryOptions opt;
   if (a.has("config")) loadOdometryOptions(a.get("config"), &opt);
-  if (a.has("variant")) opt.variant = parseVariant(a.get("variant"));
+  const bool full = a.has("variant") && a.get("variant") == "full";
+  if (full) {
+    opt.variant = Variant::kV4;
+    opt.optimise = true;
+  } else if (a.has("variant")) {
+    opt.variant = parseVariant(a.get("variant"));
+  }
   const ReplaySummary r =
       replaySequence(a.positional()[0], opt, a.get("out"),
                      a.has("frames-only") ? ReplayStreams::kFramesOnly
                      : a.has("no-ir")     ? ReplayStreams::kWithoutIr
                                           : ReplayStreams::kAll);
   if (!a.has("quiet")) {
-    std::printf("replay %s: %lld frames (", toString(opt.variant),
+    std::printf("replay %s: %lld frames (", opt.optimise ? "full" : toString(opt.variant),
                 static_cast<long long>(r.frames));
     bool first = true;
     for (const auto& [k, n] : r.status_counts)
       std::printf("%s%s %d", first ? "" : ", ", k.c_str(), n), first = false;
     std::printf(")\n  per frame: median %.2f ms, p99 %.2f ms\n  wrote %s and %s\n", r.median_ms,
                 r.p99_ms, r.tum_path.c_str(), r.status_path.c_str());
+    if (r.optimised) printWindows(r);
   }
   return 0;
 }

@@ -1,4 +1,5 @@
-// trocar study variants: the paper's Fig. 4 as numbers — V1..V4 on one simulated sequence.
+// trocar study variants: the paper's Fig. 4 as numbers — V1..V4 on one simulated sequence,
+// and `full` (V4 with the windowed optimisation fed back).
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -20,7 +21,8 @@ namespace trocar::cli {
 namespace {
 constexpr const char* kHelp =
     "usage: trocar study variants --scenario NAME|FILE [options]\n\n"
-    "Simulates one sequence, runs the odometry variants V1..V4 of the paper (Table tab_fig4) over\n"
+    "Simulates one sequence, runs the odometry variants V1..V4 of the paper (Table tab_fig4) and\n"
+    "full (V4 with the windowed optimisation, §IV-C, fed back) over\n"
     "it and prints their errors against the exact ground truth; plots per variant and together.\n\n"
     "  --scenario NAME|FILE  (default sweep)    --seconds S   --resolution WxH   --seed N\n"
     "  --set KEY=VALUE       scenario override  --config FILE odometry options\n"
@@ -53,10 +55,13 @@ int study(int argc, char** argv) {
   const Trajectory gt = readGroundTruth(seq);
   std::vector<std::string> names;
   std::vector<EvalResult> results;
-  for (Variant v : {Variant::kV1, Variant::kV2, Variant::kV3, Variant::kV4}) {
+  // The paper's four variants, then `full`: V4 with the windowed optimisation fed back.
+  for (int k = 0; k < 5; ++k) {
+    const bool full = k == 4;
     OdometryOptions o = base;
-    o.variant = v;
-    const std::string name = toString(v);
+    o.variant = full ? Variant::kV4 : static_cast<Variant>(k);
+    o.optimise = full;
+    const std::string name = full ? "full" : toString(o.variant);
     const ReplaySummary r = replaySequence(seq, o, out + "/" + name + ".tum");
     const Trajectory est = readTum(r.tum_path);
     const std::vector<FrameStatus> status = readStatus(r.status_path);
@@ -90,7 +95,7 @@ int study(int argc, char** argv) {
                 r.rpe_trans_mm, r.rpe_rot_deg, r.tracked_fraction, r.tracked_fraction_visible,
                 r.max_tracking_error_mm);
   }
-  std::printf("\n  plots: %s/variants.png and %s/V*/{trajectory,errors}.png\n", out.c_str(),
+  std::printf("\n  plots: %s/variants.png and %s/{V1..V4,full}/{trajectory,errors}.png\n", out.c_str(),
               out.c_str());
   return 0;
 }

@@ -1,0 +1,51 @@
+#pragma once
+// The windowed optimisation as one stage (docs/optimization.md): keyframe records and IMU
+// samples in, a MapCorrection out whenever a window was due and solved. Synchronous:
+// `trocar replay --variant full` calls it inline after each keyframe, trocard on its
+// low-priority keyframe thread; both get the same corrections from the same input. Allocates
+// (the builder and Ceres): never on the real-time path.
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/io/calibration.h"
+#include "core/odometry/keyframe_record.h"
+#include "core/odometry/map_correction.h"
+#include "core/optimization/window_builder.h"
+#include "core/optimization/window_optimizer.h"
+
+namespace trocar {
+
+struct KeyframeOptimizerStats {
+  uint64_t keyframes = 0;
+  uint64_t windows = 0;          ///< due and built
+  uint64_t solved = 0;           ///< applied (ok)
+  uint64_t discarded = 0;        ///< cost rose, no convergence, too small: the odometry went on
+  uint64_t skipped_inputs = 0;   ///< NaN or bad indices in windows, never given to Ceres
+  std::vector<double> solve_ms;  ///< per window
+  std::string last_why;          ///< why the last discarded window was
+};
+
+class KeyframeOptimizer {
+ public:
+  KeyframeOptimizer(const SequenceCalibration& calib, const KeyframeOptimizerOptions& options);
+
+  void addImu(const ImuSample& s) { builder_.addImu(s); }
+  void addMag(const MagSample& s) { builder_.addMag(s); }
+  /// Adds a keyframe; if that makes a window due, solves it. True when *out holds a new
+  /// correction (reserve it like the odometry's records and copying into it does not allocate
+  /// once warm).
+  bool process(const KeyframeRecord& k, MapCorrection* out);
+  const KeyframeOptimizerStats& stats() const { return stats_; }
+  const WindowResult& lastResult() const { return last_; }
+  const WindowBuilder& builder() const { return builder_; }
+
+ private:
+  WindowBuilder builder_;
+  WindowOptimizer solver_;
+  KeyframeOptimizerStats stats_;
+  WindowResult last_;
+};
+
+}  // namespace trocar

@@ -1,0 +1,216 @@
+// The windowed optimisation's feedback into the odometry (core/odometry/map_correction.h):
+// a correction moves the odometry's world at once and the published pose over a few frames,
+// a missed correction is not lost, a stale one is ignored, the gyro bias reaches the
+// integrator, and `replay --variant full` is deterministic.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <sstream>
+
+#include "core/eval/metrics.h"
+#include "core/eval/trajectory.h"
+#include "core/odometry/odometry.h"
+#include "core/odometry/replay.h"
+#include "core/sim/export.h"
+#include "core/sim/simulator.h"
+
+using namespace trocar;
+
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+struct FeedbackRun {
+  std::vector<OdometryEstimate> est;
+  std::vector<SE3d> truth;  ///< T_w_c per estimate
+  std::vector<CorrectionApplied> applied;
+};
+
+// Runs `variant` over a simulated sequence; before frame k, `before(k, odo)` may correct it.
+FeedbackRun run(const std::vector<std::string>& overrides, Variant variant,
+                const std::function<void(int64_t, Odometry&, FeedbackRun&)>& before) {
+  Simulator sim(loadScenario("sweep", overrides));
+  const SequenceCalibration calib = calibrationOf(sim);
+  OdometryOptions opt;
+  opt.variant = variant;
+  Odometry odo(calib, opt);
+  odo.expectIr(true);
+  FeedbackRun r;
+  StereoFrame frame;
+  std::deque<int64_t> queue;
+  auto process = [&](int64_t k) {
+    if (before) before(k, odo, r);
+    sim.renderFrame(k, frame);
+    const OdometryEstimate e = odo.process(frame);
+    if (e.status == TrackingStatus::kInitialising) return;
+    r.est.push_back(e);
+    r.truth.push_back(sim.T_w_c(e.t_ns));
+  };
+  SimEvent ev;
+  while (sim.next(ev)) {
+    if (ev.kind == SimEvent::Kind::kImu) odo.addImu(ev.imu);
+    if (ev.kind == SimEvent::Kind::kMag) odo.addMag(ev.mag);
+    if (ev.kind == SimEvent::Kind::kIr) odo.addIr(ev.ir);
+    if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
+    while (!queue.empty() && odo.ready(sim.frameTime(queue.front())))
+      process(queue.front()), queue.pop_front();
+  }
+  for (int64_t k : queue) process(k);
+  return r;
+}
+
+const std::vector<std::string> kShort = {"camera.width=640", "camera.height=360", "duration_s=3",
+                                         "seed=5"};
+
+// A world map that keeps the trocar where it is: a rotation about it. The odometry's
+// constraint then holds in the corrected world as in the old one.
+SE3d aboutTrocar(const Eigen::Vector3d& p_w_trocar, const Eigen::Vector3d& axis_angle) {
+  const SE3d T_w_t(SO3d(), p_w_trocar);
+  return T_w_t * SE3d(SO3d::exp(axis_angle), Eigen::Vector3d::Zero()) * T_w_t.inverse();
+}
+
+Eigen::Vector3d trocarOf(const std::vector<std::string>& overrides) {
+  Simulator sim(loadScenario("sweep", overrides));
+  return calibrationOf(sim).p_w_trocar;
+}
+
+double centreDistanceMm(const SE3d& a, const SE3d& b) {
+  return 1e3 * (a.translation() - b.translation()).norm();
+}
+
+}  // namespace
+
+TEST(Feedback, ThePublishedPoseGlidesToTheCorrectedWorldWithinTheReportedSize) {
+  const SE3d D = aboutTrocar(trocarOf(kShort), Eigen::Vector3d(0.6, -0.5, 0.3) * kDeg);
+  constexpr int64_t kAt = 60;
+  const FeedbackRun base = run(kShort, Variant::kV3, nullptr);
+  const FeedbackRun corr = run(kShort, Variant::kV3, [&](int64_t k, Odometry& odo, FeedbackRun& r) {
+    if (k != kAt) return;
+    MapCorrection c;
+    c.window = 1;
+    c.T_total = D;
+    CorrectionApplied a;
+    ASSERT_TRUE(odo.applyCorrection(c, &a));
+    r.applied.push_back(a);
+  });
+  ASSERT_EQ(corr.applied.size(), 1u);
+  ASSERT_EQ(base.est.size(), corr.est.size());
+  const CorrectionApplied& a = corr.applied[0];
+  std::printf("correction: %.3f mm, %.3f deg, %d landmarks moved\n", a.translation_mm,
+              a.rotation_deg, a.moved);
+  EXPECT_NEAR(a.rotation_deg, D.so3().log().norm() / kDeg, 1e-9);
+  EXPECT_GT(a.translation_mm, 0.5);
+  EXPECT_GT(a.moved, 50);  // no landmark in the correction: every live one moved with the world
+  const OdometryOptions defaults;
+  const int K = defaults.correction_frames;
+  // Frames before the correction are the same in both runs; from the correction on, the
+  // published pose leaves the uncorrected run's by at most the reported size over K frames
+  // per frame, and after K frames it is the corrected world's (D * the uncorrected pose).
+  double worst_step = 0;
+  int after = -1;
+  for (size_t i = 1; i < corr.est.size(); ++i) {
+    const double dev = centreDistanceMm(corr.est[i].T_w_c, base.est[i].T_w_c);
+    const double dev_prev = centreDistanceMm(corr.est[i - 1].T_w_c, base.est[i - 1].T_w_c);
+    if (after < 0 && dev > 1e-6) after = 0;
+    if (after < 0) continue;
+    worst_step = std::max(worst_step, std::abs(dev - dev_prev));
+    ++after;
+    if (after > K + 2) {
+      EXPECT_LT(centreDistanceMm(corr.est[i].T_w_c, D * base.est[i].T_w_c), 0.05)
+          << "frame " << i << ": not in the corrected world";
+    }
+  }
+  ASSERT_GT(after, K + 2);
+  std::printf("largest change per frame of the published pose's offset: %.3f mm (bound %.3f)\n",
+              worst_step, a.translation_mm / K);
+  EXPECT_LE(worst_step, 1.2 * a.translation_mm / K + 0.01);
+}
+
+TEST(Feedback, AMissedCorrectionIsNotLostAndAStaleOneIsIgnored) {
+  const Eigen::Vector3d p_t = trocarOf(kShort);
+  const SE3d D1 = aboutTrocar(p_t, Eigen::Vector3d(0.4, 0, 0) * kDeg);
+  const SE3d D2 = aboutTrocar(p_t, Eigen::Vector3d(0, 0.3, -0.2) * kDeg);
+  auto both = [&](int64_t k, Odometry& odo, FeedbackRun&) {
+    if (k != 50) return;
+    MapCorrection c;
+    c.window = 1, c.T_total = D1;
+    EXPECT_TRUE(odo.applyCorrection(c));
+    c.window = 2, c.T_total = D2 * D1;
+    EXPECT_TRUE(odo.applyCorrection(c));
+    c.window = 1, c.T_total = D1;
+    EXPECT_FALSE(odo.applyCorrection(c)) << "a stale correction was applied";
+  };
+  auto second_only = [&](int64_t k, Odometry& odo, FeedbackRun&) {
+    if (k != 50) return;
+    MapCorrection c;
+    c.window = 2, c.T_total = D2 * D1;  // window 1 never reached the odometry (latest wins)
+    EXPECT_TRUE(odo.applyCorrection(c));
+  };
+  const FeedbackRun a = run(kShort, Variant::kV3, both), b = run(kShort, Variant::kV3, second_only);
+  ASSERT_EQ(a.est.size(), b.est.size());
+  for (size_t i = a.est.size() - 20; i < a.est.size(); ++i)
+    EXPECT_LT(centreDistanceMm(a.est[i].T_w_c, b.est[i].T_w_c), 1e-3) << "frame " << i;
+}
+
+TEST(Feedback, TheGyroBiasReachesTheIntegrator) {
+  // V1 (gyro only) with a calibration off by 0.3 °/s per axis drifts; given the true bias by a
+  // correction at the start it does not.
+  std::vector<std::string> o = kShort;
+  o.push_back("imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]");
+  std::vector<Eigen::Vector3d> truth;
+  {
+    Simulator sim(loadScenario("sweep", o));
+    for (const SimImu& m : sim.imus()) truth.push_back(m.intrinsics.b_g);
+  }
+  auto rotErr = [](const FeedbackRun& r) {
+    return ominus(r.truth.back().so3(), r.est.back().T_w_c.so3()).norm() / kDeg;
+  };
+  const FeedbackRun drift = run(o, Variant::kV1, nullptr);
+  const FeedbackRun fixed = run(o, Variant::kV1, [&](int64_t k, Odometry& odo, FeedbackRun&) {
+    if (k != 0) return;
+    MapCorrection c;
+    c.window = 1;
+    c.gyro_bias = truth;
+    odo.applyCorrection(c);
+  });
+  std::printf("V1 after 3 s: %.3f deg off with the calibration's bias, %.3f deg with the true\n",
+              rotErr(drift), rotErr(fixed));
+  EXPECT_GT(rotErr(drift), 0.3);
+  EXPECT_LT(rotErr(fixed), 0.2 * rotErr(drift));
+}
+
+TEST(Feedback, ReplayFullIsDeterministicAndSolvesItsWindows) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("trocar-feedback-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  Scenario sc = loadScenario("sweep", {"camera.width=640", "camera.height=360", "seed=8"});
+  sc.duration_s = 8.0;
+  const std::string seq = (dir / "seq").string();
+  simulateToEuroc(sc, seq, false);
+  OdometryOptions o;
+  o.variant = Variant::kV4;
+  o.optimise = true;
+  const ReplaySummary r1 = replaySequence(seq, o, (dir / "a.tum").string());
+  const ReplaySummary r2 = replaySequence(seq, o, (dir / "b.tum").string());
+  auto slurp = [](const std::string& p) {
+    std::ifstream f(p);
+    std::stringstream s;
+    s << f.rdbuf();
+    return s.str();
+  };
+  std::printf("full: %llu windows, %llu solved, largest correction %.3f mm %.3f deg\n",
+              static_cast<unsigned long long>(r1.windows.windows),
+              static_cast<unsigned long long>(r1.windows.solved), r1.largest_correction_mm,
+              r1.largest_correction_deg);
+  EXPECT_TRUE(r1.optimised);
+  EXPECT_GE(r1.windows.windows, 1u);
+  EXPECT_EQ(r1.windows.solved, r1.windows.windows) << r1.windows.last_why;
+  // Ceres runs one thread here, and the replay is synchronous: the same input, the same bytes.
+  EXPECT_EQ(slurp(r1.tum_path), slurp(r2.tum_path));
+  std::filesystem::remove_all(dir);
+}
