@@ -110,6 +110,8 @@ odometry:
   optimization.max_iterations: 10  # solver iterations per window (1..100)
   optimization.estimate_gyro_bias: true
   optimization.optimise_landmarks: true
+  optimization.adaptive_weights: false   # beyond the paper: each Var from the residuals of the windows so far
+  optimization.adaptive_rate: 0.5        # how far each window moves those variances (0.01..1)
   correction_frames: 10            # a correction reaches the published pose over this many frames (0..600)
 
 publish:

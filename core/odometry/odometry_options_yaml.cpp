@@ -55,6 +55,7 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"optimization.huber_delta", &o->optimization.solver.huber_delta, 0.01, 100},
       {"optimization.gyro_random_walk", &o->optimization.solver.gyro_random_walk, 1e-9, 1},
       {"optimization.bias_prior_sigma", &o->optimization.window.bias_prior_sigma, 1e-6, 100},
+      {"optimization.adaptive_rate", &o->optimization.solver.adaptive_rate, 0.01, 1},
   };
 }
 
@@ -88,6 +89,7 @@ std::vector<Entry<B>> boolFields(O* o) {
       {"optimization.enabled", &o->optimise, 0, 1},
       {"optimization.estimate_gyro_bias", &o->optimization.solver.estimate_gyro_bias, 0, 1},
       {"optimization.optimise_landmarks", &o->optimization.solver.optimise_landmarks, 0, 1},
+      {"optimization.adaptive_weights", &o->optimization.solver.adaptive_weights, 0, 1},
   };
 }
 

@@ -82,7 +82,8 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
   sum.status_path = stem + ".status.csv";
   PartialFile tum_file(out), st_file(sum.status_path);
   std::ofstream &tum = tum_file.out(), &st = st_file.out();
-  tum << "# trocar replay " << (opt.optimise ? "full " : "") << toString(opt.variant) << ": T_w_c0, t[s] tx ty tz qx qy qz qw\n";
+  tum << "# trocar replay " << (opt.optimise ? "full " : "") << toString(opt.variant)
+      << ": T_w_c0, t[s] tx ty tz qx qy qz qw\n";
   st << "#t_ns,status,quality,tracked,p_w_trocar_x,p_w_trocar_y,p_w_trocar_z,rejection\n";
   std::vector<double> ms;
   auto run = [&](const StereoFrame& f) {
@@ -138,7 +139,12 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
   st_file.commit();
   sum.median_ms = percentile(ms, 0.5);
   sum.p99_ms = percentile(ms, 0.99);
-  if (kopt) sum.windows = kopt->stats();
+  if (kopt) {
+    sum.windows = kopt->stats();
+    sum.solver = kopt->solverOptions();
+    for (int t = 0; t < kResidualTypeCount; ++t)
+      sum.variance[t] = kopt->lastResult().cost[t].variance;
+  }
   return sum;
 }
 

@@ -21,6 +21,8 @@ struct ReplaySummary {
   KeyframeOptimizerStats windows;
   double largest_correction_mm = 0, largest_correction_deg = 0;
   std::vector<Eigen::Vector3d> gyro_bias;  ///< the last estimate per board, rad/s
+  WindowOptions solver;  ///< what the next window would be solved with (adaptive: its Vars)
+  std::array<double, kResidualTypeCount> variance{};  ///< robust, at the last solution
 };
 
 /// Which of a sequence's streams a replay feeds the odometry: all of them, or what a live rig

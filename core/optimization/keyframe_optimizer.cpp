@@ -1,10 +1,36 @@
 #include "core/optimization/keyframe_optimizer.h"
 
+#include <algorithm>
+#include <cmath>
+
 namespace trocar {
 
 KeyframeOptimizer::KeyframeOptimizer(const SequenceCalibration& calib,
                                      const KeyframeOptimizerOptions& o)
-    : builder_(calib, o.window), solver_(calib.rig, calib.constraint, o.solver) {}
+    : builder_(calib, o.window),
+      solver_(calib.rig, calib.constraint, o.solver),
+      rig_(calib.rig),
+      constraint_(calib.constraint) {}
+
+// Adaptive weights: each type's Var moves towards the robust variance of its residuals at the
+// last solution, so a term that fits the data better than Table II says weighs more and one
+// that does not (a disturbed field that passed the gate, an accelerating scope) less. Floored
+// so a type that fits exactly cannot take over (1e-6 of Table II's value).
+void KeyframeOptimizer::adaptWeights(const WindowResult& r) {
+  WindowOptions o = solver_.options();
+  const WindowOptions table2;
+  double* var[kResidualTypeCount] = {&o.var_pivot, &o.var_gravity, &o.var_field,
+                                     &o.var_reprojection, &o.var_gyro};
+  const double ref[kResidualTypeCount] = {table2.var_pivot, table2.var_gravity, table2.var_field,
+                                          table2.var_reprojection, table2.var_gyro};
+  for (int t = 0; t < kResidualTypeCount; ++t) {
+    const double v = r.cost[t].variance;
+    if (!(v > 0) || !std::isfinite(v)) continue;
+    const double next = (1 - o.adaptive_rate) * *var[t] + o.adaptive_rate * v;
+    *var[t] = std::max(next, 1e-6 * ref[t]);
+  }
+  solver_ = WindowOptimizer(rig_, constraint_, o);
+}
 
 bool KeyframeOptimizer::process(const KeyframeRecord& k, MapCorrection* out) {
   builder_.addKeyframe(k);
@@ -21,6 +47,7 @@ bool KeyframeOptimizer::process(const KeyframeRecord& k, MapCorrection* out) {
     return false;
   }
   ++stats_.solved;
+  if (solver_.options().adaptive_weights) adaptWeights(last_);
   builder_.correction(out);
   return true;
 }

@@ -12,6 +12,7 @@
 #include "core/io/calibration.h"
 #include "core/odometry/keyframe_record.h"
 #include "core/odometry/map_correction.h"
+#include "core/optimization/optimization_options.h"
 #include "core/optimization/window_builder.h"
 #include "core/optimization/window_optimizer.h"
 
@@ -40,10 +41,16 @@ class KeyframeOptimizer {
   const KeyframeOptimizerStats& stats() const { return stats_; }
   const WindowResult& lastResult() const { return last_; }
   const WindowBuilder& builder() const { return builder_; }
+  /// The options the next window is solved with (with adaptive_weights, its variances).
+  const WindowOptions& solverOptions() const { return solver_.options(); }
 
  private:
+  void adaptWeights(const WindowResult& r);
+
   WindowBuilder builder_;
   WindowOptimizer solver_;
+  StereoRig rig_;
+  TrocarConstraint constraint_;
   KeyframeOptimizerStats stats_;
   WindowResult last_;
 };

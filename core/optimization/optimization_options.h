@@ -29,6 +29,11 @@ struct WindowOptions {
   double gravity_magnitude_tolerance = 0.5;
   int max_iterations = 10;
   int threads = 1;
+  /// Beyond the paper (its conclusion asks for it): each type's Var from the residuals of the
+  /// windows solved so far (a robust estimate, see KeyframeOptimizer) instead of Table II's.
+  bool adaptive_weights = false;
+  /// How much each window's estimate moves the variance (an exponential average).
+  double adaptive_rate = 0.5;
 };
 
 struct WindowBuilderOptions {

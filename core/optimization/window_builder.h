@@ -23,7 +23,6 @@
 
 namespace trocar {
 
-
 class WindowBuilder {
  public:
   WindowBuilder(const SequenceCalibration& calib, const WindowBuilderOptions& options);

@@ -2,6 +2,7 @@
 
 #include <ceres/ceres.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -59,10 +60,14 @@ class WindowProblem {
   const std::vector<ceres::ResidualBlockId>& ids(ResidualType t) const {
     return ids_[static_cast<int>(t)];
   }
+  double robustVariance(ResidualType t);
   void collect(WindowResult* r) const;
 
  private:
-  void add(ResidualType t, ceres::ResidualBlockId id) { ids_[static_cast<int>(t)].push_back(id); }
+  void add(ResidualType t, ceres::ResidualBlockId id, double alpha) {
+    ids_[static_cast<int>(t)].push_back(id);
+    alphas_[static_cast<int>(t)].push_back(alpha);
+  }
   double* pose(int k) { return poses_[k].data(); }
   double* bias(int k, int board) { return biases_[k][board].data(); }
   int boards() const { return static_cast<int>(w_.bias_prior.size()); }
@@ -88,6 +93,7 @@ class WindowProblem {
   std::vector<std::vector<std::array<double, 3>>> biases_;  ///< [keyframe][board]
   std::vector<std::vector<bool>> bias_used_;
   std::array<std::vector<ceres::ResidualBlockId>, kResidualTypeCount> ids_;
+  std::array<std::vector<double>, kResidualTypeCount> alphas_;  ///< α of each block
   bool any_field_ = false;
 };
 
@@ -148,7 +154,8 @@ void WindowProblem::addPivot() {
     auto* f = new PivotResidual{constraint_.pivotBasis(), constraint_.o_c(), w_.p_w_trocar, alpha};
     add(ResidualType::kPivot,
         problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<PivotResidual, 2, 7>(f), nullptr,
-                                  pose(static_cast<int>(k))));
+                                  pose(static_cast<int>(k))),
+        alpha);
   }
 }
 
@@ -187,14 +194,16 @@ void WindowProblem::addImuMeans() {
       auto* f = new GravityResidual{m->g_c, w_.g_w, alpha};
       add(ResidualType::kGravity,
           problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<GravityResidual, 3, 7>(f),
-                                    nullptr, pose(static_cast<int>(k))));
+                                    nullptr, pose(static_cast<int>(k))),
+          alpha);
     }
     for (const WindowImuMean* m : field) {
       const double alpha = 1.0 / (field.size() * std::sqrt(opt_.var_field));
       auto* f = new FieldResidual{m->m_c, w_.m_w, alpha};
       add(ResidualType::kField,
           problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<FieldResidual, 3, 7>(f),
-                                    nullptr, pose(static_cast<int>(k))));
+                                    nullptr, pose(static_cast<int>(k))),
+          alpha);
       any_field_ = true;
     }
   }
@@ -236,7 +245,7 @@ void WindowProblem::addReprojection() {
       id = problem_.AddResidualBlock(new ReprojectionCost(base), loss, pose(o.keyframe),
                                      pose(anchor), x);
     }
-    add(ResidualType::kReprojection, id);
+    add(ResidualType::kReprojection, id, alpha);
     if (!opt_.optimise_landmarks) problem_.SetParameterBlockConstant(x);
   }
 }
@@ -259,8 +268,29 @@ void WindowProblem::addGyro() {
     auto* f = new GyroResidual{p.dR(), p.J_bias(), p.bias0(), alpha};
     add(ResidualType::kGyro,
         problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<GyroResidual, 3, 7, 7, 3>(f),
-                                  nullptr, pose(g.from), pose(g.from + 1), bias(g.from, g.board)));
+                                  nullptr, pose(g.from), pose(g.from + 1), bias(g.from, g.board)),
+        alpha);
   }
+}
+
+// Each block's residual without its loss, divided by its α: r in Table II's units.
+double WindowProblem::robustVariance(ResidualType t) {
+  const auto& ids = ids_[static_cast<int>(t)];
+  const auto& alphas = alphas_[static_cast<int>(t)];
+  std::vector<double> abs_r;
+  double r[3], cost = 0;
+  for (size_t i = 0; i < ids.size(); ++i) {
+    const int n = problem_.GetCostFunctionForResidualBlock(ids[i])->num_residuals();
+    if (n > 3 || alphas[i] <= 0 ||
+        !problem_.EvaluateResidualBlock(ids[i], false, &cost, r, nullptr))
+      continue;
+    for (int j = 0; j < n; ++j) abs_r.push_back(std::abs(r[j] / alphas[i]));
+  }
+  if (abs_r.empty()) return 0;
+  const auto mid = abs_r.begin() + static_cast<std::ptrdiff_t>(abs_r.size() / 2);
+  std::nth_element(abs_r.begin(), mid, abs_r.end());
+  const double sigma = 1.4826 * *mid;
+  return sigma * sigma;
 }
 
 void WindowProblem::fixGauge() {
@@ -321,8 +351,10 @@ WindowResult WindowOptimizer::process(const Window& window) const {
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
   r.iterations = static_cast<int>(summary.iterations.size());
-  for (int t = 0; t < kResidualTypeCount; ++t)
+  for (int t = 0; t < kResidualTypeCount; ++t) {
     r.cost[t].after = typeCost(problem, wp.ids(ResidualType(t)));
+    r.cost[t].variance = wp.robustVariance(ResidualType(t));
+  }
   r.solve_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   if (summary.termination_type == ceres::FAILURE || !std::isfinite(summary.final_cost)) {

@@ -28,10 +28,12 @@ enum class ResidualType { kPivot, kGravity, kField, kReprojection, kGyro };
 constexpr int kResidualTypeCount = 5;
 const char* toString(ResidualType t);  ///< "pivot", "accelerometer", ...
 
-
 struct WindowTypeCost {
   int count = 0;                 ///< residual blocks of this type
   double before = 0, after = 0;  ///< its share of the cost (Ceres' ½ Σ ρ(‖α r‖²))
+  /// Robust variance of one component of r (without α, in Table II's units) at the solution:
+  /// (1.4826 median |r_j|)², a MAD about zero that a few outliers do not move. 0: no residual.
+  double variance = 0;
 };
 
 struct WindowResult {

@@ -154,6 +154,8 @@ odometry:
   optimization.max_iterations: 20
   optimization.estimate_gyro_bias: false
   optimization.optimise_landmarks: false
+  optimization.adaptive_weights: true
+  optimization.adaptive_rate: 0.25
   correction_frames: 20
 publish:
   device_name: Scope
@@ -489,7 +491,8 @@ TEST(DaemonConfig, OptimisationOptionsHaveRanges) {
 TEST(DaemonConfig, EveryOdometryNumberRefusesFarOutOfRange) {
   for (const std::string& k : odometryOptionKeys()) {
     if (k == "variant" || k == "gyro_attitude" || k == "optimization.enabled" ||
-        k == "optimization.estimate_gyro_bias" || k == "optimization.optimise_landmarks")
+        k == "optimization.estimate_gyro_bias" || k == "optimization.optimise_landmarks" ||
+        k == "optimization.adaptive_weights")
       continue;  // not numbers
     for (const char* v : {"-1000000000", "1000000000"})
       expectError("odometry:\n  " + k + ": " + v + "\n", 2, "odometry." + k, "out of range");

@@ -235,6 +235,27 @@ TEST(WindowOptimizer, RecoversPerturbedPosesLandmarksAndTheGyroBias) {
     EXPECT_LE(r.cost[t].after, r.cost[t].before + 1e-12) << toString(ResidualType(t));
 }
 
+// The adaptive weights' input: the robust variance of each type's residuals at the solution,
+// in Table II's units. Pixels with σ = 0.5 px noise give 0.25 px² (less what the landmarks
+// absorb); the exact IMU terms give next to nothing.
+TEST(WindowOptimizer, ReportsEachTypesRobustVariance) {
+  for (double sigma : {0.25, 0.5, 1.0}) {
+    SyntheticWindow s(sigma);
+    s.w.bias_prior = s.bias_true;
+    WindowOptions o;
+    o.var_gyro = 1e-6;
+    o.max_iterations = 50;
+    const WindowResult r = WindowOptimizer(s.rig, s.constraint, o).process(s.w);
+    ASSERT_TRUE(r.ok) << r.why;
+    const double v = r.cost[int(ResidualType::kReprojection)].variance;
+    std::printf("pixel noise %.2f px: reprojection robust variance %.4f px^2 (sigma %.3f px)\n",
+                sigma, v, std::sqrt(v));
+    EXPECT_GT(std::sqrt(v), 0.7 * sigma);
+    EXPECT_LT(std::sqrt(v), 1.1 * sigma);
+    EXPECT_LT(r.cost[int(ResidualType::kGyro)].variance, 1e-6);
+  }
+}
+
 TEST(WindowOptimizer, BadInputsAreSkippedAndCounted) {
   SyntheticWindow s;
   s.w.observations[5].u.x() = NAN;

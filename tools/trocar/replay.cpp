@@ -33,26 +33,33 @@ double percentileOf(std::vector<double> v, double p) {
 void printWindows(const ReplaySummary& r) {
   const KeyframeOptimizerStats& w = r.windows;
   std::printf("  windows: %llu solved of %llu (%llu discarded%s%s), %llu keyframes\n",
-              static_cast<unsigned long long>(w.solved),
-              static_cast<unsigned long long>(w.windows),
-              static_cast<unsigned long long>(w.discarded), w.last_why.empty() ? "" : ", last: ",
-              w.last_why.c_str(), static_cast<unsigned long long>(w.keyframes));
+              static_cast<unsigned long long>(w.solved), static_cast<unsigned long long>(w.windows),
+              static_cast<unsigned long long>(w.discarded),
+              w.last_why.empty() ? "" : ", last: ", w.last_why.c_str(),
+              static_cast<unsigned long long>(w.keyframes));
   std::printf("  solve: median %.1f ms, p99 %.1f ms, max %.1f ms\n", percentileOf(w.solve_ms, 0.5),
               percentileOf(w.solve_ms, 0.99), percentileOf(w.solve_ms, 1.0));
   std::printf("  largest correction: %.3f mm, %.3f deg\n", r.largest_correction_mm,
               r.largest_correction_deg);
+  const WindowOptions& o = r.solver;
+  const double used[kResidualTypeCount] = {o.var_pivot, o.var_gravity, o.var_field,
+                                           o.var_reprojection, o.var_gyro};
+  for (int t = 0; t < kResidualTypeCount; ++t)
+    std::printf("  %-13s Var used %.3g, residuals' robust variance %.3g\n",
+                toString(static_cast<ResidualType>(t)), used[t], r.variance[t]);
   for (size_t b = 0; b < r.gyro_bias.size(); ++b)
-    std::printf("  gyro bias, board %zu: %.4f %.4f %.4f deg/s\n", b,
-                r.gyro_bias[b].x() * kRadToDeg, r.gyro_bias[b].y() * kRadToDeg,
-                r.gyro_bias[b].z() * kRadToDeg);
+    std::printf("  gyro bias, board %zu: %.4f %.4f %.4f deg/s\n", b, r.gyro_bias[b].x() * kRadToDeg,
+                r.gyro_bias[b].y() * kRadToDeg, r.gyro_bias[b].z() * kRadToDeg);
 }
 }  // namespace
 
 int replay(int argc, char** argv) {
-  const Args a(argc, argv, 2, {"out", "variant", "config"}, {"quiet", "help", "frames-only", "no-ir"});
+  const Args a(argc, argv, 2, {"out", "variant", "config"},
+               {"quiet", "help", "frames-only", "no-ir"});
   if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
     std::fputs(
-        "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant V1|V2|V3|V4|full] [--config FILE] "
+        "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant "
+        "V1|V2|V3|V4|full|full-adaptive] [--config FILE] "
         "[--frames-only | --no-ir] [--quiet]\n\n"
         "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
         "trajectory and, beside it, <out stem>.status.csv "
@@ -62,26 +69,32 @@ int replay(int argc, char** argv) {
         "--no-ir: leave out the IR tracker only, as trocard's live source with its MetaMotion\n"
         "boards sees the rig (V4 starts from gravity, the magnetic field and a nominal depth).\n"
         "--variant full: V4 with the paper's windowed optimisation run after every keyframe and\n"
-        "its corrections fed back (landmarks, pose, gyro bias); deterministic.\n",
+        "its corrections fed back (landmarks, pose, gyro bias); deterministic.\n"
+        "--variant full-adaptive: full with each residual type's variance estimated from the\n"
+        "windows' residuals instead of the paper's Table II.\n",
         a.has("help") ? stdout : stderr);
     return a.has("help") ? 0 : 2;
   }
   OdometryOptions opt;
   if (a.has("config")) loadOdometryOptions(a.get("config"), &opt);
   const bool full = a.has("variant") && a.get("variant") == "full";
-  if (full) {
+  const bool adaptive = a.has("variant") && a.get("variant") == "full-adaptive";
+  if (full || adaptive) {
     opt.variant = Variant::kV4;
     opt.optimise = true;
+    opt.optimization.solver.adaptive_weights = adaptive;
   } else if (a.has("variant")) {
     opt.variant = parseVariant(a.get("variant"));
   }
-  const ReplaySummary r =
-      replaySequence(a.positional()[0], opt, a.get("out"),
-                     a.has("frames-only") ? ReplayStreams::kFramesOnly
-                     : a.has("no-ir")     ? ReplayStreams::kWithoutIr
-                                          : ReplayStreams::kAll);
+  const ReplaySummary r = replaySequence(a.positional()[0], opt, a.get("out"),
+                                         a.has("frames-only") ? ReplayStreams::kFramesOnly
+                                         : a.has("no-ir")     ? ReplayStreams::kWithoutIr
+                                                              : ReplayStreams::kAll);
   if (!a.has("quiet")) {
-    std::printf("replay %s: %lld frames (", opt.optimise ? "full" : toString(opt.variant),
+    std::printf("replay %s: %lld frames (",
+                !opt.optimise                              ? toString(opt.variant)
+                : opt.optimization.solver.adaptive_weights ? "full-adaptive"
+                                                           : "full",
                 static_cast<long long>(r.frames));
     bool first = true;
     for (const auto& [k, n] : r.status_counts)

@@ -1,5 +1,6 @@
 // trocar study variants: the paper's Fig. 4 as numbers — V1..V4 on one simulated sequence,
-// and `full` (V4 with the windowed optimisation fed back).
+// and `full` (V4 with the windowed optimisation fed back), `full-adaptive` (its weights
+// estimated online).
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -56,12 +57,13 @@ int study(int argc, char** argv) {
   std::vector<std::string> names;
   std::vector<EvalResult> results;
   // The paper's four variants, then `full`: V4 with the windowed optimisation fed back.
-  for (int k = 0; k < 5; ++k) {
-    const bool full = k == 4;
+  for (int k = 0; k < 6; ++k) {
+    const bool full = k >= 4;
     OdometryOptions o = base;
     o.variant = full ? Variant::kV4 : static_cast<Variant>(k);
     o.optimise = full;
-    const std::string name = full ? "full" : toString(o.variant);
+    o.optimization.solver.adaptive_weights = k == 5;
+    const std::string name = k == 5 ? "full-adaptive" : full ? "full" : toString(o.variant);
     const ReplaySummary r = replaySequence(seq, o, out + "/" + name + ".tum");
     const Trajectory est = readTum(r.tum_path);
     const std::vector<FrameStatus> status = readStatus(r.status_path);
@@ -90,13 +92,13 @@ int study(int argc, char** argv) {
       "tracking mm\n");
   for (size_t k = 0; k < names.size(); ++k) {
     const EvalResult& r = results[k];
-    std::printf("  %-7s %7.2f %11.2f %8.2f %10.2f %8.2f %8.3f %10.3f %19.2f\n",
-                names[k].c_str(), r.ate_rmse_mm, r.ate_aligned_rmse_mm, r.rot_rmse_deg,
-                r.rpe_trans_mm, r.rpe_rot_deg, r.tracked_fraction, r.tracked_fraction_visible,
-                r.max_tracking_error_mm);
+    std::printf("  %-7s %7.2f %11.2f %8.2f %10.2f %8.2f %8.3f %10.3f %19.2f\n", names[k].c_str(),
+                r.ate_rmse_mm, r.ate_aligned_rmse_mm, r.rot_rmse_deg, r.rpe_trans_mm, r.rpe_rot_deg,
+                r.tracked_fraction, r.tracked_fraction_visible, r.max_tracking_error_mm);
   }
-  std::printf("\n  plots: %s/variants.png and %s/{V1..V4,full}/{trajectory,errors}.png\n", out.c_str(),
-              out.c_str());
+  std::printf(
+      "\n  plots: %s/variants.png and %s/{V1..V4,full,full-adaptive}/{trajectory,errors}.png\n",
+      out.c_str(), out.c_str());
   return 0;
 }
 
