@@ -18,6 +18,7 @@
 #include "core/odometry/replay.h"
 #include "core/sim/export.h"
 #include "core/sim/simulator.h"
+#include "tests/support/feed_simulator.h"
 
 using namespace trocar;
 
@@ -42,7 +43,6 @@ FeedbackRun run(const std::vector<std::string>& overrides, Variant variant,
   odo.expectIr(true);
   FeedbackRun r;
   StereoFrame frame;
-  std::deque<int64_t> queue;
   auto process = [&](int64_t k) {
     if (before) before(k, odo, r);
     sim.renderFrame(k, frame);
@@ -51,16 +51,7 @@ FeedbackRun run(const std::vector<std::string>& overrides, Variant variant,
     r.est.push_back(e);
     r.truth.push_back(sim.T_w_c(e.t_ns));
   };
-  SimEvent ev;
-  while (sim.next(ev)) {
-    if (ev.kind == SimEvent::Kind::kImu) odo.addImu(ev.imu);
-    if (ev.kind == SimEvent::Kind::kMag) odo.addMag(ev.mag);
-    if (ev.kind == SimEvent::Kind::kIr) odo.addIr(ev.ir);
-    if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
-    while (!queue.empty() && odo.ready(sim.frameTime(queue.front())))
-      process(queue.front()), queue.pop_front();
-  }
-  for (int64_t k : queue) process(k);
+  testing_support::feedSimulator(sim, odo, process);
   return r;
 }
 

@@ -10,6 +10,7 @@
 #include "core/odometry/odometry.h"
 #include "core/sim/export.h"
 #include "core/sim/simulator.h"
+#include "tests/support/feed_simulator.h"
 
 using namespace trocar;
 
@@ -30,7 +31,6 @@ RunResult run(const std::string& scenario, Variant v, std::vector<std::string> o
   opt.variant = v;
   Odometry odo(calibrationOf(sim), opt);
   odo.expectIr(true);
-  std::deque<int64_t> queue;
   RunResult r;
   double se = 0, sr = 0;
   int n = 0;
@@ -55,16 +55,7 @@ RunResult run(const std::string& scenario, Variant v, std::vector<std::string> o
     r.trocar = e.p_w_trocar;
     r.trocar_trusted = e.trocar_trusted;
   };
-  SimEvent ev;
-  while (sim.next(ev)) {
-    if (ev.kind == SimEvent::Kind::kImu) odo.addImu(ev.imu);
-    if (ev.kind == SimEvent::Kind::kMag) odo.addMag(ev.mag);
-    if (ev.kind == SimEvent::Kind::kIr) odo.addIr(ev.ir);
-    if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
-    while (!queue.empty() && odo.ready(sim.frameTime(queue.front())))
-      process(queue.front()), queue.pop_front();
-  }
-  for (int64_t k : queue) process(k);
+  testing_support::feedSimulator(sim, odo, process);
   r.ate_mm = std::sqrt(se / std::max(1, n));
   r.rot_deg = std::sqrt(sr / std::max(1, n));
   r.tracked_fraction = static_cast<double>(r.counts[TrackingStatus::kTracking]) / sim.frameCount();
@@ -122,7 +113,6 @@ TEST(Odometry, AnImuGapAndNanSamplesDegradeNeverCrash) {
   std::map<TrackingStatus, int> during, after;
   double worst_after_mm = 0;
   StereoFrame frame;
-  std::deque<int64_t> queue;
   auto process = [&](int64_t k) {
     sim.renderFrame(k, frame);
     const OdometryEstimate e = odo.process(frame);
@@ -135,6 +125,7 @@ TEST(Odometry, AnImuGapAndNanSamplesDegradeNeverCrash) {
     }
   };
   SimEvent ev;
+  std::deque<int64_t> queue;
   int nan_sent = 0;
   while (sim.next(ev)) {
     if (ev.kind == SimEvent::Kind::kImu) {

@@ -11,6 +11,7 @@
 #include "core/optimization/window_optimizer.h"
 #include "core/sim/export.h"
 #include "core/sim/simulator.h"
+#include "tests/support/feed_simulator.h"
 
 using namespace trocar;
 
@@ -43,7 +44,6 @@ KeyframeErrors runWindows(const std::vector<std::string>& overrides, const Windo
   std::vector<KeyframeRecord> records;
   KeyframeErrors e;
   StereoFrame frame;
-  std::deque<int64_t> queue;
   auto process = [&](int64_t k) {
     sim.renderFrame(k, frame);
     odo.process(frame);
@@ -57,16 +57,10 @@ KeyframeErrors runWindows(const std::vector<std::string>& overrides, const Windo
     e.solved += r.ok;
     builder.apply(w, r);
   };
-  SimEvent ev;
-  while (sim.next(ev)) {
-    if (ev.kind == SimEvent::Kind::kImu) odo.addImu(ev.imu), builder.addImu(ev.imu);
-    if (ev.kind == SimEvent::Kind::kMag) odo.addMag(ev.mag), builder.addMag(ev.mag);
-    if (ev.kind == SimEvent::Kind::kIr) odo.addIr(ev.ir);
-    if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
-    while (!queue.empty() && odo.ready(sim.frameTime(queue.front())))
-      process(queue.front()), queue.pop_front();
-  }
-  for (int64_t k : queue) process(k);
+  testing_support::feedSimulator(sim, odo, process, [&](const SimEvent& ev) {
+    if (ev.kind == SimEvent::Kind::kImu) builder.addImu(ev.imu);
+    if (ev.kind == SimEvent::Kind::kMag) builder.addMag(ev.mag);
+  });
   // Keyframes that windows have covered: all but the newest, not yet in a window.
   double sb = 0, sa = 0, tb = 0, ta = 0;
   for (const KeyframeRecord& k : records) {
