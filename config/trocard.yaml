@@ -112,6 +112,9 @@ odometry:
   optimization.optimise_landmarks: true
   optimization.adaptive_weights: false   # beyond the paper: each Var from the residuals of the windows so far
   optimization.adaptive_rate: 0.5        # how far each window moves those variances (0.01..1)
+  optimization.normalise_counts: true    # the paper's 1/N in each weight; false: every residual whitened alone
+  optimization.hold_oldest: false        # hold each window's oldest keyframe where it was (no older anchor fixed)
+  optimization.feedback_pose: true       # feed back the pose and landmarks too; false: the gyro biases only
   correction_frames: 10            # a correction reaches the published pose over this many frames (0..600)
 
 publish:

@@ -90,6 +90,9 @@ std::vector<Entry<B>> boolFields(O* o) {
       {"optimization.estimate_gyro_bias", &o->optimization.solver.estimate_gyro_bias, 0, 1},
       {"optimization.optimise_landmarks", &o->optimization.solver.optimise_landmarks, 0, 1},
       {"optimization.adaptive_weights", &o->optimization.solver.adaptive_weights, 0, 1},
+      {"optimization.normalise_counts", &o->optimization.solver.normalise_counts, 0, 1},
+      {"optimization.hold_oldest", &o->optimization.solver.hold_oldest, 0, 1},
+      {"optimization.feedback_pose", &o->optimization.feedback_pose, 0, 1},
   };
 }
 

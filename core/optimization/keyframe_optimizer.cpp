@@ -10,7 +10,8 @@ KeyframeOptimizer::KeyframeOptimizer(const SequenceCalibration& calib,
     : builder_(calib, o.window),
       solver_(calib.rig, calib.constraint, o.solver),
       rig_(calib.rig),
-      constraint_(calib.constraint) {}
+      constraint_(calib.constraint),
+      feedback_pose_(o.feedback_pose) {}
 
 // Adaptive weights: each type's Var moves towards the robust variance of its residuals at the
 // last solution, so a term that fits the data better than Table II says weighs more and one
@@ -49,6 +50,12 @@ bool KeyframeOptimizer::process(const KeyframeRecord& k, MapCorrection* out) {
   ++stats_.solved;
   if (solver_.options().adaptive_weights) adaptWeights(last_);
   builder_.correction(out);
+  if (!feedback_pose_) {
+    // The biases alone: the odometry's world stays its own, and so does the builder's.
+    out->landmarks.clear();
+    out->T_total = SE3d();
+    builder_.resetWorldMap();
+  }
   return true;
 }
 

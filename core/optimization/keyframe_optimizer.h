@@ -52,6 +52,7 @@ class KeyframeOptimizer {
   StereoRig rig_;
   TrocarConstraint constraint_;
   KeyframeOptimizerStats stats_;
+  bool feedback_pose_ = true;
   WindowResult last_;
 };
 

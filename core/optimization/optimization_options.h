@@ -32,6 +32,14 @@ struct WindowOptions {
   /// Beyond the paper (its conclusion asks for it): each type's Var from the residuals of the
   /// windows solved so far (a robust estimate, see KeyframeOptimizer) instead of Table II's.
   bool adaptive_weights = false;
+  /// The paper's 1/N_k in α: each type weighs as one residual per keyframe, however many it
+  /// has. false: each residual whitened on its own (α = β / √Var), a maximum-likelihood
+  /// weighting under which a keyframe's hundreds of pixels outweigh one magnetometer mean.
+  bool normalise_counts = true;
+  /// Hold the window's oldest keyframe where the previous windows (or the odometry) put it
+  /// when no older anchor is fixed: the window then refines the trajectory's shape and keeps
+  /// its place. false: only the absolute terms (pivot, gravity, field) place it (the paper).
+  bool hold_oldest = false;
   /// How much each window's estimate moves the variance (an exponential average).
   double adaptive_rate = 0.5;
 };
@@ -49,6 +57,10 @@ struct WindowBuilderOptions {
 struct KeyframeOptimizerOptions {
   WindowOptions solver;
   WindowBuilderOptions window;
+  /// What a solved window feeds back: the gyro biases always; with feedback_pose also the
+  /// world map of its newest keyframe and its landmarks (map_correction.h). Without, the
+  /// odometry keeps its own pose and attitude filter and only integrates with the new biases.
+  bool feedback_pose = true;
 };
 
 }  // namespace trocar

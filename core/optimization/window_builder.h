@@ -40,6 +40,8 @@ class WindowBuilder {
   /// the biases, and every window's world map composed. Fills *out without allocating once
   /// reserved.
   void correction(MapCorrection* out) const;
+  /// The odometry was not moved (bias-only feedback): its records stay in the old world.
+  void resetWorldMap() { T_total_ = SE3d(); }
   int keyframes() const { return added_; }
   /// The current estimate of keyframe `index` (false if no longer kept).
   bool pose(int index, SE3d* T_c_w) const;

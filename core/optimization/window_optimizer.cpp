@@ -64,6 +64,8 @@ class WindowProblem {
   void collect(WindowResult* r) const;
 
  private:
+  /// N_k of α = β / (N_k √Var_k): the paper's count, or 1 without normalise_counts.
+  double count(size_t n) const { return opt_.normalise_counts ? static_cast<double>(n) : 1.0; }
   void add(ResidualType t, ceres::ResidualBlockId id, double alpha) {
     ids_[static_cast<int>(t)].push_back(id);
     alphas_[static_cast<int>(t)].push_back(alpha);
@@ -190,7 +192,7 @@ void WindowProblem::addImuMeans() {
         field.push_back(&m);
     }
     for (const WindowImuMean* m : grav) {
-      const double alpha = 1.0 / (grav.size() * std::sqrt(opt_.var_gravity));
+      const double alpha = 1.0 / (count(grav.size()) * std::sqrt(opt_.var_gravity));
       auto* f = new GravityResidual{m->g_c, w_.g_w, alpha};
       add(ResidualType::kGravity,
           problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<GravityResidual, 3, 7>(f),
@@ -198,7 +200,7 @@ void WindowProblem::addImuMeans() {
           alpha);
     }
     for (const WindowImuMean* m : field) {
-      const double alpha = 1.0 / (field.size() * std::sqrt(opt_.var_field));
+      const double alpha = 1.0 / (count(field.size()) * std::sqrt(opt_.var_field));
       auto* f = new FieldResidual{m->m_c, w_.m_w, alpha};
       add(ResidualType::kField,
           problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<FieldResidual, 3, 7>(f),
@@ -228,7 +230,7 @@ void WindowProblem::addReprojection() {
       ++res_->skipped;
       continue;
     }
-    const int n = per_kf[o.keyframe];
+    const double n = count(per_kf[o.keyframe]);
     const double alpha = beta / (n * std::sqrt(opt_.var_reprojection));
     const ReprojectionResidual base{o.eye == 0 ? &rig_.cam0 : &rig_.cam1,
                                     o.eye == 0 ? SE3d() : T_c1_c0, o.u, alpha};
@@ -264,7 +266,7 @@ void WindowProblem::addGyro() {
       continue;
     }
     const GyroPreintegration& p = g.preintegration;
-    const double alpha = beta / (per_interval[g.from] * std::sqrt(opt_.var_gyro));
+    const double alpha = beta / (count(per_interval[g.from]) * std::sqrt(opt_.var_gyro));
     auto* f = new GyroResidual{p.dR(), p.J_bias(), p.bias0(), alpha};
     add(ResidualType::kGyro,
         problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<GyroResidual, 3, 7, 7, 3>(f),
@@ -296,7 +298,7 @@ double WindowProblem::robustVariance(ResidualType t) {
 void WindowProblem::fixGauge() {
   bool any_fixed = false;
   for (const WindowKeyframe& kf : w_.keyframes) any_fixed |= kf.fixed;
-  if (!any_fixed && !any_field_ && !w_.keyframes.empty())
+  if (!any_fixed && (!any_field_ || opt_.hold_oldest) && !w_.keyframes.empty())
     problem_.SetParameterBlockConstant(pose(0));
 }
 

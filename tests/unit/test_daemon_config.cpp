@@ -156,6 +156,9 @@ odometry:
   optimization.optimise_landmarks: false
   optimization.adaptive_weights: true
   optimization.adaptive_rate: 0.25
+  optimization.normalise_counts: false
+  optimization.hold_oldest: true
+  optimization.feedback_pose: false
   correction_frames: 20
 publish:
   device_name: Scope
@@ -492,7 +495,8 @@ TEST(DaemonConfig, EveryOdometryNumberRefusesFarOutOfRange) {
   for (const std::string& k : odometryOptionKeys()) {
     if (k == "variant" || k == "gyro_attitude" || k == "optimization.enabled" ||
         k == "optimization.estimate_gyro_bias" || k == "optimization.optimise_landmarks" ||
-        k == "optimization.adaptive_weights")
+        k == "optimization.adaptive_weights" || k == "optimization.normalise_counts" ||
+        k == "optimization.hold_oldest" || k == "optimization.feedback_pose")
       continue;  // not numbers
     for (const char* v : {"-1000000000", "1000000000"})
       expectError("odometry:\n  " + k + ": " + v + "\n", 2, "odometry." + k, "out of range");

@@ -203,5 +203,12 @@ TEST(Feedback, ReplayFullIsDeterministicAndSolvesItsWindows) {
   EXPECT_EQ(r1.windows.solved, r1.windows.windows) << r1.windows.last_why;
   // Ceres runs one thread here, and the replay is synchronous: the same input, the same bytes.
   EXPECT_EQ(slurp(r1.tum_path), slurp(r2.tum_path));
+  // Bias-only feedback: the windows are solved, the odometry's world is never moved.
+  o.optimization.feedback_pose = false;
+  const ReplaySummary r3 = replaySequence(seq, o, (dir / "c.tum").string());
+  EXPECT_EQ(r3.windows.solved, r1.windows.solved);
+  EXPECT_EQ(r3.largest_correction_mm, 0.0);
+  EXPECT_EQ(r3.largest_correction_deg, 0.0);
+  EXPECT_EQ(r3.gyro_bias.size(), 2u);
   std::filesystem::remove_all(dir);
 }

@@ -208,10 +208,15 @@ TEST(Residuals, AreZeroAtTheTruth) {
   EXPECT_EQ(r.cost[int(ResidualType::kPivot)].count, 9);  // not for the fixed keyframe
 }
 
-TEST(WindowOptimizer, RecoversPerturbedPosesLandmarksAndTheGyroBias) {
+// Under the paper's weights and with every residual whitened alone (normalise_counts false).
+class WindowOptimizerWeights : public testing::TestWithParam<bool> {};
+INSTANTIATE_TEST_SUITE_P(NormaliseCounts, WindowOptimizerWeights, testing::Bool());
+
+TEST_P(WindowOptimizerWeights, RecoversPerturbedPosesLandmarksAndTheGyroBias) {
   SyntheticWindow s;
   s.perturb();
   WindowOptions o;
+  o.normalise_counts = GetParam();
   o.max_iterations = 100;
   // Table II's gyro variance (0.0051 rad², real data: σ ≈ 4°, mostly tracking error) makes a
   // 0.3 °/s bias (0.06° per 0.2 s) invisible; this gyro is exact up to its bias, so say so.

@@ -117,3 +117,85 @@ TEST(WindowBuilder, WindowsOfTheOdometrysKeyframesSolveAndRecoverAGyroBias) {
   // at least it must not run away (a lagging IMU mean once put it 6 mm off).
   EXPECT_LT(e.after_mm, e.before_mm + 1.0) << describe(e);
 }
+
+namespace {
+
+struct Fit {
+  std::vector<double> anchor_px, other_px;  ///< |reprojection error| per observation
+  double robust_sigma_px = 0;               ///< the solver's, over all observations
+};
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+// Each window's keyframes held at the true poses, its landmarks solved: how well the
+// odometry's observations (what it hands the window) fit a perfect trajectory.
+Fit fitToTruth(const std::vector<std::string>& overrides) {
+  Simulator sim(loadScenario("sweep", overrides));
+  const SequenceCalibration calib = calibrationOf(sim);
+  OdometryOptions opt;
+  opt.variant = Variant::kV3;
+  Odometry odo(calib, opt);
+  odo.expectIr(true);
+  WindowBuilder builder(calib, WindowBuilderOptions{});
+  WindowOptions wo;
+  wo.max_iterations = 30;
+  const WindowOptimizer optimizer(calib.rig, calib.constraint, wo);
+  KeyframeRecord record;
+  Fit fit;
+  std::vector<double> sigmas;
+  StereoFrame frame;
+  auto process = [&](int64_t k) {
+    sim.renderFrame(k, frame);
+    odo.process(frame);
+    if (!odo.takeKeyframeRecord(&record)) return;
+    builder.addKeyframe(record);
+    if (!builder.due()) return;
+    Window w = builder.build();
+    for (WindowKeyframe& kf : w.keyframes) {
+      kf.T_c_w = sim.T_w_c(kf.t_ns).inverse();
+      kf.fixed = true;
+    }
+    const WindowResult r = optimizer.process(w);
+    builder.apply(w, WindowResult{});  // keep the odometry's own state
+    sigmas.push_back(std::sqrt(r.cost[int(ResidualType::kReprojection)].variance));
+    const SE3d T_c1_c0 = calib.rig.T_c0_c1.inverse();
+    for (const WindowObservation& o : w.observations) {
+      const int a = w.landmarks[o.landmark].anchor;
+      const Eigen::Vector3d p_c0 =
+          w.keyframes[o.keyframe].T_c_w * (w.keyframes[a].T_c_w.inverse() * r.x_c[o.landmark]);
+      Eigen::Vector2d u;
+      const PinholeRadtan& cam = o.eye == 0 ? calib.rig.cam0 : calib.rig.cam1;
+      if (!cam.project(o.eye == 0 ? p_c0 : Eigen::Vector3d(T_c1_c0 * p_c0), &u)) continue;
+      (a == o.keyframe ? fit.anchor_px : fit.other_px).push_back((u - o.u).norm());
+    }
+  };
+  testing_support::feedSimulator(sim, odo, process, [&](const SimEvent& ev) {
+    if (ev.kind == SimEvent::Kind::kImu) builder.addImu(ev.imu);
+    if (ev.kind == SimEvent::Kind::kMag) builder.addMag(ev.mag);
+  });
+  fit.robust_sigma_px = median(sigmas);
+  return fit;
+}
+
+}  // namespace
+
+// What the odometry hands the window must fit the true trajectory to about the pixel noise of
+// its tracks: otherwise no weighting makes the window better than the odometry.
+TEST(WindowBuilder, KeyframeObservationsFitTheTruePoses) {
+  const Fit f = fitToTruth({"camera.width=640", "camera.height=360", "duration_s=12", "seed=21"});
+  std::printf(
+      "at the true poses: robust sigma %.3f px; median |error| in the anchor %.3f px "
+      "(%zu), in other keyframes %.3f px (%zu)\n",
+      f.robust_sigma_px, median(f.anchor_px), f.anchor_px.size(), median(f.other_px),
+      f.other_px.size());
+  ASSERT_GT(f.other_px.size(), 500u);
+  // 0.19 px, 0.14 px and 0.22 px when this was written: the tracks are good; a window solved
+  // with the paper's weights leaves 1.6 px (docs/optimization.md), which is the weights.
+  EXPECT_LT(f.robust_sigma_px, 0.4);
+  EXPECT_LT(median(f.anchor_px), 0.3);
+  EXPECT_LT(median(f.other_px), 0.4);
+}
