@@ -62,6 +62,10 @@ class WindowProblem {
   }
   double robustVariance(ResidualType t);
   void collect(WindowResult* r) const;
+  /// Landmarks first (eliminated by the Schur complement), then poses and biases: every
+  /// residual on a landmark is then 2 rows on a 3-block and 6-dof poses, a size Ceres has a
+  /// fixed-size kernel for (its automatic ordering also eliminated biases: dynamic kernels).
+  ceres::ParameterBlockOrdering* ordering();
 
  private:
   /// N_k of α = β / (N_k √Var_k): the paper's count, or 1 without normalise_counts.
@@ -295,6 +299,16 @@ double WindowProblem::robustVariance(ResidualType t) {
   return sigma * sigma;
 }
 
+ceres::ParameterBlockOrdering* WindowProblem::ordering() {
+  auto* o = new ceres::ParameterBlockOrdering;
+  std::vector<double*> blocks;
+  problem_.GetParameterBlocks(&blocks);
+  for (double* b : blocks) o->AddElementToGroup(b, 1);
+  for (auto& x : landmarks_)
+    if (problem_.HasParameterBlock(x.data())) o->AddElementToGroup(x.data(), 0);
+  return o;
+}
+
 void WindowProblem::fixGauge() {
   bool any_fixed = false;
   for (const WindowKeyframe& kf : w_.keyframes) any_fixed |= kf.fixed;
@@ -347,6 +361,8 @@ WindowResult WindowOptimizer::process(const Window& window) const {
   }
   ceres::Solver::Options so;
   so.linear_solver_type = opt_.optimise_landmarks ? ceres::DENSE_SCHUR : ceres::DENSE_QR;
+  if (opt_.optimise_landmarks && !window.landmarks.empty())
+    so.linear_solver_ordering.reset(wp.ordering());
   so.max_num_iterations = opt_.max_iterations;
   so.num_threads = opt_.threads;
   so.logging_type = ceres::SILENT;
