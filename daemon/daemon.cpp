@@ -303,6 +303,8 @@ void Daemon::keyframeLoop() {
       kf_received_.fetch_add(1, std::memory_order_relaxed);
       if (optimiser_) optimise(*k);
       handoff_->release(i);
+      // A window takes tens of ms; several queued ones must not look like a hung thread.
+      hb_keyframes_.store(monotonicNs(), std::memory_order_relaxed);
     }
     if (drained_ && handoff_->empty()) break;
     keyframe_bell_.wait(bell, kIdleWaitNs);

@@ -106,7 +106,8 @@ class Daemon {
   const Source& source() const { return *source_; }
   /// The variant the odometry runs (V2 when the source has no IMU).
   Variant variant() const { return variant_; }
-  /// What the keyframe thread publishes and the odometry applies (tests may publish too).
+  /// What the keyframe thread publishes and the odometry applies. One writer: a test may
+  /// publish only when the daemon runs no optimiser.
   CorrectionMailbox& corrections() { return corrections_; }
 
  private:

@@ -4,16 +4,18 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <functional>
 #include <mutex>
+#include <thread>
 #include <vector>
 
 #include "core/rt/clock.h"
+#include "drivers/metamotion/ble_link.h"
 #include "drivers/metamotion/board_emulator.h"
 #include "drivers/metamotion/emulated_link.h"
-#include "drivers/metamotion/ble_link.h"
 #include "drivers/metamotion/metamotion_board.h"
 #include "drivers/metamotion/usb_link.h"
 #include "tests/lookalike/bluez_lookalike.h"
@@ -94,8 +96,8 @@ class CollectingSink final : public BoardSampleSink {
 struct Rig {
   explicit Rig(DeliverySpec d = {}, EmulatedBoardSpec spec = {}) {
     feed = std::make_shared<CountingFeed>(monotonicNs());
-    board = std::make_shared<EmulatedBoard>(
-        std::make_shared<MetaWearBoardEmulator>(spec, feed, d), "emulator:test");
+    board = std::make_shared<EmulatedBoard>(std::make_shared<MetaWearBoardEmulator>(spec, feed, d),
+                                            "emulator:test");
     MetaMotionBoardConfig c;
     c.name = "imu0";
     c.stream.gyro_range_dps = 1000;
@@ -128,10 +130,39 @@ double p99(std::vector<double> v) {
   return v.empty() ? 0 : v[static_cast<size_t>(0.99 * static_cast<double>(v.size() - 1))];
 }
 
+// How late this machine wakes a thread that sleeps 1 ms at a time, worst case, while it runs:
+// what the host itself adds to arrival times (a shared CI machine: tens of ms at times).
+class HostLateness {
+ public:
+  HostLateness()
+      : thread_([this] {
+          while (!stop_) {
+            const int64_t due = monotonicNs() + 1'000'000;
+            sleepUntil(due);
+            worst_ = std::max<int64_t>(worst_, monotonicNs() - due);
+          }
+        }) {}
+  ~HostLateness() { stop(); }
+  double stopMs() {
+    stop();
+    return static_cast<double>(worst_.load()) * 1e-6;
+  }
+
+ private:
+  void stop() {
+    stop_ = true;
+    if (thread_.joinable()) thread_.join();
+  }
+  std::atomic<bool> stop_{false};
+  std::atomic<int64_t> worst_{0};
+  std::thread thread_;
+};
+
 TEST(MetaMotionBoard, DeliversEverySampleDecodedWithRegularStamps) {
   DeliverySpec d;
   d.stall_per_s = 1.0;  // 50-100 ms stalls
   Rig rig(d);
+  HostLateness host;
   rig.session->start(&rig.sink);
   waitFor([&] { return rig.session->streaming(); }, 3.0);
   ASSERT_TRUE(rig.session->streaming()) << rig.session->health();
@@ -164,7 +195,17 @@ TEST(MetaMotionBoard, DeliversEverySampleDecodedWithRegularStamps) {
     }
   }
   EXPECT_EQ(missing, 0u);
-  EXPECT_EQ(rig.session->counters().lost.load(), 0u);
+  // The loss counter infers losses from arrival times alone (the protocol has no sequence
+  // numbers): a host that itself delays the reader by more than the link's latency spread
+  // (10 ms) can read as a loss. Asserted exact when the host kept its timing; otherwise said.
+  const double host_late_ms = host.stopMs();
+  const uint64_t lost = rig.session->counters().lost.load();
+  if (host_late_ms < 10.0) {
+    EXPECT_EQ(lost, 0u) << "host late by at most " << host_late_ms << " ms";
+  } else if (lost > 0) {
+    std::printf("host late by up to %.1f ms: %llu samples counted lost, none missing\n",
+                host_late_ms, static_cast<unsigned long long>(lost));
+  }
   const auto centred = [](std::vector<double> v) {
     std::vector<double> c = v;
     std::nth_element(c.begin(), c.begin() + static_cast<long>(c.size() / 2), c.end());
@@ -173,8 +214,10 @@ TEST(MetaMotionBoard, DeliversEverySampleDecodedWithRegularStamps) {
     return v;
   };
   const double after = p99(centred(err)), before = p99(centred(raw));
-  std::printf("stamp error about the median, p99: %.2f ms arriving, %.2f ms de-jittered\n",
-              before, after);
+  std::printf(
+      "stamp error about the median, p99: %.2f ms arriving, %.2f ms de-jittered; host "
+      "late by up to %.2f ms\n",
+      before, after, host_late_ms);
   EXPECT_LE(after, 1.0);
   EXPECT_GT(before, 5.0);
   EXPECT_GT(rig.sink.mags(), 60u);
@@ -246,9 +289,8 @@ TEST(MetaMotionBoard, GarbageIsCountedAndSamplesFlowOn) {
   rig.session->start(&rig.sink);
   waitFor([&] { return rig.session->streaming(); }, 3.0);
   sleepUntil(monotonicNs() + 300'000'000);
-  rig.board->with([](EmulatedPeripheral& p) {
-    dynamic_cast<MetaWearBoardEmulator&>(p).injectGarbage(20);
-  });
+  rig.board->with(
+      [](EmulatedPeripheral& p) { dynamic_cast<MetaWearBoardEmulator&>(p).injectGarbage(20); });
   const size_t n = rig.sink.imu().size();
   sleepUntil(monotonicNs() + 500'000'000);
   rig.session->stop();
@@ -389,12 +431,12 @@ TEST_F(MetaMotionOverBle, TwoBoardsDeliverEverySampleWithRegularStamps) {
     const BoardCounters& c = boards_[i]->counters();
     const double expected_imu = static_cast<double>(t.imu + t.missing);
     const double delivered = static_cast<double>(t.imu) / expected_imu;
-    std::printf("%s over %.0f s: %zu gyro+accel samples (%.4f %% delivered, %zu missing, %llu "
-                "counted lost), %zu field samples; stamp error p99 %.2f ms arriving, %.3f ms "
-                "de-jittered\n",
-                boards_[i]->config().name.c_str(), seconds, t.imu, 100 * delivered, t.missing,
-                static_cast<unsigned long long>(c.lost.load()), sinks_[i]->mags(), t.raw_p99_ms,
-                t.p99_ms);
+    std::printf(
+        "%s over %.0f s: %zu gyro+accel samples (%.4f %% delivered, %zu missing, %llu "
+        "counted lost), %zu field samples; stamp error p99 %.2f ms arriving, %.3f ms "
+        "de-jittered\n",
+        boards_[i]->config().name.c_str(), seconds, t.imu, 100 * delivered, t.missing,
+        static_cast<unsigned long long>(c.lost.load()), sinks_[i]->mags(), t.raw_p99_ms, t.p99_ms);
     EXPECT_GE(delivered, 0.999);
     EXPECT_GE(c.lost.load(), t.missing) << "every loss counted";
     EXPECT_LE(t.p99_ms, 1.0);
@@ -423,10 +465,11 @@ TEST_F(MetaMotionOverBle, SamplesLostOnTheBoardAreCounted) {
   const int64_t median = sorted[sorted.size() / 2];
   size_t off = 0;
   for (int64_t x : d) off += std::llabs(x - median) > 3'000'000;
-  std::printf("queue of 8, a stall every 2 s: %zu samples, %zu missing, %llu counted lost "
-              "(gyro and accelerometer), %.2f %% of stamps more than 3 ms off\n",
-              t.imu, t.missing, static_cast<unsigned long long>(c.lost.load()),
-              100.0 * static_cast<double>(off) / static_cast<double>(got.size()));
+  std::printf(
+      "queue of 8, a stall every 2 s: %zu samples, %zu missing, %llu counted lost "
+      "(gyro and accelerometer), %.2f %% of stamps more than 3 ms off\n",
+      t.imu, t.missing, static_cast<unsigned long long>(c.lost.load()),
+      100.0 * static_cast<double>(off) / static_cast<double>(got.size()));
   ASSERT_GT(t.missing, 0u);
   // The gyro's and the accelerometer's; a loss is rounded to whole notifications.
   EXPECT_GE(static_cast<double>(c.lost.load()), 2.0 * static_cast<double>(t.missing) - 6);
@@ -449,8 +492,7 @@ TEST_F(MetaMotionOverBle, AForcedDisconnectStreamsAgainWithinThreeSecondsAndIsRe
   waitFor([&] { return boards_[1]->streaming(); }, 5.0);
   EXPECT_TRUE(boards_[1]->streaming()) << boards_[1]->health();
   const double back_s = (monotonicNs() - t_drop) * 1e-9;
-  std::printf("imu1 streaming again %.2f s after the disconnect (one refused attempt)\n",
-              back_s);
+  std::printf("imu1 streaming again %.2f s after the disconnect (one refused attempt)\n", back_s);
   EXPECT_LT(back_s, 3.0);
   const size_t n = sinks_[1]->imu().size();
   sleepUntil(monotonicNs() + 500'000'000);
