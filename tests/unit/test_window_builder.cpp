@@ -5,6 +5,7 @@
 
 #include <cstdio>
 #include <deque>
+#include <functional>
 
 #include "core/odometry/odometry.h"
 #include "core/optimization/window_builder.h"
@@ -31,14 +32,39 @@ std::string fmtVec(const Eigen::Vector3d& v) {
   return buf;
 }
 
+// V3 over a simulated sweep (the IR tracker starts it), its keyframes and IMU samples going to
+// a window builder.
+struct V3Windows {
+  explicit V3Windows(const std::vector<std::string>& overrides)
+      : sim(loadScenario("sweep", overrides)),
+        calib(calibrationOf(sim)),
+        odo(calib,
+            [] {
+              OdometryOptions o;
+              o.variant = Variant::kV3;
+              return o;
+            }()),
+        builder(calib, WindowBuilderOptions{}) {
+    odo.expectIr(true);
+  }
+  void feed(const std::function<void(int64_t)>& process) {
+    testing_support::feedSimulator(sim, odo, process, [&](const SimEvent& ev) {
+      if (ev.kind == SimEvent::Kind::kImu) builder.addImu(ev.imu);
+      if (ev.kind == SimEvent::Kind::kMag) builder.addMag(ev.mag);
+    });
+  }
+  Simulator sim;
+  SequenceCalibration calib;
+  Odometry odo;
+  WindowBuilder builder;
+};
+
 KeyframeErrors runWindows(const std::vector<std::string>& overrides, const WindowOptions& wo) {
-  Simulator sim(loadScenario("sweep", overrides));
-  const SequenceCalibration calib = calibrationOf(sim);
-  OdometryOptions opt;
-  opt.variant = Variant::kV3;
-  Odometry odo(calib, opt);
-  odo.expectIr(true);
-  WindowBuilder builder(calib, WindowBuilderOptions{});
+  V3Windows run(overrides);
+  Simulator& sim = run.sim;
+  const SequenceCalibration& calib = run.calib;
+  Odometry& odo = run.odo;
+  WindowBuilder& builder = run.builder;
   const WindowOptimizer optimizer(calib.rig, calib.constraint, wo);
   KeyframeRecord record;
   std::vector<KeyframeRecord> records;
@@ -57,10 +83,7 @@ KeyframeErrors runWindows(const std::vector<std::string>& overrides, const Windo
     e.solved += r.ok;
     builder.apply(w, r);
   };
-  testing_support::feedSimulator(sim, odo, process, [&](const SimEvent& ev) {
-    if (ev.kind == SimEvent::Kind::kImu) builder.addImu(ev.imu);
-    if (ev.kind == SimEvent::Kind::kMag) builder.addMag(ev.mag);
-  });
+  run.feed(process);
   // Keyframes that windows have covered: all but the newest, not yet in a window.
   double sb = 0, sa = 0, tb = 0, ta = 0;
   for (const KeyframeRecord& k : records) {
@@ -134,13 +157,11 @@ double median(std::vector<double> v) {
 // Each window's keyframes held at the true poses, its landmarks solved: how well the
 // odometry's observations (what it hands the window) fit a perfect trajectory.
 Fit fitToTruth(const std::vector<std::string>& overrides) {
-  Simulator sim(loadScenario("sweep", overrides));
-  const SequenceCalibration calib = calibrationOf(sim);
-  OdometryOptions opt;
-  opt.variant = Variant::kV3;
-  Odometry odo(calib, opt);
-  odo.expectIr(true);
-  WindowBuilder builder(calib, WindowBuilderOptions{});
+  V3Windows run(overrides);
+  Simulator& sim = run.sim;
+  const SequenceCalibration& calib = run.calib;
+  Odometry& odo = run.odo;
+  WindowBuilder& builder = run.builder;
   WindowOptions wo;
   wo.max_iterations = 30;
   const WindowOptimizer optimizer(calib.rig, calib.constraint, wo);
@@ -173,10 +194,7 @@ Fit fitToTruth(const std::vector<std::string>& overrides) {
       (a == o.keyframe ? fit.anchor_px : fit.other_px).push_back((u - o.u).norm());
     }
   };
-  testing_support::feedSimulator(sim, odo, process, [&](const SimEvent& ev) {
-    if (ev.kind == SimEvent::Kind::kImu) builder.addImu(ev.imu);
-    if (ev.kind == SimEvent::Kind::kMag) builder.addMag(ev.mag);
-  });
+  run.feed(process);
   fit.robust_sigma_px = median(sigmas);
   return fit;
 }
