@@ -97,8 +97,15 @@ foreach(src ${TROCAR_UNIT_TESTS})
     target_link_libraries(${name} PRIVATE ${OPENIGTLINK_LIBRARY})
   endif()
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  # The boards' tests judge stamps and loss counts made from arrival times on a real-time
+  # link: they run alone, not beside a replay that takes both cores (a CI run counted 94 lost
+  # for 33 missing while a window solve shared the machine).
+  set(serial)
+  if(name STREQUAL "test_metamotion")
+    set(serial RUN_SERIAL TRUE)
+  endif()
   # A test that needs hardware this machine lacks calls GTEST_SKIP: reported as skipped.
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ${serial}
                        SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
 endforeach()
 

@@ -33,6 +33,21 @@ void KeyframeOptimizer::adaptWeights(const WindowResult& r) {
   solver_ = WindowOptimizer(rig_, constraint_, o);
 }
 
+void KeyframeOptimizer::addResidualTotals(const WindowResult& r) {
+  for (int t = 0; t < kResidualTypeCount; ++t) {
+    const WindowTypeCost& c = r.cost[t];
+    if (c.count == 0) continue;
+    ResidualTotals& s = stats_.residuals[t];
+    s.before.add(c.moments_before);
+    s.after.add(c.moments_after);
+    s.delta_f += c.normalised_after - c.normalised_before;
+    ++s.windows;
+    s.samples_before.insert(s.samples_before.end(), c.samples_before.begin(),
+                            c.samples_before.end());
+    s.samples_after.insert(s.samples_after.end(), c.samples_after.begin(), c.samples_after.end());
+  }
+}
+
 bool KeyframeOptimizer::process(const KeyframeRecord& k, MapCorrection* out) {
   builder_.addKeyframe(k);
   ++stats_.keyframes;
@@ -42,6 +57,7 @@ bool KeyframeOptimizer::process(const KeyframeRecord& k, MapCorrection* out) {
   ++stats_.windows;
   stats_.skipped_inputs += static_cast<uint64_t>(last_.skipped);
   stats_.solve_ms.push_back(last_.solve_ms);
+  addResidualTotals(last_);
   if (!builder_.apply(w, last_)) {
     ++stats_.discarded;
     stats_.last_why = last_.why;

@@ -4,6 +4,7 @@
 // `trocar replay --variant full` calls it inline after each keyframe, trocard on its
 // low-priority keyframe thread; both get the same corrections from the same input. Allocates
 // (the builder and Ceres): never on the real-time path.
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -18,6 +19,15 @@
 
 namespace trocar {
 
+/// One residual type over every window built: Table II's statistics and Fig. 6's Δf.
+struct ResidualTotals {
+  ResidualMoments before, after;  ///< r at the windows' inputs (the odometry's), at solutions
+  double delta_f = 0;             ///< Σ over windows of normalised_after - normalised_before
+  uint64_t windows = 0;           ///< windows that had this type
+  std::vector<float> samples_before, samples_after;  ///< with keep_residuals only
+  double meanDeltaF() const { return windows ? delta_f / static_cast<double>(windows) : 0; }
+};
+
 struct KeyframeOptimizerStats {
   uint64_t keyframes = 0;
   uint64_t windows = 0;          ///< due and built
@@ -26,6 +36,7 @@ struct KeyframeOptimizerStats {
   uint64_t skipped_inputs = 0;   ///< NaN or bad indices in windows, never given to Ceres
   std::vector<double> solve_ms;  ///< per window
   std::string last_why;          ///< why the last discarded window was
+  std::array<ResidualTotals, kResidualTypeCount> residuals{};
 };
 
 class KeyframeOptimizer {
@@ -46,6 +57,7 @@ class KeyframeOptimizer {
 
  private:
   void adaptWeights(const WindowResult& r);
+  void addResidualTotals(const WindowResult& r);
 
   WindowBuilder builder_;
   WindowOptimizer solver_;

@@ -42,6 +42,9 @@ struct WindowOptions {
   bool hold_oldest = false;
   /// How much each window's estimate moves the variance (an exponential average).
   double adaptive_rate = 0.5;
+  /// Keep every residual component before and after each solve (for `trocar study
+  /// residuals`' histograms): allocates per window, never in trocard.
+  bool keep_residuals = false;
 };
 
 struct WindowBuilderOptions {

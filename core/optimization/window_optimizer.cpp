@@ -32,6 +32,22 @@ const char* toString(ResidualType t) {
   return "?";
 }
 
+const char* unitOf(ResidualType t) {
+  switch (t) {
+    case ResidualType::kPivot:
+      return "cm";
+    case ResidualType::kGravity:
+      return "g";
+    case ResidualType::kField:
+      return "uT";
+    case ResidualType::kReprojection:
+      return "px";
+    case ResidualType::kGyro:
+      return "rad";
+  }
+  return "?";
+}
+
 namespace {
 
 constexpr double kDegToRad = M_PI / 180.0;
@@ -60,7 +76,12 @@ class WindowProblem {
   const std::vector<ceres::ResidualBlockId>& ids(ResidualType t) const {
     return ids_[static_cast<int>(t)];
   }
+  template <class F>
+  void eachComponent(ResidualType t, F f);
   double robustVariance(ResidualType t);
+  /// r of every block of type t without its loss, over α: moments, the normalised cost and,
+  /// with keep_residuals, every component.
+  void measure(ResidualType t, ResidualMoments* m, double* normalised, std::vector<float>* kept);
   void collect(WindowResult* r) const;
   /// Landmarks first (eliminated by the Schur complement), then poses and biases: every
   /// residual on a landmark is then 2 rows on a 3-block and 6-dof poses, a size Ceres has a
@@ -279,19 +300,25 @@ void WindowProblem::addGyro() {
   }
 }
 
-// Each block's residual without its loss, divided by its α: r in Table II's units.
-double WindowProblem::robustVariance(ResidualType t) {
+// f(r_j / α, r_j) for every component r_j of every block of type t, without its loss:
+// r_j / α is the residual in Table II's units.
+template <class F>
+void WindowProblem::eachComponent(ResidualType t, F f) {
   const auto& ids = ids_[static_cast<int>(t)];
   const auto& alphas = alphas_[static_cast<int>(t)];
-  std::vector<double> abs_r;
   double r[3], cost = 0;
   for (size_t i = 0; i < ids.size(); ++i) {
     const int n = problem_.GetCostFunctionForResidualBlock(ids[i])->num_residuals();
     if (n > 3 || alphas[i] <= 0 ||
         !problem_.EvaluateResidualBlock(ids[i], false, &cost, r, nullptr))
       continue;
-    for (int j = 0; j < n; ++j) abs_r.push_back(std::abs(r[j] / alphas[i]));
+    for (int j = 0; j < n; ++j) f(r[j] / alphas[i], r[j]);
   }
+}
+
+double WindowProblem::robustVariance(ResidualType t) {
+  std::vector<double> abs_r;
+  eachComponent(t, [&](double r, double) { abs_r.push_back(std::abs(r)); });
   if (abs_r.empty()) return 0;
   const auto mid = abs_r.begin() + static_cast<std::ptrdiff_t>(abs_r.size() / 2);
   std::nth_element(abs_r.begin(), mid, abs_r.end());
@@ -299,13 +326,34 @@ double WindowProblem::robustVariance(ResidualType t) {
   return sigma * sigma;
 }
 
+// α r / β = r / (N √Var): the normalised residual with β taken out.
+void WindowProblem::measure(ResidualType t, ResidualMoments* m, double* normalised,
+                            std::vector<float>* kept) {
+  const double beta = t == ResidualType::kGyro           ? opt_.gamma
+                      : t == ResidualType::kReprojection ? 1.0 - opt_.gamma
+                                                         : 1.0;
+  *normalised = 0;
+  eachComponent(t, [&](double r, double weighted) {
+    m->add(r);
+    if (opt_.keep_residuals) kept->push_back(static_cast<float>(r));
+    *normalised += 0.5 * (weighted / beta) * (weighted / beta);
+  });
+}
+
 ceres::ParameterBlockOrdering* WindowProblem::ordering() {
+  // Landmarks in group 0 (eliminated), then one group per pose and bias in index order.
+  // Ceres orders the members of a group by address, and Problem::GetParameterBlocks() too:
+  // the bias arrays lie wherever the heap put them, so a grouping by address made two solves
+  // of one window in one process differ in their last bits (replay's determinism broke).
   auto* o = new ceres::ParameterBlockOrdering;
-  std::vector<double*> blocks;
-  problem_.GetParameterBlocks(&blocks);
-  for (double* b : blocks) o->AddElementToGroup(b, 1);
   for (auto& x : landmarks_)
     if (problem_.HasParameterBlock(x.data())) o->AddElementToGroup(x.data(), 0);
+  int group = 1;
+  for (auto& p : poses_)
+    if (problem_.HasParameterBlock(p.data())) o->AddElementToGroup(p.data(), group++);
+  for (auto& per_board : biases_)
+    for (auto& b : per_board)
+      if (problem_.HasParameterBlock(b.data())) o->AddElementToGroup(b.data(), group++);
   return o;
 }
 
@@ -358,6 +406,8 @@ WindowResult WindowOptimizer::process(const Window& window) const {
   for (int t = 0; t < kResidualTypeCount; ++t) {
     r.cost[t].count = static_cast<int>(wp.ids(ResidualType(t)).size());
     r.cost[t].before = typeCost(problem, wp.ids(ResidualType(t)));
+    WindowTypeCost& c = r.cost[t];
+    wp.measure(ResidualType(t), &c.moments_before, &c.normalised_before, &c.samples_before);
   }
   ceres::Solver::Options so;
   so.linear_solver_type = opt_.optimise_landmarks ? ceres::DENSE_SCHUR : ceres::DENSE_QR;
@@ -372,6 +422,8 @@ WindowResult WindowOptimizer::process(const Window& window) const {
   for (int t = 0; t < kResidualTypeCount; ++t) {
     r.cost[t].after = typeCost(problem, wp.ids(ResidualType(t)));
     r.cost[t].variance = wp.robustVariance(ResidualType(t));
+    WindowTypeCost& c = r.cost[t];
+    wp.measure(ResidualType(t), &c.moments_after, &c.normalised_after, &c.samples_after);
   }
   r.solve_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();

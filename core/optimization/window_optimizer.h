@@ -13,6 +13,7 @@
 // their anchor keyframe fix the scale. Keyframes marked fixed (older anchors) are constants.
 // What is left free when no field residual survives the gate (heading about gravity) is fixed
 // by holding the oldest keyframe constant if the window has no fixed keyframe.
+#include <algorithm>
 #include <array>
 #include <string>
 #include <vector>
@@ -28,9 +29,27 @@ enum class ResidualType { kPivot, kGravity, kField, kReprojection, kGyro };
 constexpr int kResidualTypeCount = 5;
 const char* toString(ResidualType t);  ///< "pivot", "accelerometer", ...
 
+/// Unit of r for each type as Table II gives it: "cm", "g", "uT", "px", "rad".
+const char* unitOf(ResidualType t);
+
+/// Sums over the components r_j of a type's residuals (without α, in Table II's units), for
+/// the expectation and variance of Table II: E = sum / n, Var = sum_sq / n - E².
+struct ResidualMoments {
+  double n = 0, sum = 0, sum_sq = 0;
+  void add(double r) { n += 1, sum += r, sum_sq += r * r; }
+  void add(const ResidualMoments& m) { n += m.n, sum += m.sum, sum_sq += m.sum_sq; }
+  double mean() const { return n > 0 ? sum / n : 0; }
+  double variance() const { return n > 1 ? std::max(0.0, sum_sq / n - mean() * mean()) : 0; }
+};
+
 struct WindowTypeCost {
   int count = 0;                 ///< residual blocks of this type
   double before = 0, after = 0;  ///< its share of the cost (Ceres' ½ Σ ρ(‖α r‖²))
+  /// The same without β and without the loss: ½ Σ ‖r / (N √Var)‖², so that the cost of a type
+  /// can be compared across γ (the paper's Δf = after - before, Fig. 6, per type).
+  double normalised_before = 0, normalised_after = 0;
+  ResidualMoments moments_before, moments_after;  ///< r at the window's input, at its solution
+  std::vector<float> samples_before, samples_after;  ///< each r_j, with keep_residuals only
   /// Robust variance of one component of r (without α, in Table II's units) at the solution:
   /// (1.4826 median |r_j|)², a MAD about zero that a few outliers do not move. 0: no residual.
   double variance = 0;

@@ -179,7 +179,9 @@ TEST(Feedback, ReplayFullIsDeterministicAndSolvesItsWindows) {
   const auto dir =
       std::filesystem::temp_directory_path() / ("trocar-feedback-" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
-  Scenario sc = loadScenario("sweep", {"camera.width=640", "camera.height=360", "seed=8"});
+  // 320x180 (50 MB, a quarter of 640x360's): what is checked here does not need the pixels,
+  // and a CI run that failed this test once shared its /tmp and both cores with larger ones.
+  Scenario sc = loadScenario("sweep", {"camera.width=320", "camera.height=180", "seed=8"});
   sc.duration_s = 8.0;
   const std::string seq = (dir / "seq").string();
   simulateToEuroc(sc, seq, false);

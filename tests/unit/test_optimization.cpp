@@ -261,6 +261,46 @@ TEST(WindowOptimizer, ReportsEachTypesRobustVariance) {
   }
 }
 
+// The studies' inputs (trocar study residuals | gamma): per type, the moments of r in Table
+// II's units and the cost with β taken out. Without a loss that cost is the Ceres cost over
+// β²; every component is counted once (pivot 2, the others 3, reprojection 2 per block).
+TEST(WindowOptimizer, ReportsEachTypesMomentsAndItsCostWithoutBeta) {
+  for (double gamma : {0.25, 0.7}) {
+    SyntheticWindow s(0.5);
+    s.perturb();
+    WindowOptions o;
+    o.gamma = gamma;
+    o.keep_residuals = true;
+    const WindowResult r = WindowOptimizer(s.rig, s.constraint, o).process(s.w);
+    ASSERT_TRUE(r.ok) << r.why;
+    const WindowTypeCost& g = r.cost[int(ResidualType::kGyro)];
+    EXPECT_NEAR(g.normalised_before, g.before / (gamma * gamma), 1e-9 * g.before);
+    EXPECT_NEAR(g.normalised_after, g.after / (gamma * gamma), 1e-9 * g.before);
+    const WindowTypeCost& p = r.cost[int(ResidualType::kPivot)];
+    EXPECT_NEAR(p.normalised_before, p.before, 1e-12 + 1e-9 * p.before);
+    EXPECT_EQ(p.moments_before.n, 2.0 * p.count);
+    EXPECT_EQ(g.moments_after.n, 3.0 * g.count);
+    const WindowTypeCost& v = r.cost[int(ResidualType::kReprojection)];
+    EXPECT_EQ(v.moments_before.n, 2.0 * v.count);
+    ASSERT_EQ(v.samples_after.size(), static_cast<size_t>(v.moments_after.n));
+    double sum = 0, sq = 0;
+    for (float x : v.samples_after) sum += x, sq += double(x) * x;
+    const double n = static_cast<double>(v.samples_after.size());
+    EXPECT_NEAR(v.moments_after.mean(), sum / n, 1e-6);
+    EXPECT_NEAR(v.moments_after.variance(), sq / n - (sum / n) * (sum / n), 1e-5);
+    // The perturbed input fits worse than the solution, in pixels as in cost.
+    EXPECT_GT(v.moments_before.variance(), v.moments_after.variance());
+    EXPECT_LT(v.normalised_after, v.normalised_before);
+    EXPECT_GT(std::sqrt(v.moments_after.variance()), 0.3);  // the 0.5 px noise, less the fit
+    EXPECT_LT(std::sqrt(v.moments_after.variance()), 0.6);
+  }
+  WindowOptions off;
+  off.keep_residuals = false;
+  SyntheticWindow s;
+  const WindowResult r = WindowOptimizer(s.rig, s.constraint, off).process(s.w);
+  EXPECT_TRUE(r.cost[int(ResidualType::kReprojection)].samples_after.empty());
+}
+
 TEST(WindowOptimizer, BadInputsAreSkippedAndCounted) {
   SyntheticWindow s;
   s.w.observations[5].u.x() = NAN;
@@ -287,4 +327,28 @@ TEST(WindowOptimizer, DisturbedFieldIsDropped) {
 }
 
 }  // namespace
+// `trocar replay --variant full` is deterministic only if a window's solution does not depend
+// on where the heap put the problem's arrays (Ceres orders a group's blocks by address): the
+// same window solved with the heap moved in between gives the same bits.
+TEST(WindowOptimizer, SolvesAWindowToTheSameBitsWhereverTheHeapPutsIt) {
+  SyntheticWindow s(0.5);
+  s.perturb();
+  const WindowResult first = WindowOptimizer(s.rig, s.constraint, WindowOptions{}).process(s.w);
+  ASSERT_TRUE(first.ok) << first.why;
+  for (int rep = 1; rep < 4; ++rep) {
+    const std::vector<double> moved(static_cast<size_t>(rep * 1237 + 3), 1.0);
+    const WindowResult r = WindowOptimizer(s.rig, s.constraint, WindowOptions{}).process(s.w);
+    ASSERT_TRUE(r.ok) << r.why;
+    for (size_t k = 0; k < r.T_c_w.size(); ++k) {
+      EXPECT_EQ(r.T_c_w[k].translation(), first.T_c_w[k].translation()) << rep << " " << k;
+      EXPECT_EQ(r.T_c_w[k].so3().matrix(), first.T_c_w[k].so3().matrix());
+    }
+    for (size_t b = 0; b < r.bias.back().size(); ++b)
+      EXPECT_EQ(r.bias.back()[b], first.bias.back()[b]);
+    EXPECT_EQ(r.cost[int(ResidualType::kReprojection)].after,
+              first.cost[int(ResidualType::kReprojection)].after);
+    EXPECT_GT(moved.size(), 0u);
+  }
+}
+
 }  // namespace trocar
