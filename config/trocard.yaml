@@ -76,6 +76,7 @@ odometry:
   gyro_attitude: true              # rotation from the gyro, corrected slowly by vision
   attitude_gain: 0.0016666666666666668  # per frame, pull of vision on that attitude (10 s at 60 Hz) (1e-06..1)
   attitude_blend: 0.1              # gyro_attitude false: pull of the gyro attitude on the prior (0..1)
+  bias_attitude: true              # a window's gyro biases alone (feedback_pose false): turn the attitude by what the old bias did
   initial_insertion_m: 0.085       # without an IR tracker: nominal insertion depth at start (0..0.5)
   lk.window: 15                    # LK patch side, pixels of the tracked level (odd, 5..31)
   lk.levels: 3                     # LK pyramid levels above the tracked one (0..6)

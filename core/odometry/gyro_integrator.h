@@ -39,6 +39,9 @@ class GyroIntegrator {
   bool empty() const { return imus_.empty(); }
   /// A new estimate of a board's gyro bias (rad/s, its frame): samples added from now on are
   /// corrected with it.
+  Eigen::Vector3d gyroBias(int board) const { return imus_[board].intrinsics.b_g; }
+  const ImuCalibration& board(int b) const { return imus_[b]; }
+  int boards() const { return static_cast<int>(imus_.size()); }
   void setGyroBias(int board, const Eigen::Vector3d& b_g) {
     if (board >= 0 && board < static_cast<int>(imus_.size())) imus_[board].intrinsics.b_g = b_g;
   }

@@ -29,6 +29,9 @@ struct MapCorrection {
   SE3d T_total;         ///< every window's world map so far, composed (see above)
   std::vector<CorrectedLandmark> landmarks;  ///< sorted by id
   std::vector<Eigen::Vector3d> gyro_bias;    ///< per board, rad/s in the board's frame
+  /// false: the biases alone (feedback_pose off): T_total and landmarks are not the window's,
+  /// and the odometry corrects its attitude for the bias change itself (Odometry).
+  bool moves_world = true;
 
   void reserve(size_t n_landmarks, size_t n_boards) {
     landmarks.reserve(n_landmarks);

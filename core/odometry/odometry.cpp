@@ -19,7 +19,7 @@ constexpr int kAttitudeRecoverFrames = 30;
 // Frames in a row with enough tracked landmarks that fit no sane pose (rms, held-rms) before the
 // map is dropped and rebuilt at the IMU pose (a quarter of a second at 60 Hz).
 constexpr int kMapRefreshFrames = 15;
-}
+}  // namespace
 
 const char* toString(Rejection r) {
   switch (r) {
@@ -130,16 +130,15 @@ bool Odometry::generalPnp(const SE3d& T_init, SE3d* T_pnp) {
   cv::Mat tvec = (cv::Mat_<double>(3, 1) << T_init.translation().x(), T_init.translation().y(),
                   T_init.translation().z());
   std::vector<int> in;
-  const bool ok = cv::solvePnPRansac(obj, img, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec,
-                                     tvec, true, opt_.ransac_iterations,
-                                     opt_.ransac_px / calib_.rig.cam0.fx, 0.99, in,
-                                     cv::SOLVEPNP_ITERATIVE);
+  const bool ok = cv::solvePnPRansac(
+      obj, img, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec, tvec, true, opt_.ransac_iterations,
+      opt_.ransac_px / calib_.rig.cam0.fx, 0.99, in, cv::SOLVEPNP_ITERATIVE);
   if (!ok || static_cast<int>(in.size()) < opt_.min_inliers) return false;
   sc.in.assign(sc.p_w.size(), 0);
   for (int i : in) sc.in[static_cast<size_t>(i)] = 1;
-  *T_pnp = SE3d(
-      SO3d::exp(Eigen::Vector3d(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2))),
-      Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
+  *T_pnp =
+      SE3d(SO3d::exp(Eigen::Vector3d(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2))),
+           Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
   return true;
 }
 
@@ -219,8 +218,8 @@ bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
   // fixes the world frame, so it is where the first frame is, on the shaft at the nominal
   // depth with the camera's axes as the world's; poses are relative to it.
   if (!usesImu() && mag_c_.empty() && gyro_.coveredUntil() <= 0) {
-    *T_c_w = calib_.constraint.pose(SO3d(), opt_.initial_insertion_m) *
-             SE3d(SO3d(), -calib_.p_w_trocar);
+    *T_c_w =
+        calib_.constraint.pose(SO3d(), opt_.initial_insertion_m) * SE3d(SO3d(), -calib_.p_w_trocar);
     return true;
   }
   // ... otherwise gravity and the magnetic field fix the rotation (TRIAD) and the constraint
@@ -268,8 +267,7 @@ bool Odometry::runKeyframeJob() {
   // Matched on the level LK tracks (at 1080p the half-resolution images its pyramid holds): a
   // quarter of the pixels for FAST and ORB; the sub-pixel stereo refinement keeps the depth
   // error within what the tracking level can use anyway.
-  job_->points = matcher_->match(lk_[0]->keyframeImage(), lk_[1]->keyframeImage(),
-                                 job_->occupied);
+  job_->points = matcher_->match(lk_[0]->keyframeImage(), lk_[1]->keyframeImage(), job_->occupied);
   job_->state.store(KeyframeJob::kDone, std::memory_order_release);
   return true;
 }
@@ -282,6 +280,7 @@ OdometryEstimate Odometry::startTracking(const StereoFrame& f, const SE3d& T) {
   t_prev_ = t;
   T_c_w_prev_ = T;
   R_att_c_w_ = T.so3();
+  bias_jacobian_.setZero();
   lk_[0]->push(f.left);
   lk_[1]->push(f.right);
   deferKeyframe(t, T, true, opt_.variant == Variant::kV4);
@@ -327,6 +326,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
     // with vision's quickly again, as after an initialisation without the IR tracker.
     R_att_c_w_ = s.T.so3();
     attitude_updates_ = 0;
+    bias_jacobian_.setZero();
   }
   const bool keyframe = decideKeyframe(s);
   t_prev_ = s.t;
@@ -346,9 +346,11 @@ void Odometry::predict(FrameStep* s) {
   s->have_gyro = usesImu() && gyro_.integrate(t_prev_, s->t, &dR);
   if (s->have_gyro) {
     R_att_c_w_ = dR.inverse() * R_att_c_w_;
+    bias_jacobian_ -= R_att_c_w_.inverse().matrix() * (1e-9 * static_cast<double>(s->t - t_prev_));
     Eigen::Vector3d pivot = trocar();
     if (!trocarKnown() && trocar_est_.lines() < 3) {
-      pivot = T_c_w_prev_.inverse() * (calib_.constraint.o_c() + opt_.initial_insertion_m * calib_.constraint.d_c());
+      pivot = T_c_w_prev_.inverse() *
+              (calib_.constraint.o_c() + opt_.initial_insertion_m * calib_.constraint.d_c());
     }
     const SE3d T_w_t(SO3d(), pivot);
     s->T_pred = calib_.constraint.propagate(T_c_w_prev_ * T_w_t, dR) * T_w_t.inverse();
@@ -417,9 +419,9 @@ bool Odometry::solvePnp(const FrameStep& s, SE3d* T_pnp, Rejection* why) {
     *why = Rejection::kFewTracks;
     return false;
   }
-  const bool pnp = s.have_gyro
-                       ? pnp_.solve(sc.p_w, sc.x_n, s.T_pred.so3(), T_pnp, &sc.in) >= opt_.min_inliers
-                       : generalPnp(s.T_pred, T_pnp);
+  const bool pnp =
+      s.have_gyro ? pnp_.solve(sc.p_w, sc.x_n, s.T_pred.so3(), T_pnp, &sc.in) >= opt_.min_inliers
+                  : generalPnp(s.T_pred, T_pnp);
   if (!pnp) *why = Rejection::kPnp;
   return pnp;
 }
@@ -428,8 +430,8 @@ bool Odometry::solvePnp(const FrameStep& s, SE3d* T_pnp, Rejection* why) {
 // checked on the refined pose): a pose locked on instruments or moving tissue fails it.
 bool Odometry::pivotSane(const SE3d& T_pnp, Rejection* why) const {
   if (!trocarKnown() || !usesImu()) return true;
-  const bool sane = calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() <
-                    opt_.sanity_pivot_m;
+  const bool sane =
+      calib_.constraint.pivotResidual(T_pnp * SE3d(SO3d(), trocar())).norm() < opt_.sanity_pivot_m;
   if (!sane) *why = Rejection::kPivot;
   return sane;
 }
@@ -465,8 +467,8 @@ void Odometry::refinePose(const SE3d& T_pnp, FrameStep* s) {
   if (s->have_gyro && opt_.gyro_attitude && s->rms > opt_.max_rms_px) {
     SE3d T_loose = s->T_pred;
     const double rms_loose =
-        refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(), &R_pred,
-                        &T_loose, &sc.good_loose, opt_.sanity_rotation_deg * kDeg / 3);
+        refiner_.refine(sc.obs, prior ? &calib_.constraint : nullptr, trocar(), &R_pred, &T_loose,
+                        &sc.good_loose, opt_.sanity_rotation_deg * kDeg / 3);
     if (rms_loose <= opt_.max_rms_px) {
       s->T = T_loose;
       s->rms = rms_loose;
@@ -510,6 +512,7 @@ void Odometry::fuseAttitude(bool attitude_drift, FrameStep* s) {
   ++attitude_updates_;
   const double gain = std::max(opt_.attitude_gain, 1.0 / (1.0 + attitude_updates_));
   R_att_c_w_ = SO3d::interpolate(R_att_c_w_, s->T.so3(), gain);
+  bias_jacobian_ *= 1.0 - gain;
   const Eigen::Vector3d c_w = -(s->T.so3().inverse() * s->T.translation());  // same centre
   SE3d T_att(R_att_c_w_, -(R_att_c_w_ * c_w));
   const bool prior = usesImu() && trocarKnown();
@@ -535,17 +538,18 @@ bool Odometry::decideKeyframe(const FrameStep& s) {
   // drifted from the pose (the constraint and the gyro hold the pose; nothing holds the map
   // before the windowed optimisation). Rebuild it at the current pose, as after an occlusion,
   // rather than stay degraded until the old landmarks die out (seen: 24 s in a 10-minute run).
-  map_conflicts_ = s.why == Rejection::kRms || s.why == Rejection::kHeldRms ? map_conflicts_ + 1 : 0;
+  map_conflicts_ =
+      s.why == Rejection::kRms || s.why == Rejection::kHeldRms ? map_conflicts_ + 1 : 0;
   const bool refresh = job_idle && map_conflicts_ >= kMapRefreshFrames;
   if (refresh) {
     lms_.clear();
     map_conflicts_ = 0;
   }
   // One keyframe at a time: the next is decided once the last one's landmarks are in.
-  const bool keyframe = usesVision() && job_idle &&
-                        (refresh || static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
-                         since_kf > opt_.keyframe_max_interval_s ||
-                         rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
+  const bool keyframe =
+      usesVision() && job_idle &&
+      (refresh || static_cast<int>(lms_.size()) < opt_.keyframe_min_tracked ||
+       since_kf > opt_.keyframe_max_interval_s || rot_kf > opt_.keyframe_max_rotation_deg * kDeg);
   const bool tracking = s.status == TrackingStatus::kTracking;
   if (keyframe) deferKeyframe(s.t, s.T, tracking, opt_.variant == Variant::kV4 && tracking);
   return keyframe;
@@ -611,22 +615,48 @@ bool Odometry::takeKeyframeRecord(KeyframeRecord* out) {
 
 // Feedback from the windowed optimisation (map_correction.h). D maps the world the odometry
 // is in to the window's: p_w_new = D p_w. Poses T_c_w become T_c_w D^-1.
+// The attitude's error from integrating with the old biases (bias_jacobian_), as a world map
+// about the camera's centre: T_c_w D^-1 turns the attitude by it and keeps the centre.
+SE3d Odometry::biasAttitudeMap(const MapCorrection& c) const {
+  Eigen::Vector3d delta_c = Eigen::Vector3d::Zero();
+  int n = 0;
+  for (size_t b = 0; b < c.gyro_bias.size() && static_cast<int>(b) < gyro_.boards(); ++b) {
+    if (!c.gyro_bias[b].allFinite()) continue;
+    const int i = static_cast<int>(b);
+    delta_c += gyro_.board(i).T_c_i.so3() * (gyro_.gyroBias(i) - c.gyro_bias[b]);
+    ++n;
+  }
+  if (n == 0) return SE3d();
+  const SO3d R = SO3d::exp(bias_jacobian_ * (delta_c / n));  // R_c_w(true) = R_c_w(est) R
+  // R_c_w' = R_c_w R about the camera's centre (measured: about the trocar, the depth the
+  // translation held went wrong instead: 2.9 mm against 0.84 mm).
+  const Eigen::Vector3d centre = T_c_w_prev_.inverse().translation();
+  const SE3d D_inv(R, centre - R * centre);
+  return D_inv.inverse();
+}
+
 bool Odometry::applyCorrection(const MapCorrection& c, CorrectionApplied* out) {
   if (c.window <= correction_window_) return false;
-  const SE3d D = c.T_total * T_total_.inverse(), D_inv = D.inverse();
+  // Biases alone: the attitude (and the pose) turn by what the old bias did to them; the map
+  // stays, so vision keeps the tracks it has (measured: moving the landmarks with the pose,
+  // 1.87 mm against 0.84 mm on the sweep with its gyro calibration off).
+  const bool bias_only = !c.moves_world;
+  const SE3d D_bias = bias_only && opt_.bias_attitude ? biasAttitudeMap(c) : SE3d();
+  bias_jacobian_.setZero();
+  const SE3d D = c.T_total * T_total_.inverse() * D_bias, D_inv = D.inverse();
   CorrectionApplied a;
   a.window = c.window;
   const Eigen::Vector3d centre = T_c_w_prev_.inverse().translation();
   a.translation_mm = 1e3 * (D * centre - centre).norm();
   a.rotation_deg = D.so3().log().norm() / kDeg;
   for (Landmark& l : lms_) {
-    const auto it = std::lower_bound(
-        c.landmarks.begin(), c.landmarks.end(), l.id,
-        [](const CorrectedLandmark& x, uint32_t id) { return x.id < id; });
+    const auto it =
+        std::lower_bound(c.landmarks.begin(), c.landmarks.end(), l.id,
+                         [](const CorrectedLandmark& x, uint32_t id) { return x.id < id; });
     if (it != c.landmarks.end() && it->id == l.id && it->p_w.allFinite()) {
       l.p_w = it->p_w;
       ++a.landmarks;
-    } else {
+    } else if (!bias_only) {
       l.p_w = D * l.p_w;
       ++a.moved;
     }
@@ -640,11 +670,11 @@ bool Odometry::applyCorrection(const MapCorrection& c, CorrectionApplied* out) {
   for (size_t b = 0; b < c.gyro_bias.size(); ++b)
     if (c.gyro_bias[b].allFinite()) gyro_.setGyroBias(static_cast<int>(b), c.gyro_bias[b]);
   // The published pose stays where it was and follows over correction_frames.
-  T_blend0_ = (blend_step_ < opt_.correction_frames
-                   ? SE3d::exp((1.0 - double(blend_step_) / opt_.correction_frames) *
-                               T_blend0_.log())
-                   : SE3d()) *
-              D_inv;
+  T_blend0_ =
+      (blend_step_ < opt_.correction_frames
+           ? SE3d::exp((1.0 - double(blend_step_) / opt_.correction_frames) * T_blend0_.log())
+           : SE3d()) *
+      D_inv;
   blend_step_ = 0;
   T_total_ = c.T_total;
   correction_window_ = c.window;
@@ -671,7 +701,8 @@ void Odometry::mergeKeyframe(const SE3d& T_pred) {
   const auto toFull = [&](const Eigen::Vector2d& x) {
     return ((x.array() + 0.5) * k - 0.5).matrix().cast<float>();
   };
-  const size_t room = static_cast<size_t>(std::max(0, opt_.max_landmarks - static_cast<int>(lms_.size())));
+  const size_t room =
+      static_cast<size_t>(std::max(0, opt_.max_landmarks - static_cast<int>(lms_.size())));
   const size_t n = std::min(j.points.size(), room);
   for (int eye = 0; eye < 2; ++eye) {
     std::vector<Eigen::Vector2f>& from = eye == 0 ? sc.kf_u0 : sc.kf_u1;

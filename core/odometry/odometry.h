@@ -34,14 +34,14 @@ const char* toString(TrackingStatus s);
 /// Why vision did not support a frame's pose (kNone when it did, or the variant uses no vision).
 enum class Rejection {
   kNone,
-  kImages,      ///< the images could not be tracked (LK pyramid refused them)
-  kFewTracks,   ///< fewer tracked landmarks than min_inliers
-  kPnp,         ///< PnP-RANSAC found no pose with min_inliers inliers
-  kPivot,       ///< PnP translation off the trocar constraint by more than sanity_pivot_m
-  kInliers,     ///< refined pose kept fewer than min_inliers landmarks
-  kRms,         ///< refined reprojection RMS above max_rms_px
-  kRotation,    ///< refined rotation off the gyro prediction by more than sanity_rotation_deg
-  kHeldRms,     ///< with the rotation held at the fused attitude, RMS above max_rms_px
+  kImages,     ///< the images could not be tracked (LK pyramid refused them)
+  kFewTracks,  ///< fewer tracked landmarks than min_inliers
+  kPnp,        ///< PnP-RANSAC found no pose with min_inliers inliers
+  kPivot,      ///< PnP translation off the trocar constraint by more than sanity_pivot_m
+  kInliers,    ///< refined pose kept fewer than min_inliers landmarks
+  kRms,        ///< refined reprojection RMS above max_rms_px
+  kRotation,   ///< refined rotation off the gyro prediction by more than sanity_rotation_deg
+  kHeldRms,    ///< with the rotation held at the fused attitude, RMS above max_rms_px
 };
 constexpr int kRejectionCount = static_cast<int>(Rejection::kHeldRms) + 1;
 /// "", "images", "few-tracks", "pnp", "pivot", "inliers", "rms", "rotation", "held-rms".
@@ -75,6 +75,10 @@ struct OdometryOptions {
   /// translation (the insertion depth, with the pivot prior). false: the refined rotation as is.
   bool gyro_attitude = true;
   double attitude_gain = 1.0 / 600;
+  /// When a window's gyro bias arrives without its world (feedback_pose off): rotate the
+  /// attitude by what the old bias made it integrate, J δ (see bias_jacobian_), instead of
+  /// leaving the filter 10 s to forget it.
+  bool bias_attitude = true;
   double initial_insertion_m = 0.085;  ///< without an IR tracker: nominal depth at start
   int64_t ir_match_ns = 5'000'000;     ///< IR pose this close to the first frame initialises
   /// How far past the last gyro sample a frame may be (the last rate is held). 0 for recorded
@@ -203,6 +207,13 @@ class Odometry {
   SO3d R_att_c_w_;  ///< the gyro-propagated attitude (V1's rotation; fused with vision's by
                     ///< attitude_gain when gyro_attitude)
   int attitude_updates_ = 0;
+  /// ∂ε/∂δ: the attitude's error ε (world frame, R_w_c_est = Exp(ε) R_w_c) per rad/s of error
+  /// δ in the gyro's bias (camera frame) since the bias was last set. The gyro step adds
+  /// -R_w_c Δt, each fusion with vision scales it by 1 - gain (a preintegration's bias
+  /// Jacobian, for the complementary filter).
+  Eigen::Matrix3d bias_jacobian_ = Eigen::Matrix3d::Zero();
+  /// The world map that turns the pose by -J δ, δ the biases' change (applyCorrection).
+  SE3d biasAttitudeMap(const MapCorrection& c) const;
   int map_conflicts_ = 0;  ///< consecutive frames whose landmarks do not fit any sane pose
   int keyframes_ = 0;
   std::unique_ptr<KeyframeJob> job_;
@@ -210,7 +221,7 @@ class Odometry {
   KeyframeRecord record_;  ///< being filled (deferKeyframe .. mergeKeyframe)
   bool record_ready_ = false;
   uint64_t correction_window_ = 0;
-  SE3d T_total_;  ///< the corrections applied so far (map_correction.h)
+  SE3d T_total_;   ///< the corrections applied so far (map_correction.h)
   SE3d T_blend0_;  ///< published = blend * internal; blend goes from T_blend0_ to identity
   int blend_step_ = 0;
 };

@@ -86,6 +86,7 @@ template <class O, class B = std::conditional_t<std::is_const_v<O>, const bool, 
 std::vector<Entry<B>> boolFields(O* o) {
   return {
       {"gyro_attitude", &o->gyro_attitude, 0, 1},
+      {"bias_attitude", &o->bias_attitude, 0, 1},
       {"optimization.enabled", &o->optimise, 0, 1},
       {"optimization.estimate_gyro_bias", &o->optimization.solver.estimate_gyro_bias, 0, 1},
       {"optimization.optimise_landmarks", &o->optimization.solver.optimise_landmarks, 0, 1},

@@ -70,6 +70,7 @@ bool KeyframeOptimizer::process(const KeyframeRecord& k, MapCorrection* out) {
     // The biases alone: the odometry's world stays its own, and so does the builder's.
     out->landmarks.clear();
     out->T_total = SE3d();
+    out->moves_world = false;
     builder_.resetWorldMap();
   }
   return true;

@@ -123,6 +123,7 @@ odometry:
   max_rms_px: 2
   attitude_blend: 0.2
   gyro_attitude: false
+  bias_attitude: false
   attitude_gain: 0.01
   initial_insertion_m: 0.09
   lk.window: 21
@@ -367,9 +368,9 @@ TEST(DaemonConfig, BadFormatsNameTheirLine) {
   expectError("publish:\n  shm:\n    name: trocar-poses\n", 3, "publish.shm.name", "POSIX shm");
   expectError("publish:\n  shm:\n    name: /run/../etc/poses\n", 3, "publish.shm.name",
               "absolute path");
-  EXPECT_EQ(loadDaemonConfig(writeConfig("publish:\n  shm:\n    name: /run/trocar/x\n"))
-                .publish.shm.name,
-            "/run/trocar/x");
+  EXPECT_EQ(
+      loadDaemonConfig(writeConfig("publish:\n  shm:\n    name: /run/trocar/x\n")).publish.shm.name,
+      "/run/trocar/x");
   expectError("rings:\n  frames_overflow: drop-middle\n", 2, "rings.frames_overflow",
               "drop-oldest or drop-newest");
   expectError("\nvariant: V5\n", 2, "variant", "V1, V2, V3 or V4");
@@ -473,10 +474,8 @@ TEST(DaemonConfig, OptimisationOptionsHaveRanges) {
       expectError(std::string("odometry:\n  optimization.") + var + ": " + v + "\n", 2,
                   std::string("odometry.optimization.") + var, "out of range");
   expectError("odometry:\n  optimization.gamma: 1.5\n", 2, "odometry.optimization.gamma", "0..1");
-  expectError("odometry:\n  optimization.gamma: -0.1\n", 2, "odometry.optimization.gamma",
-              "0..1");
-  expectError("odometry:\n  optimization.window: 1\n", 2, "odometry.optimization.window",
-              "2..50");
+  expectError("odometry:\n  optimization.gamma: -0.1\n", 2, "odometry.optimization.gamma", "0..1");
+  expectError("odometry:\n  optimization.window: 1\n", 2, "odometry.optimization.window", "2..50");
   expectError("odometry:\n  optimization.window: 5\n  optimization.trigger: 6\n", 3,
               "odometry.optimization.trigger", "never be optimised");
   expectError("odometry:\n  optimization.window: 4\n", 2, "odometry.optimization.window",
@@ -493,10 +492,11 @@ TEST(DaemonConfig, OptimisationOptionsHaveRanges) {
 // Invariant: every number and integer option refuses a value far outside any sane range.
 TEST(DaemonConfig, EveryOdometryNumberRefusesFarOutOfRange) {
   for (const std::string& k : odometryOptionKeys()) {
-    if (k == "variant" || k == "gyro_attitude" || k == "optimization.enabled" ||
-        k == "optimization.estimate_gyro_bias" || k == "optimization.optimise_landmarks" ||
-        k == "optimization.adaptive_weights" || k == "optimization.normalise_counts" ||
-        k == "optimization.hold_oldest" || k == "optimization.feedback_pose")
+    if (k == "variant" || k == "gyro_attitude" || k == "bias_attitude" ||
+        k == "optimization.enabled" || k == "optimization.estimate_gyro_bias" ||
+        k == "optimization.optimise_landmarks" || k == "optimization.adaptive_weights" ||
+        k == "optimization.normalise_counts" || k == "optimization.hold_oldest" ||
+        k == "optimization.feedback_pose")
       continue;  // not numbers
     for (const char* v : {"-1000000000", "1000000000"})
       expectError("odometry:\n  " + k + ": " + v + "\n", 2, "odometry." + k, "out of range");

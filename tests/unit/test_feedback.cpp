@@ -34,11 +34,13 @@ struct FeedbackRun {
 
 // Runs `variant` over a simulated sequence; before frame k, `before(k, odo)` may correct it.
 FeedbackRun run(const std::vector<std::string>& overrides, Variant variant,
-                const std::function<void(int64_t, Odometry&, FeedbackRun&)>& before) {
+                const std::function<void(int64_t, Odometry&, FeedbackRun&)>& before,
+                const std::function<void(OdometryOptions*)>& configure = {}) {
   Simulator sim(loadScenario("sweep", overrides));
   const SequenceCalibration calib = calibrationOf(sim);
   OdometryOptions opt;
   opt.variant = variant;
+  if (configure) configure(&opt);
   Odometry odo(calib, opt);
   odo.expectIr(true);
   FeedbackRun r;
@@ -175,6 +177,46 @@ TEST(Feedback, TheGyroBiasReachesTheIntegrator) {
   EXPECT_LT(rotErr(fixed), 0.2 * rotErr(drift));
 }
 
+// A window's biases alone (feedback_pose off) arrive 1.5 s into a V1 run whose calibration is
+// off: the attitude has integrated the wrong bias all that time. With bias_attitude the
+// odometry turns it back by J δ (the attitude's bias Jacobian, exact to first order for the
+// gyro alone); without, the error made so far stays.
+TEST(Feedback, ABiasAloneTurnsTheAttitudeBackByWhatTheOldBiasDid) {
+  std::vector<std::string> o = kShort;
+  o.push_back("imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]");
+  std::vector<Eigen::Vector3d> truth;
+  {
+    Simulator sim(loadScenario("sweep", o));
+    for (const SimImu& m : sim.imus()) truth.push_back(m.intrinsics.b_g);
+  }
+  auto rotErr = [](const FeedbackRun& r) {
+    return ominus(r.truth.back().so3(), r.est.back().T_w_c.so3()).norm() / kDeg;
+  };
+  double reported = 0;
+  auto at90 = [&](int64_t k, Odometry& odo, FeedbackRun&) {
+    if (k != 90) return;
+    MapCorrection c;
+    c.window = 1;
+    c.gyro_bias = truth;
+    c.moves_world = false;
+    CorrectionApplied a;
+    odo.applyCorrection(c, &a);
+    reported = a.rotation_deg;
+  };
+  const FeedbackRun turned = run(o, Variant::kV1, at90);
+  const double turned_deg = reported;
+  const FeedbackRun kept =
+      run(o, Variant::kV1, at90, [](OdometryOptions* p) { p->bias_attitude = false; });
+  std::printf(
+      "V1, the true bias at 1.5 s: %.3f deg off at 3 s turned back (by %.3f deg), %.3f "
+      "deg without\n",
+      rotErr(turned), turned_deg, rotErr(kept));
+  EXPECT_GT(rotErr(kept), 0.25);
+  EXPECT_LT(rotErr(turned), 0.2 * rotErr(kept));
+  EXPECT_GT(turned_deg, 0.8 * rotErr(kept));
+  EXPECT_EQ(reported, 0.0) << "without bias_attitude nothing is turned";
+}
+
 TEST(Feedback, ReplayFullIsDeterministicAndSolvesItsWindows) {
   const auto dir =
       std::filesystem::temp_directory_path() / ("trocar-feedback-" + std::to_string(::getpid()));
@@ -207,6 +249,7 @@ TEST(Feedback, ReplayFullIsDeterministicAndSolvesItsWindows) {
   EXPECT_EQ(slurp(r1.tum_path), slurp(r2.tum_path));
   // Bias-only feedback: the windows are solved, the odometry's world is never moved.
   o.optimization.feedback_pose = false;
+  o.bias_attitude = false;  // nor turned by the biases' change (ABiasAloneTurns... tests that)
   const ReplaySummary r3 = replaySequence(seq, o, (dir / "c.tum").string());
   EXPECT_EQ(r3.windows.solved, r1.windows.solved);
   EXPECT_EQ(r3.largest_correction_mm, 0.0);
