@@ -57,6 +57,19 @@ FeedbackRun run(const std::vector<std::string>& overrides, Variant variant,
   return r;
 }
 
+// Each board's true gyro bias in the scenario (the calibration may be off by design).
+std::vector<Eigen::Vector3d> trueGyroBiases(const std::vector<std::string>& overrides) {
+  Simulator sim(loadScenario("sweep", overrides));
+  std::vector<Eigen::Vector3d> b;
+  for (const SimImu& m : sim.imus()) b.push_back(m.intrinsics.b_g);
+  return b;
+}
+
+// The last frame's rotation error (degrees).
+double rotErr(const FeedbackRun& r) {
+  return ominus(r.truth.back().so3(), r.est.back().T_w_c.so3()).norm() / kDeg;
+}
+
 const std::vector<std::string> kShort = {"camera.width=640", "camera.height=360", "duration_s=3",
                                          "seed=5"};
 
@@ -155,14 +168,7 @@ TEST(Feedback, TheGyroBiasReachesTheIntegrator) {
   // correction at the start it does not.
   std::vector<std::string> o = kShort;
   o.push_back("imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]");
-  std::vector<Eigen::Vector3d> truth;
-  {
-    Simulator sim(loadScenario("sweep", o));
-    for (const SimImu& m : sim.imus()) truth.push_back(m.intrinsics.b_g);
-  }
-  auto rotErr = [](const FeedbackRun& r) {
-    return ominus(r.truth.back().so3(), r.est.back().T_w_c.so3()).norm() / kDeg;
-  };
+  const std::vector<Eigen::Vector3d> truth = trueGyroBiases(o);
   const FeedbackRun drift = run(o, Variant::kV1, nullptr);
   const FeedbackRun fixed = run(o, Variant::kV1, [&](int64_t k, Odometry& odo, FeedbackRun&) {
     if (k != 0) return;
@@ -184,14 +190,7 @@ TEST(Feedback, TheGyroBiasReachesTheIntegrator) {
 TEST(Feedback, ABiasAloneTurnsTheAttitudeBackByWhatTheOldBiasDid) {
   std::vector<std::string> o = kShort;
   o.push_back("imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]");
-  std::vector<Eigen::Vector3d> truth;
-  {
-    Simulator sim(loadScenario("sweep", o));
-    for (const SimImu& m : sim.imus()) truth.push_back(m.intrinsics.b_g);
-  }
-  auto rotErr = [](const FeedbackRun& r) {
-    return ominus(r.truth.back().so3(), r.est.back().T_w_c.so3()).norm() / kDeg;
-  };
+  const std::vector<Eigen::Vector3d> truth = trueGyroBiases(o);
   double reported = 0;
   auto at90 = [&](int64_t k, Odometry& odo, FeedbackRun&) {
     if (k != 90) return;
