@@ -107,7 +107,7 @@ odometry:
   optimization.var_gravity: 0.0405 # g^2
   optimization.var_field: 4.2801   # uT^2
   optimization.gyro_random_walk: 2.0e-05  # gyro bias random walk, rad/s^2/sqrt(Hz) (1e-09..1)
-  optimization.bias_prior_sigma: 1.0      # bias prior each window starts from, rad/s (1e-06..100)
+  optimization.bias_prior_sigma: 100      # bias prior each window starts from, rad/s (1e-06..10000)
   optimization.max_iterations: 10  # solver iterations per window (1..100)
   optimization.estimate_gyro_bias: true
   optimization.optimise_landmarks: true

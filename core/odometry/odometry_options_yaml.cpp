@@ -54,7 +54,7 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"optimization.gamma", &o->optimization.solver.gamma, 0, 1},
       {"optimization.huber_delta", &o->optimization.solver.huber_delta, 0.01, 100},
       {"optimization.gyro_random_walk", &o->optimization.solver.gyro_random_walk, 1e-9, 1},
-      {"optimization.bias_prior_sigma", &o->optimization.window.bias_prior_sigma, 1e-6, 100},
+      {"optimization.bias_prior_sigma", &o->optimization.window.bias_prior_sigma, 1e-6, 1e4},
       {"optimization.adaptive_rate", &o->optimization.solver.adaptive_rate, 0.01, 1},
   };
 }

@@ -51,9 +51,11 @@ struct WindowBuilderOptions {
   int window = 10;   ///< keyframes optimised together
   int trigger = 10;  ///< a window every this many keyframes
   int64_t imu_mean_ns = 100'000'000;
-  /// σ of the bias prior each window starts from (rad/s). Large: with the paper's weights any
-  /// tighter whitened prior outweighs vision (docs/optimization.md).
-  double bias_prior_sigma = 1.0;
+  /// σ of the bias prior each window starts from (rad/s). Next to no prior: the gyro's own
+  /// residuals, weighed with Table II's variance and the paper's 1/N, carry little, and at
+  /// σ 1 rad/s the prior still held a window 5 % of the way to a calibration 0.47 °/s off
+  /// (WindowBuilder.KeyframeObservationsFitTheTruePoses).
+  double bias_prior_sigma = 100.0;
   int kept_keyframes = 40;  ///< history kept for anchors (older ones' landmarks are dropped)
 };
 

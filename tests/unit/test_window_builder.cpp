@@ -146,6 +146,8 @@ namespace {
 struct Fit {
   std::vector<double> anchor_px, other_px;  ///< |reprojection error| per observation
   double robust_sigma_px = 0;               ///< the solver's, over all observations
+  /// Per window and board, the last interval's bias against the truth, °/s per axis of c0.
+  std::vector<Eigen::Vector3d> bias_error_c_dps;
 };
 
 double median(std::vector<double> v) {
@@ -181,8 +183,16 @@ Fit fitToTruth(const std::vector<std::string>& overrides) {
       kf.fixed = true;
     }
     const WindowResult r = optimizer.process(w);
-    builder.apply(w, WindowResult{});  // keep the odometry's own state
+    // Keep what the window found (at the true poses), as full does: its landmarks, and the
+    // bias the next window preintegrates at.
+    builder.apply(w, r);
     sigmas.push_back(std::sqrt(r.cost[int(ResidualType::kReprojection)].variance));
+    if (r.ok && w.keyframes.size() >= 2) {
+      const size_t last = w.keyframes.size() - 2;  // the last keyframe that starts an interval
+      for (size_t b = 0; b < r.bias[last].size() && b < sim.imus().size(); ++b)
+        fit.bias_error_c_dps.push_back(calib.imus[b].T_c_i.so3() *
+                                       (r.bias[last][b] - sim.imus()[b].intrinsics.b_g) / kDeg);
+    }
     const SE3d T_c1_c0 = calib.rig.T_c0_c1.inverse();
     for (const WindowObservation& o : w.observations) {
       const int a = w.landmarks[o.landmark].anchor;
@@ -204,7 +214,9 @@ Fit fitToTruth(const std::vector<std::string>& overrides) {
 // What the odometry hands the window must fit the true trajectory to about the pixel noise of
 // its tracks: otherwise no weighting makes the window better than the odometry.
 TEST(WindowBuilder, KeyframeObservationsFitTheTruePoses) {
-  const Fit f = fitToTruth({"camera.width=640", "camera.height=360", "duration_s=12", "seed=21"});
+  // The calibration's gyro bias off as in the bias tests: the bias must come from the gyro.
+  const Fit f = fitToTruth({"camera.width=640", "camera.height=360", "duration_s=12", "seed=21",
+                            "imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]"});
   std::printf(
       "at the true poses: robust sigma %.3f px; median |error| in the anchor %.3f px "
       "(%zu), in other keyframes %.3f px (%zu)\n",
@@ -216,4 +228,15 @@ TEST(WindowBuilder, KeyframeObservationsFitTheTruePoses) {
   EXPECT_LT(f.robust_sigma_px, 0.4);
   EXPECT_LT(median(f.anchor_px), 0.3);
   EXPECT_LT(median(f.other_px), 0.4);
+  // With the poses exact, only the gyro informs each board's bias, 0.47 °/s off in the
+  // calibration. Its white noise (1.2e-4 rad/s/√Hz) leaves ~0.003-0.01 °/s over a window
+  // (0.004 and 0.010 measured). A bias prior of σ 1 rad/s held the first window 0.025 °/s
+  // off: under Table II's gyro weight (α = β / (N √Var), 9 intervals) it weighed 5 % of the
+  // data, pulling that far towards the calibration.
+  ASSERT_FALSE(f.bias_error_c_dps.empty());
+  for (const Eigen::Vector3d& e : f.bias_error_c_dps) {
+    std::printf("  bias error at the true poses (c0 axes): %+.4f %+.4f %+.4f deg/s\n", e.x(), e.y(),
+                e.z());
+    EXPECT_LT(e.norm(), 0.015);
+  }
 }
