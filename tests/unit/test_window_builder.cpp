@@ -53,31 +53,41 @@ struct V3Windows {
       if (ev.kind == SimEvent::Kind::kMag) builder.addMag(ev.mag);
     });
   }
+  /// Frame k through the odometry and its keyframe record, if it made one (took_record), to
+  /// the builder: true when that made a window due, built into `window`.
+  bool step(int64_t k) {
+    sim.renderFrame(k, frame);
+    odo.process(frame);
+    took_record = odo.takeKeyframeRecord(&record);
+    if (!took_record) return false;
+    builder.addKeyframe(record);
+    if (!builder.due()) return false;
+    window = builder.build();
+    return true;
+  }
   Simulator sim;
   SequenceCalibration calib;
   Odometry odo;
   WindowBuilder builder;
+  StereoFrame frame;
+  KeyframeRecord record;
+  bool took_record = false;
+  Window window;
 };
 
 KeyframeErrors runWindows(const std::vector<std::string>& overrides, const WindowOptions& wo) {
   V3Windows run(overrides);
   Simulator& sim = run.sim;
   const SequenceCalibration& calib = run.calib;
-  Odometry& odo = run.odo;
   WindowBuilder& builder = run.builder;
   const WindowOptimizer optimizer(calib.rig, calib.constraint, wo);
-  KeyframeRecord record;
   std::vector<KeyframeRecord> records;
   KeyframeErrors e;
-  StereoFrame frame;
   auto process = [&](int64_t k) {
-    sim.renderFrame(k, frame);
-    odo.process(frame);
-    if (!odo.takeKeyframeRecord(&record)) return;
-    builder.addKeyframe(record);
-    records.push_back(record);
-    if (!builder.due()) return;
-    const Window w = builder.build();
+    const bool due = run.step(k);
+    if (run.took_record) records.push_back(run.record);
+    if (!due) return;
+    const Window& w = run.window;
     const WindowResult r = optimizer.process(w);
     ++e.windows;
     e.solved += r.ok;
@@ -162,22 +172,15 @@ Fit fitToTruth(const std::vector<std::string>& overrides) {
   V3Windows run(overrides);
   Simulator& sim = run.sim;
   const SequenceCalibration& calib = run.calib;
-  Odometry& odo = run.odo;
   WindowBuilder& builder = run.builder;
   WindowOptions wo;
   wo.max_iterations = 30;
   const WindowOptimizer optimizer(calib.rig, calib.constraint, wo);
-  KeyframeRecord record;
   Fit fit;
   std::vector<double> sigmas;
-  StereoFrame frame;
   auto process = [&](int64_t k) {
-    sim.renderFrame(k, frame);
-    odo.process(frame);
-    if (!odo.takeKeyframeRecord(&record)) return;
-    builder.addKeyframe(record);
-    if (!builder.due()) return;
-    Window w = builder.build();
+    if (!run.step(k)) return;
+    Window& w = run.window;
     for (WindowKeyframe& kf : w.keyframes) {
       kf.T_c_w = sim.T_w_c(kf.t_ns).inverse();
       kf.fixed = true;
