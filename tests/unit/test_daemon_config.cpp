@@ -25,12 +25,24 @@ namespace {
 
 const std::string kSource = TROCAR_SOURCE_DIR;
 
+// Every directory writeConfig makes, under one per process, removed when the tests end
+// (hundreds per run used to stay in /tmp).
+const std::filesystem::path& configRoot() {
+  static const struct Root {
+    std::filesystem::path path =
+        std::filesystem::path(testing::TempDir()) / ("daemon_config_" + std::to_string(getpid()));
+    ~Root() {
+      std::error_code ec;
+      std::filesystem::remove_all(path, ec);
+    }
+  } root;
+  return root.path;
+}
+
 // A config file with `text` in a fresh directory of its own.
 std::string writeConfig(const std::string& text, const std::string& name = "trocard.yaml") {
   static int n = 0;
-  const std::filesystem::path dir =
-      std::filesystem::path(testing::TempDir()) /
-      ("daemon_config_" + std::to_string(getpid()) + "_" + std::to_string(n++));
+  const std::filesystem::path dir = configRoot() / std::to_string(n++);
   std::filesystem::create_directories(dir);
   const std::string path = (dir / name).string();
   std::ofstream(path) << text;
