@@ -262,6 +262,8 @@ void MetaWearBoardEmulator::Impl::encode(Sensor& s, const BoardFeedSample& f, in
 
 void MetaWearBoardEmulator::Impl::push(const Queued& q) {
   if (queue.size() >= std::max<size_t>(1, d.queue_capacity)) {
+    const uint8_t size = queue.front().p.size;  // a sample is 6 bytes after module, register
+    self.counters_.lost_samples += size >= 8 ? static_cast<uint64_t>((size - 2) / 6) : 0;
     queue.pop_front();  // the board's buffer overwrites its oldest notification
     ++self.counters_.lost;
   }

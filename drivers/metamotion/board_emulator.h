@@ -61,6 +61,7 @@ struct DeliverySpec {
 struct BoardEmulatorCounters {
   uint64_t commands = 0, bad_commands = 0, notifications = 0, lost = 0, stalls = 0;
   uint64_t samples_encoded = 0;
+  uint64_t lost_samples = 0;  ///< the samples in the lost notifications (3 packed, else 1)
 };
 
 /// What a transport look-alike (BlueZ on D-Bus, a pty, the in-process link) hosts: a board it

@@ -379,7 +379,8 @@ class MetaMotionOverBle : public testing::Test {
     spec.model_number = i == 0 ? "5" : "8";  // an R (BMI160) and an S (BMI270)
     feeds_.push_back(std::make_shared<CountingFeed>(monotonicNs()));
     LookalikeDeviceSpec l;
-    l.peripheral = std::make_shared<MetaWearBoardEmulator>(spec, feeds_.back(), d);
+    emulators_.push_back(std::make_shared<MetaWearBoardEmulator>(spec, feeds_.back(), d));
+    l.peripheral = emulators_.back();
     bluez_->addDevice(l);
     MetaMotionBoardConfig c;
     c.name = "imu" + std::to_string(i);
@@ -404,6 +405,7 @@ class MetaMotionOverBle : public testing::Test {
   std::unique_ptr<PrivateBus> bus_;  // outlives the look-alike
   std::unique_ptr<BluezLookalike> bluez_;
   std::vector<std::shared_ptr<CountingFeed>> feeds_;
+  std::vector<std::shared_ptr<MetaWearBoardEmulator>> emulators_;  // read once bluez_ is gone
   std::vector<std::unique_ptr<MetaMotionBoard>> boards_;
   std::vector<std::unique_ptr<CollectingSink>> sinks_;
   std::vector<std::string> macs_;
@@ -441,17 +443,20 @@ TEST_F(MetaMotionOverBle, TwoBoardsDeliverEverySampleWithRegularStamps) {
 }
 
 // A board whose queue overflows in the stalls (8 notifications: 40 ms of two packed sensors)
-// loses samples: the count says how many, and the stamps stay on the board's clock except for
-// the stall's own backlog, stamped before the loss shows (it is known at the backlog's end).
+// loses samples: the count says how many (the board's own count of what it overwrote is the
+// truth), and the stamps stay on the board's clock except for the stall's own backlog, stamped
+// before the loss shows (it is known at the backlog's end).
 TEST_F(MetaMotionOverBle, SamplesLostOnTheBoardAreCounted) {
   addBoard(0, 0.5, 8);
   startAll();
   const int64_t t_start = monotonicNs();
   sleepUntil(t_start + 10'000'000'000);
   boards_[0]->stop();
+  bluez_.reset();  // the look-alike's thread is gone: the board model's counters are final
   const std::vector<Received> got = sinks_[0]->imu();
   const Tally t = tally(got, feeds_[0]->epoch(), t_start + 1'000'000'000);
   const BoardCounters& c = boards_[0]->counters();
+  const uint64_t truth = emulators_[0]->counters().lost_samples;
   std::vector<int64_t> d;
   for (const Received& g : got) d.push_back(g.stamp - trueTime(g, feeds_[0]->epoch()));
   std::vector<int64_t> sorted = d;
@@ -461,14 +466,16 @@ TEST_F(MetaMotionOverBle, SamplesLostOnTheBoardAreCounted) {
   size_t off = 0;
   for (int64_t x : d) off += std::llabs(x - median) > 3'000'000;
   std::printf(
-      "queue of 8, a stall every 2 s: %zu samples, %zu missing, %llu counted lost "
-      "(gyro and accelerometer), %.2f %% of stamps more than 3 ms off\n",
-      t.imu, t.missing, static_cast<unsigned long long>(c.lost.load()),
+      "queue of 8, a stall every 2 s: %zu gyro samples, %zu missing; the board lost %llu "
+      "samples (gyro, accelerometer, field), %llu counted lost; %.2f %% of stamps more than 3 "
+      "ms off\n",
+      t.imu, t.missing, static_cast<unsigned long long>(truth),
+      static_cast<unsigned long long>(c.lost.load()),
       100.0 * static_cast<double>(off) / static_cast<double>(got.size()));
   ASSERT_GT(t.missing, 0u);
-  // The gyro's and the accelerometer's; a loss is rounded to whole notifications.
-  EXPECT_GE(static_cast<double>(c.lost.load()), 2.0 * static_cast<double>(t.missing) - 6);
-  EXPECT_LE(static_cast<double>(c.lost.load()), 2.5 * static_cast<double>(t.missing) + 6);
+  // A loss is rounded to whole notifications: one packet either way per stall at most.
+  const double stalls = static_cast<double>(emulators_[0]->counters().stalls);
+  EXPECT_NEAR(static_cast<double>(c.lost.load()), static_cast<double>(truth), 3 * stalls);
   EXPECT_LT(static_cast<double>(off), 0.10 * static_cast<double>(got.size()));
 }
 
