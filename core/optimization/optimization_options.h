@@ -28,6 +28,13 @@ struct WindowOptions {
   /// The accelerometer gate: |g_c| off 9.81 by more than this (m/s²): the scope accelerates.
   double gravity_magnitude_tolerance = 0.5;
   int max_iterations = 10;
+  /// Levenberg-Marquardt's first trust region (Ceres' default is 1e4). A window's biases
+  /// are tied from keyframe to keyframe by the random walk (σ ≈ 1e-5 rad/s over 0.2 s) and
+  /// pulled together only by the gyro terms, ~1e4 times weaker: after Jacobi scaling their
+  /// common move has a curvature ~1e-8 of the rest, and a damping of 1/1e4 let it move 3 % in
+  /// 10 iterations. At 1e10 the first steps are Gauss-Newton's and a window converges in
+  /// 3-6 iterations, bias included (WindowOptimizer.RecoversTheGyroBiasWithinTheIterationBudget).
+  double initial_trust_region_radius = 1e10;
   int threads = 1;
   /// Beyond the paper (its conclusion asks for it): each type's Var from the residuals of the
   /// windows solved so far (a robust estimate, see KeyframeOptimizer) instead of Table II's.

@@ -414,6 +414,7 @@ WindowResult WindowOptimizer::process(const Window& window) const {
   if (opt_.optimise_landmarks && !window.landmarks.empty())
     so.linear_solver_ordering.reset(wp.ordering());
   so.max_num_iterations = opt_.max_iterations;
+  so.initial_trust_region_radius = opt_.initial_trust_region_radius;
   so.num_threads = opt_.threads;
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;

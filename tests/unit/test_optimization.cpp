@@ -240,6 +240,40 @@ TEST_P(WindowOptimizerWeights, RecoversPerturbedPosesLandmarksAndTheGyroBias) {
     EXPECT_LE(r.cost[t].after, r.cost[t].before + 1e-12) << toString(ResidualType(t));
 }
 
+// The window's biases are tied keyframe to keyframe by the random walk and pulled together
+// only by the gyro terms, a direction ~1e-8 as stiff as the rest: under Ceres' default first
+// trust region (1e4) ten iterations moved them 3 % of the way (0.47 °/s off stayed 0.46) and
+// the solver stopped on a cost that barely fell. Within the default iteration budget, under
+// Table II's gyro weight and a stronger one, with no idea of the bias (the builder's prior).
+TEST(WindowOptimizer, RecoversTheGyroBiasWithinTheIterationBudget) {
+  for (double var_gyro : {WindowOptions{}.var_gyro, 1e-4}) {
+    SyntheticWindow s;
+    s.perturb();
+    s.w.bias_prior_sigma = {100.0, 100.0};
+    WindowOptions o;
+    o.var_gyro = var_gyro;
+    const auto worst = [&](const WindowOptions& opt, int* iterations) {
+      const WindowResult r = WindowOptimizer(s.rig, s.constraint, opt).process(s.w);
+      EXPECT_TRUE(r.ok) << r.why;
+      *iterations = r.iterations;
+      double e = 0;
+      for (int b = 0; b < 2; ++b) e = std::max(e, (r.bias[8][b] - s.bias_true[b]).norm() / kDeg);
+      return e;
+    };
+    int iterations = 0, ceres_iterations = 0;
+    const double e = worst(o, &iterations);
+    WindowOptions ceres_default = o;
+    ceres_default.initial_trust_region_radius = 1e4;
+    const double e_ceres = worst(ceres_default, &ceres_iterations);
+    std::printf(
+        "var_gyro %g rad^2: bias off by %.5f deg/s after %d iterations (first trust "
+        "region 1e4: %.5f deg/s after %d)\n",
+        var_gyro, e, iterations, e_ceres, ceres_iterations);
+    EXPECT_LT(e, 0.005);
+    EXPECT_LT(iterations, o.max_iterations);
+  }
+}
+
 // The adaptive weights' input: the robust variance of each type's residuals at the solution,
 // in Table II's units. Pixels with σ = 0.5 px noise give 0.25 px² (less what the landmarks
 // absorb); the exact IMU terms give next to nothing.

@@ -126,29 +126,43 @@ std::string describe(const KeyframeErrors& e) {
 
 }  // namespace
 
-TEST(WindowBuilder, WindowsOfTheOdometrysKeyframesSolveAndRecoverAGyroBias) {
+// Under the paper's weights (1/N per type) and with every residual whitened alone.
+class WindowBuilderWeights : public testing::TestWithParam<bool> {};
+INSTANTIATE_TEST_SUITE_P(NormaliseCounts, WindowBuilderWeights, testing::Bool());
+
+TEST_P(WindowBuilderWeights, WindowsOfTheOdometrysKeyframesSolveAndRecoverAGyroBias) {
   WindowOptions wo;
   wo.var_gyro = 1e-6;  // the simulator's gyro: exact up to its bias (docs/optimization.md)
+  wo.normalise_counts = GetParam();
   const KeyframeErrors e =
       runWindows({"camera.width=640", "camera.height=360", "duration_s=12", "seed=21",
                   "imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]"},
                  wo);
-  std::printf("sweep, gyro calibration off by (0.3, -0.3, 0.2) deg/s: %s\n", describe(e).c_str());
+  std::printf("sweep, gyro calibration off by (0.3, -0.3, 0.2) deg/s, %s: %s\n",
+              wo.normalise_counts ? "the paper's 1/N" : "whitened", describe(e).c_str());
   for (size_t b = 0; b < e.bias.size(); ++b)
     std::printf("  board %zu bias estimate %s, truth %s deg/s\n", b,
                 fmtVec(e.bias[b] / kDeg).c_str(), fmtVec(e.bias_true[b] / kDeg).c_str());
   ASSERT_GE(e.windows, 2);
   EXPECT_EQ(e.solved, e.windows);
   // The odometry's keyframes carry the bias error (0.8° RMS here); the windows take most of it
-  // out (0.17° when this was written) ...
+  // out (0.22° under 1/N, 0.12° whitened when this was written) ...
   EXPECT_LT(e.after_deg, 0.5 * e.before_deg) << describe(e);
   // ... and estimate each board's bias within 0.1 °/s of the truth (the calibration was 0.47
-  // off; 0.04-0.05 when this was written).
+  // off; 0.03-0.09 when this was written).
   for (size_t b = 0; b < e.bias.size(); ++b)
     EXPECT_LT((e.bias[b] - e.bias_true[b]).norm() / kDeg, 0.1) << "board " << b;
-  // The camera centre is not yet better than the odometry's (1.1 -> 1.5 mm, docs/optimization.md);
-  // at least it must not run away (a lagging IMU mean once put it 6 mm off).
-  EXPECT_LT(e.after_mm, e.before_mm + 1.0) << describe(e);
+  if (wo.normalise_counts) {
+    // Under 1/N a keyframe's hundreds of pixels weigh as one residual, and the pivot term
+    // (Table II: σ 6.6 mm) holds the centre loosely: converged windows put it 1.1 -> 2.6 mm
+    // (docs/optimization.md). At least it must not run away (a lagging IMU mean once put it
+    // 6 mm off).
+    EXPECT_LT(e.after_mm, 3.0 * e.before_mm) << describe(e);
+  } else {
+    // Whitened, the pixels place the centre: 1.1 -> 0.44 mm.
+    EXPECT_LT(e.after_mm, 0.6 * e.before_mm) << describe(e);
+    EXPECT_LT(e.after_deg, 0.25 * e.before_deg) << describe(e);
+  }
 }
 
 namespace {
