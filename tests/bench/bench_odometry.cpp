@@ -1,16 +1,32 @@
 // One odometry step on 1080p stereo pairs (images preloaded: rendering and decoding are not
 // the odometry's cost), on one core. Prints, in ms:
 //   step_*      Odometry::track(), every frame: what the daemon's real-time thread runs
-//               (frames that merge a keyframe's new landmarks included)
+//               (frames that merge a keyframe's new landmarks included), and with optimise:1
+//               the correction it applies between two frames
 //   keyframe_*  track() + runKeyframeJob() of keyframe frames: the whole synchronous cost,
 //               as process() pays it (the daemon runs the job on its matcher thread)
+// optimise:1 runs the windowed optimisation beside it as trocard does (daemon/daemon.cpp's
+// keyframe thread: records through the KeyframeHandoff, corrections back through the
+// latest-wins mailbox, nice 10): with trocard's trigger (a window every 10 keyframes) and with
+// a window at every keyframe (trigger:1, ten times the load). Issue 10's target: step p99
+// within 10 % of optimise:0's, from one run.
 #include <benchmark/benchmark.h>
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <memory>
+#include <thread>
 #include <vector>
 
 #include "core/odometry/odometry.h"
+#include "core/optimization/keyframe_optimizer.h"
+#include "core/rt/latest.h"
+#include "daemon/keyframe_handoff.h"
 #include "core/sim/export.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
@@ -25,45 +41,159 @@ double pct(std::vector<double> v, double p) {
   return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1) + 0.5))];
 }
 
+// The keyframe thread of trocard, reduced to what touches the odometry: records in, windows
+// solved, corrections out.
+class BackgroundWindows {
+ public:
+  BackgroundWindows(const SequenceCalibration& calib, const std::vector<SimEvent>& sensors,
+                    int trigger)
+      : handoff_(16, 600), optimiser_(calib, options(trigger)) {
+    for (const SimEvent& s : sensors) {
+      if (s.kind == SimEvent::Kind::kImu) optimiser_.addImu(s.imu);
+      if (s.kind == SimEvent::Kind::kMag) optimiser_.addMag(s.mag);
+    }
+    thread_ = std::thread([this] { loop(); });
+  }
+  ~BackgroundWindows() { finish(); }
+  /// Solves what is still handed off, then stops the thread.
+  void finish() {
+    stop_ = true;
+    if (thread_.joinable()) thread_.join();
+  }
+  /// Real-time side, between two frames: the newest correction, if one came.
+  void apply(Odometry& odo) {
+    if (const MapCorrection* c = mailbox_.take()) odo.applyCorrection(*c);
+  }
+  /// Real-time side, after a frame: a complete keyframe record goes to the thread.
+  void handOff(Odometry& odo) {
+    uint32_t i = 0;
+    KeyframeRecord* slot = handoff_.acquire(&i);
+    if (!slot) return;
+    odo.takeKeyframeRecord(slot);
+    handoff_.send(i);
+  }
+  uint64_t windowsSolved() const { return solved_.load(); }
+  const KeyframeOptimizerStats& stats() const { return optimiser_.stats(); }  // after finish()
+
+ private:
+  static KeyframeOptimizerOptions options(int trigger) {
+    KeyframeOptimizerOptions o;
+    o.window.trigger = trigger;
+    return o;
+  }
+  void loop() {
+    setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 10);
+    while (!stop_ || !handoff_.empty()) {
+      uint32_t i = 0;
+      const KeyframeRecord* k = handoff_.receive(&i);
+      if (!k) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        continue;
+      }
+      if (optimiser_.process(*k, &mailbox_.back())) {
+        mailbox_.publish();
+        solved_.fetch_add(1);
+      }
+      handoff_.release(i);
+    }
+  }
+  KeyframeHandoff handoff_;
+  CorrectionMailbox mailbox_;
+  KeyframeOptimizer optimiser_;
+  std::atomic<bool> stop_{false};
+  std::atomic<uint64_t> solved_{0};
+  std::thread thread_;
+};
+
+// 10 s of sweep (~20 keyframes: windows from the tenth), rendered once for both arguments.
+struct Recording {
+  static constexpr int kFrames = 600;
+  Simulator sim{loadScenario("sweep", {"duration_s=11"})};
+  std::vector<StereoFrame> frames;  // ~4 MB each
+  std::vector<SimEvent> sensors;
+  Recording() : frames(kFrames) {
+    for (int k = 0; k < kFrames; ++k) sim.renderFrame(k, frames[k]);
+    SimEvent e;
+    while (sim.next(e))
+      if (e.kind != SimEvent::Kind::kFrame) sensors.push_back(e);
+  }
+};
+
+const Recording& recording() {
+  static const Recording r;
+  return r;
+}
+
 void BM_OdometryStep1080p(benchmark::State& state) {
-  constexpr int kFrames = 180;  // 3 s of sweep, ~2 MB per image
-  Simulator sim(loadScenario("sweep", {"duration_s=4"}));
-  std::vector<StereoFrame> frames(kFrames);
-  for (int k = 0; k < kFrames; ++k) sim.renderFrame(k, frames[k]);
-  std::vector<SimEvent> imu;
-  SimEvent e;
-  while (sim.next(e))
-    if (e.kind != SimEvent::Kind::kFrame) imu.push_back(e);
-  std::vector<double> all, key, inliers;
+  const bool optimise = state.range(0) != 0;
+  const int trigger = static_cast<int>(state.range(1));
+  const Recording& rec = recording();
+  const Simulator& sim = rec.sim;
+  const std::vector<StereoFrame>& frames = rec.frames;
+  const std::vector<SimEvent>& imu = rec.sensors;
+  std::vector<double> all, track, apply, key, inliers;
+  std::vector<double> solve_ms;  // the windows'
+  KeyframeRecord scratch;  // optimise:0 takes the records too, and drops them
+  uint64_t windows = 0;
   for (auto _ : state) {
-    Odometry odo(calibrationOf(sim), OdometryOptions{});
+    OdometryOptions oo;
+    oo.optimise = optimise;
+    Odometry odo(calibrationOf(sim), oo);
     odo.expectIr(true);
     for (const SimEvent& s : imu) {
       if (s.kind == SimEvent::Kind::kImu) odo.addImu(s.imu);
       if (s.kind == SimEvent::Kind::kIr) odo.addIr(s.ir);
       if (s.kind == SimEvent::Kind::kMag) odo.addMag(s.mag);
     }
+    auto background =
+        optimise ? std::make_unique<BackgroundWindows>(calibrationOf(sim), imu, trigger) : nullptr;
     for (const StereoFrame& f : frames) {
       const auto t0 = std::chrono::steady_clock::now();
+      if (background) background->apply(odo);
+      const auto ta = std::chrono::steady_clock::now();
       const OdometryEstimate est = odo.track(f);
       const auto t1 = std::chrono::steady_clock::now();
       if (est.keyframe) odo.runKeyframeJob();
       const auto t2 = std::chrono::steady_clock::now();
+      if (odo.keyframeRecordReady()) {
+        if (background)
+          background->handOff(odo);
+        else
+          odo.takeKeyframeRecord(&scratch);
+      }
       if (est.status == TrackingStatus::kInitialising) continue;
       all.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+      track.push_back(std::chrono::duration<double, std::milli>(t1 - ta).count());
+      apply.push_back(std::chrono::duration<double, std::milli>(ta - t0).count());
       inliers.push_back(est.tracked);
       if (est.keyframe) key.push_back(std::chrono::duration<double, std::milli>(t2 - t0).count());
+    }
+    if (background) {
+      background->finish();
+      windows += background->windowsSolved();
+      const std::vector<double>& ms = background->stats().solve_ms;
+      solve_ms.insert(solve_ms.end(), ms.begin(), ms.end());
     }
   }
   state.counters["step_median_ms"] = pct(all, 0.5);
   state.counters["step_p99_ms"] = pct(all, 0.99);
   state.counters["step_max_ms"] = pct(all, 1.0);
+  state.counters["track_p99_ms"] = pct(track, 0.99);
+  state.counters["apply_max_ms"] = pct(apply, 1.0);
   state.counters["keyframe_median_ms"] = pct(key, 0.5);
   state.counters["keyframe_p99_ms"] = pct(key, 0.99);
   state.counters["keyframes"] = static_cast<double>(key.size());
   state.counters["inliers_median"] = pct(inliers, 0.5);
+  state.counters["windows_solved"] = static_cast<double>(windows);
+  state.counters["window_median_ms"] = pct(solve_ms, 0.5);
 }
 
-BENCHMARK(BM_OdometryStep1080p)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_OdometryStep1080p)
+    ->ArgNames({"optimise", "trigger"})
+    ->Args({0, 10})
+    ->Args({1, 10})  // trocard's: a window every 10 keyframes
+    ->Args({1, 1})   // a window at every keyframe
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(3);
 
 }  // namespace
