@@ -78,6 +78,7 @@ odometry:
   attitude_blend: 0.1              # gyro_attitude false: pull of the gyro attitude on the prior (0..1)
   bias_attitude: true              # a window's gyro biases alone (feedback_pose false): turn the attitude by what the old bias did
   initial_insertion_m: 0.085       # without an IR tracker: nominal insertion depth at start (0..0.5)
+  ir_align_s: 1.0                  # with an IR tracker: the world aligned to its poses over this long after the first (0..60; 0: the first pose alone)
   lk.window: 15                    # LK patch side, pixels of the tracked level (odd, 5..31)
   lk.levels: 3                     # LK pyramid levels above the tracked one (0..6)
   lk.fb_max_px: 0.5                # LK forward-backward error limit, full-resolution pixels (0.01..20)
@@ -117,6 +118,8 @@ odometry:
   optimization.hold_oldest: false        # hold each window's oldest keyframe where it was (no older anchor fixed)
   optimization.feedback_pose: true       # feed back the pose and landmarks too; false: the gyro biases only
   correction_frames: 10            # a correction reaches the published pose over this many frames (0..600)
+  correction_resolution_deg: 0     # a window's rotation correction shrunk by what a window resolves: max(0, 1 - res^2/size^2) (0..10; 0: in full)
+  bias_resolution_dps: 0           # the same for its gyro biases, deg/s (0..10; 0: in full)
 
 publish:
   device_name: CameraToTrocar      # OpenIGTLink device name of T_w_c (at most 20 bytes)

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <limits>
 
+#include "core/odometry/rate_pieces.h"
+
 namespace trocar {
 
 GyroIntegrator::GyroIntegrator(const std::vector<ImuCalibration>& imus)
@@ -53,25 +55,13 @@ int64_t GyroIntegrator::oldest() const {
 
 bool GyroIntegrator::integrateBoard(const std::vector<Sample>& q, int64_t t1, int64_t t2,
                                     SO3d* dR) const {
-  if (q.empty() || q.front().t > t1 || q.back().t < t2 - max_extrapolation_ns_) return false;
-  // Sample k holds over [t_k, t_{k+1}); find the one holding at t1.
-  auto it =
-      std::upper_bound(q.begin(), q.end(), t1, [](int64_t t, const Sample& s) { return t < s.t; });
-  --it;
   SO3d R;
-  int64_t t = t1;
-  while (t < t2) {
-    const auto next = std::next(it);
-    const int64_t end = next == q.end() ? t2 : std::min(t2, next->t);
-    // Gaps longer than 50 ms are not integrated through: the data is missing.
-    if (next != q.end() && next->t - it->t > 50'000'000) return false;
-    R = R * SO3d::exp(it->w_c * ((end - t) * 1e-9));
-    t = end;
-    if (next == q.end()) break;
-    it = next;
-  }
-  *dR = R;
-  return true;
+  // Gaps longer than 50 ms are not integrated through: the data is missing.
+  const bool ok = forEachRatePiece(
+      q, t1, t2, max_extrapolation_ns_, 50'000'000, [](const Sample& s) { return s.w_c; },
+      [&](const Eigen::Vector3d& w, double dt) { R = R * SO3d::exp(w * dt); });
+  if (ok) *dR = R;
+  return ok;
 }
 
 bool GyroIntegrator::integrate(int64_t t1, int64_t t2, SO3d* dR_c) const {

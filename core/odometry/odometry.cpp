@@ -11,8 +11,9 @@ namespace trocar {
 
 namespace {
 constexpr double kDeg = M_PI / 180.0;
-constexpr size_t kMagWindow = 64;  // magnetometer samples averaged for the initial heading
-constexpr size_t kMagInit = 16;    // ... and at least this many (0.64 s at 25 Hz)
+constexpr size_t kIrCapacity = 512;  // IR poses held: the start's, then the alignment's
+constexpr size_t kMagWindow = 64;    // magnetometer samples averaged for the initial heading
+constexpr size_t kMagInit = 16;      // ... and at least this many (0.64 s at 25 Hz)
 // After a held attitude vision rejects, the attitude filter averages as if it had seen only this
 // many updates (gain 1/31: about half a second at 60 Hz), then decays to its steady gain again.
 constexpr int kAttitudeRecoverFrames = 30;
@@ -161,6 +162,8 @@ Odometry::Odometry(const SequenceCalibration& calib, const OdometryOptions& o)
   record_.reserve(static_cast<size_t>(std::max({o.max_landmarks, o.stereo.max_features, 1})));
   gyro_.setMaxExtrapolation(o.max_gyro_extrapolation_ns);
   lms_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
+  bias_next_.reserve(calib.imus.size());
+  ir_.reserve(kIrCapacity);
   pnp_.reserve(static_cast<size_t>(std::max(o.max_landmarks, 1)));
   mag_c_.reserve(kMagWindow + 1);
   lk_[0] = std::make_unique<LkTracker>(o.lk);
@@ -181,7 +184,9 @@ void Odometry::addMag(const MagSample& s) {
 }
 
 void Odometry::addIr(const PoseStamped& p) {
-  if (initialised_ || !p.T_w_c.translation().allFinite()) return;
+  if ((initialised_ && !ir_align_.active) || !p.T_w_c.translation().allFinite()) return;
+  if (ir_.size() == ir_.capacity())  // reserved once: never allocates; the oldest half goes
+    ir_.erase(ir_.begin(), ir_.begin() + static_cast<ptrdiff_t>(ir_.size() / 2));
   PoseStamped q = p;
   q.t_ns -= calib_.ir_time_offset_ns;
   ir_.push_back(q);
@@ -276,7 +281,10 @@ bool Odometry::runKeyframeJob() {
 OdometryEstimate Odometry::startTracking(const StereoFrame& f, const SE3d& T) {
   const int64_t t = f.t_ns;
   initialised_ = true;
-  ir_.clear();
+  ir_align_ = IrAlignment{};
+  ir_align_.active = !ir_.empty() && opt_.ir_align_s > 0;
+  ir_align_.until_ns = t + static_cast<int64_t>(opt_.ir_align_s * 1e9);
+  if (!ir_align_.active) ir_.clear();
   t_prev_ = t;
   T_c_w_prev_ = T;
   R_att_c_w_ = T.so3();
@@ -308,6 +316,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
     out.status = TrackingStatus::kInitialising;
     return out;
   }
+  if (ir_align_.active && f.t_ns >= ir_align_.until_ns) applyIrAlignment();
   FrameStep s;
   s.t = f.t_ns;
   predict(&s);
@@ -331,6 +340,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
   const bool keyframe = decideKeyframe(s);
   t_prev_ = s.t;
   T_c_w_prev_ = s.T;
+  if (ir_align_.active) accumulateIrAlignment(s.t, s.status == TrackingStatus::kTracking);
   OdometryEstimate e = estimate(s, keyframe);
   e.T_w_c = published(e.T_w_c);
   return e;
@@ -608,6 +618,10 @@ void Odometry::startRecord(int64_t t, const SE3d& T_c_w, bool tracking) {
 
 bool Odometry::takeKeyframeRecord(KeyframeRecord* out) {
   if (!record_ready_) return false;
+  if (ir_align_.active) {  // the world is not settled yet: no window should hold it
+    record_ready_ = false;
+    return false;
+  }
   std::swap(*out, record_);
   record_ready_ = false;
   return true;
@@ -617,16 +631,12 @@ bool Odometry::takeKeyframeRecord(KeyframeRecord* out) {
 // is in to the window's: p_w_new = D p_w. Poses T_c_w become T_c_w D^-1.
 // The attitude's error from integrating with the old biases (bias_jacobian_), as a world map
 // about the camera's centre: T_c_w D^-1 turns the attitude by it and keeps the centre.
-SE3d Odometry::biasAttitudeMap(const MapCorrection& c) const {
+SE3d Odometry::biasAttitudeMap() const {
   Eigen::Vector3d delta_c = Eigen::Vector3d::Zero();
-  int n = 0;
-  for (size_t b = 0; b < c.gyro_bias.size() && static_cast<int>(b) < gyro_.boards(); ++b) {
-    if (!c.gyro_bias[b].allFinite()) continue;
-    const int i = static_cast<int>(b);
-    delta_c += gyro_.board(i).T_c_i.so3() * (gyro_.gyroBias(i) - c.gyro_bias[b]);
-    ++n;
-  }
-  if (n == 0) return SE3d();
+  for (int b = 0; b < static_cast<int>(bias_next_.size()); ++b)
+    delta_c += gyro_.board(b).T_c_i.so3() * (gyro_.gyroBias(b) - bias_next_[b]);
+  if (bias_next_.empty()) return SE3d();
+  const double n = static_cast<double>(bias_next_.size());
   const SO3d R = SO3d::exp(bias_jacobian_ * (delta_c / n));  // R_c_w(true) = R_c_w(est) R
   // R_c_w' = R_c_w R about the camera's centre (measured: about the trocar, the depth the
   // translation held went wrong instead: 2.9 mm against 0.84 mm).
@@ -635,15 +645,55 @@ SE3d Odometry::biasAttitudeMap(const MapCorrection& c) const {
   return D_inv.inverse();
 }
 
+namespace {
+// Of a correction of `size`, the share to apply when the estimate that asks for it is good to
+// `resolution` (both > 0): Wiener's max(0, 1 - res^2 / size^2).
+double shrinkFactor(double size, double resolution) {
+  if (resolution <= 0) return 1.0;
+  if (size <= resolution) return 0.0;
+  return 1.0 - (resolution * resolution) / (size * size);
+}
+}  // namespace
+
+void Odometry::shrinkBiases(const MapCorrection& c) {
+  bias_next_.clear();
+  const int n = std::min(static_cast<int>(c.gyro_bias.size()), gyro_.boards());
+  for (int b = 0; b < n; ++b) {
+    const Eigen::Vector3d old = gyro_.gyroBias(b);
+    if (!c.gyro_bias[b].allFinite()) {
+      bias_next_.push_back(old);
+      continue;
+    }
+    const Eigen::Vector3d change = c.gyro_bias[b] - old;
+    bias_next_.push_back(old +
+                         shrinkFactor(change.norm(), opt_.bias_resolution_dps * kDeg) * change);
+  }
+}
+
+SE3d Odometry::shrinkWorldMap(const SE3d& D, bool* shrunk) const {
+  const double k = shrinkFactor(D.so3().log().norm(), opt_.correction_resolution_deg * kDeg);
+  *shrunk = k < 1.0;
+  if (!*shrunk) return D;
+  // The camera's centre goes where the window put it; the rotation about it part of the way.
+  const Eigen::Vector3d centre = T_c_w_prev_.inverse().translation();
+  const SO3d R = SO3d::exp(k * D.so3().log());
+  return SE3d(R, D * centre - R * centre);
+}
+
 bool Odometry::applyCorrection(const MapCorrection& c, CorrectionApplied* out) {
   if (c.window <= correction_window_) return false;
   // Biases alone: the attitude (and the pose) turn by what the old bias did to them; the map
   // stays, so vision keeps the tracks it has (measured: moving the landmarks with the pose,
   // 1.87 mm against 0.84 mm on the sweep with its gyro calibration off).
   const bool bias_only = !c.moves_world;
-  const SE3d D_bias = bias_only && opt_.bias_attitude ? biasAttitudeMap(c) : SE3d();
+  shrinkBiases(c);
+  const SE3d D_bias = bias_only && opt_.bias_attitude ? biasAttitudeMap() : SE3d();
   bias_jacobian_.setZero();
-  const SE3d D = c.T_total * T_total_.inverse() * D_bias, D_inv = D.inverse();
+  const SE3d D_asked = c.T_total * T_total_.inverse() * D_bias;
+  bool shrunk = false;
+  const SE3d D = bias_only ? D_asked : shrinkWorldMap(D_asked, &shrunk);
+  // The window's landmarks are in the world it asked for; in the one applied they move by this.
+  const SE3d D_held = D * D_asked.inverse();
   CorrectionApplied a;
   a.window = c.window;
   const Eigen::Vector3d centre = T_c_w_prev_.inverse().translation();
@@ -654,21 +704,32 @@ bool Odometry::applyCorrection(const MapCorrection& c, CorrectionApplied* out) {
         std::lower_bound(c.landmarks.begin(), c.landmarks.end(), l.id,
                          [](const CorrectedLandmark& x, uint32_t id) { return x.id < id; });
     if (it != c.landmarks.end() && it->id == l.id && it->p_w.allFinite()) {
-      l.p_w = it->p_w;
+      l.p_w = shrunk ? D_held * it->p_w : it->p_w;
       ++a.landmarks;
     } else if (!bias_only) {
       l.p_w = D * l.p_w;
       ++a.moved;
     }
   }
+  moveState(D, !bias_only);
+  // The world this odometry now lives in: the window's, or part of the way to it.
+  const SE3d T_total = shrunk ? D * T_total_ : c.T_total;
+  record_.T_total = T_total;
+  for (int b = 0; b < static_cast<int>(bias_next_.size()); ++b) gyro_.setGyroBias(b, bias_next_[b]);
+  T_total_ = T_total;
+  correction_window_ = c.window;
+  if (out) *out = a;
+  return true;
+}
+
+void Odometry::moveState(const SE3d& D, bool world) {
+  const SE3d D_inv = D.inverse();
   T_c_w_prev_ = T_c_w_prev_ * D_inv;
   T_c_w_kf_ = T_c_w_kf_ * D_inv;
   R_att_c_w_ = R_att_c_w_ * D_inv.so3();
   job_->T_c_w = job_->T_c_w * D_inv;  // the odometry thread's alone (the matcher reads images)
   record_.T_c_w = record_.T_c_w * D_inv;
-  record_.T_total = c.T_total;
-  for (size_t b = 0; b < c.gyro_bias.size(); ++b)
-    if (c.gyro_bias[b].allFinite()) gyro_.setGyroBias(static_cast<int>(b), c.gyro_bias[b]);
+  if (world) trocar_est_.transform(D);
   // The published pose stays where it was and follows over correction_frames.
   T_blend0_ =
       (blend_step_ < opt_.correction_frames
@@ -676,10 +737,35 @@ bool Odometry::applyCorrection(const MapCorrection& c, CorrectionApplied* out) {
            : SE3d()) *
       D_inv;
   blend_step_ = 0;
-  T_total_ = c.T_total;
-  correction_window_ = c.window;
-  if (out) *out = a;
-  return true;
+}
+
+void Odometry::accumulateIrAlignment(int64_t t, bool tracking) {
+  // IR poses older than this frame's match can go (the vector never reallocates).
+  size_t k = 0;
+  while (k < ir_.size() && ir_[k].t_ns < t - opt_.ir_match_ns) ++k;
+  ir_.erase(ir_.begin(), ir_.begin() + static_cast<ptrdiff_t>(k));
+  if (!tracking || ir_.empty() || std::llabs(ir_.front().t_ns - t) > opt_.ir_match_ns) return;
+  const SE3d& T_w_c_ir = ir_.front().T_w_c;
+  const SE3d T_w_c = T_c_w_prev_.inverse();
+  ir_align_.sum_log += (T_w_c_ir.so3() * T_c_w_prev_.so3()).log();
+  ir_align_.sum_c_ir += T_w_c_ir.translation();
+  ir_align_.sum_c += T_w_c.translation();
+  ++ir_align_.n;
+}
+
+// The world map D with T_w_c(IR) ≈ D T_w_c over the pairs: its rotation the mean of theirs
+// (all within a few hundredths of a degree of each other), its translation the one that puts
+// the mean camera centre on the IR's.
+void Odometry::applyIrAlignment() {
+  IrAlignment& a = ir_align_;
+  a.active = false;
+  ir_.clear();
+  if (a.n == 0) return;
+  const double n = static_cast<double>(a.n);
+  const SO3d R = SO3d::exp(a.sum_log / n);
+  const SE3d D(R, a.sum_c_ir / n - R * (a.sum_c / n));
+  for (Landmark& l : lms_) l.p_w = D * l.p_w;
+  moveState(D, true);
 }
 
 SE3d Odometry::published(const SE3d& T_w_c) {

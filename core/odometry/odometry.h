@@ -81,6 +81,11 @@ struct OdometryOptions {
   bool bias_attitude = true;
   double initial_insertion_m = 0.085;  ///< without an IR tracker: nominal depth at start
   int64_t ir_match_ns = 5'000'000;     ///< IR pose this close to the first frame initialises
+  /// With an IR tracker: after its first pose starts the odometry, the world is aligned to its
+  /// poses over this long (the mean of T_w_c(IR) T_c_w over the tracking frames that have one),
+  /// so the world has the noise of ~20 IR poses instead of one (the simulator's: 0.25 mm and
+  /// 0.03 deg each). Keyframe records start after it. 0: the first pose alone.
+  double ir_align_s = 1.0;
   /// How far past the last gyro sample a frame may be (the last rate is held). 0 for recorded
   /// sequences (exact); a live daemon uses a few ms rather than wait up to 4.5 ms (220 Hz) for
   /// the sample after the frame: at 1000 deg/s^2 holding the rate 5 ms costs 0.01 deg.
@@ -88,6 +93,13 @@ struct OdometryOptions {
   /// A window's correction moves the odometry at once but the published pose over this many
   /// frames (1/6 s at 60 Hz), so an AR overlay glides instead of jumping.
   int correction_frames = 10;
+  /// What a window resolves: its rotation and its gyro biases are estimates too, a few
+  /// hundredths of a degree and of a degree per second off on a calibrated rig
+  /// (docs/optimization.md, "Resolution"). A correction is shrunk by it, each part by
+  /// max(0, 1 - res^2 / size^2): one far beyond the resolution applies in full, one within it
+  /// not at all (the odometry's gyro, exact up to that bias, is better there). 0: in full.
+  double correction_resolution_deg = 0;
+  double bias_resolution_dps = 0;
   /// The paper's windowed optimisation (§IV-C) after the keyframes, fed back: "full" is V4 with
   /// it. The odometry does not run it; whoever wires the stages does (trocar replay, trocard).
   bool optimise = false;
@@ -199,6 +211,13 @@ class Odometry {
   KnownRotationPnp pnp_;
   std::unique_ptr<Scratch> scratch_;
   std::vector<PoseStamped> ir_;
+  struct IrAlignment {
+    bool active = false;
+    int64_t until_ns = 0;
+    int n = 0;
+    Eigen::Vector3d sum_log = Eigen::Vector3d::Zero();  ///< of R_w_c(IR) R_c_w, world frame
+    Eigen::Vector3d sum_c_ir = Eigen::Vector3d::Zero(), sum_c = Eigen::Vector3d::Zero();
+  } ir_align_;
   std::vector<Eigen::Vector3d> mag_c_;
   std::vector<Landmark> lms_;
   bool initialised_ = false, expect_ir_ = false;
@@ -213,7 +232,21 @@ class Odometry {
   /// Jacobian, for the complementary filter).
   Eigen::Matrix3d bias_jacobian_ = Eigen::Matrix3d::Zero();
   /// The world map that turns the pose by -J δ, δ the biases' change (applyCorrection).
-  SE3d biasAttitudeMap(const MapCorrection& c) const;
+  SE3d biasAttitudeMap() const;
+  /// Moves the odometry's state into a world moved by D (p_w_new = D p_w): pose, attitude,
+  /// keyframe reference, pending keyframe, record, trocar lines; the published pose follows
+  /// over correction_frames. Landmarks are the caller's; `world` false: the pose alone turns
+  /// (a bias's attitude map), the trocar's lines stay.
+  void moveState(const SE3d& D, bool world);
+  /// The IR alignment (ir_align_s): each tracking frame's IR pair summed; at the end, applied.
+  void accumulateIrAlignment(int64_t t, bool tracking);
+  void applyIrAlignment();
+  /// The biases a correction leaves in use (bias_resolution_dps) into bias_next_.
+  void shrinkBiases(const MapCorrection& c);
+  /// The world map D a correction's T_total asks for, its rotation shrunk about the camera's
+  /// centre by correction_resolution_deg.
+  SE3d shrinkWorldMap(const SE3d& D, bool* shrunk) const;
+  std::vector<Eigen::Vector3d> bias_next_;  ///< reserved per board
   int map_conflicts_ = 0;  ///< consecutive frames whose landmarks do not fit any sane pose
   int keyframes_ = 0;
   std::unique_ptr<KeyframeJob> job_;

@@ -36,6 +36,7 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"attitude_blend", &o->attitude_blend, 0, 1},   // a fraction of the way
       {"attitude_gain", &o->attitude_gain, 1e-6, 1},  // 1 / gain is a count of frames (an int)
       {"initial_insertion_m", &o->initial_insertion_m, 0, 0.5},
+      {"ir_align_s", &o->ir_align_s, 0, 60},
       {"lk.fb_max_px", &o->lk.fb_max_px, 0.01, 20},
       {"stereo.epipolar_max", &o->stereo.epipolar_max, 1e-5, 0.1},
       {"stereo.ratio", &o->stereo.ratio, 0.1, 1},
@@ -55,6 +56,8 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"optimization.huber_delta", &o->optimization.solver.huber_delta, 0.01, 100},
       {"optimization.gyro_random_walk", &o->optimization.solver.gyro_random_walk, 1e-9, 1},
       {"optimization.bias_prior_sigma", &o->optimization.window.bias_prior_sigma, 1e-6, 1e4},
+      {"correction_resolution_deg", &o->correction_resolution_deg, 0, 10},
+      {"bias_resolution_dps", &o->bias_resolution_dps, 0, 10},
       {"optimization.adaptive_rate", &o->optimization.solver.adaptive_rate, 0.01, 1},
   };
 }

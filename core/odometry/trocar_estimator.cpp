@@ -14,6 +14,14 @@ double TrocarEstimator::distance(const SE3d& T_w_c, const Eigen::Vector3d& p) co
   return (d - u * u.dot(d)).norm();
 }
 
+void TrocarEstimator::transform(const SE3d& D) {
+  const Eigen::Matrix3d R = D.so3().matrix();
+  for (Line& l : lines_) l.a = D * l.a, l.u = R * l.u;
+  p_ = D * p_;
+  p_trusted_ = D * p_trusted_;
+  cov_ = R * cov_ * R.transpose();
+}
+
 bool TrocarEstimator::add(const SE3d& T_w_c) {
   if (has_trusted_) {
     // Against the last trusted estimate: far lines also spoil the current fit's trust.

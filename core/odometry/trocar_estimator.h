@@ -38,6 +38,10 @@ class TrocarEstimator {
   int lines() const { return static_cast<int>(lines_.size()); }
   int restarts() const { return restarts_; }
 
+  /// The world moved (p_w_new = D p_w: a window's correction, the IR alignment): every line and
+  /// the estimate move with it.
+  void transform(const SE3d& D);
+
   /// Distance of the shaft line of T_w_c from a point (m).
   double distance(const SE3d& T_w_c, const Eigen::Vector3d& p_w) const;
 

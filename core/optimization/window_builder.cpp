@@ -4,6 +4,8 @@
 #include <map>
 #include <set>
 
+#include "core/odometry/rate_pieces.h"
+
 namespace trocar {
 
 namespace {
@@ -164,24 +166,14 @@ Window WindowBuilder::build() const {
   return w;
 }
 
-// Piecewise constant over [t1, t2] (a sample holds until the next), as GyroIntegrator.
+// The rate linear between samples over [t1, t2] (core/odometry/rate_pieces.h), as the odometry.
 bool WindowBuilder::preintegrate(int board, int64_t t1, int64_t t2, GyroPreintegration* out) const {
-  const std::deque<Imu>& q = imu_[board];
-  if (q.empty() || q.front().t > t1 || q.back().t < t2 - kMaxGyroGapNs) return false;
-  auto it =
-      std::upper_bound(q.begin(), q.end(), t1, [](int64_t t, const Imu& s) { return t < s.t; });
-  --it;
   const ImuCalibration& c = calib_.imus[board];
   GyroPreintegration p(c.T_c_i.so3(), bias_[board], c.noise.gyro_noise_density);
-  for (int64_t t = t1; t < t2;) {
-    const auto next = std::next(it);
-    if (next != q.end() && next->t - it->t > kMaxGyroGapNs) return false;
-    const int64_t end = next == q.end() ? t2 : std::min(t2, next->t);
-    p.add(it->w_i, (end - t) * 1e-9);
-    t = end;
-    if (next == q.end()) break;
-    it = next;
-  }
+  if (!forEachRatePiece(
+          imu_[board], t1, t2, kMaxGyroGapNs, kMaxGyroGapNs, [](const Imu& s) { return s.w_i; },
+          [&](const Eigen::Vector3d& w, double dt) { p.add(w, dt); }))
+    return false;
   *out = p;
   return true;
 }

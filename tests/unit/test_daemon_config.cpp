@@ -138,6 +138,7 @@ odometry:
   bias_attitude: false
   attitude_gain: 0.01
   initial_insertion_m: 0.09
+  ir_align_s: 2
   lk.window: 21
   lk.levels: 2
   lk.fb_max_px: 0.7
@@ -173,6 +174,8 @@ odometry:
   optimization.hold_oldest: true
   optimization.feedback_pose: false
   correction_frames: 20
+  correction_resolution_deg: 0.05
+  bias_resolution_dps: 0.03
 publish:
   device_name: Scope
   shm:

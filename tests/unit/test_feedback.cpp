@@ -256,3 +256,109 @@ TEST(Feedback, ReplayFullIsDeterministicAndSolvesItsWindows) {
   EXPECT_EQ(r3.gyro_bias.size(), 2u);
   std::filesystem::remove_all(dir);
 }
+
+// What a window resolves (correction_resolution_deg): a rotation correction within it is not
+// applied, the camera's centre still goes where the window put it; one far beyond it applies
+// all but res^2 / size^2 of itself.
+TEST(Feedback, ARotationWithinTheWindowsResolutionIsNotApplied) {
+  const Eigen::Vector3d p_t = trocarOf(kShort);
+  constexpr int64_t kAt = 90;
+  auto correctBy = [&](const SE3d& D, CorrectionApplied* out) {
+    return [&, D, out](int64_t k, Odometry& odo, FeedbackRun&) {
+      if (k != kAt) return;
+      MapCorrection c;
+      c.window = 1;
+      c.T_total = D;
+      ASSERT_TRUE(odo.applyCorrection(c, out));
+    };
+  };
+  auto withResolution = [](OdometryOptions* o) { o->correction_resolution_deg = 0.05; };
+  const FeedbackRun base = run(kShort, Variant::kV3, nullptr, withResolution);
+  const Eigen::Vector3d small_axis = Eigen::Vector3d(0.02, -0.03, 0.01) * kDeg;  // 0.037°
+  const SE3d D_small = aboutTrocar(p_t, small_axis);
+  CorrectionApplied a_small, a_large;
+  const FeedbackRun small = run(kShort, Variant::kV3, correctBy(D_small, &a_small), withResolution);
+  const SE3d D_large = aboutTrocar(p_t, Eigen::Vector3d(0.4, -0.3, 0.2) * kDeg);  // 0.539°
+  const FeedbackRun large = run(kShort, Variant::kV3, correctBy(D_large, &a_large), withResolution);
+  ASSERT_EQ(base.est.size(), small.est.size());
+  ASSERT_EQ(base.est.size(), large.est.size());
+  std::printf("within the resolution: %.4f deg, %.3f mm applied; beyond: %.4f deg of %.4f\n",
+              a_small.rotation_deg, a_small.translation_mm, a_large.rotation_deg,
+              D_large.so3().log().norm() / kDeg);
+  EXPECT_EQ(a_small.rotation_deg, 0.0);
+  EXPECT_GT(a_small.translation_mm, 0.05);  // the centre moves as the window asked
+  const double size = D_large.so3().log().norm() / kDeg;
+  EXPECT_NEAR(a_large.rotation_deg, size * (1 - std::pow(0.05 / size, 2)), 1e-9);
+  // The frame the correction reached the odometry on: the same rotation as without it, the
+  // centre where D_small puts the uncorrected one (published over correction_frames).
+  const size_t i = base.est.size() - 1;
+  EXPECT_LT(ominus(small.est[i].T_w_c.so3(), base.est[i].T_w_c.so3()).norm() / kDeg, 0.005);
+  EXPECT_LT(centreDistanceMm(small.est[i].T_w_c, D_small * base.est[i].T_w_c), 0.02);
+}
+
+// bias_resolution_dps: a window's bias that differs from the one in use by less is not
+// applied (the calibration is kept); one far from it is.
+TEST(Feedback, ABiasChangeWithinTheResolutionKeepsTheCalibration) {
+  std::vector<std::string> o = kShort;
+  o.push_back("imu.calibration_gyro_bias_error_dps=[0.3,-0.3,0.2]");  // 0.47 °/s off
+  const std::vector<Eigen::Vector3d> truth = trueGyroBiases(o);
+  auto trueBiasAtStart = [&](int64_t k, Odometry& odo, FeedbackRun&) {
+    if (k != 0) return;
+    MapCorrection c;
+    c.window = 1;
+    c.gyro_bias = truth;
+    odo.applyCorrection(c);
+  };
+  auto resolution = [](double dps) {
+    return [dps](OdometryOptions* p) { p->bias_resolution_dps = dps; };
+  };
+  const FeedbackRun drift = run(o, Variant::kV1, nullptr);
+  const FeedbackRun kept = run(o, Variant::kV1, trueBiasAtStart, resolution(0.6));
+  const FeedbackRun taken = run(o, Variant::kV1, trueBiasAtStart, resolution(0.1));
+  std::printf("V1 after 3 s: %.3f deg uncorrected, %.3f with the change kept out, %.3f taken\n",
+              rotErr(drift), rotErr(kept), rotErr(taken));
+  EXPECT_NEAR(rotErr(kept), rotErr(drift), 1e-9);
+  // 1 - (0.1 / 0.47)^2 = 95 % of the change: the drift is 5 % of the uncorrected one.
+  EXPECT_LT(rotErr(taken), 0.15 * rotErr(drift));
+}
+
+// With an IR tracker, the world is aligned to its poses over the first ir_align_s: with IR
+// poses 2 mm noisy the first one puts the world ~3 mm off, twenty of them a fifth of that.
+// No keyframe record leaves the odometry before the world is settled.
+TEST(Feedback, TheWorldIsAlignedToTheIrPosesOfTheFirstSecond) {
+  std::vector<std::string> o = kShort;
+  o.push_back("ir.noise_m=0.002");
+  o.push_back("ir.noise_rad=0.002");
+  auto meanErrorAfter = [](const FeedbackRun& r, double t_s, double* deg) {
+    double mm = 0, d = 0;
+    int n = 0;
+    for (size_t i = 0; i < r.est.size(); ++i) {
+      if ((r.est[i].t_ns - r.est[0].t_ns) * 1e-9 < t_s) continue;
+      mm += centreDistanceMm(r.est[i].T_w_c, r.truth[i]);
+      d += ominus(r.est[i].T_w_c.so3(), r.truth[i].so3()).norm() / kDeg;
+      ++n;
+    }
+    *deg = d / std::max(n, 1);
+    return mm / std::max(n, 1);
+  };
+  int records_before = 0, records_after = 0;
+  auto countRecords = [&](int64_t k, Odometry& odo, FeedbackRun&) {
+    KeyframeRecord rec;
+    if (odo.takeKeyframeRecord(&rec)) (k <= 61 ? records_before : records_after)++;
+  };
+  const FeedbackRun first =
+      run(o, Variant::kV3, nullptr, [](OdometryOptions* p) { p->ir_align_s = 0; });
+  const FeedbackRun aligned = run(o, Variant::kV3, countRecords);
+  double deg_first = 0, deg_aligned = 0;
+  const double mm_first = meanErrorAfter(first, 1.5, &deg_first);
+  const double mm_aligned = meanErrorAfter(aligned, 1.5, &deg_aligned);
+  std::printf(
+      "world from the first IR pose: %.3f mm, %.3f deg; aligned over 1 s: %.3f mm, %.3f "
+      "deg; keyframe records %d before, %d after\n",
+      mm_first, deg_first, mm_aligned, deg_aligned, records_before, records_after);
+  EXPECT_GT(mm_first, 1.0);
+  EXPECT_LT(mm_aligned, 0.5 * mm_first);
+  EXPECT_LT(deg_aligned, 0.5 * deg_first);
+  EXPECT_EQ(records_before, 0);
+  EXPECT_GT(records_after, 0);
+}

@@ -7,6 +7,7 @@
 #include "core/odometry/gyro_integrator.h"
 #include "core/odometry/known_rotation_pnp.h"
 #include "core/odometry/pose_refiner.h"
+#include "core/odometry/rate_pieces.h"
 #include "core/odometry/trocar_estimator.h"
 #include "core/sim/export.h"
 #include "core/sim/simulator.h"
@@ -70,6 +71,51 @@ TEST(GyroIntegrator, RejectsGapsAndBadSamples) {
   EXPECT_FALSE(g.integrate(200'000'000, 500'000'000, &R));  // across the gap
 }
 
+// A rate that ramps (a swing speeding up) integrates exactly over intervals that start and end
+// between samples: the rate is linear between samples. Held from each sample to the next it
+// is half a sample period late: 7.6e-4 rad over this frame at 20 rad/s^2.
+TEST(GyroIntegrator, ARampOfRateIntegratesExactlyBetweenSamples) {
+  ImuCalibration c;
+  GyroIntegrator g({c});
+  const double a = 0.5, b = 20.0;         // rad/s, rad/s^2 about z
+  constexpr int64_t kPeriod = 4'545'454;  // 220 Hz
+  for (int k = 0; k < 100; ++k) {
+    ImuSample s;
+    s.t_ns = k * kPeriod;
+    s.gyro_i = Eigen::Vector3d(0, 0, a + b * s.t_ns * 1e-9);
+    g.add(s);
+  }
+  auto exact = [&](double t1, double t2) { return a * (t2 - t1) + 0.5 * b * (t2 * t2 - t1 * t1); };
+  for (const auto& [t1, t2] : {std::pair<int64_t, int64_t>{10'000'000, 26'666'667},
+                               {101'000'000, 117'666'667},
+                               {kPeriod * 7, kPeriod * 9 + 1}}) {
+    SO3d R;
+    ASSERT_TRUE(g.integrate(t1, t2, &R));
+    EXPECT_NEAR(R.log().z(), exact(t1 * 1e-9, t2 * 1e-9), 1e-12) << t1 << ".." << t2;
+    EXPECT_NEAR(R.log().head<2>().norm(), 0, 1e-15);
+  }
+}
+
+// The pieces themselves: they tile [t1, t2], and past the last sample the rate is held.
+TEST(RatePieces, TileTheIntervalAndHoldTheLastRate) {
+  struct S {
+    int64_t t;
+    Eigen::Vector3d w;
+  };
+  const std::vector<S> q = {{0, {0, 0, 1}}, {10, {0, 0, 3}}, {20, {0, 0, 5}}};
+  auto rate = [](const S& s) { return s.w; };
+  double sum_dt = 0, angle = 0;
+  ASSERT_TRUE(forEachRatePiece(q, 5, 30, 10, 100, rate, [&](const Eigen::Vector3d& w, double dt) {
+    sum_dt += dt, angle += w.z() * dt;
+  }));
+  EXPECT_NEAR(sum_dt, 25e-9, 1e-21);
+  // 5..10: mean of the line from 2 to 3 = 2.5; 10..20: 4; 20..30: held at 5.
+  EXPECT_NEAR(angle, (2.5 * 5 + 4 * 10 + 5 * 10) * 1e-9, 1e-21);
+  EXPECT_FALSE(forEachRatePiece(q, 5, 31, 10, 100, rate, [](const Eigen::Vector3d&, double) {}));
+  EXPECT_FALSE(forEachRatePiece(q, -1, 10, 10, 100, rate, [](const Eigen::Vector3d&, double) {}));
+  EXPECT_FALSE(forEachRatePiece(q, 5, 15, 10, 9, rate, [](const Eigen::Vector3d&, double) {}));
+}
+
 TEST(TrocarEstimator, IntersectsShaftLinesAndNoticesAMove) {
   const TrocarConstraint shaft = TrocarConstraint::zeroDegree(Eigen::Vector3d(0.00225, 0, 0));
   TrocarEstimator est(shaft);
@@ -101,6 +147,32 @@ TEST(TrocarEstimator, IntersectsShaftLinesAndNoticesAMove) {
   EXPECT_EQ(est.restarts(), 1) << est.lines() << " rms " << est.rms();
   EXPECT_TRUE(est.trusted()) << est.lines() << " rms " << est.rms();
   EXPECT_LT((est.p_w_trocar() - moved).norm(), 0.001);
+}
+
+// A world move (a window's correction, the IR alignment) carries the lines with it: the
+// estimate moves by the same map, and new lines from the moved world agree with the old ones.
+TEST(TrocarEstimator, MovesWithTheWorld) {
+  const TrocarConstraint shaft = TrocarConstraint::zeroDegree(Eigen::Vector3d(0.00225, 0, 0));
+  TrocarEstimator est(shaft);
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> n(0, 1);
+  const Eigen::Vector3d p_true(0.01, -0.02, 0.005);
+  auto pose = [&] {
+    const SO3d R = SO3d::exp(Eigen::Vector3d(n(rng) * 0.3, n(rng) * 0.3, n(rng)));
+    return SE3d(SO3d(), p_true) * shaft.pose(R, 0.07).inverse();
+  };
+  std::vector<SE3d> poses;
+  for (int k = 0; k < 30; ++k) poses.push_back(pose()), est.add(poses.back());
+  ASSERT_TRUE(est.trusted());
+  const SE3d D(SO3d::exp(Eigen::Vector3d(0.01, -0.02, 0.03)), Eigen::Vector3d(0.002, 0, -0.001));
+  const Eigen::Matrix3d cov = est.covariance();
+  est.transform(D);
+  EXPECT_LT((est.p_w_trocar() - D * p_true).norm(), 1e-9);
+  const Eigen::Matrix3d R = D.so3().matrix();
+  EXPECT_LT((est.covariance() - R * cov * R.transpose()).norm(), 1e-15);
+  for (int k = 0; k < 10; ++k) est.add(D * pose());
+  EXPECT_EQ(est.restarts(), 0);
+  EXPECT_LT((est.p_w_trocar() - D * p_true).norm(), 1e-9);
 }
 
 TEST(PoseRefiner, ConvergesRejectsOutliersAndHonoursTheConstraint) {

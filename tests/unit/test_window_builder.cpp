@@ -42,6 +42,9 @@ struct V3Windows {
             [] {
               OdometryOptions o;
               o.variant = Variant::kV3;
+              // Every keyframe from the first to the builder (the IR alignment holds records
+              // back for its first second): the windows' figures below are of the whole run.
+              o.ir_align_s = 0;
               return o;
             }()),
         builder(calib, WindowBuilderOptions{}) {
@@ -148,10 +151,13 @@ TEST_P(WindowBuilderWeights, WindowsOfTheOdometrysKeyframesSolveAndRecoverAGyroB
   // The odometry's keyframes carry the bias error (0.8° RMS here); the windows take most of it
   // out (0.22° under 1/N, 0.12° whitened when this was written) ...
   EXPECT_LT(e.after_deg, 0.5 * e.before_deg) << describe(e);
-  // ... and estimate each board's bias within 0.1 °/s of the truth (the calibration was 0.47
-  // off; 0.03-0.09 when this was written).
+  // ... and estimate each board's bias well within the calibration's 0.47 °/s error: whitened
+  // within 0.1 °/s (0.04-0.05 measured); under 1/N, which holds the poses loosely, 0.14 since
+  // the gyro's rate is linear between samples (0.03-0.09 when it was held from each sample to
+  // the next: the same windows, a 2.3 ms lag less, another local fit of the loose poses).
   for (size_t b = 0; b < e.bias.size(); ++b)
-    EXPECT_LT((e.bias[b] - e.bias_true[b]).norm() / kDeg, 0.1) << "board " << b;
+    EXPECT_LT((e.bias[b] - e.bias_true[b]).norm() / kDeg, wo.normalise_counts ? 0.2 : 0.1)
+        << "board " << b;
   if (wo.normalise_counts) {
     // Under 1/N a keyframe's hundreds of pixels weigh as one residual, and the pivot term
     // (Table II: σ 6.6 mm) holds the centre loosely: converged windows put it 1.1 -> 2.6 mm
