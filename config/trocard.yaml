@@ -78,6 +78,8 @@ odometry:
   attitude_blend: 0.1              # gyro_attitude false: pull of the gyro attitude on the prior (0..1)
   bias_attitude: true              # a window's gyro biases alone (feedback_pose false): turn the attitude by what the old bias did
   initial_insertion_m: 0.085       # without an IR tracker: nominal insertion depth at start (0..0.5)
+  insertion_rate_tau_s: 0.25       # the insertion rate from tracked frames, smoothed over this (0..10; 0: depth held through vision loss)
+  insertion_coast_s: 1.0           # ... carries the prediction through frames vision does not support, decaying over this (0..60)
   ir_align_s: 1.0                  # with an IR tracker: the world aligned to its poses over this long after the first (0..60; 0: the first pose alone)
   lk.window: 15                    # LK patch side, pixels of the tracked level (odd, 5..31)
   lk.levels: 3                     # LK pyramid levels above the tracked one (0..6)

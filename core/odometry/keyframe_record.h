@@ -26,12 +26,16 @@ struct KeyframeLandmark {
 struct KeyframeRecord {
   int index = 0;  ///< keyframes so far (0: the first)
   int64_t t_ns = 0;
-  SE3d T_c_w;                                     ///< the odometry's pose of the keyframe's frame
-  bool tracking = false;                          ///< vision supported that pose
+  SE3d T_c_w;             ///< the odometry's pose of the keyframe's frame
+  bool tracking = false;  ///< vision supported that pose
   /// The corrections the odometry had applied when it took T_c_w (map_correction.h).
   SE3d T_total;
+  /// The odometry's own world moves so far (the IR alignment: p_w = T_align p_w_before), and
+  /// whether its world is settled: no window is solved over a world that is still to move.
+  SE3d T_align;
+  bool world_settled = true;
   Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();  ///< the trocar the odometry pivots about
-  bool trocar_known = false;  ///< given, or estimated and trusted (V4)
+  bool trocar_known = false;                             ///< given, or estimated and trusted (V4)
   std::vector<KeyframeObservation> observed;      ///< older landmarks seen in the keyframe's frame
   std::vector<KeyframeLandmark> created;          ///< anchored here
   std::vector<KeyframeObservation> created_seen;  ///< their stereo pixels here, same order

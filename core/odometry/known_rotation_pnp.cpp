@@ -32,8 +32,8 @@ uint64_t KnownRotationPnp::next() {
 }
 
 int KnownRotationPnp::solve(const std::vector<Eigen::Vector3d>& p_w,
-                            const std::vector<Eigen::Vector2d>& x_n, const SO3d& R_c_w,
-                            SE3d* T_c_w, std::vector<uint8_t>* inlier) {
+                            const std::vector<Eigen::Vector2d>& x_n, const SO3d& R_c_w, SE3d* T_c_w,
+                            std::vector<uint8_t>* inlier) {
   const size_t n = std::min(p_w.size(), x_n.size());
   inlier->assign(n, 0);
   if (n < 2) return 0;

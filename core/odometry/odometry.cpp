@@ -289,6 +289,7 @@ OdometryEstimate Odometry::startTracking(const StereoFrame& f, const SE3d& T) {
   T_c_w_prev_ = T;
   R_att_c_w_ = T.so3();
   bias_jacobian_.setZero();
+  insertion_rate_ = 0;
   lk_[0]->push(f.left);
   lk_[1]->push(f.right);
   deferKeyframe(t, T, true, opt_.variant == Variant::kV4);
@@ -338,12 +339,32 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
     bias_jacobian_.setZero();
   }
   const bool keyframe = decideKeyframe(s);
+  updateInsertionRate(s);
   t_prev_ = s.t;
   T_c_w_prev_ = s.T;
   if (ir_align_.active) accumulateIrAlignment(s.t, s.status == TrackingStatus::kTracking);
   OdometryEstimate e = estimate(s, keyframe);
   e.T_w_c = published(e.T_w_c);
   return e;
+}
+
+Eigen::Vector3d Odometry::pivotPoint() const {
+  if (trocarKnown() || trocar_est_.lines() >= 3) return trocar();
+  return T_c_w_prev_.inverse() *
+         (calib_.constraint.o_c() + opt_.initial_insertion_m * calib_.constraint.d_c());
+}
+
+void Odometry::updateInsertionRate(const FrameStep& s) {
+  const double dt = 1e-9 * static_cast<double>(s.t - t_prev_);
+  if (dt <= 0) return;
+  if (s.status != TrackingStatus::kTracking || opt_.insertion_rate_tau_s <= 0) {
+    insertion_rate_ *= opt_.insertion_coast_s > 0 ? std::exp(-dt / opt_.insertion_coast_s) : 0.0;
+    return;
+  }
+  const SE3d T_w_t(SO3d(), pivotPoint());
+  const TrocarConstraint& shaft = calib_.constraint;
+  const double rate = (shaft.depth(s.T * T_w_t) - shaft.depth(T_c_w_prev_ * T_w_t)) / dt;
+  insertion_rate_ += std::min(1.0, dt / opt_.insertion_rate_tau_s) * (rate - insertion_rate_);
 }
 
 // 1. Gyro update on the sphere about the trocar (eq. update_imu). Before V4 trusts its
@@ -356,14 +377,13 @@ void Odometry::predict(FrameStep* s) {
   s->have_gyro = usesImu() && gyro_.integrate(t_prev_, s->t, &dR);
   if (s->have_gyro) {
     R_att_c_w_ = dR.inverse() * R_att_c_w_;
-    bias_jacobian_ -= R_att_c_w_.inverse().matrix() * (1e-9 * static_cast<double>(s->t - t_prev_));
-    Eigen::Vector3d pivot = trocar();
-    if (!trocarKnown() && trocar_est_.lines() < 3) {
-      pivot = T_c_w_prev_.inverse() *
-              (calib_.constraint.o_c() + opt_.initial_insertion_m * calib_.constraint.d_c());
-    }
-    const SE3d T_w_t(SO3d(), pivot);
-    s->T_pred = calib_.constraint.propagate(T_c_w_prev_ * T_w_t, dR) * T_w_t.inverse();
+    const double dt = 1e-9 * static_cast<double>(s->t - t_prev_);
+    bias_jacobian_ -= R_att_c_w_.inverse().matrix() * dt;
+    const SE3d T_w_t(SO3d(), pivotPoint());
+    const TrocarConstraint& shaft = calib_.constraint;
+    const SE3d T_c_t = shaft.propagate(T_c_w_prev_ * T_w_t, dR);
+    s->T_pred =
+        shaft.pose(T_c_t.so3(), shaft.depth(T_c_t) + insertion_rate_ * dt) * T_w_t.inverse();
   }
   gyro_.prune(s->t);
   s->status = s->have_gyro ? TrackingStatus::kDegraded : TrackingStatus::kLost;
@@ -610,6 +630,8 @@ void Odometry::startRecord(int64_t t, const SE3d& T_c_w, bool tracking) {
   record_.T_c_w = T_c_w;
   record_.tracking = tracking;
   record_.T_total = T_total_;
+  record_.T_align = T_align_;
+  record_.world_settled = !ir_align_.active;
   record_.p_w_trocar = trocar();
   record_.trocar_known = trocarKnown();
   for (const Landmark& l : lms_)
@@ -618,10 +640,6 @@ void Odometry::startRecord(int64_t t, const SE3d& T_c_w, bool tracking) {
 
 bool Odometry::takeKeyframeRecord(KeyframeRecord* out) {
   if (!record_ready_) return false;
-  if (ir_align_.active) {  // the world is not settled yet: no window should hold it
-    record_ready_ = false;
-    return false;
-  }
   std::swap(*out, record_);
   record_ready_ = false;
   return true;
@@ -729,7 +747,10 @@ void Odometry::moveState(const SE3d& D, bool world) {
   R_att_c_w_ = R_att_c_w_ * D_inv.so3();
   job_->T_c_w = job_->T_c_w * D_inv;  // the odometry thread's alone (the matcher reads images)
   record_.T_c_w = record_.T_c_w * D_inv;
-  if (world) trocar_est_.transform(D);
+  if (world) {
+    record_.p_w_trocar = D * record_.p_w_trocar;
+    trocar_est_.transform(D);
+  }
   // The published pose stays where it was and follows over correction_frames.
   T_blend0_ =
       (blend_step_ < opt_.correction_frames
@@ -765,7 +786,10 @@ void Odometry::applyIrAlignment() {
   const SO3d R = SO3d::exp(a.sum_log / n);
   const SE3d D(R, a.sum_c_ir / n - R * (a.sum_c / n));
   for (Landmark& l : lms_) l.p_w = D * l.p_w;
-  moveState(D, true);
+  moveState(D, true);  // the record being filled too: it is in the aligned world now
+  T_align_ = D * T_align_;
+  record_.T_align = T_align_;
+  record_.world_settled = true;
 }
 
 SE3d Odometry::published(const SE3d& T_w_c) {

@@ -80,11 +80,19 @@ struct OdometryOptions {
   /// leaving the filter 10 s to forget it.
   bool bias_attitude = true;
   double initial_insertion_m = 0.085;  ///< without an IR tracker: nominal depth at start
-  int64_t ir_match_ns = 5'000'000;     ///< IR pose this close to the first frame initialises
+  /// The insertion depth's rate, from the frames vision supports (smoothed over this time
+  /// constant), carries the gyro's prediction along the shaft; through frames vision does not
+  /// support (an occlusion, smoke) it decays over insertion_coast_s. A hand that moves the
+  /// scope in or out does not stop when the view goes: held still instead, the depth was 1.7
+  /// mm off after the occlusion scenario's 1 s. 0: the depth is held.
+  double insertion_rate_tau_s = 0.25;
+  double insertion_coast_s = 1.0;
+  int64_t ir_match_ns = 5'000'000;  ///< IR pose this close to the first frame initialises
   /// With an IR tracker: after its first pose starts the odometry, the world is aligned to its
   /// poses over this long (the mean of T_w_c(IR) T_c_w over the tracking frames that have one),
   /// so the world has the noise of ~20 IR poses instead of one (the simulator's: 0.25 mm and
-  /// 0.03 deg each). Keyframe records start after it. 0: the first pose alone.
+  /// 0.03 deg each). No window is solved before it (KeyframeRecord::world_settled). 0: the
+  /// first pose alone.
   double ir_align_s = 1.0;
   /// How far past the last gyro sample a frame may be (the last rate is held). 0 for recorded
   /// sequences (exact); a live daemon uses a few ms rather than wait up to 4.5 ms (220 Hz) for
@@ -226,6 +234,7 @@ class Odometry {
   SO3d R_att_c_w_;  ///< the gyro-propagated attitude (V1's rotation; fused with vision's by
                     ///< attitude_gain when gyro_attitude)
   int attitude_updates_ = 0;
+  double insertion_rate_ = 0;  ///< m/s, d(depth)/dt
   /// ∂ε/∂δ: the attitude's error ε (world frame, R_w_c_est = Exp(ε) R_w_c) per rad/s of error
   /// δ in the gyro's bias (camera frame) since the bias was last set. The gyro step adds
   /// -R_w_c Δt, each fusion with vision scales it by 1 - gain (a preintegration's bias
@@ -240,6 +249,10 @@ class Odometry {
   void moveState(const SE3d& D, bool world);
   /// The IR alignment (ir_align_s): each tracking frame's IR pair summed; at the end, applied.
   void accumulateIrAlignment(int64_t t, bool tracking);
+  /// The point the gyro's prediction pivots about (predict()).
+  Eigen::Vector3d pivotPoint() const;
+  /// The insertion rate after frame s (insertion_rate_tau_s), before T_c_w_prev_ moves on.
+  void updateInsertionRate(const FrameStep& s);
   void applyIrAlignment();
   /// The biases a correction leaves in use (bias_resolution_dps) into bias_next_.
   void shrinkBiases(const MapCorrection& c);
@@ -255,6 +268,7 @@ class Odometry {
   bool record_ready_ = false;
   uint64_t correction_window_ = 0;
   SE3d T_total_;   ///< the corrections applied so far (map_correction.h)
+  SE3d T_align_;   ///< the IR alignment applied (keyframe_record.h)
   SE3d T_blend0_;  ///< published = blend * internal; blend goes from T_blend0_ to identity
   int blend_step_ = 0;
 };

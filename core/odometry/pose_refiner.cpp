@@ -53,8 +53,7 @@ double PoseRefiner::refine(const std::vector<Observation>& obs, const TrocarCons
     }
     if (R_pred) {
       const Eigen::Vector3d r = (T.so3() * R_pred->inverse()).log() / sigma_rot;
-      const Eigen::Matrix3d J =
-          SO3d::leftJacobianInverse(r * sigma_rot) / sigma_rot;
+      const Eigen::Matrix3d J = SO3d::leftJacobianInverse(r * sigma_rot) / sigma_rot;
       H.topLeftCorner<3, 3>() += J.transpose() * J;
       g.head<3>() += J.transpose() * r;
     }

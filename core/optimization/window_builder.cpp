@@ -36,6 +36,14 @@ void WindowBuilder::addMag(const MagSample& s) {
 }
 
 void WindowBuilder::addKeyframe(const KeyframeRecord& k) {
+  // The odometry moved its own world (the IR alignment): what is held moves with it
+  // (landmarks are in their anchors, so only the poses and the trocar).
+  if (!(k.T_align.matrix() == T_align_.matrix())) {
+    const SE3d delta = k.T_align * T_align_.inverse(), delta_inv = delta.inverse();
+    for (Kf& h : kfs_) h.T_c_w = h.T_c_w * delta_inv, h.p_w_trocar = delta * h.p_w_trocar;
+    T_align_ = k.T_align;
+  }
+  world_settled_ = k.world_settled;
   Kf kf;
   kf.index = k.index;
   kf.t_ns = k.t_ns;
@@ -66,7 +74,7 @@ void WindowBuilder::prune() {
 }
 
 bool WindowBuilder::due() const {
-  return added_ >= opt_.window && added_ - last_window_at_ >= opt_.trigger;
+  return world_settled_ && added_ >= opt_.window && added_ - last_window_at_ >= opt_.trigger;
 }
 
 const WindowBuilder::Kf* WindowBuilder::find(int index) const {

@@ -87,6 +87,8 @@ class WindowBuilder {
   mutable std::vector<int> built_kf_index_;
   mutable std::vector<uint32_t> built_lm_id_;
   SE3d T_total_;  ///< the world map of every window applied (map_correction.h)
+  SE3d T_align_;  ///< the odometry's own world moves, as its newest record says
+  bool world_settled_ = true;
   uint64_t applied_ = 0;
 };
 

@@ -324,7 +324,8 @@ TEST(Feedback, ABiasChangeWithinTheResolutionKeepsTheCalibration) {
 
 // With an IR tracker, the world is aligned to its poses over the first ir_align_s: with IR
 // poses 2 mm noisy the first one puts the world ~3 mm off, twenty of them a fifth of that.
-// No keyframe record leaves the odometry before the world is settled.
+// Keyframe records before that say their world is not settled (no window is solved over it),
+// and later ones carry the alignment so the window builder moves what it holds.
 TEST(Feedback, TheWorldIsAlignedToTheIrPosesOfTheFirstSecond) {
   std::vector<std::string> o = kShort;
   o.push_back("ir.noise_m=0.002");
@@ -341,10 +342,16 @@ TEST(Feedback, TheWorldIsAlignedToTheIrPosesOfTheFirstSecond) {
     *deg = d / std::max(n, 1);
     return mm / std::max(n, 1);
   };
-  int records_before = 0, records_after = 0;
+  // Records flow from the start, marked unsettled until the alignment, then carry it.
+  int unsettled = 0, settled = 0, settled_before = 0;
+  double first_settled_align_mm = -1;
   auto countRecords = [&](int64_t k, Odometry& odo, FeedbackRun&) {
     KeyframeRecord rec;
-    if (odo.takeKeyframeRecord(&rec)) (k <= 61 ? records_before : records_after)++;
+    if (!odo.takeKeyframeRecord(&rec)) return;
+    if (!rec.world_settled) return void(++unsettled);
+    ++settled;
+    if (k <= 60) ++settled_before;
+    if (first_settled_align_mm < 0) first_settled_align_mm = 1e3 * rec.T_align.translation().norm();
   };
   const FeedbackRun first =
       run(o, Variant::kV3, nullptr, [](OdometryOptions* p) { p->ir_align_s = 0; });
@@ -354,11 +361,13 @@ TEST(Feedback, TheWorldIsAlignedToTheIrPosesOfTheFirstSecond) {
   const double mm_aligned = meanErrorAfter(aligned, 1.5, &deg_aligned);
   std::printf(
       "world from the first IR pose: %.3f mm, %.3f deg; aligned over 1 s: %.3f mm, %.3f "
-      "deg; keyframe records %d before, %d after\n",
-      mm_first, deg_first, mm_aligned, deg_aligned, records_before, records_after);
+      "deg; keyframe records %d unsettled, %d settled (the first moved %.3f mm)\n",
+      mm_first, deg_first, mm_aligned, deg_aligned, unsettled, settled, first_settled_align_mm);
   EXPECT_GT(mm_first, 1.0);
   EXPECT_LT(mm_aligned, 0.5 * mm_first);
   EXPECT_LT(deg_aligned, 0.5 * deg_first);
-  EXPECT_EQ(records_before, 0);
-  EXPECT_GT(records_after, 0);
+  EXPECT_GT(unsettled, 0);
+  EXPECT_GT(settled, 0);
+  EXPECT_EQ(settled_before, 0);
+  EXPECT_GT(first_settled_align_mm, 0.5);
 }
