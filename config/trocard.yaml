@@ -96,9 +96,11 @@ odometry:
   trocar.min_eigenvalue: 0.02      # trocar estimate: spread of the lines needed (0..1)
   trocar.max_rms_m: 0.003          # trocar estimate: lines must meet within this to be trusted (1e-05..0.1)
   # The paper's windowed optimisation (docs/optimization.md) on the keyframe thread, fed back
-  # into the odometry. Off by default: with Table II's weights it is measured worse than V4 on
-  # a calibrated rig (sweep 20 s: ATE 0.43 -> 1.18 mm); it helps when the gyro calibration is
-  # off (rotation 2.2 -> 0.76 deg). docs/optimization.md has the figures.
+  # into the odometry. Off by default, and the keys below are Table II's, as the paper: so
+  # weighted it is worse than V4 (1080p sweep: 1.82 mm / 0.56 deg against 0.14 mm / 0.04 deg).
+  # docs/optimization.md ("Where it stands") has the configuration that beats V4 and holds a
+  # gyro calibration 0.47 deg/s off (normalise_counts false, var_gyro 1e-6, var_pivot 0.001,
+  # hold_oldest, correction_resolution_deg 0.1, bias_resolution_dps 0.03), and where it fails.
   optimization.enabled: false
   optimization.window: 10          # keyframes optimised together (2..50)
   optimization.trigger: 10         # a window every this many keyframes (1..window)

@@ -116,14 +116,29 @@ TEST(RatePieces, TileTheIntervalAndHoldTheLastRate) {
   EXPECT_FALSE(forEachRatePiece(q, 5, 15, 10, 9, rate, [](const Eigen::Vector3d&, double) {}));
 }
 
-TEST(TrocarEstimator, IntersectsShaftLinesAndNoticesAMove) {
+namespace {
+// Scope poses pivoting about a trocar at p_true: random tilts of `spread` rad, any roll.
+struct PivotingScope {
+  explicit PivotingScope(uint64_t seed) : rng(seed) {}
+  SO3d tilt(double spread) {
+    return SO3d::exp(Eigen::Vector3d(n(rng) * spread, n(rng) * spread, n(rng)));
+  }
   const TrocarConstraint shaft = TrocarConstraint::zeroDegree(Eigen::Vector3d(0.00225, 0, 0));
+  const Eigen::Vector3d p_true = Eigen::Vector3d(0.01, -0.02, 0.005);
+  std::mt19937_64 rng;
+  std::normal_distribution<double> n{0, 1};
+};
+}  // namespace
+
+TEST(TrocarEstimator, IntersectsShaftLinesAndNoticesAMove) {
+  PivotingScope scope(4);
+  const TrocarConstraint& shaft = scope.shaft;
   TrocarEstimator est(shaft);
-  std::mt19937_64 rng(4);
-  std::normal_distribution<double> n(0, 1);
-  const Eigen::Vector3d p_true(0.01, -0.02, 0.005);
+  std::mt19937_64& rng = scope.rng;
+  std::normal_distribution<double>& n = scope.n;
+  const Eigen::Vector3d p_true = scope.p_true;
   auto pose = [&](double spread, double noise) {
-    const SO3d R = SO3d::exp(Eigen::Vector3d(n(rng) * spread, n(rng) * spread, n(rng)));
+    const SO3d R = scope.tilt(spread);
     SE3d T_c_t = shaft.pose(R, 0.06 + 0.02 * std::abs(n(rng)));
     SE3d T_w_c = SE3d(SO3d(), p_true) * T_c_t.inverse();
     T_w_c.translation() += noise * Eigen::Vector3d(n(rng), n(rng), n(rng));
@@ -141,7 +156,7 @@ TEST(TrocarEstimator, IntersectsShaftLinesAndNoticesAMove) {
   // The scope goes through another port 3 cm away: the estimator starts over and converges.
   const Eigen::Vector3d moved = p_true + Eigen::Vector3d(0.03, 0, 0);
   for (int k = 0; k < 40; ++k) {
-    const SO3d R = SO3d::exp(Eigen::Vector3d(n(rng) * 0.3, n(rng) * 0.3, n(rng)));
+    const SO3d R = scope.tilt(0.3);
     est.add(SE3d(SO3d(), moved) * shaft.pose(R, 0.07).inverse());
   }
   EXPECT_EQ(est.restarts(), 1) << est.lines() << " rms " << est.rms();
@@ -152,14 +167,11 @@ TEST(TrocarEstimator, IntersectsShaftLinesAndNoticesAMove) {
 // A world move (a window's correction, the IR alignment) carries the lines with it: the
 // estimate moves by the same map, and new lines from the moved world agree with the old ones.
 TEST(TrocarEstimator, MovesWithTheWorld) {
-  const TrocarConstraint shaft = TrocarConstraint::zeroDegree(Eigen::Vector3d(0.00225, 0, 0));
-  TrocarEstimator est(shaft);
-  std::mt19937_64 rng(9);
-  std::normal_distribution<double> n(0, 1);
-  const Eigen::Vector3d p_true(0.01, -0.02, 0.005);
+  PivotingScope scope(9);
+  TrocarEstimator est(scope.shaft);
+  const Eigen::Vector3d p_true = scope.p_true;
   auto pose = [&] {
-    const SO3d R = SO3d::exp(Eigen::Vector3d(n(rng) * 0.3, n(rng) * 0.3, n(rng)));
-    return SE3d(SO3d(), p_true) * shaft.pose(R, 0.07).inverse();
+    return SE3d(SO3d(), p_true) * scope.shaft.pose(scope.tilt(0.3), 0.07).inverse();
   };
   std::vector<SE3d> poses;
   for (int k = 0; k < 30; ++k) poses.push_back(pose()), est.add(poses.back());
