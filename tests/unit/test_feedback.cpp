@@ -1,7 +1,8 @@
 // The windowed optimisation's feedback into the odometry (core/odometry/map_correction.h):
 // a correction moves the odometry's world at once and the published pose over a few frames,
 // a missed correction is not lost, a stale one is ignored, the gyro bias reaches the
-// integrator, and `replay --variant full` is deterministic.
+// integrator, and `replay --variant full` is deterministic. Also the odometry's own world moves
+// (the IR alignment) and its depth through an occlusion.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -370,4 +371,32 @@ TEST(Feedback, TheWorldIsAlignedToTheIrPosesOfTheFirstSecond) {
   EXPECT_GT(settled, 0);
   EXPECT_EQ(settled_before, 0);
   EXPECT_GT(first_settled_align_mm, 0.5);
+}
+
+// Through frames vision does not support (a full occlusion), the gyro's prediction moves along
+// the shaft at the insertion rate measured before (insertion_rate_tau_s), decaying over
+// insertion_coast_s; held still instead, the depth is off by what the hand moved meanwhile.
+TEST(Occlusion, TheInsertionRateCarriesTheDepthThroughVisionLoss) {
+  std::vector<std::string> o = kShort;
+  o.push_back("duration_s=4");
+  o.push_back("motion.insertion_m.amplitude=[0]");
+  o.push_back("motion.insertion_m.ramps=[{start_s: 0.5, duration_s: 3, delta: 0.009}]");
+  o.push_back("disturbances.occlusions=[{start_s: 1.5, duration_s: 1, density: 1}]");
+  // The centre error on the last frame vision does not support.
+  auto errorAtReturn = [](const FeedbackRun& r) {
+    double mm = 0;
+    for (size_t i = 0; i < r.est.size(); ++i)
+      if (r.est[i].status != TrackingStatus::kTracking)
+        mm = centreDistanceMm(r.est[i].T_w_c, r.truth[i]);
+    return mm;
+  };
+  const FeedbackRun held =
+      run(o, Variant::kV3, nullptr, [](OdometryOptions* p) { p->insertion_rate_tau_s = 0; });
+  const FeedbackRun carried = run(o, Variant::kV3, nullptr);
+  std::printf("centre error after 1 s of occlusion at ~5 mm/s: %.3f mm held, %.3f mm carried\n",
+              errorAtReturn(held), errorAtReturn(carried));
+  // 4.95 and 2.91 mm when written: the rate decays over the 1 s coast, so ~40 % of the hand's
+  // motion is still missed (a short coast, because a real hand may stop).
+  EXPECT_GT(errorAtReturn(held), 3.0);
+  EXPECT_LT(errorAtReturn(carried), 0.75 * errorAtReturn(held));
 }
