@@ -781,6 +781,7 @@ void Odometry::applyIrAlignment() {
   IrAlignment& a = ir_align_;
   a.active = false;
   ir_.clear();
+  record_.world_settled = true;  // the record being filled: its world moves no more
   if (a.n == 0) return;
   const double n = static_cast<double>(a.n);
   const SO3d R = SO3d::exp(a.sum_log / n);
@@ -789,7 +790,6 @@ void Odometry::applyIrAlignment() {
   moveState(D, true);  // the record being filled too: it is in the aligned world now
   T_align_ = D * T_align_;
   record_.T_align = T_align_;
-  record_.world_settled = true;
 }
 
 SE3d Odometry::published(const SE3d& T_w_c) {
