@@ -82,7 +82,8 @@ int replay(int argc, char** argv) {
   if (full || adaptive) {
     opt.variant = Variant::kV4;
     opt.optimise = true;
-    opt.optimization.solver.adaptive_weights = adaptive;
+    // full-adaptive switches the adaptive weights on; full keeps what --config says.
+    if (adaptive) opt.optimization.solver.adaptive_weights = true;
   } else if (a.has("variant")) {
     opt.variant = parseVariant(a.get("variant"));
   }
