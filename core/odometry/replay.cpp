@@ -10,6 +10,7 @@
 #include <memory>
 
 #include "core/io/euroc.h"
+#include "core/io/frame_decoder.h"
 #include "core/util/error.h"
 
 namespace trocar {
@@ -53,6 +54,9 @@ class PartialFile {
   bool committed_ = false;
 };
 
+// Six frames ahead keep the decode workers busy (24 MB at 1080p).
+constexpr int kDecodeAhead = 6;
+
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -61,7 +65,7 @@ double percentile(std::vector<double> v, double p) {
 }  // namespace
 
 ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
-                             const std::string& out, ReplayStreams streams) {
+                             const std::string& out, ReplayStreams streams, int decode_threads) {
   // Found out before the run, not at its end (the rename onto a directory would fail).
   if (std::filesystem::is_directory(out)) throw InputError(out + ": is a directory");
   EurocReader reader(dir);
@@ -104,26 +108,40 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
        << "," << formatDouble(e.p_w_trocar.x()) << "," << formatDouble(e.p_w_trocar.y()) << ","
        << formatDouble(e.p_w_trocar.z()) << "," << toString(e.rejection) << "\n";
   };
-  std::deque<StereoFrame> queue;
+  // Events are read kDecodeAhead frames ahead of their dispatch, and those frames decoded
+  // meanwhile; the dispatch itself, and so the output, is as it would be without.
+  FrameDecoder decoder(reader, decode_threads);
+  std::deque<SequenceEvent> ahead;
+  int frames_ahead = 0;
   SequenceEvent ev;
-  while (reader.next(&ev)) {
-    if (frames_only && ev.kind != SequenceEvent::Kind::kFrame) continue;
-    if (!ir && ev.kind == SequenceEvent::Kind::kIr) continue;
-    switch (ev.kind) {
+  auto readAhead = [&] {
+    while (frames_ahead < kDecodeAhead && reader.next(&ev)) {
+      if (frames_only && ev.kind != SequenceEvent::Kind::kFrame) continue;
+      if (!ir && ev.kind == SequenceEvent::Kind::kIr) continue;
+      if (ev.kind == SequenceEvent::Kind::kFrame) decoder.request(ev), ++frames_ahead;
+      ahead.push_back(std::move(ev));
+    }
+  };
+  std::deque<StereoFrame> queue;  // decoded, waiting for the IMU data up to their stamp
+  for (readAhead(); !ahead.empty(); readAhead()) {
+    const SequenceEvent e = std::move(ahead.front());
+    ahead.pop_front();
+    switch (e.kind) {
       case SequenceEvent::Kind::kImu:
-        odo.addImu(ev.imu);
-        if (kopt) kopt->addImu(ev.imu);
+        odo.addImu(e.imu);
+        if (kopt) kopt->addImu(e.imu);
         break;
       case SequenceEvent::Kind::kMag:
-        odo.addMag(ev.mag);
-        if (kopt) kopt->addMag(ev.mag);
+        odo.addMag(e.mag);
+        if (kopt) kopt->addMag(e.mag);
         break;
       case SequenceEvent::Kind::kIr:
-        odo.addIr(ev.ir);
+        odo.addIr(e.ir);
         break;
       case SequenceEvent::Kind::kFrame:
+        --frames_ahead;
         queue.emplace_back();
-        reader.loadFrame(ev, &queue.back());
+        decoder.take(&queue.back());
         ++sum.frames;
         break;
     }

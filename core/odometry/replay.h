@@ -34,8 +34,11 @@ enum class ReplayStreams : uint8_t { kAll, kWithoutIr, kFramesOnly };
 /// sequence without frames included) and when the outputs cannot be written.
 /// With options.optimise, the windowed optimisation runs inline after every keyframe and its
 /// corrections are applied before the next frame: deterministic, same input same output.
+/// The images are decoded ahead on `decode_threads` workers (core/io/frame_decoder.h; 0: on
+/// the tracker's thread), which changes the wall time and nothing else. Two suit a 2-core
+/// machine: a 1080p pair is ~35 ms of their CPU against the tracker's ~7 ms.
 ReplaySummary replaySequence(const std::string& sequence_dir, const OdometryOptions& options,
                              const std::string& tum_path,
-                             ReplayStreams streams = ReplayStreams::kAll);
+                             ReplayStreams streams = ReplayStreams::kAll, int decode_threads = 2);
 
 }  // namespace trocar

@@ -247,6 +247,11 @@ TEST(Feedback, ReplayFullIsDeterministicAndSolvesItsWindows) {
   EXPECT_EQ(r1.windows.solved, r1.windows.windows) << r1.windows.last_why;
   // Ceres runs one thread here, and the replay is synchronous: the same input, the same bytes.
   EXPECT_EQ(slurp(r1.tum_path), slurp(r2.tum_path));
+  // The images decoded on the tracker's thread instead of ahead of it: the same bytes too.
+  const ReplaySummary r0 =
+      replaySequence(seq, o, (dir / "inline.tum").string(), ReplayStreams::kAll, 0);
+  EXPECT_EQ(slurp(r0.tum_path), slurp(r1.tum_path));
+  EXPECT_EQ(slurp(r0.status_path), slurp(r1.status_path));
   // Bias-only feedback: the windows are solved, the odometry's world is never moved.
   o.optimization.feedback_pose = false;
   o.bias_attitude = false;  // nor turned by the biases' change (ABiasAloneTurns... tests that)

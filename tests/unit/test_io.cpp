@@ -7,12 +7,14 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <stdexcept>
 #include <utility>
 #include <vector>
 
 #include "core/io/calibration.h"
 #include "core/io/csv.h"
 #include "core/io/euroc.h"
+#include "core/io/frame_decoder.h"
 #include "core/sim/export.h"
 #include "core/util/error.h"
 #include "tests/unit/run_command.h"
@@ -299,6 +301,82 @@ TEST(EurocReader, MissingCalibrationAndBrokenRowsAreClearErrors) {
   fs::remove_all(d);
 }
 
+namespace {
+// The frame events of a sequence, in order.
+std::vector<SequenceEvent> frameEvents(EurocReader* reader) {
+  std::vector<SequenceEvent> frames;
+  SequenceEvent e;
+  while (reader->next(&e))
+    if (e.kind == SequenceEvent::Kind::kFrame) frames.push_back(e);
+  return frames;
+}
+
+bool samePixels(const ImageU8& a, const ImageU8& b) {
+  if (a.width != b.width || a.height != b.height) return false;
+  for (int y = 0; y < a.height; ++y)
+    if (!std::equal(a.row(y), a.row(y) + a.width, b.row(y))) return false;
+  return true;
+}
+}  // namespace
+
+// Decoded ahead on three workers, the frames come out in the order asked for and as the reader
+// loads them on its own; with no workers, take() decodes them itself.
+TEST(FrameDecoder, HandsFramesOutInOrderAsTheReaderLoadsThem) {
+  const std::string d = tempPath("decode");
+  simulateToEuroc(loadScenario("sweep", {"duration_s=0.3", "camera.width=96", "camera.height=64",
+                                         "scene.texture_size=64"}),
+                  d, true);
+  EurocReader reader(d);
+  const std::vector<SequenceEvent> frames = frameEvents(&reader);
+  ASSERT_GE(frames.size(), 10u);
+  for (int threads : {3, 0}) {
+    FrameDecoder decoder(reader, threads);
+    for (const SequenceEvent& e : frames) decoder.request(e);
+    EXPECT_EQ(decoder.pending(), frames.size());
+    for (const SequenceEvent& e : frames) {
+      StereoFrame got, want;
+      decoder.take(&got);
+      reader.loadFrame(e, &want);
+      EXPECT_EQ(got.t_ns, e.t_ns) << threads;
+      EXPECT_TRUE(samePixels(got.left, want.left) && samePixels(got.right, want.right))
+          << threads << " threads, frame " << e.t_ns;
+    }
+    EXPECT_EQ(decoder.pending(), 0u);
+    StereoFrame none;
+    EXPECT_THROW(decoder.take(&none), std::logic_error);
+  }
+  fs::remove_all(d);
+}
+
+// A broken image half way is that frame's error, naming the file; the frames before it come
+// out whole, and the decoder stops with frames still queued behind it (no hang, no crash).
+TEST(FrameDecoder, ABrokenImageIsItsFramesErrorAndTheDecoderStopsCleanly) {
+  const std::string d = tempPath("decodebad");
+  simulateToEuroc(loadScenario("sweep", {"duration_s=0.3", "camera.width=96", "camera.height=64",
+                                         "scene.texture_size=64"}),
+                  d, true);
+  EurocReader reader(d);
+  const std::vector<SequenceEvent> frames = frameEvents(&reader);
+  ASSERT_GE(frames.size(), 10u);
+  const size_t bad = frames.size() / 2;
+  write(frames[bad].right_path, "not a PNG");
+  FrameDecoder decoder(reader, 2);
+  for (const SequenceEvent& e : frames) decoder.request(e);
+  StereoFrame f;
+  for (size_t i = 0; i < bad; ++i) {
+    decoder.take(&f);
+    EXPECT_EQ(f.t_ns, frames[i].t_ns);
+  }
+  try {
+    decoder.take(&f);
+    ADD_FAILURE() << "a broken image was decoded";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(frames[bad].right_path), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(decoder.pending(), frames.size() - bad - 1);
+  fs::remove_all(d);
+}
+
 TEST(Cli, BadInputExitsTwoAndWritesNothing) {
   const std::string out = tempPath("cli");
   EXPECT_EQ(run("simulate --scenario nope --out " + out), 2);
@@ -392,13 +470,31 @@ TEST(Cli, ReplayRefusesBadOptimisationOptions) {
        cfg + ":2: optimization.trigger: optimization.trigger 4 is above optimization.window 3"}};
   for (const auto& [text, message] : cases) {
     write(cfg, text);
-    const CommandResult r = runCommand(std::string(TROCAR_BIN_DIR) + "/trocar replay " + out +
-                                       " --quiet --variant full --out " + out +
-                                       "/t.tum --config " + cfg);
+    const CommandResult r =
+        runCommand(std::string(TROCAR_BIN_DIR) + "/trocar replay " + out +
+                   " --quiet --variant full --out " + out + "/t.tum --config " + cfg);
     EXPECT_EQ(r.code, 2) << text << r.out;
     EXPECT_NE(r.out.find(message), std::string::npos) << r.out;
   }
   EXPECT_FALSE(fs::exists(out + "/t.tum"));
+  fs::remove_all(out);
+}
+
+// --variant full takes the optimisation's keys from --config as they are: it once reset
+// optimization.adaptive_weights to false, so a file that asked for them ran the fixed weights.
+TEST(Cli, ReplayFullKeepsTheAdaptiveWeightsOfItsConfig) {
+  const std::string out = tempPath("adaptivecfg");
+  simulateSmall(out);
+  const std::string cfg = out + "/w.yaml";
+  write(cfg, "optimization.adaptive_weights: true\n");
+  const std::string replay = std::string(TROCAR_BIN_DIR) + "/trocar replay " + out +
+                             " --variant full --out " + out + "/t.tum";
+  const CommandResult with = runCommand(replay + " --config " + cfg);
+  ASSERT_EQ(with.code, 0) << with.out;
+  EXPECT_NE(with.out.find("replay full-adaptive:"), std::string::npos) << with.out;
+  const CommandResult without = runCommand(replay);
+  ASSERT_EQ(without.code, 0) << without.out;
+  EXPECT_NE(without.out.find("replay full:"), std::string::npos) << without.out;
   fs::remove_all(out);
 }
 
