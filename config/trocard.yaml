@@ -156,6 +156,8 @@ publish:
 threads:
   odometry_priority: 50            # SCHED_FIFO priority of the odometry thread, 1..99; 0: normal scheduling
   odometry_cpu: -1                 # CPU to pin the odometry thread to (0..1023); -1: no affinity
+  eye_helper: true                 # track the right eye on a second real-time thread meanwhile
+  eye_helper_cpu: -1               # CPU to pin that thread to (apart from odometry_cpu); -1: no affinity
   mlockall: true                   # lock all memory (no page faults on the real-time path)
   background_nice: 10              # nice of the keyframe, publisher and recording threads (0..19)
 

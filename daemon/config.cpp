@@ -787,6 +787,10 @@ void readThreads(const Field& section, ThreadConfig* t) {
       t->odometry_priority = static_cast<int>(f.asInt(0, 99));
     } else if (k == "odometry_cpu") {
       t->odometry_cpu = static_cast<int>(f.asInt(-1, 1023));
+    } else if (k == "eye_helper") {
+      t->eye_helper = f.asBool();
+    } else if (k == "eye_helper_cpu") {
+      t->eye_helper_cpu = static_cast<int>(f.asInt(-1, 1023));
     } else if (k == "mlockall") {
       t->mlockall = f.asBool();
     } else if (k == "background_nice") {
@@ -1009,6 +1013,8 @@ std::vector<std::string> reloadableDiff(const DaemonConfig& a, const DaemonConfi
   const ThreadConfig &t = a.threads, &u = b.threads;
   differs("threads.odometry_priority", t.odometry_priority != u.odometry_priority);
   differs("threads.odometry_cpu", t.odometry_cpu != u.odometry_cpu);
+  differs("threads.eye_helper", t.eye_helper != u.eye_helper);
+  differs("threads.eye_helper_cpu", t.eye_helper_cpu != u.eye_helper_cpu);
   differs("threads.mlockall", t.mlockall != u.mlockall);
   differs("threads.background_nice", t.background_nice != u.background_nice);
   differs("rings.frames", a.rings.frames != b.rings.frames);

@@ -127,6 +127,10 @@ struct PublishConfig {
 struct ThreadConfig {
   int odometry_priority = 50;  ///< SCHED_FIFO 1..99; 0: normal scheduling
   int odometry_cpu = -1;       ///< CPU to pin the odometry thread to; -1: no affinity
+  /// A second real-time thread tracks the right eye while the odometry tracks the left
+  /// (Odometry::useHelper), at odometry_priority; false: both eyes on the odometry thread.
+  bool eye_helper = true;
+  int eye_helper_cpu = -1;  ///< CPU to pin it to (apart from odometry_cpu); -1: no affinity
   bool mlockall = true;
   int background_nice = 10;  ///< keyframe consumer, publisher service, recording: 0..19
 };

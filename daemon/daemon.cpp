@@ -50,6 +50,7 @@ Daemon::Daemon(const DaemonConfig& c) : config_(c) {
     o.max_gyro_extrapolation_ns = static_cast<int64_t>(c.max_imu_extrapolation_ms * 1e6);
   odometry_ = std::make_unique<Odometry>(source_->calibration(), o);
   odometry_->expectIr(source_->hasIr());
+  if (c.threads.eye_helper) odometry_->useHelper(&eye_helper_);
   // The records' buffers as the odometry reserves its own: swapping them never allocates.
   handoff_ = std::make_unique<KeyframeHandoff>(
       c.rings.keyframes,
@@ -100,6 +101,7 @@ void Daemon::start() {
   const int64_t now = monotonicNs();
   hb_source_ = hb_odometry_ = hb_keyframes_ = hb_publisher_ = hb_matcher_ = now;
   running_ = true;
+  if (config_.threads.eye_helper) eye_helper_thread_ = std::thread([this] { eyeHelperLoop(); });
   odometry_thread_ = std::thread([this] { odometryLoop(); });
   keyframe_thread_ = std::thread([this] { keyframeLoop(); });
   matcher_thread_ = std::thread([this] { matcherLoop(); });
@@ -122,6 +124,8 @@ void Daemon::stop() {
   stop_ = true;
   doorbell_.ring();
   if (odometry_thread_.joinable()) odometry_thread_.join();
+  eye_helper_.stop();  // after the odometry: it posts no more (and would run its eyes itself)
+  if (eye_helper_thread_.joinable()) eye_helper_thread_.join();
   keyframe_bell_.ring();
   matcher_bell_.ring();
   if (keyframe_thread_.joinable()) keyframe_thread_.join();
@@ -204,6 +208,17 @@ bool Daemon::sensorsEmpty() const {
   for (const auto& r : board_rings_)
     if (!r->empty()) return false;
   return true;
+}
+
+// The odometry's second eye: as real-time as the odometry itself, else it is late for every
+// frame and the odometry tracks both eyes anyway (counted: eyes_taken_back).
+void Daemon::eyeHelperLoop() {
+  const ThreadConfig& tc = config_.threads;
+  std::string why;
+  if ((tc.odometry_priority > 0 || tc.eye_helper_cpu >= 0) &&
+      !makeCurrentThreadRealtime(tc.odometry_priority, tc.eye_helper_cpu, &why))
+    spdlog::warn("eye helper thread: {}; running with normal scheduling", why);
+  eye_helper_.serve();
 }
 
 void Daemon::odometryLoop() {
@@ -369,6 +384,8 @@ DaemonStats Daemon::stats() const {
     std::lock_guard<std::mutex> lock(bias_mutex_);
     s.gyro_bias = bias_;
   }
+  s.eyes_on_helper = eye_helper_.served();
+  s.eyes_taken_back = eye_helper_.takenBack();
   s.processed_without_imu = without_imu_.load();
   for (int i = 0; i < 4; ++i) s.status[i] = status_count_[i].load();
   s.last_status = last_status_.load();

@@ -14,6 +14,7 @@
 #include <thread>
 #include <vector>
 
+#include "core/rt/helper.h"
 #include "daemon/config.h"
 #include "daemon/keyframe_handoff.h"
 #include "daemon/latency_histogram.h"
@@ -44,6 +45,8 @@ struct DaemonStats {
   double largest_correction_mm = 0, largest_correction_deg = 0;
   std::vector<Eigen::Vector3d> gyro_bias;  ///< the last estimate per board, rad/s
   uint64_t optimiser_samples_dropped = 0;  ///< IMU samples the keyframe thread did not get
+  uint64_t eyes_on_helper = 0;   ///< right-eye jobs the helper ran
+  uint64_t eyes_taken_back = 0;  ///< ... it was late for: the odometry ran them itself
   uint64_t processed_without_imu = 0;  ///< frames the gyro did not reach in time (IMU loss)
   uint64_t status[4] = {0, 0, 0, 0};   ///< by TrackingStatus
   uint64_t shm_published = 0, udp_sent = 0, udp_errors = 0, igtl_published = 0, igtl_queue_full = 0,
@@ -117,6 +120,7 @@ class Daemon {
     int status;
   };
   void odometryLoop();
+  void eyeHelperLoop();
   void drainSensors(SensorRing& ring);  ///< into the odometry, on its thread
   void handOffKeyframe();               ///< the odometry's newest record, on its thread
   void applyCorrection();               ///< the newest solved window, on its thread
@@ -151,6 +155,8 @@ class Daemon {
   std::atomic<size_t> pose_count_{0};
   LatencyHistogram latency_, step_, before_step_, solve_;
   std::thread odometry_thread_, keyframe_thread_, matcher_thread_, publisher_thread_;
+  Helper eye_helper_;  ///< the right eye's LK (threads.eye_helper)
+  std::thread eye_helper_thread_;
   std::atomic<bool> stop_{false}, running_{false}, drained_{false};
   std::atomic<int64_t> hb_source_{0}, hb_odometry_{0}, hb_keyframes_{0}, hb_publisher_{0},
       hb_matcher_{0};

@@ -75,6 +75,11 @@ void printSummary(const Daemon& d) {
       "queue, gyro wait): p50 %.2f, p99 %.2f ms\n",
       s.step_median_ms, s.step_p99_ms, s.step_max_ms, s.before_step_median_ms,
       s.before_step_p99_ms);
+  if (s.eyes_on_helper + s.eyes_taken_back > 0)
+    std::printf(
+        "  eye helper     %llu right-eye jobs on the helper, %llu taken back (it was late)\n",
+        static_cast<unsigned long long>(s.eyes_on_helper),
+        static_cast<unsigned long long>(s.eyes_taken_back));
   std::string why;
   for (int i = 1; i < kDaemonRejections; ++i)
     if (s.rejections[i] > 0)

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 
+#include "core/rt/helper.h"
 #include "core/util/error.h"
 
 namespace trocar {
@@ -20,6 +21,10 @@ constexpr int kAttitudeRecoverFrames = 30;
 // Frames in a row with enough tracked landmarks that fit no sane pose (rms, held-rms) before the
 // map is dropped and rebuilt at the IMU pose (a quarter of a second at 60 Hz).
 constexpr int kMapRefreshFrames = 15;
+// The helper is woken as the step starts its left eye, and has that eye's time (~2 ms at
+// 1080p) to take the right one: one that has not by then is starved or gone, and the step
+// tracks the eye itself at once (waiting longer would only add to the serial time).
+constexpr int64_t kHelperPickupNs = 0;
 }  // namespace
 
 const char* toString(Rejection r) {
@@ -86,19 +91,14 @@ Variant parseVariant(const std::string& s) {
 
 // Per-frame buffers, sized once: the tracking step allocates nothing once warmed up.
 struct Odometry::Scratch {
-  std::vector<Eigen::Vector2f> prev, cur;
-  std::vector<int> idx, pidx, who;
-  std::vector<uint8_t> status, in, good, good_loose, keep;
+  std::vector<int> pidx, who;
+  std::vector<uint8_t> in, good, good_loose, keep;
   std::vector<Eigen::Vector3d> p_w;
   std::vector<Eigen::Vector2d> x_n;
   std::vector<Observation> obs;
-  std::vector<Eigen::Vector2f> kf_u0, kf_u1, new_u0, new_u1;  // merging a keyframe
-  std::vector<uint8_t> new_st0, new_st1;
   explicit Scratch(size_t n) {
-    for (auto* v : {&kf_u0, &kf_u1, &new_u0, &new_u1}) v->reserve(n);
-    new_st0.reserve(n), new_st1.reserve(n);
-    prev.reserve(n), cur.reserve(n), idx.reserve(n), pidx.reserve(n), who.reserve(2 * n);
-    status.reserve(n), in.reserve(n), keep.reserve(n);
+    pidx.reserve(n), who.reserve(2 * n);
+    in.reserve(n), keep.reserve(n);
     good.reserve(2 * n), good_loose.reserve(2 * n);
     p_w.reserve(n), x_n.reserve(n), obs.reserve(2 * n);
   }
@@ -168,6 +168,9 @@ Odometry::Odometry(const SequenceCalibration& calib, const OdometryOptions& o)
   mag_c_.reserve(kMagWindow + 1);
   lk_[0] = std::make_unique<LkTracker>(o.lk);
   lk_[1] = std::make_unique<LkTracker>(o.lk);
+  for (int k = 0; k < 2; ++k)
+    eye_job_[k] = std::make_unique<EyeJob>(
+        this, k, static_cast<size_t>(std::max({o.max_landmarks, o.stereo.max_features, 1})));
   if (usesImu() && calib.imus.empty()) {
     throw InputError(std::string("variant ") + toString(o.variant) +
                      " needs an IMU; the calibration has none");
@@ -390,40 +393,120 @@ void Odometry::predict(FrameStep* s) {
   s->T = s->T_pred;
 }
 
+// One eye's share of step 2, handed to the helper for the right eye (Helper::Job).
+struct Odometry::EyeJob {
+  Odometry* odo = nullptr;
+  int k = 0;
+  const ImageU8* image = nullptr;
+  SE3d T_ck_w;  ///< this eye's predicted pose
+  bool pushed = false;
+  std::vector<Eigen::Vector2f> prev, cur;
+  std::vector<int> idx;
+  std::vector<uint8_t> status;
+  /// false: the live landmarks (trackEye); true: the first `kf_points` of the finished
+  /// keyframe's points (trackKeyframePoints).
+  bool merging = false;
+  size_t kf_points = 0;
+  std::vector<Eigen::Vector2f> kf_from, kf_to;  ///< ... from the keyframe's, into this one
+  std::vector<uint8_t> kf_status;
+  EyeJob(Odometry* o, int eye, size_t n) : odo(o), k(eye) {
+    for (auto* v : {&prev, &cur, &kf_from, &kf_to}) v->reserve(n);
+    idx.reserve(n), status.reserve(n), kf_status.reserve(n);
+  }
+  static void run(void* job) {
+    auto* j = static_cast<EyeJob*>(job);
+    j->merging ? j->odo->trackKeyframePoints(*j) : j->odo->trackEye(*j);
+  }
+};
+
+void Odometry::trackEye(EyeJob& job) {
+  const int k = job.k;
+  job.pushed = lk_[k]->push(*job.image);
+  job.prev.clear();
+  job.cur.clear();
+  job.idx.clear();
+  if (!job.pushed) return;
+  const PinholeRadtan& cam = k == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
+  for (size_t j = 0; j < lms_.size(); ++j) {
+    if (!lms_[j].seen[k]) continue;
+    Eigen::Vector2d u;
+    if (!cam.project(job.T_ck_w * lms_[j].p_w, &u, nullptr)) u = lms_[j].u[k].cast<double>();
+    job.prev.push_back(lms_[j].u[k]);
+    job.cur.push_back(u.cast<float>());
+    job.idx.push_back(static_cast<int>(j));
+  }
+  if (!job.prev.empty()) lk_[k]->track(job.prev, &job.cur, &job.status);
+}
+
+// The finished keyframe's stereo points that have room among the landmarks, tracked from the
+// keyframe's image of this eye into the current one (their predicted projections as the
+// initial flow).
+void Odometry::trackKeyframePoints(EyeJob& job) {
+  const KeyframeJob& j = *job_;
+  const int k = job.k;
+  const SE3d T_w_kf = j.T_c_w.inverse();
+  const PinholeRadtan& cam = k == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
+  job.kf_from.clear();
+  job.kf_to.clear();
+  for (size_t i = 0; i < job.kf_points; ++i) {
+    const StereoPoint& p = j.points[i];
+    job.kf_from.push_back(toFullResolution(k == 0 ? p.u0 : p.u1));
+    Eigen::Vector2d u;
+    if (!cam.project(job.T_ck_w * (T_w_kf * p.p_c0), &u, nullptr))
+      u = job.kf_from.back().cast<double>();
+    job.kf_to.push_back(u.cast<float>());
+  }
+  lk_[k]->trackFromKeyframe(job.kf_from, &job.kf_to, &job.kf_status);
+}
+
+Eigen::Vector2f Odometry::toFullResolution(const Eigen::Vector2d& x) const {
+  const double k = static_cast<double>(1 << down_);
+  return ((x.array() + 0.5) * k - 0.5).matrix().cast<float>();
+}
+
 // 2. LK tracking of every live landmark from the previous frame in each eye, initialised by
-// the predicted projections; landmarks lost in both eyes die; a finished keyframe's points join.
+// the predicted projections (the right eye on the helper, if there is one); landmarks lost in
+// both eyes die; a finished keyframe's points join.
 void Odometry::trackLandmarks(const StereoFrame& f, FrameStep* s) {
-  Scratch& sc = *scratch_;
-  const bool ok0 = lk_[0]->push(f.left), ok1 = lk_[1]->push(f.right);
-  s->images_ok = ok0 && ok1;
-  const SE3d T_c1_w = calib_.rig.T_c0_c1.inverse() * s->T_pred;
-  for (int k = 0; k < 2 && s->images_ok; ++k) {
-    sc.prev.clear();
-    sc.cur.clear();
-    sc.idx.clear();
-    const PinholeRadtan& cam = k == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
-    const SE3d& Tk = k == 0 ? s->T_pred : T_c1_w;
-    for (size_t j = 0; j < lms_.size(); ++j) {
-      if (!lms_[j].seen[k]) continue;
-      Eigen::Vector2d u;
-      if (!cam.project(Tk * lms_[j].p_w, &u, nullptr)) u = lms_[j].u[k].cast<double>();
-      sc.prev.push_back(lms_[j].u[k]);
-      sc.cur.push_back(u.cast<float>());
-      sc.idx.push_back(static_cast<int>(j));
-    }
-    if (!sc.prev.empty()) lk_[k]->track(sc.prev, &sc.cur, &sc.status);
-    for (size_t i = 0; i < sc.idx.size(); ++i) {
-      Landmark& l = lms_[sc.idx[i]];
-      l.seen[k] = sc.status[i] != 0;
-      if (l.seen[k]) l.u[k] = sc.cur[i];
+  EyeJob &left = *eye_job_[0], &right = *eye_job_[1];
+  left.image = &f.left, right.image = &f.right;
+  left.T_ck_w = s->T_pred;
+  right.T_ck_w = calib_.rig.T_c0_c1.inverse() * s->T_pred;
+  left.merging = right.merging = false;
+  bothEyes();
+  s->images_ok = left.pushed && right.pushed;
+  for (const EyeJob* e : {&left, &right}) {
+    for (size_t i = 0; i < e->idx.size() && s->images_ok; ++i) {
+      Landmark& l = lms_[e->idx[i]];
+      l.seen[e->k] = e->status[i] != 0;
+      if (l.seen[e->k]) l.u[e->k] = e->cur[i];
     }
   }
   lms_.erase(std::remove_if(lms_.begin(), lms_.end(),
                             [](const Landmark& l) { return !l.seen[0] && !l.seen[1]; }),
              lms_.end());
-  if (s->images_ok && job_->state.load(std::memory_order_acquire) == KeyframeJob::kDone)
-    mergeKeyframe(s->T_pred);
+  if (s->images_ok && job_->state.load(std::memory_order_acquire) == KeyframeJob::kDone) {
+    const size_t room =
+        static_cast<size_t>(std::max(0, opt_.max_landmarks - static_cast<int>(lms_.size())));
+    left.kf_points = right.kf_points = std::min(job_->points.size(), room);
+    left.merging = right.merging = true;
+    bothEyes();
+    mergeKeyframe();
+  }
 }
+
+// The right eye on the helper while the left runs here, or both here without one.
+void Odometry::bothEyes() {
+  if (helper_) helper_->post(&EyeJob::run, eye_job_[1].get());
+  EyeJob::run(eye_job_[0].get());
+  if (helper_) {
+    helper_->finish(kHelperPickupNs);
+  } else {
+    EyeJob::run(eye_job_[1].get());
+  }
+}
+
+uint64_t Odometry::eyesTakenBack() const { return helper_ ? helper_->takenBack() : 0; }
 
 // 3a. PnP in RANSAC on the left eye. With the gyro, the rotation is the prediction's and
 // RANSAC searches the translation only (KnownRotationPnp); without it (V2, a gyro gap),
@@ -799,53 +882,29 @@ SE3d Odometry::published(const SE3d& T_w_c) {
   return SE3d::exp(s * T_blend0_.log()) * T_w_c;
 }
 
-void Odometry::mergeKeyframe(const SE3d& T_pred) {
-  // The keyframe's stereo points, tracked from the keyframe's images into the current ones
-  // (their predicted projections as the initial flow). In process() that is the next frame;
-  // in the daemon, whichever frame runs when the matching thread is done.
+void Odometry::mergeKeyframe() {
+  // Tracked into the current images by trackKeyframePoints: in process() that is the next
+  // frame; in the daemon, whichever frame runs when the matching thread is done.
   KeyframeJob& j = *job_;
-  Scratch& sc = *scratch_;
+  const EyeJob &e0 = *eye_job_[0], &e1 = *eye_job_[1];
   const SE3d T_w_kf = j.T_c_w.inverse();
-  const SE3d T_c1_w = calib_.rig.T_c0_c1.inverse() * T_pred;
-  const double k = static_cast<double>(1 << down_);
-  const auto toFull = [&](const Eigen::Vector2d& x) {
-    return ((x.array() + 0.5) * k - 0.5).matrix().cast<float>();
-  };
-  const size_t room =
-      static_cast<size_t>(std::max(0, opt_.max_landmarks - static_cast<int>(lms_.size())));
-  const size_t n = std::min(j.points.size(), room);
-  for (int eye = 0; eye < 2; ++eye) {
-    std::vector<Eigen::Vector2f>& from = eye == 0 ? sc.kf_u0 : sc.kf_u1;
-    std::vector<Eigen::Vector2f>& to = eye == 0 ? sc.new_u0 : sc.new_u1;
-    std::vector<uint8_t>& st = eye == 0 ? sc.new_st0 : sc.new_st1;
-    const PinholeRadtan& cam = eye == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
-    const SE3d& Tk = eye == 0 ? T_pred : T_c1_w;
-    from.clear();
-    to.clear();
-    for (size_t i = 0; i < n; ++i) {
-      const StereoPoint& p = j.points[i];
-      from.push_back(toFull(eye == 0 ? p.u0 : p.u1));
-      Eigen::Vector2d u;
-      if (!cam.project(Tk * (T_w_kf * p.p_c0), &u, nullptr)) u = from.back().cast<double>();
-      to.push_back(u.cast<float>());
-    }
-    lk_[eye]->trackFromKeyframe(from, &to, &st);
-  }
+  const size_t n = e0.kf_points;
   for (size_t i = 0; i < n; ++i) {
-    if (!sc.new_st0[i] && !sc.new_st1[i]) continue;
+    if (!e0.kf_status[i] && !e1.kf_status[i]) continue;
     const StereoPoint& p = j.points[i];
     Landmark l;
     l.id = next_landmark_id_++;
     l.x_c = p.p_c0;
     l.p_w = T_w_kf * p.p_c0;
     l.anchor = keyframes_;
-    l.u[0] = sc.new_u0[i];
-    l.u[1] = sc.new_u1[i];
-    l.seen[0] = sc.new_st0[i] != 0;
-    l.seen[1] = sc.new_st1[i] != 0;
+    l.u[0] = e0.kf_to[i];
+    l.u[1] = e1.kf_to[i];
+    l.seen[0] = e0.kf_status[i] != 0;
+    l.seen[1] = e1.kf_status[i] != 0;
     lms_.push_back(l);
     record_.created.push_back({l.id, l.x_c});
-    record_.created_seen.push_back({l.id, {toFull(p.u0), toFull(p.u1)}, {true, true}});
+    record_.created_seen.push_back(
+        {l.id, {toFullResolution(p.u0), toFullResolution(p.u1)}, {true, true}});
   }
   record_ready_ = record_.index == keyframes_;
   ++keyframes_;

@@ -28,6 +28,8 @@
 
 namespace trocar {
 
+class Helper;  // core/rt/helper.h
+
 enum class Variant { kV1, kV2, kV3, kV4 };
 enum class TrackingStatus { kInitialising, kTracking, kDegraded, kLost };
 const char* toString(TrackingStatus s);
@@ -163,6 +165,13 @@ class Odometry {
   /// published pose follows over correction_frames. A correction not newer than the last one
   /// applied is ignored (false).
   bool applyCorrection(const MapCorrection& c, CorrectionApplied* out = nullptr);
+  /// Tracks the right eye on `helper`'s thread while track() tracks the left (null: both on
+  /// the caller's). The estimates are the same bit for bit; a helper late to take the eye
+  /// leaves it to track() after helper_pickup_ns (Helper::finish). The helper must serve for as
+  /// long as the odometry is used with it.
+  void useHelper(Helper* helper) { helper_ = helper; }
+  /// Eyes the helper was late for and track() tracked itself.
+  uint64_t eyesTakenBack() const;
 
  private:
   struct Landmark {
@@ -190,6 +199,14 @@ class Odometry {
   OdometryEstimate startTracking(const StereoFrame& f, const SE3d& T_c_w);
   void predict(FrameStep* s);
   void trackLandmarks(const StereoFrame& f, FrameStep* s);
+  struct EyeJob;
+  /// One eye's LK into its scratch (EyeJob): its image pushed, each landmark it saw tracked.
+  /// Reads the landmarks only: both eyes run at once.
+  void trackEye(EyeJob& job);
+  void trackKeyframePoints(EyeJob& job);
+  void bothEyes();
+  /// A pixel of the level keyframes are matched on, at full resolution.
+  Eigen::Vector2f toFullResolution(const Eigen::Vector2d& x) const;
   bool solvePnp(const FrameStep& s, SE3d* T_pnp, Rejection* why);
   bool pivotSane(const SE3d& T_pnp, Rejection* why) const;
   void refinePose(const SE3d& T_pnp, FrameStep* s);
@@ -202,7 +219,7 @@ class Odometry {
   struct KeyframeJob;
   void deferKeyframe(int64_t t, const SE3d& T_c_w, bool tracking, bool shaft_line);
   void startRecord(int64_t t, const SE3d& T_c_w, bool tracking);
-  void mergeKeyframe(const SE3d& T_pred);
+  void mergeKeyframe();
   bool usesImu() const { return opt_.variant != Variant::kV2; }
   bool usesVision() const { return opt_.variant != Variant::kV1; }
   bool trocarKnown() const;
@@ -263,6 +280,8 @@ class Odometry {
   int map_conflicts_ = 0;  ///< consecutive frames whose landmarks do not fit any sane pose
   int keyframes_ = 0;
   std::unique_ptr<KeyframeJob> job_;
+  std::unique_ptr<EyeJob> eye_job_[2];
+  Helper* helper_ = nullptr;
   uint32_t next_landmark_id_ = 0;
   KeyframeRecord record_;  ///< being filled (deferKeyframe .. mergeKeyframe)
   bool record_ready_ = false;

@@ -11,7 +11,6 @@
 // a window at every keyframe (trigger:1, ten times the load). Issue 10's target: step p99
 // within 10 % of optimise:0's, from one run.
 #include <benchmark/benchmark.h>
-
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
@@ -25,11 +24,12 @@
 
 #include "core/odometry/odometry.h"
 #include "core/optimization/keyframe_optimizer.h"
+#include "core/rt/helper.h"
 #include "core/rt/latest.h"
-#include "daemon/keyframe_handoff.h"
 #include "core/sim/export.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
+#include "daemon/keyframe_handoff.h"
 
 namespace {
 
@@ -127,19 +127,25 @@ const Recording& recording() {
 void BM_OdometryStep1080p(benchmark::State& state) {
   const bool optimise = state.range(0) != 0;
   const int trigger = static_cast<int>(state.range(1));
+  // helper:1 tracks the right eye on a second thread, as trocard does (threads.eye_helper).
+  const bool use_helper = state.range(2) != 0;
+  Helper helper;
+  std::thread helper_thread;
+  if (use_helper) helper_thread = std::thread([&] { helper.serve(); });
   const Recording& rec = recording();
   const Simulator& sim = rec.sim;
   const std::vector<StereoFrame>& frames = rec.frames;
   const std::vector<SimEvent>& imu = rec.sensors;
-  std::vector<double> all, track, apply, key, inliers;
+  std::vector<double> all, track, apply, key, inliers, merge, plain;
   std::vector<double> solve_ms;  // the windows'
-  KeyframeRecord scratch;  // optimise:0 takes the records too, and drops them
+  KeyframeRecord scratch;        // optimise:0 takes the records too, and drops them
   uint64_t windows = 0;
   for (auto _ : state) {
     OdometryOptions oo;
     oo.optimise = optimise;
     Odometry odo(calibrationOf(sim), oo);
     odo.expectIr(true);
+    if (use_helper) odo.useHelper(&helper);
     for (const SimEvent& s : imu) {
       if (s.kind == SimEvent::Kind::kImu) odo.addImu(s.imu);
       if (s.kind == SimEvent::Kind::kIr) odo.addIr(s.ir);
@@ -155,6 +161,7 @@ void BM_OdometryStep1080p(benchmark::State& state) {
       const auto t1 = std::chrono::steady_clock::now();
       if (est.keyframe) odo.runKeyframeJob();
       const auto t2 = std::chrono::steady_clock::now();
+      const bool merged = odo.keyframeRecordReady() && !est.keyframe;
       if (odo.keyframeRecordReady()) {
         if (background)
           background->handOff(odo);
@@ -167,6 +174,11 @@ void BM_OdometryStep1080p(benchmark::State& state) {
       apply.push_back(std::chrono::duration<double, std::milli>(ta - t0).count());
       inliers.push_back(est.tracked);
       if (est.keyframe) key.push_back(std::chrono::duration<double, std::milli>(t2 - t0).count());
+      // The frame that merged a keyframe's points (its record is complete after it), and the
+      // frames that neither decided nor merged a keyframe: where the tail comes from.
+      const double step_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+      if (merged) merge.push_back(step_ms);
+      if (!merged && !est.keyframe) plain.push_back(step_ms);
     }
     if (background) {
       background->finish();
@@ -183,16 +195,26 @@ void BM_OdometryStep1080p(benchmark::State& state) {
   state.counters["keyframe_median_ms"] = pct(key, 0.5);
   state.counters["keyframe_p99_ms"] = pct(key, 0.99);
   state.counters["keyframes"] = static_cast<double>(key.size());
+  state.counters["merge_p99_ms"] = pct(merge, 0.99);
+  state.counters["plain_p99_ms"] = pct(plain, 0.99);
+  state.counters["plain_p95_ms"] = pct(plain, 0.95);
   state.counters["inliers_median"] = pct(inliers, 0.5);
   state.counters["windows_solved"] = static_cast<double>(windows);
   state.counters["window_median_ms"] = pct(solve_ms, 0.5);
+  if (use_helper) {
+    helper.stop();
+    helper_thread.join();
+    state.counters["eyes_taken_back"] = static_cast<double>(helper.takenBack());
+  }
 }
 
 BENCHMARK(BM_OdometryStep1080p)
-    ->ArgNames({"optimise", "trigger"})
-    ->Args({0, 10})
-    ->Args({1, 10})  // trocard's: a window every 10 keyframes
-    ->Args({1, 1})   // a window at every keyframe
+    ->ArgNames({"optimise", "trigger", "helper"})
+    ->Args({0, 10, 0})
+    ->Args({0, 10, 1})
+    ->Args({1, 10, 0})  // trocard's: a window every 10 keyframes
+    ->Args({1, 10, 1})
+    ->Args({1, 1, 0})  // a window at every keyframe
     ->Unit(benchmark::kMillisecond)
     ->Iterations(3);
 

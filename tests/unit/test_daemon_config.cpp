@@ -203,6 +203,8 @@ publish:
 threads:
   odometry_priority: 0
   odometry_cpu: 1
+  eye_helper: false
+  eye_helper_cpu: 0
   mlockall: false
   background_nice: 5
 rings:
@@ -355,6 +357,8 @@ TEST(DaemonConfig, OutOfRangeValuesNameTheirLine) {
   expectError("threads:\n  background_nice: -5\n", 2, "threads.background_nice", "0..19");
   expectError("threads:\n  odometry_cpu: 99999999999999999999\n", 2, "threads.odometry_cpu",
               "out of range");
+  expectError("threads:\n  eye_helper_cpu: -2\n", 2, "threads.eye_helper_cpu", "out of range");
+  expectError("threads:\n  eye_helper: 2\n", 2, "threads.eye_helper", "");
   expectError("rings:\n  imu: 1000\n", 2, "rings.imu", "power of two");
   expectError("rings:\n  frames: 1\n", 2, "rings.frames", "out of range");
   expectError("publish:\n  shm:\n    slots: 3\n", 3, "publish.shm.slots", "power of two");

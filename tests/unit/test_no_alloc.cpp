@@ -11,8 +11,10 @@
 #include <cstdlib>
 #include <deque>
 #include <opencv2/core/utility.hpp>
+#include <thread>
 
 #include "core/odometry/odometry.h"
+#include "core/rt/helper.h"
 #include "core/sim/export.h"
 #include "core/sim/simulator.h"
 
@@ -99,12 +101,19 @@ TEST(NoAlloc, CounterSeesAllocations) {
   EXPECT_GE(g_count.load(), 3);
 }
 
-void runAndCount(const char* width, const char* height) {
+void runAndCount(const char* width, const char* height, bool eye_helper = false) {
   cv::setNumThreads(1);  // as in the daemon's odometry thread
   Simulator sim(loadScenario("sweep", {std::string("camera.width=") + width,
                                        std::string("camera.height=") + height, "duration_s=2.5"}));
   Odometry odo(calibrationOf(sim), OdometryOptions{});
   odo.expectIr(true);
+  // The helper's thread counts too (the counter is global): its eye must not allocate either.
+  Helper helper;
+  std::thread helper_thread;
+  if (eye_helper) {
+    helper_thread = std::thread([&] { helper.serve(); });
+    odo.useHelper(&helper);
+  }
   std::deque<int64_t> queue;
   StereoFrame frame;
   int frames = 0, counted = 0, tracking = 0;
@@ -140,6 +149,11 @@ void runAndCount(const char* width, const char* height) {
       process(queue.front()), queue.pop_front();
   }
   for (int64_t k : queue) process(k);
+  if (eye_helper) {
+    helper.stop();
+    helper_thread.join();
+    EXPECT_GT(helper.served(), 0u);
+  }
   ASSERT_GE(counted, 40);
   EXPECT_GE(tracking, counted * 9 / 10) << "the path under test must be the tracking one";
   EXPECT_EQ(allocations, 0) << "allocations in " << counted << " warmed-up tracking steps";
@@ -156,5 +170,7 @@ TEST(NoAlloc, TrackingStepAllocatesNothing) {
 }
 
 TEST(NoAlloc, TrackingStepAllocatesNothingWhenDownsampling) { runAndCount("1280", "720"); }
+
+TEST(NoAlloc, TrackingStepAllocatesNothingWithTheEyeHelper) { runAndCount("640", "360", true); }
 
 }  // namespace

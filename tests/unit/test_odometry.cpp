@@ -6,8 +6,10 @@
 #include <deque>
 #include <limits>
 #include <map>
+#include <thread>
 
 #include "core/odometry/odometry.h"
+#include "core/rt/helper.h"
 #include "core/sim/export.h"
 #include "core/sim/simulator.h"
 #include "tests/support/feed_simulator.h"
@@ -162,4 +164,71 @@ TEST(Odometry, AnImuGapAndNanSamplesDegradeNeverCrash) {
   EXPECT_GT(gap_frames, 15);
   EXPECT_EQ(after[TrackingStatus::kDegraded] + after[TrackingStatus::kLost], 0);
   EXPECT_LT(worst_after_mm, 3.0);
+}
+
+// The right eye tracked on a helper thread while the left is tracked on the odometry's: the
+// same estimates and keyframe records bit for bit, as the two eyes touch no common state. A
+// helper that never serves (its thread gone) costs the step the pickup time and no result:
+// every eye is taken back and tracked by the odometry itself, and nothing hangs.
+TEST(Odometry, TheRightEyeOnAHelperGivesTheSameEstimatesBitForBit) {
+  Simulator sim(loadScenario("sweep", {"camera.width=640", "camera.height=360", "duration_s=3"}));
+  OdometryOptions opt;
+  opt.variant = Variant::kV4;
+  Odometry serial(calibrationOf(sim), opt), helped(calibrationOf(sim), opt),
+      orphaned(calibrationOf(sim), opt);
+  Helper helper, dead;
+  std::thread serving([&] { helper.serve(); });
+  helped.useHelper(&helper);
+  orphaned.useHelper(&dead);
+  Odometry* all[] = {&serial, &helped, &orphaned};
+  for (Odometry* o : all) o->expectIr(true);
+  StereoFrame frame;
+  KeyframeRecord records[3];
+  int frames = 0, keyframes = 0;
+  auto process = [&](int64_t k) {
+    sim.renderFrame(k, frame);
+    OdometryEstimate e[3];
+    for (int i = 0; i < 3; ++i) e[i] = all[i]->process(frame);
+    for (int i = 1; i < 3; ++i) {
+      ASSERT_EQ(e[i].status, e[0].status) << "frame " << k << ", odometry " << i;
+      ASSERT_EQ(e[i].tracked, e[0].tracked) << "frame " << k;
+      ASSERT_EQ(e[i].quality, e[0].quality) << "frame " << k;
+      ASSERT_TRUE(e[i].T_w_c.matrix() == e[0].T_w_c.matrix()) << "frame " << k;
+    }
+    bool took[3];
+    for (int i = 0; i < 3; ++i) took[i] = all[i]->takeKeyframeRecord(&records[i]);
+    for (int i = 1; i < 3; ++i) {
+      ASSERT_EQ(took[i], took[0]) << "frame " << k;
+      if (!took[0]) continue;
+      ASSERT_EQ(records[i].observed.size(), records[0].observed.size());
+      ASSERT_EQ(records[i].created.size(), records[0].created.size());
+      for (size_t j = 0; j < records[0].created.size(); ++j)
+        ASSERT_TRUE(records[i].created[j].x_c == records[0].created[j].x_c);
+    }
+    ++frames;
+    keyframes += took[0];
+  };
+  // One stream of sensors for all three.
+  std::deque<int64_t> queue;
+  SimEvent ev;
+  auto ready = [&](int64_t t) { return serial.ready(t) && helped.ready(t) && orphaned.ready(t); };
+  while (sim.next(ev)) {
+    for (Odometry* o : all) {
+      if (ev.kind == SimEvent::Kind::kImu) o->addImu(ev.imu);
+      if (ev.kind == SimEvent::Kind::kMag) o->addMag(ev.mag);
+      if (ev.kind == SimEvent::Kind::kIr) o->addIr(ev.ir);
+    }
+    if (ev.kind == SimEvent::Kind::kFrame) queue.push_back(ev.index);
+    while (!queue.empty() && ready(sim.frameTime(queue.front())))
+      process(queue.front()), queue.pop_front();
+  }
+  for (int64_t k : queue) process(k);
+  helper.stop();
+  serving.join();
+  EXPECT_GT(frames, 150);
+  EXPECT_GT(keyframes, 2);
+  EXPECT_GT(helper.served(), 0u);
+  EXPECT_EQ(dead.served(), 0u);
+  EXPECT_GT(orphaned.eyesTakenBack(), 150u);
+  EXPECT_EQ(serial.eyesTakenBack(), 0u);
 }
