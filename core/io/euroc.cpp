@@ -13,6 +13,10 @@ namespace fs = std::filesystem;
 namespace trocar {
 
 namespace {
+// Two encoders beside the renderer on a 2-core machine; four images queued at most (16 MB
+// at 1080p) before addFrame waits.
+constexpr int kPngThreads = 2;
+constexpr size_t kPngPending = 4;
 
 std::string fmtPose4x4(const SE3d& T) {
   const Eigen::Matrix4d M = T.matrix();
@@ -72,7 +76,10 @@ std::string tumLine(int64_t t_ns, const SE3d& T) {
 // ---------------------------------------------------------------- writer
 
 EurocWriter::EurocWriter(const std::string& dir, const SequenceCalibration& calib, bool overwrite)
-    : dir_(dir), partial_(dir + ".partial"), calib_(calib) {
+    : dir_(dir),
+      partial_(dir + ".partial"),
+      calib_(calib),
+      png_(std::make_unique<PngWriter>(kPngThreads, kPngPending)) {
   std::error_code ec;
   if (fs::exists(dir_) && !fs::is_empty(dir_, ec)) {
     if (!overwrite) throw InputError(dir_ + ": exists and is not empty (use --force to replace it)");
@@ -108,6 +115,7 @@ EurocWriter::EurocWriter(const std::string& dir, const SequenceCalibration& cali
 }
 
 EurocWriter::~EurocWriter() {
+  png_.reset();  // its workers stopped before the directory they write into goes
   if (!committed_) {
     files_.clear();
     std::error_code ec;
@@ -200,12 +208,8 @@ void EurocWriter::addFrame(const StereoFrame& f) {
   const std::string name = std::to_string(f.t_ns) + ".png";
   const ImageU8* img[2] = {&f.left, &f.right};
   for (int c = 0; c < 2; ++c) {
-    const cv::Mat m(img[c]->height, img[c]->width, CV_8UC1, img[c]->data, img[c]->stride);
     const std::string path = partial_ + "/mav0/cam" + std::to_string(c) + "/data/" + name;
-    if (!cv::imwrite(path, m, {cv::IMWRITE_PNG_COMPRESSION, 1})) {
-      throw InputError(path + ": cannot write image");
-    }
-    bytes_ += fs::file_size(path);
+    png_->write(*img[c], path);
     *cam_[c] << f.t_ns << "," << name << "\n";
   }
 }
@@ -230,6 +234,7 @@ void EurocWriter::addGroundTruth(const GroundTruthSample& g) {
 }
 
 void EurocWriter::commit() {
+  bytes_ += png_->finish();
   for (auto& f : files_) {
     f->flush();
     if (!*f) throw InputError(partial_ + ": write failed (disk full?)");

@@ -20,6 +20,7 @@
 
 #include "core/io/calibration.h"
 #include "core/io/csv.h"
+#include "core/io/png_writer.h"
 #include "core/types/messages.h"
 
 namespace trocar {
@@ -40,6 +41,8 @@ class EurocWriter {
   ~EurocWriter();  ///< removes the partial directory unless committed
 
   void writeText(const std::string& relative_path, const std::string& text);
+  /// Queues the pair's PNGs for the encoding workers (they share the images' storage: do not
+  /// write into them again; ImageU8::allocate gives a new buffer while they are shared).
   void addFrame(const StereoFrame& frame);
   void addImu(const ImuSample& s);
   void addMag(const MagSample& s);
@@ -62,6 +65,7 @@ class EurocWriter {
   std::vector<std::unique_ptr<std::ofstream>> files_;
   std::ofstream *cam_[2] = {nullptr, nullptr}, *ir_ = nullptr, *gt_ = nullptr, *tum_ = nullptr;
   std::vector<std::ofstream*> imu_, mag_;
+  std::unique_ptr<PngWriter> png_;  ///< the images, encoded beside the caller
 };
 
 /// One event of a recorded sequence, in stamp order.

@@ -11,10 +11,13 @@
 #include <utility>
 #include <vector>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "core/io/calibration.h"
 #include "core/io/csv.h"
 #include "core/io/euroc.h"
 #include "core/io/frame_decoder.h"
+#include "core/io/png_writer.h"
 #include "core/sim/export.h"
 #include "core/util/error.h"
 #include "tests/unit/run_command.h"
@@ -375,6 +378,56 @@ TEST(FrameDecoder, ABrokenImageIsItsFramesErrorAndTheDecoderStopsCleanly) {
   }
   EXPECT_EQ(decoder.pending(), frames.size() - bad - 1);
   fs::remove_all(d);
+}
+
+// Written on two workers (or on the caller with none), every image reads back as it was
+// given, whatever order the workers finished in; the caller's next image into the same
+// ImageU8 gets a buffer of its own while a queued one is shared.
+TEST(PngWriter, WritesEveryImageAsGivenFromWorkers) {
+  const std::string d = tempPath("png");
+  fs::create_directories(d);
+  for (int threads : {2, 0}) {
+    PngWriter w(threads, 3);
+    ImageU8 img;
+    for (int i = 0; i < 12; ++i) {
+      img.allocate(64, 48);
+      for (int y = 0; y < img.height; ++y)
+        for (int x = 0; x < img.width; ++x) img.row(y)[x] = static_cast<uint8_t>(x * 3 + y * i);
+      w.write(img, d + "/" + std::to_string(i) + ".png");
+    }
+    const uint64_t written = w.finish();
+    uint64_t bytes = 0;
+    for (int i = 0; i < 12; ++i) bytes += fs::file_size(d + "/" + std::to_string(i) + ".png");
+    EXPECT_EQ(written, bytes) << threads;
+    for (int i = 0; i < 12; ++i) {
+      const cv::Mat m = cv::imread(d + "/" + std::to_string(i) + ".png", cv::IMREAD_UNCHANGED);
+      ASSERT_EQ(m.type(), CV_8UC1);
+      ASSERT_EQ(m.cols, 64);
+      for (int y = 0; y < m.rows; ++y)
+        for (int x = 0; x < m.cols; ++x)
+          ASSERT_EQ(m.at<uint8_t>(y, x), static_cast<uint8_t>(x * 3 + y * i)) << i;
+    }
+  }
+  fs::remove_all(d);
+}
+
+// A file that cannot be written is an error naming it, at the next write or at finish().
+TEST(PngWriter, AFailedWriteIsReportedNamingTheFile) {
+  const std::string bad = tempPath("png-missing-dir") + "/no/such/dir/a.png";
+  for (int threads : {2, 0}) {
+    PngWriter w(threads, 2);
+    ImageU8 img;
+    img.allocate(16, 16);
+    std::fill_n(img.data, 16 * 16, uint8_t{7});
+    try {
+      w.write(img, bad);
+      w.finish();
+      ADD_FAILURE() << "a write into a missing directory succeeded";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(bad), std::string::npos) << e.what();
+    }
+    EXPECT_THROW(w.write(img, bad), InputError) << threads;
+  }
 }
 
 TEST(Cli, BadInputExitsTwoAndWritesNothing) {
