@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <thread>
+
+#include "core/rt/helper.h"
 
 namespace trocar {
 
@@ -45,8 +48,24 @@ struct FrameObject {
 
 }  // namespace
 
+// The right eye of one render(), handed to the helper thread (Helper::Job).
+struct StereoRenderer::RightEye {
+  Helper helper;
+  std::thread thread;
+  StereoRenderer* renderer = nullptr;
+  const SceneState* state = nullptr;
+  const std::vector<SE3d>* poses = nullptr;
+  float exposure = 0;
+  uint64_t seed = 0;
+  ImageU8* out = nullptr;
+  static void run(void* job) {
+    auto* j = static_cast<RightEye*>(job);
+    j->renderer->renderOneEye(1, *j->state, *j->poses, j->exposure, j->seed, *j->out);
+  }
+};
+
 StereoRenderer::StereoRenderer(const AbdomenScene& scene, const StereoRig& rig,
-                               const RenderOptions& options)
+                               const RenderOptions& options, bool helper_thread)
     : scene_(scene), opt_(options) {
   // 2^21 Gaussian deviates (σ = noise_sigma grey levels), drawn once from a fixed seed.
   noise_.resize(size_t{1} << 21);
@@ -60,6 +79,17 @@ StereoRenderer::StereoRenderer(const AbdomenScene& scene, const StereoRig& rig,
   }
   setupEye(eyes_[0], rig.cam0, SE3d());
   setupEye(eyes_[1], rig.cam1, rig.T_c0_c1);
+  if (helper_thread && std::thread::hardware_concurrency() > 1) {
+    right_ = std::make_unique<RightEye>();
+    right_->renderer = this;
+    right_->thread = std::thread([h = &right_->helper] { h->serve(); });
+  }
+}
+
+StereoRenderer::~StereoRenderer() {
+  if (!right_) return;
+  right_->helper.stop();
+  right_->thread.join();
 }
 
 void StereoRenderer::setupEye(Eye& eye, const PinholeRadtan& cam, const SE3d& T_c0_c) {
@@ -123,15 +153,26 @@ void StereoRenderer::render(const SceneState& state, const std::vector<SE3d>& T_
   }
   const float exposure =
       0.6f * static_cast<float>(std::clamp(d * d / (kRefDistance * kRefDistance), 0.1, 10.0));
-  for (int e = 0; e < 2; ++e) {
-    const Eye& eye = eyes_[e];
-    accum_.resize(static_cast<size_t>(eye.width) * eye.height);
-    for (size_t k = 0; k < T_w_c0.size(); ++k) {
-      renderEye(eye, state, T_w_c0[k] * eye.T_c0_c, k > 0, accum_.data());
-    }
-    finish(eye, state, accum_.data(), exposure / static_cast<float>(T_w_c0.size()),
-           noise_seed * 2 + static_cast<uint64_t>(e), *out[e]);
+  if (!right_) {
+    for (int e = 0; e < 2; ++e) renderOneEye(e, state, T_w_c0, exposure, noise_seed, *out[e]);
+    return;
   }
+  RightEye& r = *right_;
+  r.state = &state, r.poses = &T_w_c0, r.exposure = exposure, r.seed = noise_seed, r.out = &right;
+  r.helper.post(&RightEye::run, &r);
+  renderOneEye(0, state, T_w_c0, exposure, noise_seed, left);
+  r.helper.finish(0);  // not taken by the time the left is done: starved, render it here
+}
+
+void StereoRenderer::renderOneEye(int e, const SceneState& state, const std::vector<SE3d>& T_w_c0,
+                                  float exposure, uint64_t noise_seed, ImageU8& out) {
+  const Eye& eye = eyes_[e];
+  std::vector<float>& accum = accum_[e];
+  accum.resize(static_cast<size_t>(eye.width) * eye.height);
+  for (size_t k = 0; k < T_w_c0.size(); ++k)
+    renderEye(eye, state, T_w_c0[k] * eye.T_c0_c, k > 0, accum.data());
+  finish(eye, state, accum.data(), exposure / static_cast<float>(T_w_c0.size()),
+         noise_seed * 2 + static_cast<uint64_t>(e), out);
 }
 
 namespace {

@@ -6,6 +6,7 @@
 // vignetting, sensor noise, smoke and a fogged lens. Grey 8-bit output, as the odometry uses.
 #include <Eigen/Core>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "core/geometry/se3.h"
@@ -17,7 +18,13 @@ namespace trocar {
 
 class StereoRenderer {
  public:
-  StereoRenderer(const AbdomenScene& scene, const StereoRig& rig, const RenderOptions& options);
+  /// With `helper_thread` and more than one CPU the right eye renders on a thread of its own
+  /// while the caller renders the left: the same pixels, in about half the time.
+  StereoRenderer(const AbdomenScene& scene, const StereoRig& rig, const RenderOptions& options,
+                 bool helper_thread = true);
+  ~StereoRenderer();
+  StereoRenderer(const StereoRenderer&) = delete;
+  StereoRenderer& operator=(const StereoRenderer&) = delete;
 
   /// Renders c0 (left) and c1 (right) for camera pose T_w_c0. `poses` > 1 entries average a
   /// motion-blurred exposure (all share `state`). `noise_seed` makes the noise per frame.
@@ -49,11 +56,16 @@ class StereoRenderer {
                  float* accum) const;
   void finish(const Eye& eye, const SceneState& state, const float* accum, float scale,
               uint64_t noise_seed, ImageU8& out) const;
+  /// Eye e of render(): its exposures accumulated, then finished into `out`.
+  void renderOneEye(int e, const SceneState& state, const std::vector<SE3d>& T_w_c0,
+                    float exposure, uint64_t noise_seed, ImageU8& out);
+  struct RightEye;
 
   const AbdomenScene& scene_;
   RenderOptions opt_;
   Eye eyes_[2];
-  std::vector<float> accum_;
+  std::vector<float> accum_[2];  ///< per eye: the two may render at once
+  std::unique_ptr<RightEye> right_;  ///< the helper thread, with more than one CPU
   std::vector<float> noise_;  ///< pre-drawn sensor noise
 };
 

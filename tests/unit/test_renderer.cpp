@@ -5,6 +5,7 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
+#include "core/sim/renderer.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
 
@@ -124,4 +125,25 @@ TEST(Renderer, MotionBlurSmearsFastMotion) {
   a.renderFrame(k, fa);
   b.renderFrame(k, fb);
   EXPECT_LT(contrast(fb.left), 0.8 * contrast(fa.left));
+}
+
+// The right eye on the renderer's helper thread: the same pixels as both eyes on one thread,
+// with motion blur and smoke (every stage of the eye's pipeline).
+TEST(Renderer, TheRightEyeOnAHelperThreadRendersTheSamePixels) {
+  const Scenario sc = loadScenario(
+      "smoke", {"camera.width=320", "camera.height=180", "render.motion_blur_samples=3"});
+  const Simulator sim(sc);
+  const AbdomenScene scene(sc.scene, sc.disturbances, sc.seed);
+  StereoRenderer one(scene, sim.rig(), sc.render, false), two(scene, sim.rig(), sc.render, true);
+  for (double t : {0.5, 3.0, 6.0}) {
+    const SceneState state = scene.state(t);
+    const std::vector<SE3d> poses = {sim.T_w_c(sim.frameTime(static_cast<int64_t>(t * 60))),
+                                     sim.T_w_c(sim.frameTime(static_cast<int64_t>(t * 60) + 1))};
+    ImageU8 l1, r1, l2, r2;
+    one.render(state, poses, 7, l1, r1);
+    two.render(state, poses, 7, l2, r2);
+    EXPECT_EQ(cv::norm(mat(l1), mat(l2), cv::NORM_INF), 0) << t;
+    EXPECT_EQ(cv::norm(mat(r1), mat(r2), cv::NORM_INF), 0) << t;
+    EXPECT_GT(cv::norm(mat(l1), mat(r1), cv::NORM_INF), 0) << "two different eyes";
+  }
 }
