@@ -305,6 +305,12 @@ TEST(EurocReader, MissingCalibrationAndBrokenRowsAreClearErrors) {
 }
 
 namespace {
+void simulateTiny(const std::string& dir) {
+  simulateToEuroc(loadScenario("sweep", {"duration_s=0.3", "camera.width=96", "camera.height=64",
+                                         "scene.texture_size=64"}),
+                  dir, true);
+}
+
 // The frame events of a sequence, in order.
 std::vector<SequenceEvent> frameEvents(EurocReader* reader) {
   std::vector<SequenceEvent> frames;
@@ -326,9 +332,7 @@ bool samePixels(const ImageU8& a, const ImageU8& b) {
 // loads them on its own; with no workers, take() decodes them itself.
 TEST(FrameDecoder, HandsFramesOutInOrderAsTheReaderLoadsThem) {
   const std::string d = tempPath("decode");
-  simulateToEuroc(loadScenario("sweep", {"duration_s=0.3", "camera.width=96", "camera.height=64",
-                                         "scene.texture_size=64"}),
-                  d, true);
+  simulateTiny(d);
   EurocReader reader(d);
   const std::vector<SequenceEvent> frames = frameEvents(&reader);
   ASSERT_GE(frames.size(), 10u);
@@ -355,9 +359,7 @@ TEST(FrameDecoder, HandsFramesOutInOrderAsTheReaderLoadsThem) {
 // out whole, and the decoder stops with frames still queued behind it (no hang, no crash).
 TEST(FrameDecoder, ABrokenImageIsItsFramesErrorAndTheDecoderStopsCleanly) {
   const std::string d = tempPath("decodebad");
-  simulateToEuroc(loadScenario("sweep", {"duration_s=0.3", "camera.width=96", "camera.height=64",
-                                         "scene.texture_size=64"}),
-                  d, true);
+  simulateTiny(d);
   EurocReader reader(d);
   const std::vector<SequenceEvent> frames = frameEvents(&reader);
   ASSERT_GE(frames.size(), 10u);
