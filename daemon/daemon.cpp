@@ -215,9 +215,15 @@ bool Daemon::sensorsEmpty() const {
 void Daemon::eyeHelperLoop() {
   const ThreadConfig& tc = config_.threads;
   std::string why;
+  // What the odometry thread could not get either is its warning; a pin of the helper's own
+  // that failed is this one's.
   if ((tc.odometry_priority > 0 || tc.eye_helper_cpu >= 0) &&
-      !makeCurrentThreadRealtime(tc.odometry_priority, tc.eye_helper_cpu, &why))
-    spdlog::warn("eye helper thread: {}; running with normal scheduling", why);
+      !makeCurrentThreadRealtime(tc.odometry_priority, tc.eye_helper_cpu, &why)) {
+    if (tc.eye_helper_cpu >= 0)
+      spdlog::warn("eye helper thread: {}; running with normal scheduling", why);
+    else
+      spdlog::debug("eye helper thread: {}; running with normal scheduling", why);
+  }
   eye_helper_.serve();
 }
 
