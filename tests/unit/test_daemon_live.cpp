@@ -37,6 +37,8 @@ std::filesystem::path tempDir(const std::string& tag) {
   static int n = 0;
   const auto d = std::filesystem::path(testing::TempDir()) /
                  ("live_" + tag + "_" + std::to_string(getpid()) + "_" + std::to_string(n++));
+  // A run long gone with the same pid may have left it (a shared /tmp): start empty.
+  std::filesystem::remove_all(d);
   std::filesystem::create_directories(d);
   return d;
 }

@@ -220,6 +220,7 @@ TEST(Feedback, ABiasAloneTurnsTheAttitudeBackByWhatTheOldBiasDid) {
 TEST(Feedback, ReplayFullIsDeterministicAndSolvesItsWindows) {
   const auto dir =
       std::filesystem::temp_directory_path() / ("trocar-feedback-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);  // a failed run with the same pid may have left it
   std::filesystem::create_directories(dir);
   // 320x180 (50 MB, a quarter of 640x360's): what is checked here does not need the pixels,
   // and a CI run that failed this test once shared its /tmp and both cores with larger ones.

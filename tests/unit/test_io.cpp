@@ -26,9 +26,14 @@ namespace fs = std::filesystem;
 using namespace trocar;
 
 namespace {
+// Removed first: a run long gone with the same pid may have left it (a shared /tmp).
 std::string tempPath(const std::string& name) {
-  return (fs::temp_directory_path() / ("trocar-io-" + name + "-" + std::to_string(::getpid())))
-      .string();
+  const fs::path p =
+      fs::temp_directory_path() / ("trocar-io-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::remove(p.string() + ".csv");
+  fs::remove(p.string() + ".yaml");
+  return p.string();
 }
 void write(const std::string& path, const std::string& text) {
   fs::create_directories(fs::path(path).parent_path());
