@@ -47,6 +47,7 @@ class Helper {
         state_.store(kIdle, std::memory_order_relaxed);
         return true;
       }
+      if (s == kIdle) return false;  // nothing posted: nothing to wait for
       const int64_t left = deadline - monotonicNs();
       if (s == kPosted && left <= 0) {
         if (state_.compare_exchange_strong(s, kIdle, std::memory_order_acq_rel)) {

@@ -66,6 +66,9 @@ TEST(Helper, WithoutAHelperTheCallerRunsTheJob) {
   }
   EXPECT_EQ(h.takenBack(), 5u);
   EXPECT_EQ(w.runs, 5u);
+  // finish() with nothing posted returns at once, and runs nothing.
+  EXPECT_FALSE(h.finish(1'000'000'000));
+  EXPECT_EQ(w.runs, 5u);
 }
 
 // A zero pickup time races the take-back against the helper's pickup on every job: whichever
