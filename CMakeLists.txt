@@ -39,6 +39,15 @@ target_compile_options(trocar_warnings INTERFACE -Wall -Wextra -Wpedantic)
 if(TROCAR_WERROR)
   target_compile_options(trocar_warnings INTERFACE -Werror)
 endif()
+# Debug sections compressed (zlib) in objects, archives and programs: a RelWithDebInfo tree
+# is ~2.5 GB without (each test program carries static Ceres and its own copy of the debug
+# info), and CI once ran out of disk linking it. gdb and addr2line read compressed sections.
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag(-gz TROCAR_HAS_GZ)
+if(TROCAR_HAS_GZ)
+  add_compile_options($<$<CONFIG:RelWithDebInfo,Debug>:-gz>)
+  add_link_options($<$<CONFIG:RelWithDebInfo,Debug>:-gz>)
+endif()
 if(TROCAR_SANITIZE)
   add_compile_options(-fsanitize=${TROCAR_SANITIZE} -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${TROCAR_SANITIZE})

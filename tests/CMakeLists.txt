@@ -101,7 +101,9 @@ foreach(src ${TROCAR_UNIT_TESTS})
   # link: they run alone, not beside a replay that takes both cores (a CI run counted 94 lost
   # for 33 missing while a window solve shared the machine).
   set(serial)
-  if(name STREQUAL "test_metamotion")
+  # The live path's tests count frames delivered by emulated grabbers in real time: beside
+  # another test's replay a 300 ms starvation of the emulator dropped 16 of 240 frames.
+  if(name STREQUAL "test_metamotion" OR name STREQUAL "test_daemon_live")
     set(serial RUN_SERIAL TRUE)
   endif()
   # A test that needs hardware this machine lacks calls GTEST_SKIP: reported as skipped.

@@ -15,18 +15,14 @@
 #include <vector>
 
 #include "tests/unit/run_command.h"
+#include "tests/unit/temp_dirs.h"
 
 namespace {
 
 const std::string kBin = TROCAR_BIN_DIR;
 
 std::string tmpDir(const std::string& tag) {
-  const std::string d = (std::filesystem::temp_directory_path() /
-                         ("trocard-cli-" + tag + "-" + std::to_string(getpid())))
-                            .string();
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
+  return trocar::test::TempDirs::make("trocard-cli-" + tag).string();
 }
 
 // A small, quick configuration: 320x180, a 1 s clip, a private segment, an ephemeral port.

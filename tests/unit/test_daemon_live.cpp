@@ -22,6 +22,7 @@
 #include "daemon/config.h"
 #include "daemon/daemon.h"
 #include "daemon/live_source.h"
+#include "tests/unit/temp_dirs.h"
 #include "drivers/metamotion/board_emulator.h"
 #include "drivers/metamotion/emulated_link.h"
 #include "drivers/metamotion/metamotion_board.h"
@@ -34,13 +35,7 @@ namespace trocar {
 namespace {
 
 std::filesystem::path tempDir(const std::string& tag) {
-  static int n = 0;
-  const auto d = std::filesystem::path(testing::TempDir()) /
-                 ("live_" + tag + "_" + std::to_string(getpid()) + "_" + std::to_string(n++));
-  // A run long gone with the same pid may have left it (a shared /tmp): start empty.
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
+  return test::TempDirs::make("live_" + tag);
 }
 
 std::string writeFile(const std::filesystem::path& p, const std::string& text) {

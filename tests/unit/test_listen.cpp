@@ -478,6 +478,8 @@ CliRun runTrocar(const std::string& args) {
   };
   r.out = slurp(out);
   r.err = slurp(err);
+  std::remove(out.c_str());  // read: nothing left in a /tmp that CI runs share
+  std::remove(err.c_str());
   return r;
 }
 
