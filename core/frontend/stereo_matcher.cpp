@@ -11,6 +11,7 @@
 #include <opencv2/video/tracking.hpp>
 
 #include "core/frontend/triangulation.h"
+#include "core/rt/helper.h"
 
 namespace trocar {
 namespace {
@@ -41,11 +42,23 @@ struct View {
   std::vector<uint8_t> valid;       // undistortion succeeded
 };
 
+// The left image's detection, run on a Helper while the caller detects in the right.
+struct DetectJob {
+  cv::Mat img;
+  const cv::Mat* mask = nullptr;
+  StereoMatcherOptions opt;
+  const PinholeRadtan* cam = nullptr;
+  cv::ORB* orb = nullptr;
+  View* v = nullptr;
+  static void run(void* job);
+};
+
 }  // namespace
 
 struct StereoMatcher::State {
-  cv::Ptr<cv::ORB> orb;
+  cv::Ptr<cv::ORB> orb, orb1;  // one per view: the two detections may run at once
   View v0, v1;
+  DetectJob left;
   cv::Mat mask;                 // 255 where left features are not wanted
   std::vector<int> order1;      // right keypoints sorted by normalized y
   std::vector<double> y1;       // ... and their y
@@ -61,8 +74,9 @@ StereoMatcher::StereoMatcher(const StereoRig& rig, const StereoMatcherOptions& o
     : rig_(rig), opt_(o), s_(std::make_unique<State>()) {
   // Single scale: both views see the scene at the same scale. Orientation is not computed for
   // provided keypoints; their angle 0 gives the unsteered (more distinctive) BRIEF pattern.
-  s_->orb = cv::ORB::create(o.max_features, 1.2f, /*nlevels=*/1, kEdge, 0, 2, cv::ORB::FAST_SCORE,
-                            /*patchSize=*/31, o.fast_threshold);
+  for (cv::Ptr<cv::ORB>* orb : {&s_->orb, &s_->orb1})
+    *orb = cv::ORB::create(o.max_features, 1.2f, /*nlevels=*/1, kEdge, 0, 2, cv::ORB::FAST_SCORE,
+                           /*patchSize=*/31, o.fast_threshold);
 }
 
 StereoMatcher::~StereoMatcher() = default;
@@ -139,10 +153,16 @@ void detect(const cv::Mat& img, const cv::Mat* mask, const StereoMatcherOptions&
     v.valid[i] = cam.undistort(Eigen::Vector2d(v.kp[i].pt.x, v.kp[i].pt.y), &v.xn[i]) ? 1 : 0;
 }
 
+void DetectJob::run(void* job) {
+  auto* j = static_cast<DetectJob*>(job);
+  detect(j->img, j->mask, j->opt, *j->cam, *j->orb, *j->v);
+}
+
 }  // namespace
 
 std::vector<StereoPoint> StereoMatcher::match(const ImageU8& left, const ImageU8& right,
-                                              const std::vector<Eigen::Vector2d>& occupied_u0) {
+                                              const std::vector<Eigen::Vector2d>& occupied_u0,
+                                              Helper* helper) {
   std::vector<StereoPoint> out;
   if (left.empty() || right.empty() || left.width != rig_.cam0.width ||
       left.height != rig_.cam0.height || right.width != rig_.cam1.width ||
@@ -151,6 +171,8 @@ std::vector<StereoPoint> StereoMatcher::match(const ImageU8& left, const ImageU8
   State& s = *s_;
   const cv::Mat L = wrap(left), R = wrap(right);
 
+  // The left view on the helper while the right (three times the corners, the longer job) is
+  // detected here: a helper that wakes late then delays the matching least.
   const cv::Mat* mask = nullptr;
   if (!occupied_u0.empty()) {
     s.mask.create(L.size(), CV_8UC1);
@@ -160,10 +182,15 @@ std::vector<StereoPoint> StereoMatcher::match(const ImageU8& left, const ImageU8
       cv::circle(s.mask, cv::Point(cvRound(u.x()), cvRound(u.y())), r, cv::Scalar(255), cv::FILLED);
     mask = &s.mask;
   }
-  detect(L, mask, opt_, rig_.cam0, *s.orb, s.v0);
+  s.left = DetectJob{L, mask, opt_, &rig_.cam0, s.orb.get(), &s.v0};
+  if (helper) helper->post(&DetectJob::run, &s.left);
   StereoMatcherOptions right_opt = opt_;
   right_opt.max_features = opt_.max_features * kRightOversample;
-  detect(R, nullptr, right_opt, rig_.cam1, *s.orb, s.v1);
+  detect(R, nullptr, right_opt, rig_.cam1, *s.orb1, s.v1);
+  if (helper)
+    helper->finish(0);  // taken back and run here if the helper has not started it
+  else
+    DetectJob::run(&s.left);
   const View& v0 = s.v0;
   const View& v1 = s.v1;
   const int n0 = static_cast<int>(v0.kp.size()), n1 = static_cast<int>(v1.kp.size());

@@ -49,6 +49,8 @@ struct StereoPoint {
 /// disparity error is 0.5% at 10 cm and 1% at 20 cm.
 ///
 /// Not thread-safe; detection and matching buffers are members, reused across calls.
+class Helper;
+
 class StereoMatcher {
  public:
   StereoMatcher(const StereoRig& rig, const StereoMatcherOptions& o = {});
@@ -58,8 +60,11 @@ class StereoMatcher {
 
   /// Matches a stereo pair; left/right must have the sizes of rig.cam0/cam1 (else: no points).
   /// Features closer than mask_radius_px to any of occupied_u0 (live tracks in c0) are skipped.
+  /// With a helper (idle, serving, posted to by this thread only) the left image's detection
+  /// runs on its thread while the right's runs here; the points are the same bit for bit.
   std::vector<StereoPoint> match(const ImageU8& left, const ImageU8& right,
-                                 const std::vector<Eigen::Vector2d>& occupied_u0 = {});
+                                 const std::vector<Eigen::Vector2d>& occupied_u0 = {},
+                                 Helper* helper = nullptr);
 
   const StereoMatcherOptions& options() const { return opt_; }
 

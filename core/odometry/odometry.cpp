@@ -259,7 +259,7 @@ bool Odometry::initialise(int64_t t, SE3d* T_c_w) {
 
 OdometryEstimate Odometry::process(const StereoFrame& f) {
   const OdometryEstimate e = track(f);
-  if (e.keyframe) runKeyframeJob();
+  if (e.keyframe) runKeyframeJob(helper_);  // between two steps the eye helper is idle
   return e;
 }
 
@@ -267,7 +267,7 @@ bool Odometry::keyframeJobRequested() const {
   return job_->state.load(std::memory_order_acquire) == KeyframeJob::kRequested;
 }
 
-bool Odometry::runKeyframeJob() {
+bool Odometry::runKeyframeJob(Helper* helper) {
   int expected = KeyframeJob::kRequested;
   if (!job_->state.compare_exchange_strong(expected, KeyframeJob::kRunning,
                                            std::memory_order_acq_rel))
@@ -275,7 +275,8 @@ bool Odometry::runKeyframeJob() {
   // Matched on the level LK tracks (at 1080p the half-resolution images its pyramid holds): a
   // quarter of the pixels for FAST and ORB; the sub-pixel stereo refinement keeps the depth
   // error within what the tracking level can use anyway.
-  job_->points = matcher_->match(lk_[0]->keyframeImage(), lk_[1]->keyframeImage(), job_->occupied);
+  job_->points =
+      matcher_->match(lk_[0]->keyframeImage(), lk_[1]->keyframeImage(), job_->occupied, helper);
   job_->state.store(KeyframeJob::kDone, std::memory_order_release);
   return true;
 }

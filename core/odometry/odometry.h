@@ -152,8 +152,10 @@ class Odometry {
   /// its frame and adds them as landmarks; until then no further keyframe is requested.
   OdometryEstimate track(const StereoFrame& frame);
   /// Runs a requested keyframe's stereo matching. Safe to call from one other thread while
-  /// track() runs; returns false if nothing was requested.
-  bool runKeyframeJob();
+  /// track() runs; returns false if nothing was requested. With a helper that only this thread
+  /// posts to (process() passes the eye helper, idle between steps; never while track() may
+  /// run), the right image's features are detected on it (StereoMatcher::match).
+  bool runKeyframeJob(Helper* helper = nullptr);
   bool keyframeJobRequested() const;
   /// The newest keyframe whose landmarks have been merged, once: swapped into *out (give it a
   /// record reserved like the odometry's, and nothing allocates). False if none is new.

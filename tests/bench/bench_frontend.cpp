@@ -3,10 +3,12 @@
 #include <benchmark/benchmark.h>
 
 #include <opencv2/imgproc.hpp>
+#include <thread>
 #include <vector>
 
 #include "core/frontend/lk_tracker.h"
 #include "core/frontend/stereo_matcher.h"
+#include "core/rt/helper.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
 
@@ -67,19 +69,36 @@ void BM_LkTrack200Stereo1080p(benchmark::State& state) {
   state.counters["kept"] = total ? static_cast<double>(kept) / static_cast<double>(total) : 0.0;
 }
 
+// helper:1 detects the right image's features on a second thread (as Odometry::process does
+// with its eye helper).
 void BM_StereoMatch1080p(benchmark::State& state) {
   const Frames& f = frames();
   trocar::StereoMatcher matcher(f.sim.rig());
+  trocar::Helper helper;
+  std::thread helper_thread;
+  const bool use_helper = state.range(0) != 0;
+  if (use_helper) helper_thread = std::thread([&] { helper.serve(); });
   size_t n = 0;
   for (auto _ : state) {
-    n = matcher.match(f.a.left, f.a.right).size();
+    n = matcher.match(f.a.left, f.a.right, {}, use_helper ? &helper : nullptr).size();
     benchmark::DoNotOptimize(n);
   }
   state.counters["points"] = static_cast<double>(n);
+  if (use_helper) {
+    helper.stop();
+    helper_thread.join();
+    state.counters["taken_back"] = static_cast<double>(helper.takenBack());
+  }
 }
 
 BENCHMARK(BM_LkTrack200Stereo1080p)->Unit(benchmark::kMillisecond)->MinTime(2.0);
-BENCHMARK(BM_StereoMatch1080p)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_StereoMatch1080p)
+    ->ArgName("helper")
+    ->Arg(0)
+    ->Arg(1)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0);
 
 }  // namespace
 

@@ -159,7 +159,7 @@ void BM_OdometryStep1080p(benchmark::State& state) {
       const auto ta = std::chrono::steady_clock::now();
       const OdometryEstimate est = odo.track(f);
       const auto t1 = std::chrono::steady_clock::now();
-      if (est.keyframe) odo.runKeyframeJob();
+      if (est.keyframe) odo.runKeyframeJob(use_helper ? &helper : nullptr);  // as process()
       const auto t2 = std::chrono::steady_clock::now();
       const bool merged = odo.keyframeRecordReady() && !est.keyframe;
       if (odo.keyframeRecordReady()) {

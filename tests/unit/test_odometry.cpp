@@ -166,8 +166,10 @@ TEST(Odometry, AnImuGapAndNanSamplesDegradeNeverCrash) {
   EXPECT_LT(worst_after_mm, 3.0);
 }
 
-// The right eye tracked on a helper thread while the left is tracked on the odometry's: the
-// same estimates and keyframe records bit for bit, as the two eyes touch no common state. A
+// The right eye tracked on a helper thread while the left is tracked on the odometry's (and,
+// in process(), a keyframe's left features detected there while the right's are detected
+// here): the same estimates and keyframe records bit for bit, as the two eyes touch no
+// common state. A
 // helper that never serves (its thread gone) costs the step the pickup time and no result:
 // every eye is taken back and tracked by the odometry itself, and nothing hangs.
 TEST(Odometry, TheRightEyeOnAHelperGivesTheSameEstimatesBitForBit) {

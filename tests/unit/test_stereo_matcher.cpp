@@ -7,9 +7,11 @@
 #include <cstdio>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "core/frontend/stereo_matcher.h"
+#include "core/rt/helper.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
 
@@ -126,6 +128,42 @@ TEST(StereoMatcher, SkipsOccupiedRegions) {
   EXPECT_GE(right_half(fresh), right_half(all) * 9 / 10);
   std::printf("masked: %zu points before, %zu after (%zu occupied)\n", all.size(), fresh.size(),
               occupied.size());
+}
+
+void expectSamePoints(const std::vector<StereoPoint>& a, const std::vector<StereoPoint>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].u0, b[i].u0) << i;
+    EXPECT_EQ(a[i].u1, b[i].u1) << i;
+    EXPECT_EQ(a[i].p_c0, b[i].p_c0) << i;
+    EXPECT_EQ(a[i].parallax_rad, b[i].parallax_rad) << i;
+  }
+}
+
+// The right view detected on a helper thread: the same points bit for bit, with a mask, over
+// several keyframes (the views' buffers are reused), and when the helper never takes the job
+// (no thread serves it: the caller takes it back).
+TEST(StereoMatcher, RightViewOnAHelperGivesTheSamePoints) {
+  Simulator sim(loadScenario("sweep", {"camera.width=640", "camera.height=360"}));
+  StereoMatcher serial(sim.rig()), parallel(sim.rig()), orphan(sim.rig());
+  Helper helper, idle;
+  std::thread t([&] { helper.serve(); });
+  for (const int64_t k : {120, 300, 900}) {
+    StereoFrame f;
+    sim.renderFrame(k, f);
+    const std::vector<StereoPoint> all = serial.match(f.left, f.right);
+    ASSERT_GT(all.size(), 150u);
+    expectSamePoints(all, parallel.match(f.left, f.right, {}, &helper));
+    expectSamePoints(all, orphan.match(f.left, f.right, {}, &idle));
+    std::vector<Eigen::Vector2d> occupied;
+    for (size_t i = 0; i < all.size(); i += 3) occupied.push_back(all[i].u0);
+    const std::vector<StereoPoint> masked = serial.match(f.left, f.right, occupied);
+    expectSamePoints(masked, parallel.match(f.left, f.right, occupied, &helper));
+  }
+  helper.stop();
+  t.join();
+  EXPECT_GE(helper.served() + helper.takenBack(), 6u);
+  EXPECT_EQ(idle.takenBack(), 3u);
 }
 
 TEST(StereoMatcher, RejectsWrongSizesAndFeaturelessImages) {
