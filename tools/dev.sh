@@ -126,6 +126,9 @@ fi
 # ---- end of tools/dev.sh image -----------------------------------------------------------
 
 bash tools/install-deps.sh
+# A full build's objects are ~0.3 GB in ccache (debug sections compressed); 1 GB keeps a few
+# configurations without filling a small CI disk (ccache's default cap is 5 GB).
+export CCACHE_MAXSIZE="${CCACHE_MAXSIZE:-1G}"
 build="${TROCAR_BUILD_DIR:-build}"
 cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
 cmake --build "$build" -j"$(nproc)"

@@ -140,10 +140,10 @@ void expectSamePoints(const std::vector<StereoPoint>& a, const std::vector<Stere
   }
 }
 
-// The right view detected on a helper thread: the same points bit for bit, with a mask, over
+// One view (the left) detected on a helper thread: the same points bit for bit, with a mask, over
 // several keyframes (the views' buffers are reused), and when the helper never takes the job
 // (no thread serves it: the caller takes it back).
-TEST(StereoMatcher, RightViewOnAHelperGivesTheSamePoints) {
+TEST(StereoMatcher, OneViewOnAHelperGivesTheSamePoints) {
   Simulator sim(loadScenario("sweep", {"camera.width=640", "camera.height=360"}));
   StereoMatcher serial(sim.rig()), parallel(sim.rig()), orphan(sim.rig());
   Helper helper, idle;
