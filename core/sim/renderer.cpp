@@ -7,6 +7,17 @@
 
 #include "core/rt/helper.h"
 
+// The two loops over every pixel in an AVX2 version too, picked at load time by CPUID (GCC's
+// function multiversioning): their 8-wide vector math then takes one instruction instead of
+// two SSE ones. No FMA (the TU's ISO mode contracts nothing) and no reassociation, so both
+// versions give the same pixels. Only the functions: -mavx2 on the whole file would change
+// Eigen's alignment and so the layout of the types shared with other files.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define TROCAR_RENDER_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define TROCAR_RENDER_CLONES
+#endif
+
 namespace trocar {
 
 namespace {
@@ -258,7 +269,7 @@ inline void shadeSpan8(const uint8_t* ft, int n, const uint8_t* detail, int dn, 
 
 }  // namespace
 
-void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE3d& T_w_c, bool add,
+TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE3d& T_w_c, bool add,
                                float* accum) const {
   const Eigen::Matrix3f R = T_w_c.so3().matrix().cast<float>();
   const Eigen::Vector3d o_w = T_w_c.translation();
@@ -509,7 +520,7 @@ void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE
   }
 }
 
-void StereoRenderer::finish(const Eye& eye, const SceneState& state, const float* accum,
+TROCAR_RENDER_CLONES void StereoRenderer::finish(const Eye& eye, const SceneState& state, const float* accum,
                             float scale, uint64_t noise_seed, ImageU8& out) const {
   out.allocate(eye.width, eye.height);
   const uint32_t seed = hash32(static_cast<uint32_t>(noise_seed) ^
