@@ -24,6 +24,8 @@ struct StereoMatcherOptions {
   double mask_radius_px = 12;  ///< around occupied_u0
 };
 
+class Helper;  // core/rt/helper.h
+
 struct StereoPoint {
   Eigen::Vector2d u0, u1;  ///< distorted pixels in c0 (a FAST corner) and c1 (sub-pixel)
   Eigen::Vector3d p_c0;
@@ -49,8 +51,6 @@ struct StereoPoint {
 /// disparity error is 0.5% at 10 cm and 1% at 20 cm.
 ///
 /// Not thread-safe; detection and matching buffers are members, reused across calls.
-class Helper;
-
 class StereoMatcher {
  public:
   StereoMatcher(const StereoRig& rig, const StereoMatcherOptions& o = {});

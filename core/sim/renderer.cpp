@@ -269,8 +269,9 @@ inline void shadeSpan8(const uint8_t* ft, int n, const uint8_t* detail, int dn, 
 
 }  // namespace
 
-TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneState& state, const SE3d& T_w_c, bool add,
-                               float* accum) const {
+TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneState& state,
+                                                    const SE3d& T_w_c, bool add,
+                                                    float* accum) const {
   const Eigen::Matrix3f R = T_w_c.so3().matrix().cast<float>();
   const Eigen::Vector3d o_w = T_w_c.translation();
   // Cavity ellipsoid in its unit-sphere space: p' = (p - c) / axes.
@@ -520,8 +521,9 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
   }
 }
 
-TROCAR_RENDER_CLONES void StereoRenderer::finish(const Eye& eye, const SceneState& state, const float* accum,
-                            float scale, uint64_t noise_seed, ImageU8& out) const {
+TROCAR_RENDER_CLONES void StereoRenderer::finish(const Eye& eye, const SceneState& state,
+                                                 const float* accum, float scale,
+                                                 uint64_t noise_seed, ImageU8& out) const {
   out.allocate(eye.width, eye.height);
   const uint32_t seed = hash32(static_cast<uint32_t>(noise_seed) ^
                                hash32(static_cast<uint32_t>(noise_seed >> 32) + 0x9e3779b9U));

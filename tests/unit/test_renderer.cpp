@@ -148,12 +148,12 @@ TEST(Renderer, TheRightEyeOnAHelperThreadRendersTheSamePixels) {
   }
 }
 
-// The pixels of three frames as a hash: the renderer's loops run in an AVX2 version where the
-// CPU has it and in the baseline one elsewhere (renderer.cpp), and both must give these same
-// bytes — as must any change meant to make rendering faster, or every stored sequence and
-// study figure moves. Tissue alone, an instrument in smoke, two instruments, and the fogged lens, at 1080p.
-// The hashes were taken with the baseline (SSE2) build; a change that means to alter the images
-// updates them and says why.
+// The pixels of four 1080p frames as hashes: tissue alone, an instrument in smoke, two
+// instruments, and the fogged lens. The renderer's loops run in an AVX2 version where the CPU
+// has it and in the baseline one elsewhere (renderer.cpp), and both must give these bytes, as
+// must any change meant to make rendering faster, or every stored sequence and study figure
+// moves. The hashes were taken with the baseline (SSE2) build; a change that means to alter
+// the images updates them and says why.
 TEST(Renderer, PixelsAreTheSameOnEveryInstructionSet) {
   const auto fnv = [](uint64_t h, const ImageU8& im) {
     for (int y = 0; y < im.height; ++y)
@@ -168,7 +168,10 @@ TEST(Renderer, PixelsAreTheSameOnEveryInstructionSet) {
   };
   const Case cases[] = {
       {"sweep", {}, 30, 0x5c6cb8a5328acab2ull},
-      {"smoke", {"disturbances.smoke=[{start_s: 0.0, duration_s: 2.0, density: 0.7}]"}, 40, 0xe0d67f49293ab244ull},
+      {"smoke",
+       {"disturbances.smoke=[{start_s: 0.0, duration_s: 2.0, density: 0.7}]"},
+       40,
+       0xe0d67f49293ab244ull},
       {"occlusion", {}, 150, 0x7270f4b7e66b39c7ull},
       {"occlusion", {}, 210, 0xe444835247a6f558ull},
   };
