@@ -321,6 +321,8 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
     out.status = TrackingStatus::kInitialising;
     return out;
   }
+  // The right eye goes to the helper after the prediction: wake it now, not then.
+  if (helper_ && usesVision()) helper_->prewake();
   if (ir_align_.active && f.t_ns >= ir_align_.until_ns) applyIrAlignment();
   FrameStep s;
   s.t = f.t_ns;
@@ -474,7 +476,8 @@ void Odometry::trackLandmarks(const StereoFrame& f, FrameStep* s) {
   left.T_ck_w = s->T_pred;
   right.T_ck_w = calib_.rig.T_c0_c1.inverse() * s->T_pred;
   left.merging = right.merging = false;
-  bothEyes();
+  // A finished keyframe's points are tracked right after: the helper stays awake for them.
+  bothEyes(job_->state.load(std::memory_order_acquire) == KeyframeJob::kDone);
   s->images_ok = left.pushed && right.pushed;
   for (const EyeJob* e : {&left, &right}) {
     for (size_t i = 0; i < e->idx.size() && s->images_ok; ++i) {
@@ -491,17 +494,19 @@ void Odometry::trackLandmarks(const StereoFrame& f, FrameStep* s) {
         static_cast<size_t>(std::max(0, opt_.max_landmarks - static_cast<int>(lms_.size())));
     left.kf_points = right.kf_points = std::min(job_->points.size(), room);
     left.merging = right.merging = true;
-    bothEyes();
+    bothEyes(false);
     mergeKeyframe();
   }
 }
 
-// The right eye on the helper while the left runs here, or both here without one.
-void Odometry::bothEyes() {
+// The right eye on the helper while the left runs here, or both here without one; `again`: a
+// second job follows at once.
+void Odometry::bothEyes(bool again) {
   if (helper_) helper_->post(&EyeJob::run, eye_job_[1].get());
   EyeJob::run(eye_job_[0].get());
   if (helper_) {
     helper_->finish(kHelperPickupNs);
+    if (again) helper_->prewake();
   } else {
     EyeJob::run(eye_job_[1].get());
   }

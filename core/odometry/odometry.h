@@ -206,7 +206,7 @@ class Odometry {
   /// Reads the landmarks only: both eyes run at once.
   void trackEye(EyeJob& job);
   void trackKeyframePoints(EyeJob& job);
-  void bothEyes();
+  void bothEyes(bool again);
   /// A pixel of the level keyframes are matched on, at full resolution.
   Eigen::Vector2f toFullResolution(const Eigen::Vector2d& x) const;
   bool solvePnp(const FrameStep& s, SE3d* T_pnp, Rejection* why);

@@ -7,6 +7,10 @@
 // not waited for: the caller takes the job back and runs it itself, so the step is slower but
 // its result the same, never lost and never hung. A job the helper has started is waited for
 // to its end: from then on it is only the job's own time.
+//
+// A helper asleep between frames may take milliseconds to wake on a VM (an idle vCPU is
+// halted); prewake() lets the caller start that early, and the helper then waits spinning,
+// for at most kWarmSpinNs, for the job to come.
 #include <linux/futex.h>
 #include <sys/syscall.h>
 #include <time.h>
@@ -29,8 +33,15 @@ class Helper {
 
   // ---- the caller (one thread) ----
 
+  /// A job will be posted soon: wakes a sleeping helper, which then spins for it (at most
+  /// kWarmSpinNs). Nothing happens if a job is in flight.
+  void prewake() {
+    uint32_t s = kIdle;
+    if (state_.compare_exchange_strong(s, kWarm, std::memory_order_acq_rel)) wake();
+  }
+
   /// Hands job(arg) to the helper. One job at a time: finish() it before the next post().
-  void post(Job job, void* arg) {
+  void post(Job job, void* arg) {  // from kIdle or kWarm
     job_ = job;
     arg_ = arg;
     state_.store(kPosted, std::memory_order_release);
@@ -47,7 +58,7 @@ class Helper {
         state_.store(kIdle, std::memory_order_relaxed);
         return true;
       }
-      if (s == kIdle) return false;  // nothing posted: nothing to wait for
+      if (s == kIdle || s == kWarm) return false;  // nothing posted: nothing to wait for
       const int64_t left = deadline - monotonicNs();
       if (s == kPosted && left <= 0) {
         if (state_.compare_exchange_strong(s, kIdle, std::memory_order_acq_rel)) {
@@ -79,6 +90,12 @@ class Helper {
         wake();
         continue;
       }
+      if (s == kWarm) {
+        spinWhile(kWarm, kWarmSpinNs);
+        uint32_t w = kWarm;  // no post came: back to sleep (a post meanwhile is taken above)
+        state_.compare_exchange_strong(w, kIdle, std::memory_order_acq_rel);
+        continue;
+      }
       sleepWhile(s, kIdlePollNs);
     }
   }
@@ -90,8 +107,9 @@ class Helper {
   uint64_t served() const { return served_.load(std::memory_order_relaxed); }
 
  private:
-  enum : uint32_t { kIdle, kPosted, kRunning, kDone };
+  enum : uint32_t { kIdle, kWarm, kPosted, kRunning, kDone };
   static constexpr int64_t kRunningPollNs = 1'000'000;
+  static constexpr int64_t kWarmSpinNs = 1'000'000;
   static constexpr int64_t kIdlePollNs = 100'000'000;
 
   uint32_t* word() { return reinterpret_cast<uint32_t*>(&state_); }
@@ -102,6 +120,15 @@ class Helper {
     const timespec ts{static_cast<time_t>(timeout_ns / 1'000'000'000),
                       static_cast<long>(timeout_ns % 1'000'000'000)};
     syscall(SYS_futex, word(), FUTEX_WAIT_PRIVATE, seen, &ts, nullptr, 0);
+  }
+  /// Spins while the state is still `seen`, at most timeout_ns.
+  void spinWhile(uint32_t seen, int64_t timeout_ns) {
+    const int64_t deadline = monotonicNs() + timeout_ns;
+    while (state_.load(std::memory_order_acquire) == seen && monotonicNs() < deadline) {
+#if defined(__x86_64__) || defined(__i386__)
+      __builtin_ia32_pause();
+#endif
+    }
   }
   static_assert(sizeof(std::atomic<uint32_t>) == sizeof(uint32_t));
 

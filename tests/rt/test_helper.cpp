@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <thread>
 
@@ -88,6 +89,48 @@ TEST(Helper, TakeBackRacingThePickupRunsEachJobOnce) {
   h.stop();
   helper.join();
   EXPECT_EQ(h.served() + h.takenBack(), n);
+}
+
+// prewake() before some posts, none before others, and some never followed by a post (the
+// helper spins, gives up after kWarmSpinNs and sleeps): every job still runs exactly once,
+// raced against a zero pickup time.
+TEST(Helper, PrewakeBeforeAPostOrWithoutOneRunsEachJobOnce) {
+  Helper h;
+  std::thread helper([&] { h.serve(); });
+  Work w;
+  const uint64_t n = 20'000 * stress::kScale;
+  for (uint64_t i = 0; i < n; ++i) {
+    if (i % 3 != 0) h.prewake();
+    if (i % 1000 == 7) {  // a prewake that no post follows in time
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      EXPECT_FALSE(h.finish(0)) << "nothing was posted";
+      h.prewake();
+    }
+    w.in = i;
+    h.post(&Work::run, &w);
+    h.finish(0);
+    ASSERT_EQ(w.runs, i + 1);
+    ASSERT_EQ(w.out, i * 0x9e3779b97f4a7c15ull + 1);
+  }
+  h.prewake();  // and one left pending at the stop
+  h.stop();
+  helper.join();
+  EXPECT_EQ(h.served() + h.takenBack(), n);
+}
+
+// Without a helper thread a prewake changes nothing: the job is taken back and run here.
+TEST(Helper, PrewakeWithoutAHelperTakesTheJobBack) {
+  Helper h;
+  Work w;
+  h.prewake();
+  EXPECT_FALSE(h.finish(1'000'000'000)) << "a prewake is not a job";
+  EXPECT_EQ(w.runs, 0u);
+  h.prewake();
+  h.post(&Work::run, &w);
+  EXPECT_FALSE(h.finish(1'000'000));
+  EXPECT_EQ(w.runs, 1u);
+  EXPECT_EQ(w.ran_on, std::this_thread::get_id());
+  EXPECT_EQ(h.takenBack(), 1u);
 }
 
 TEST(Helper, StopEndsServeWithNothingPosted) {
