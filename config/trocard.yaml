@@ -83,6 +83,8 @@ odometry:
   ir_align_s: 1.0                  # with an IR tracker: the world aligned to its poses over this long after the first (0..60; 0: the first pose alone)
   lk.window: 15                    # LK patch side, pixels of the tracked level (odd, 5..31)
   lk.levels: 3                     # LK pyramid levels above the tracked one (0..6)
+  lk.epsilon: 0.02                 # LK stops below this update, pixels of the tracked level (0.0001..1)
+  lk.coarse_epsilon: 0.1           # ... on the coarser pyramid levels, pixels of that level (0.0001..1)
   lk.fb_max_px: 0.5                # LK forward-backward error limit, full-resolution pixels (0.01..20)
   stereo.max_features: 600         # FAST corners in the left image (40..5000)
   stereo.max_hamming: 64           # ORB descriptor distance limit, of 256 bits (0..256)

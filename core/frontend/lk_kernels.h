@@ -21,7 +21,7 @@ struct LevelView {
 
 struct TrackParams {
   int iterations;
-  float epsilon, min_contrast, min_eig, min_ncc;
+  float epsilon, coarse_epsilon, min_contrast, min_eig, min_ncc;
 };
 
 /// Tracks (x0, y0) (tracked-level pixels) of pyramid `from` into `to` (levels + 1 views each,

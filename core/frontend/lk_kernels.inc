@@ -80,6 +80,7 @@ bool trackPoint(const LevelView* from, const LevelView* to, int top, float x0, f
       continue;
     }
     const float det = hxx * hyy - hxy * hxy;
+    const float eps = finest ? p.epsilon : p.coarse_epsilon;
     float ncc = 0;
     for (int it = 0; it < p.iterations; ++it) {
       if (!sample<W>(to[l], xl + hx - r, yl + hy - r, I)) return false;
@@ -98,7 +99,7 @@ bool trackPoint(const LevelView* from, const LevelView* to, int top, float x0, f
       const float dx = (hyy * bx - hxy * by) / det, dy = (hxx * by - hxy * bx) / det;
       hx -= dx;
       hy -= dy;
-      if (dx * dx + dy * dy < p.epsilon * p.epsilon) break;
+      if (dx * dx + dy * dy < eps * eps) break;
     }
     if (finest && ncc < p.min_ncc) return false;  // converged, but to a different patch
     if (l > 0) hx *= 2.0f, hy *= 2.0f;

@@ -254,9 +254,12 @@ void LkTracker::trackBetween(bool from_keyframe, const std::vector<Eigen::Vector
     vf[l] = {a.row(0), a.w, a.h, a.pad, a.stride};
     vc[l] = {b.row(0), b.w, b.h, b.pad, b.stride};
   }
-  const lk::TrackParams p{opt_.max_iterations, static_cast<float>(opt_.epsilon),
-                      static_cast<float>(opt_.min_contrast), static_cast<float>(opt_.min_eig),
-                      static_cast<float>(opt_.min_ncc)};
+  const lk::TrackParams p{opt_.max_iterations,
+                          static_cast<float>(opt_.epsilon),
+                          static_cast<float>(opt_.coarse_epsilon),
+                          static_cast<float>(opt_.min_contrast),
+                          static_cast<float>(opt_.min_eig),
+                          static_cast<float>(opt_.min_ncc)};
   // Full-resolution u <-> tracked level x: x = (u + 0.5) / 2^down - 0.5.
   const float k = static_cast<float>(1 << s.down), inv_k = 1.0f / k;
   const Eigen::Vector2f half(0.5f, 0.5f);

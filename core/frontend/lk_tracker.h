@@ -11,11 +11,14 @@
 namespace trocar {
 
 struct LkOptions {
-  int window = 15;          ///< square patch side, in pixels of the tracked level (odd, 5..31)
-  int levels = 3;           ///< pyramid levels above the tracked one
-  int max_iterations = 8;   ///< per level
-  double epsilon = 0.02;    ///< stop when the update is below this (px of the level)
-  double fb_max_px = 0.5;   ///< max |backward(forward(u)) - u|, full-resolution px
+  int window = 15;         ///< square patch side, in pixels of the tracked level (odd, 5..31)
+  int levels = 3;          ///< pyramid levels above the tracked one
+  int max_iterations = 8;  ///< per level
+  double epsilon = 0.02;   ///< stop when the update is below this (px of the tracked level)
+  /// ... on the coarser levels (px of that level): they only have to start the next level
+  /// well within its reach, and at 0.1 they take 1.3-1.7 iterations instead of 2.6-2.8.
+  double coarse_epsilon = 0.1;
+  double fb_max_px = 0.5;  ///< max |backward(forward(u)) - u|, full-resolution px
   /// Images wider than this are tracked on their half- (quarter-, ...) resolution level, made
   /// straight from the caller's buffer: at 1080p LK needs no full-resolution copy, and the
   /// tracked level's 0.1 px are 0.2 px at full resolution, well under what PnP needs.

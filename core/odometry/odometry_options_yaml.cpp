@@ -40,6 +40,8 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"insertion_rate_tau_s", &o->insertion_rate_tau_s, 0, 10},
       {"insertion_coast_s", &o->insertion_coast_s, 0, 60},
       {"lk.fb_max_px", &o->lk.fb_max_px, 0.01, 20},
+      {"lk.epsilon", &o->lk.epsilon, 1e-4, 1},         // px: a convergence threshold
+      {"lk.coarse_epsilon", &o->lk.coarse_epsilon, 1e-4, 1},
       {"stereo.epipolar_max", &o->stereo.epipolar_max, 1e-5, 0.1},
       {"stereo.ratio", &o->stereo.ratio, 0.1, 1},
       {"refine.sigma_px", &o->refine.sigma_px, 0.01, 100},  // divisors: never 0

@@ -143,6 +143,8 @@ odometry:
   insertion_coast_s: 2
   lk.window: 21
   lk.levels: 2
+  lk.epsilon: 0.03
+  lk.coarse_epsilon: 0.2
   lk.fb_max_px: 0.7
   stereo.max_features: 500
   stereo.max_hamming: 50

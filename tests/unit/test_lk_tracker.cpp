@@ -267,3 +267,44 @@ TEST(LkTracker, Avx2AndBaselineKernelsAgree) {
 
 }  // namespace
 }  // namespace trocar
+
+namespace trocar {
+namespace {
+
+// The coarser levels stop at a looser update (coarse_epsilon): the tracked level, which stops
+// at epsilon, starts nearer or farther from the same minimum and ends there all the same.
+TEST(LkTracker, ALooserStopOnCoarseLevelsEndsAtTheSameTracks) {
+  for (const auto& [scenario, k0] : {std::pair{"fast-lateral", 192}, std::pair{"sweep", 600}}) {
+    Simulator sim(loadScenario(scenario, {"camera.width=640", "camera.height=360"}));
+    StereoFrame f0, f1;
+    sim.renderFrame(k0, f0);
+    sim.renderFrame(k0 + 1, f1);
+    const std::vector<Eigen::Vector2f> pts = corners(f0.left, 300);
+    LkOptions tight;
+    tight.coarse_epsilon = tight.epsilon;  // every level as the tracked one
+    LkTracker loose, strict(tight);
+    ASSERT_GT(LkOptions{}.coarse_epsilon, 2 * tight.epsilon);  // the default is the looser one
+    for (LkTracker* lk : {&loose, &strict}) lk->push(f0.left), lk->push(f1.left);
+    std::vector<Eigen::Vector2f> a = pts, b = pts;
+    std::vector<uint8_t> sa, sb;
+    loose.track(pts, &a, &sa);
+    strict.track(pts, &b, &sb);
+    int same = 0, both = 0;
+    std::vector<double> d;
+    for (size_t i = 0; i < pts.size(); ++i) {
+      same += sa[i] == sb[i];
+      if (sa[i] && sb[i]) ++both, d.push_back((a[i] - b[i]).norm());
+    }
+    const double worst = d.empty() ? NAN : *std::max_element(d.begin(), d.end());
+    std::printf("%s: %d of %zu same status, %d both; difference median %.4f max %.4f px\n",
+                scenario, same, pts.size(), both, quantile(d, 0.5), worst);
+    EXPECT_GE(same, static_cast<int>(pts.size()) - 3);
+    EXPECT_GT(both, 200);
+    // Both stop within about epsilon of the minimum (measured: median 1e-4, max 0.033 px).
+    EXPECT_LT(quantile(d, 0.5), 0.002);
+    EXPECT_LT(worst, 2 * tight.epsilon);
+  }
+}
+
+}  // namespace
+}  // namespace trocar
