@@ -137,6 +137,25 @@ const char* LkTracker::kernel() const {
   return name;
 }
 
+bool LkTracker::refine(const ImageU8& from, const ImageU8& to, const Eigen::Vector2f& u_from,
+                       Eigen::Vector2f* u_to, const LkOptions& o) {
+  if (o.window < 5 || o.window > kMaxWindow || o.window % 2 == 0 || from.empty() || to.empty())
+    return false;
+  const lk::TrackFn trackOne = kernelTable(o.allow_avx2, nullptr)[(o.window - 5) / 2];
+  const lk::LevelView vf{from.data, from.width, from.height, 0, from.stride};
+  const lk::LevelView vt{to.data, to.width, to.height, 0, to.stride};
+  const lk::TrackParams p{o.max_iterations,
+                          static_cast<float>(o.epsilon),
+                          static_cast<float>(o.epsilon),
+                          static_cast<float>(o.min_contrast),
+                          static_cast<float>(o.min_eig),
+                          static_cast<float>(o.min_ncc)};
+  float fx = u_to->x() - u_from.x(), fy = u_to->y() - u_from.y();
+  if (!trackOne(&vf, &vt, 0, u_from.x(), u_from.y(), &fx, &fy, p)) return false;
+  *u_to = u_from + Eigen::Vector2f(fx, fy);
+  return true;
+}
+
 int LkTracker::trackedLevelFor(int width, int max_width) {
   int down = 0;
   while ((width >> down) > max_width) ++down;

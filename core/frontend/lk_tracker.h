@@ -89,6 +89,12 @@ class LkTracker {
   int trackedLevel() const;
   /// The halvings an image `width` px wide is tracked at, for max_width.
   static int trackedLevelFor(int width, int max_width);
+  /// The kernel on one level, no pyramid and no backward check: refines *u_to, the position in
+  /// `to` of what `from` shows at u_from (pixels of these images; o.window, o.max_iterations,
+  /// o.epsilon, o.min_contrast, o.min_eig, o.min_ncc). False, *u_to unchanged, if a patch
+  /// leaves its image, is too flat, or converges to one whose NCC is below o.min_ncc.
+  static bool refine(const ImageU8& from, const ImageU8& to, const Eigen::Vector2f& u_from,
+                     Eigen::Vector2f* u_to, const LkOptions& o);
   /// The current image at the tracked level: a view into the pyramid, valid until the next
   /// push or reset (empty before the first push). Keyframe matching reuses it.
   ImageU8 trackedImage() const;

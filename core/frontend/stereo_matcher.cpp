@@ -8,8 +8,8 @@
 #include <opencv2/core/hal/hal.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/video/tracking.hpp>
 
+#include "core/frontend/lk_tracker.h"
 #include "core/frontend/triangulation.h"
 #include "core/rt/helper.h"
 
@@ -271,10 +271,19 @@ std::vector<StereoPoint> StereoMatcher::match(const ImageU8& left, const ImageU8
     s.lk_left.push_back(i);
   }
   if (s.lk0.empty()) return out;
-  cv::calcOpticalFlowPyrLK(
-      L, R, s.lk0, s.lk1, s.lk_status, cv::noArray(), cv::Size(15, 15), 0,
-      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01),
-      cv::OPTFLOW_USE_INITIAL_FLOW);
+  // The tracker's kernel on this one level (normalised patches: the two sensors' gains differ),
+  // from the right corner; OpenCV's LK spent more on the whole images' Scharr derivatives than
+  // on the few hundred points.
+  LkOptions refine;
+  refine.max_iterations = 30;
+  refine.epsilon = 0.01;
+  s.lk_status.resize(s.lk0.size());
+  for (size_t k = 0; k < s.lk0.size(); ++k) {
+    Eigen::Vector2f u1(s.lk1[k].x, s.lk1[k].y);
+    s.lk_status[k] =
+        LkTracker::refine(left, right, Eigen::Vector2f(s.lk0[k].x, s.lk0[k].y), &u1, refine);
+    s.lk1[k] = cv::Point2f(u1.x(), u1.y());
+  }
 
   const double min_parallax = opt_.min_parallax_deg * std::numbers::pi / 180.0;
   out.reserve(s.lk0.size());

@@ -43,8 +43,9 @@ struct StereoPoint {
 ///     epipolar_max of that segment (including its ends).
 ///  3. Best Hamming distance <= max_hamming, best < ratio * second best, and left-right
 ///     consistency (the left point is also the best of all left candidates of its right match).
-///  4. u1 refined to sub-pixel by Lucas-Kanade (integer corners alone would cost ~3% depth at
-///     20 cm and 640 px width), epipolar check repeated, midpoint triangulation; kept if
+///  4. u1 refined to sub-pixel by Lucas-Kanade (LkTracker::refine: the tracker's normalised
+///     patches on one level; integer corners alone would cost ~3% depth at 20 cm and 640 px
+///     width), epipolar check repeated, midpoint triangulation; kept if
 ///     z in [min_depth, max_depth] and parallax >= min_parallax.
 ///
 /// Depth error grows as z^2 / (f b): with b = 4.5 mm and f = 417 px (640 px, 75 deg) a 0.1 px
