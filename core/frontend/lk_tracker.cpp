@@ -114,6 +114,15 @@ const lk::TrackFn* kernelTable(bool allow_avx2, const char** name) {
   return lk::trackTableBaseline();
 }
 
+lk::TrackParams trackParams(const LkOptions& o, double coarse_epsilon) {
+  return {o.max_iterations,
+          static_cast<float>(o.epsilon),
+          static_cast<float>(coarse_epsilon),
+          static_cast<float>(o.min_contrast),
+          static_cast<float>(o.min_eig),
+          static_cast<float>(o.min_ncc)};
+}
+
 }  // namespace
 
 LkTracker::LkTracker(const LkOptions& o) : opt_(o), s_(std::make_unique<State>()) {
@@ -144,12 +153,7 @@ bool LkTracker::refine(const ImageU8& from, const ImageU8& to, const Eigen::Vect
   const lk::TrackFn trackOne = kernelTable(o.allow_avx2, nullptr)[(o.window - 5) / 2];
   const lk::LevelView vf{from.data, from.width, from.height, 0, from.stride};
   const lk::LevelView vt{to.data, to.width, to.height, 0, to.stride};
-  const lk::TrackParams p{o.max_iterations,
-                          static_cast<float>(o.epsilon),
-                          static_cast<float>(o.epsilon),
-                          static_cast<float>(o.min_contrast),
-                          static_cast<float>(o.min_eig),
-                          static_cast<float>(o.min_ncc)};
+  const lk::TrackParams p = trackParams(o, o.epsilon);  // one level: it is the tracked one
   float fx = u_to->x() - u_from.x(), fy = u_to->y() - u_from.y();
   if (!trackOne(&vf, &vt, 0, u_from.x(), u_from.y(), &fx, &fy, p)) return false;
   *u_to = u_from + Eigen::Vector2f(fx, fy);
@@ -273,12 +277,7 @@ void LkTracker::trackBetween(bool from_keyframe, const std::vector<Eigen::Vector
     vf[l] = {a.row(0), a.w, a.h, a.pad, a.stride};
     vc[l] = {b.row(0), b.w, b.h, b.pad, b.stride};
   }
-  const lk::TrackParams p{opt_.max_iterations,
-                          static_cast<float>(opt_.epsilon),
-                          static_cast<float>(opt_.coarse_epsilon),
-                          static_cast<float>(opt_.min_contrast),
-                          static_cast<float>(opt_.min_eig),
-                          static_cast<float>(opt_.min_ncc)};
+  const lk::TrackParams p = trackParams(opt_, opt_.coarse_epsilon);
   // Full-resolution u <-> tracked level x: x = (u + 0.5) / 2^down - 0.5.
   const float k = static_cast<float>(1 << s.down), inv_k = 1.0f / k;
   const Eigen::Vector2f half(0.5f, 0.5f);

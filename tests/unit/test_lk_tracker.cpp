@@ -308,3 +308,50 @@ TEST(LkTracker, ALooserStopOnCoarseLevelsEndsAtTheSameTracks) {
 
 }  // namespace
 }  // namespace trocar
+
+namespace trocar {
+namespace {
+
+// LkTracker::refine on one level: a rendered image against itself shifted by a known
+// sub-pixel amount (bilinear warp), from the integer position; flat or outside: false.
+TEST(LkTracker, RefineFindsAKnownSubPixelShiftAndRefusesFlatPatches) {
+  Simulator sim(loadScenario("sweep", {"camera.width=640", "camera.height=360"}));
+  StereoFrame f;
+  sim.renderFrame(120, f);
+  const cv::Mat a = mat(f.left);
+  const Eigen::Vector2f shift(1.37f, -0.61f);
+  cv::Mat b;
+  const cv::Mat M = (cv::Mat_<double>(2, 3) << 1, 0, shift.x(), 0, 1, shift.y());
+  cv::warpAffine(a, b, M, a.size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+  ImageU8 to;
+  to.width = b.cols, to.height = b.rows, to.stride = static_cast<int>(b.step), to.data = b.data;
+  LkOptions o;
+  o.max_iterations = 30;
+  o.epsilon = 0.01;
+  std::vector<double> err;
+  for (const Eigen::Vector2f& u : corners(f.left, 200)) {
+    Eigen::Vector2f v = u + Eigen::Vector2f(1, -1);  // the integer guess
+    if (LkTracker::refine(f.left, to, u, &v, o)) err.push_back((v - u - shift).norm());
+  }
+  ASSERT_GT(err.size(), 150u);
+  std::printf("refine: %zu of 200, error median %.4f p95 %.4f px\n", err.size(),
+              quantile(err, 0.5), quantile(err, 0.95));
+  // Measured: median 0.035, p95 0.078 px; the bilinear warp of this aliased texture is not an
+  // exact shift. A refinement that did nothing would be 0.6 px off.
+  EXPECT_LT(quantile(err, 0.5), 0.05);
+  EXPECT_LT(quantile(err, 0.95), 0.12);
+
+  cv::Mat flat(a.size(), CV_8UC1, cv::Scalar(90));
+  ImageU8 grey;
+  grey.width = flat.cols, grey.height = flat.rows, grey.stride = static_cast<int>(flat.step);
+  grey.data = flat.data;
+  const Eigen::Vector2f centre(320, 180), guess(321, 180);
+  Eigen::Vector2f v = guess;
+  EXPECT_FALSE(LkTracker::refine(grey, grey, centre, &v, o));
+  EXPECT_EQ(v, guess) << "unchanged when refused";
+  v = Eigen::Vector2f(2, 2);  // the patch leaves the image
+  EXPECT_FALSE(LkTracker::refine(f.left, to, Eigen::Vector2f(2, 2), &v, o));
+}
+
+}  // namespace
+}  // namespace trocar
