@@ -10,6 +10,7 @@
 #include <thread>
 #include <vector>
 
+#include "core/frontend/lk_tracker.h"
 #include "core/frontend/stereo_matcher.h"
 #include "core/rt/helper.h"
 #include "core/sim/scenario.h"
@@ -31,8 +32,8 @@ struct DepthStats {
   int cells = 0;  // of an 8x5 grid over the image holding at least one point
 };
 
-DepthStats evaluate(const Simulator& sim, int64_t t_ns, const std::vector<StereoPoint>& pts) {
-  const PinholeRadtan& cam = sim.rig().cam0;
+DepthStats evaluate(const Simulator& sim, const PinholeRadtan& cam, int64_t t_ns,
+                    const std::vector<StereoPoint>& pts) {
   std::vector<double> rel;
   std::set<int> cells;
   for (const StereoPoint& p : pts) {
@@ -58,16 +59,28 @@ DepthStats evaluate(const Simulator& sim, int64_t t_ns, const std::vector<Stereo
   return s;
 }
 
-DepthStats matchFrame(const std::string& scenario, int64_t k, int width, int height) {
+// With halvings > 0 the matcher sees what it sees in the odometry: the tracker's level of the
+// rendered images (box-filtered halvings, not a render at that size) and the rig scaled to it.
+DepthStats matchFrame(const std::string& scenario, int64_t k, int width, int height,
+                      int halvings = 0) {
   // The truth (rayDistance) knows no instruments.
   Simulator sim(loadScenario(
       scenario, {"camera.width=" + std::to_string(width), "camera.height=" + std::to_string(height),
                  "disturbances.instruments=0"}));
   StereoFrame f;
   sim.renderFrame(k, f);
-  StereoMatcher matcher(sim.rig());
-  const std::vector<StereoPoint> pts = matcher.match(f.left, f.right);
-  const DepthStats s = evaluate(sim, f.t_ns, pts);
+  const StereoRig rig{sim.rig().cam0.downsampled(halvings), sim.rig().cam1.downsampled(halvings),
+                      sim.rig().T_c0_c1};
+  LkOptions lk;
+  lk.max_width = rig.cam0.width;
+  LkTracker left(lk), right(lk);
+  left.push(f.left);
+  right.push(f.right);
+  width = rig.cam0.width;
+  height = rig.cam0.height;
+  StereoMatcher matcher(rig);
+  const std::vector<StereoPoint> pts = matcher.match(left.trackedImage(), right.trackedImage());
+  const DepthStats s = evaluate(sim, rig.cam0, f.t_ns, pts);
   double zmin = 1, zmax = 0;
   for (const auto& p : pts) {
     zmin = std::min(zmin, p.p_c0.z());
@@ -101,6 +114,12 @@ TEST(StereoMatcher, DepthsAgreeWithTheScene640) {
 
 TEST(StereoMatcher, DepthsAgreeWithTheScene720p) {
   expectAccurate(matchFrame("sweep", 480, 1280, 720), 200);
+}
+
+// 1080p as the odometry matches it: on the tracked level, 960x540.
+TEST(StereoMatcher, DepthsAgreeWithTheScene1080pTrackedLevel) {
+  expectAccurate(matchFrame("sweep", 480, 1920, 1080, 1), 200);
+  expectAccurate(matchFrame("occlusion", 250, 1920, 1080, 1), 200);  // 0.25 s after the occlusion
 }
 
 TEST(StereoMatcher, SkipsOccupiedRegions) {
