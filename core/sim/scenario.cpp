@@ -105,6 +105,7 @@ template <class V> void visit(V& v, DisturbanceOptions& d) {
   v("smoke", d.smoke);
   v("breathing_amplitude_m", d.breathing_amplitude_m);
   v("breathing_freq_hz", d.breathing_freq_hz);
+  v("breathing_phase_rad", d.breathing_phase_rad);
 }
 template <class V> void visit(V& v, RenderOptions& r) {
   v("noise_sigma", r.noise_sigma);
@@ -314,6 +315,8 @@ void validate(const Scenario& s, const std::map<std::string, std::string>& where
         "disturbances.breathing_amplitude_m", "must be in [0, 20] mm");
   check(d.breathing_freq_hz > 0 && d.breathing_freq_hz <= 2, "disturbances.breathing_freq_hz",
         "must be in (0, 2] Hz");
+  check(d.breathing_phase_rad >= 0 && d.breathing_phase_rad <= 2 * M_PI,
+        "disturbances.breathing_phase_rad", "must be in [0, 2 pi]");
   const auto& r = s.render;
   check(r.noise_sigma >= 0 && r.noise_sigma <= 50, "render.noise_sigma", "must be in [0, 50]");
   check(r.vignetting >= 0 && r.vignetting <= 1, "render.vignetting", "must be in [0, 1]");

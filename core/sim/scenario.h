@@ -117,6 +117,10 @@ struct DisturbanceOptions {
   std::vector<Interval> smoke;
   double breathing_amplitude_m = 0.0;
   double breathing_freq_hz = 0.25;
+  /// Phase of the breath at t = 0 (0: the floor at its mean height and rising). A patient
+  /// breathes at any phase when tracking starts; a start at the mean favours an estimate taken
+  /// from the first pose alone over one averaged over the first second.
+  double breathing_phase_rad = 0.0;
 };
 
 struct RenderOptions {

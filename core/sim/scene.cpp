@@ -181,13 +181,14 @@ SceneState AbdomenScene::state(double t) const {
   s.t_s = t;
   const double H = opt_.cavity_axes_m[2];
   const double w = 2 * M_PI * dist_.breathing_freq_hz;
-  const double breath = dist_.breathing_amplitude_m * std::sin(w * t);
+  const double phase = w * t + dist_.breathing_phase_rad;
+  const double breath = dist_.breathing_amplitude_m * std::sin(phase);
   // Breathing lifts the floor; the top (the trocar) stays put.
   s.cavity_axes = Eigen::Vector3d(opt_.cavity_axes_m[0], opt_.cavity_axes_m[1], H - 0.5 * breath);
   s.cavity_c_w = Eigen::Vector3d(0, 0, -s.cavity_axes.z());
   s.organs = organs_;
   for (Sphere& o : s.organs) {
-    o.c_w.z() += dist_.breathing_amplitude_m * std::sin(w * t - o.breathing_phase);
+    o.c_w.z() += dist_.breathing_amplitude_m * std::sin(phase - o.breathing_phase);
   }
   // Instruments sweep their tips through the region below the camera.
   for (size_t i = 0; i < ports_.size(); ++i) {

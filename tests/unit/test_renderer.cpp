@@ -148,6 +148,34 @@ TEST(Renderer, TheRightEyeOnAHelperThreadRendersTheSamePixels) {
   }
 }
 
+// The breath's phase at t = 0 (disturbances.breathing_phase_rad) shifts the breathing in time
+// and nothing else: a quarter period ahead (0.25 Hz: 1 s) is the same scene; out of [0, 2 pi]
+// it is refused naming the key.
+TEST(Renderer, TheBreathingPhaseShiftsTheBreathInTime) {
+  const Scenario rest = loadScenario("breathing", {});
+  const Scenario ahead =
+      loadScenario("breathing", {"disturbances.breathing_phase_rad=1.5707963267948966"});
+  const AbdomenScene a(rest.scene, rest.disturbances, rest.seed),
+      b(ahead.scene, ahead.disturbances, ahead.seed);
+  for (double t : {0.0, 0.7, 2.5}) {
+    const SceneState sa = a.state(t + 1.0), sb = b.state(t);
+    EXPECT_NEAR((sa.cavity_axes - sb.cavity_axes).norm(), 0, 1e-12) << t;
+    ASSERT_EQ(sa.organs.size(), sb.organs.size());
+    for (size_t i = 0; i < sa.organs.size(); ++i)
+      EXPECT_NEAR((sa.organs[i].c_w - sb.organs[i].c_w).norm(), 0, 1e-12) << t << " organ " << i;
+  }
+  // At rest the floor starts at its mean height, a quarter period ahead at its highest.
+  EXPECT_NEAR(a.state(0).cavity_axes.z(), rest.scene.cavity_axes_m[2], 1e-12);
+  EXPECT_NEAR(b.state(0).cavity_axes.z(), rest.scene.cavity_axes_m[2] - 0.5 * 0.004, 1e-12);
+  try {
+    loadScenario("breathing", {"disturbances.breathing_phase_rad=7"});
+    ADD_FAILURE() << "a phase beyond 2 pi was taken";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("disturbances.breathing_phase_rad"), std::string::npos)
+        << e.what();
+  }
+}
+
 // The pixels of four 1080p frames as hashes: tissue alone, an instrument in smoke, two
 // instruments, and the fogged lens. The renderer's loops run in an AVX2 version where the CPU
 // has it and in the baseline one elsewhere (renderer.cpp), and both must give these bytes, as

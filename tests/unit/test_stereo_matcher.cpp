@@ -97,7 +97,9 @@ DepthStats matchFrame(const std::string& scenario, int64_t k, int width, int hei
 // Measured (seed 1): 300-360 points at 640x360 and 290 at 1280x720 of 600 corners, median
 // relative depth error 0.18-0.28% (0.3-0.7% with OpenCV's LK as the sub-pixel refinement),
 // 95th percentile 0.7-1.1% at 640x360 (1.6-3.1% with it) and 3.5% at 1280x720, >= 98% within
-// 10%, all 40 cells. A 0.1 px disparity error alone is 0.5% at 10 cm (640 px).
+// 10%, all 40 cells; 390-450 points at 1080p's tracked level, median 0.11-0.14% (0.23-0.48%
+// with OpenCV's LK), p95 0.4-0.6% (1.4-2.7%). A 0.1 px disparity error alone is 0.5% at 10 cm
+// (640 px).
 void expectAccurate(const DepthStats& s, int min_points) {
   EXPECT_GT(s.n, min_points);
   EXPECT_LT(s.median, 0.006);
