@@ -13,6 +13,7 @@ namespace trocar {
 namespace {
 constexpr double kDeg = M_PI / 180.0;
 constexpr size_t kIrCapacity = 512;  // IR poses held: the start's, then the alignment's
+constexpr int64_t kIrPairWaitNs = 200'000'000;  // IMU past a frame without IR: none is coming
 constexpr size_t kMagWindow = 64;    // magnetometer samples averaged for the initial heading
 constexpr size_t kMagInit = 16;      // ... and at least this many (0.64 s at 25 Hz)
 // After a held attitude vision rejects, the attitude filter averages as if it had seen only this
@@ -201,6 +202,13 @@ bool Odometry::ready(int64_t t) const {
   return !usesImu() || gyro_.coveredUntil() >= t - opt_.max_gyro_extrapolation_ns;
 }
 
+bool Odometry::irPairPending(int64_t t) const {
+  // IR stamped on time (an exported copy, a tracker on the cameras' clock) comes after the
+  // frame it pairs with; one stamped late comes before the late IMU data the frame waits for.
+  return ir_align_.active && (ir_.empty() || ir_.back().t_ns < t + opt_.ir_match_ns) &&
+         (!usesImu() || gyro_.coveredUntil() < t + kIrPairWaitNs);
+}
+
 bool Odometry::trocarKnown() const {
   return opt_.variant == Variant::kV1 || opt_.variant == Variant::kV3 ||
          (opt_.variant == Variant::kV4 && trocar_est_.trusted());
@@ -285,9 +293,10 @@ bool Odometry::runKeyframeJob(Helper* helper) {
 OdometryEstimate Odometry::startTracking(const StereoFrame& f, const SE3d& T) {
   const int64_t t = f.t_ns;
   initialised_ = true;
-  ir_align_ = IrAlignment{};
+  ir_align_ = {};
   ir_align_.active = !ir_.empty() && opt_.ir_align_s > 0;
   ir_align_.until_ns = t + static_cast<int64_t>(opt_.ir_align_s * 1e9);
+  ir_align_.settle_ns = t + static_cast<int64_t>(std::min(opt_.ir_settle_s, opt_.ir_align_s) * 1e9);
   if (!ir_align_.active) ir_.clear();
   t_prev_ = t;
   T_c_w_prev_ = T;
@@ -323,6 +332,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
   }
   // The right eye goes to the helper after the prediction: wake it now, not then.
   if (helper_ && usesVision()) helper_->prewake();
+  if (ir_align_.active && !ir_align_.settled && f.t_ns >= ir_align_.settle_ns) settleIrAlignment();
   if (ir_align_.active && f.t_ns >= ir_align_.until_ns) applyIrAlignment();
   FrameStep s;
   s.t = f.t_ns;
@@ -720,7 +730,7 @@ void Odometry::startRecord(int64_t t, const SE3d& T_c_w, bool tracking) {
   record_.tracking = tracking;
   record_.T_total = T_total_;
   record_.T_align = T_align_;
-  record_.world_settled = !ir_align_.active;
+  record_.world_settled = !ir_align_.active || ir_align_.settled;
   record_.p_w_trocar = trocar();
   record_.trocar_known = trocarKnown();
   for (const Landmark& l : lms_)
@@ -831,6 +841,8 @@ bool Odometry::applyCorrection(const MapCorrection& c, CorrectionApplied* out) {
 
 void Odometry::moveState(const SE3d& D, bool world) {
   const SE3d D_inv = D.inverse();
+  // A window's world move while the IR pairs are held (after settling): they move with it.
+  if (world && ir_align_.active && ir_align_.settled) ir_align_.after.moveOdometryWorld(D);
   T_c_w_prev_ = T_c_w_prev_ * D_inv;
   T_c_w_kf_ = T_c_w_kf_ * D_inv;
   R_att_c_w_ = R_att_c_w_ * D_inv.so3();
@@ -857,24 +869,35 @@ void Odometry::accumulateIrAlignment(int64_t t, bool tracking) {
   if (!tracking || ir_.empty() || std::llabs(ir_.front().t_ns - t) > opt_.ir_match_ns) return;
   const SE3d& T_w_c_ir = ir_.front().T_w_c;
   const SE3d T_w_c = T_c_w_prev_.inverse();
-  ir_align_.sum_log += (T_w_c_ir.so3() * T_c_w_prev_.so3()).log();
-  ir_align_.sum_c_ir += T_w_c_ir.translation();
-  ir_align_.sum_c += T_w_c.translation();
-  ++ir_align_.n;
+  (ir_align_.settled ? ir_align_.after : ir_align_.before).add(T_w_c_ir, T_w_c);
 }
 
-// The world map D with T_w_c(IR) ≈ D T_w_c over the pairs: its rotation the mean of theirs
-// (all within a few hundredths of a degree of each other), its translation the one that puts
-// the mean camera centre on the IR's.
+// The world map D with T_w_c(IR) ≈ D T_w_c over the pairs (ir_alignment.h), in two steps.
+// At ir_settle_s the pairs so far: windows may be solved from then on. At ir_align_s the
+// centres of the pairs since, in the world the first step made, where those before it have a
+// mean of zero: so the mean over all of them is the later pairs', scaled by their share.
+void Odometry::settleIrAlignment() {
+  ir_align_.settled = true;
+  record_.world_settled = true;  // the record being filled: windows may be solved over it
+  moveWorld(ir_align_.before.solve());
+}
+
 void Odometry::applyIrAlignment() {
-  IrAlignment& a = ir_align_;
-  a.active = false;
+  ir_align_.active = false;
   ir_.clear();
-  record_.world_settled = true;  // the record being filled: its world moves no more
-  if (a.n == 0) return;
-  const double n = static_cast<double>(a.n);
-  const SO3d R = SO3d::exp(a.sum_log / n);
-  const SE3d D(R, a.sum_c_ir / n - R * (a.sum_c / n));
+  record_.world_settled = true;
+  if (!ir_align_.settled) return moveWorld(ir_align_.before.solve());
+  // The second step moves the centre alone. Over the breath the pairs' rotations take in the
+  // odometry's own error (a gyro calibration 0.47 deg/s off: full's rotation 0.302 deg with
+  // the first second's rotation, 0.363 with the breath's), while the tissue's lift is all in
+  // the centres.
+  const IrAlignment& a = ir_align_.after;
+  const double share =
+      static_cast<double>(a.pairs()) / std::max(1, a.pairs() + ir_align_.before.pairs());
+  moveWorld(SE3d(SO3d(), share * a.solveTranslation()));
+}
+
+void Odometry::moveWorld(const SE3d& D) {
   for (Landmark& l : lms_) l.p_w = D * l.p_w;
   moveState(D, true);  // the record being filled too: it is in the aligned world now
   T_align_ = D * T_align_;

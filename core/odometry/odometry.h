@@ -18,6 +18,7 @@
 #include "core/frontend/stereo_matcher.h"
 #include "core/io/calibration.h"
 #include "core/odometry/gyro_integrator.h"
+#include "core/odometry/ir_alignment.h"
 #include "core/odometry/keyframe_record.h"
 #include "core/odometry/known_rotation_pnp.h"
 #include "core/odometry/map_correction.h"
@@ -91,11 +92,16 @@ struct OdometryOptions {
   double insertion_coast_s = 1.0;
   int64_t ir_match_ns = 5'000'000;  ///< IR pose this close to the first frame initialises
   /// With an IR tracker: after its first pose starts the odometry, the world is aligned to its
-  /// poses over this long (the mean of T_w_c(IR) T_c_w over the tracking frames that have one),
-  /// so the world has the noise of ~20 IR poses instead of one (the simulator's: 0.25 mm and
-  /// 0.03 deg each). No window is solved before it (KeyframeRecord::world_settled). 0: the
-  /// first pose alone.
-  double ir_align_s = 1.0;
+  /// poses over this long (IrAlignment), so the world has the noise of ~80 IR poses instead of
+  /// one (the simulator's: 0.25 mm and 0.03 deg each) and, over one breath (3-6 s), sits at the
+  /// tissue's mean height rather than where the breath was at the start. No window is solved
+  /// before ir_settle_s (KeyframeRecord::world_settled). 0: the first pose alone.
+  double ir_align_s = 4.0;
+  /// The first step of that alignment, with the pairs so far (capped by ir_align_s): windows
+  /// are solved from then on, and the rest of ir_align_s moves the world once more. Windows
+  /// that waited the whole breath let a wrong gyro calibration run 4 s (seed 32, 0.47 deg/s
+  /// off: full's rotation 0.303 -> 0.375 deg).
+  double ir_settle_s = 1.0;
   /// How far past the last gyro sample a frame may be (the last rate is held). 0 for recorded
   /// sequences (exact); a live daemon uses a few ms rather than wait up to 4.5 ms (220 Hz) for
   /// the sample after the frame: at 1000 deg/s^2 holding the rate 5 ms costs 0.01 deg.
@@ -143,6 +149,11 @@ class Odometry {
   /// True when the data frame t_ns needs has arrived: IMU samples up to t_ns (true time) for the
   /// variants that use them, and before initialisation the IR pose of t_ns if one is expected.
   bool ready(int64_t t_ns) const;
+  /// While the world is aligned to the IR (ir_align_s): the IR pose that may pair with t_ns (up
+  /// to ir_match_ns after it) has not come, and the IMU has not gone 200 ms past t_ns without
+  /// one (a tracker that dropped out). A replay, which may wait, holds the frame back; a live
+  /// source does not (the pair is then missed).
+  bool irPairPending(int64_t t_ns) const;
   /// track(frame), then runKeyframeJob() if it asked for a keyframe: everything synchronous.
   OdometryEstimate process(const StereoFrame& frame);
   /// The per-frame step (Algorithm 1 lines 2-5): the pose of `frame`. On a keyframe it keeps
@@ -238,12 +249,10 @@ class Odometry {
   KnownRotationPnp pnp_;
   std::unique_ptr<Scratch> scratch_;
   std::vector<PoseStamped> ir_;
-  struct IrAlignment {
-    bool active = false;
-    int64_t until_ns = 0;
-    int n = 0;
-    Eigen::Vector3d sum_log = Eigen::Vector3d::Zero();  ///< of R_w_c(IR) R_c_w, world frame
-    Eigen::Vector3d sum_c_ir = Eigen::Vector3d::Zero(), sum_c = Eigen::Vector3d::Zero();
+  struct {
+    bool active = false, settled = false;
+    int64_t settle_ns = 0, until_ns = 0;
+    IrAlignment before, after;  ///< the pairs before and after settling
   } ir_align_;
   std::vector<Eigen::Vector3d> mag_c_;
   std::vector<Landmark> lms_;
@@ -266,13 +275,16 @@ class Odometry {
   /// over correction_frames. Landmarks are the caller's; `world` false: the pose alone turns
   /// (a bias's attitude map), the trocar's lines stay.
   void moveState(const SE3d& D, bool world);
-  /// The IR alignment (ir_align_s): each tracking frame's IR pair summed; at the end, applied.
+  /// The IR alignment (ir_align_s): each tracking frame's IR pair added; at the end, applied.
   void accumulateIrAlignment(int64_t t, bool tracking);
   /// The point the gyro's prediction pivots about (predict()).
   Eigen::Vector3d pivotPoint() const;
   /// The insertion rate after frame s (insertion_rate_tau_s), before T_c_w_prev_ moves on.
   void updateInsertionRate(const FrameStep& s);
+  void settleIrAlignment();
   void applyIrAlignment();
+  /// Moves landmarks and state into the world D (p_w_new = D p_w), recorded in T_align.
+  void moveWorld(const SE3d& D);
   /// The biases a correction leaves in use (bias_resolution_dps) into bias_next_.
   void shrinkBiases(const MapCorrection& c);
   /// The world map D a correction's T_total asks for, its rotation shrunk about the camera's

@@ -37,6 +37,7 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"attitude_gain", &o->attitude_gain, 1e-6, 1},  // 1 / gain is a count of frames (an int)
       {"initial_insertion_m", &o->initial_insertion_m, 0, 0.5},
       {"ir_align_s", &o->ir_align_s, 0, 60},
+      {"ir_settle_s", &o->ir_settle_s, 0, 60},
       {"insertion_rate_tau_s", &o->insertion_rate_tau_s, 0, 10},
       {"insertion_coast_s", &o->insertion_coast_s, 0, 60},
       {"lk.fb_max_px", &o->lk.fb_max_px, 0.01, 20},

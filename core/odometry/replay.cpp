@@ -56,6 +56,8 @@ class PartialFile {
 
 // Six frames ahead keep the decode workers busy (24 MB at 1080p).
 constexpr int kDecodeAhead = 6;
+// Frames waiting for their data: 1 s at 60 Hz, 4x the 250 ms offsets tried (4 MB a 1080p pair).
+constexpr size_t kMaxWaiting = 60;
 
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0;
@@ -145,7 +147,12 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
         ++sum.frames;
         break;
     }
-    while (!queue.empty() && odo.ready(queue.front().t_ns)) {
+    // A frame runs once its data are in, or once kMaxWaiting frames wait behind it: data that
+    // never come (an IR tracker that stopped, for a variant without IMU) do not hold the
+    // sequence's frames in memory.
+    while (!queue.empty() &&
+           ((odo.ready(queue.front().t_ns) && !odo.irPairPending(queue.front().t_ns)) ||
+            queue.size() > kMaxWaiting)) {
       run(queue.front());
       queue.pop_front();
     }

@@ -102,6 +102,7 @@ TEST(Daemon, TheKeyframeThreadSolvesWindowsAndTheOdometryAppliesThem) {
   c.odometry.optimise = true;
   c.odometry.optimization.window.window = 5;  // windows within a short test
   c.odometry.optimization.window.trigger = 5;
+  c.odometry.ir_align_s = 1;  // no window before the world settles
   Daemon d(c);
   d.start();
   runFor(6.0);

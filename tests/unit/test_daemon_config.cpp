@@ -139,6 +139,7 @@ odometry:
   attitude_gain: 0.01
   initial_insertion_m: 0.09
   ir_align_s: 2
+  ir_settle_s: 0.5
   insertion_rate_tau_s: 0.5
   insertion_coast_s: 2
   lk.window: 21

@@ -362,7 +362,8 @@ TEST(Feedback, TheWorldIsAlignedToTheIrPosesOfTheFirstSecond) {
   };
   const FeedbackRun first =
       run(o, Variant::kV3, nullptr, [](OdometryOptions* p) { p->ir_align_s = 0; });
-  const FeedbackRun aligned = run(o, Variant::kV3, countRecords);
+  const FeedbackRun aligned =
+      run(o, Variant::kV3, countRecords, [](OdometryOptions* p) { p->ir_align_s = 1; });
   double deg_first = 0, deg_aligned = 0;
   const double mm_first = meanErrorAfter(first, 1.5, &deg_first);
   const double mm_aligned = meanErrorAfter(aligned, 1.5, &deg_aligned);
@@ -377,6 +378,45 @@ TEST(Feedback, TheWorldIsAlignedToTheIrPosesOfTheFirstSecond) {
   EXPECT_GT(settled, 0);
   EXPECT_EQ(settled_before, 0);
   EXPECT_GT(first_settled_align_mm, 0.5);
+}
+
+// In two steps (ir_settle_s 1, ir_align_s 2.5): the world settles at 1 s with the pairs so far,
+// so windows may start, and at 2.5 s the centres of all the pairs move it once more, its
+// rotation kept. Records after the second step carry the new T_align.
+TEST(Feedback, TheIrAlignmentSettlesFirstAndMovesTheCentreOnceMore) {
+  std::vector<std::string> o = kShort;
+  o.push_back("ir.noise_m=0.002");
+  o.push_back("ir.noise_rad=0.002");
+  int unsettled = 0, settled_by_2s = 0;
+  std::vector<SE3d> aligns;
+  auto countRecords = [&](int64_t k, Odometry& odo, FeedbackRun&) {
+    KeyframeRecord rec;
+    if (!odo.takeKeyframeRecord(&rec)) return;
+    if (!rec.world_settled) return void(++unsettled);
+    if (k <= 120) ++settled_by_2s;
+    if (aligns.empty() || !(aligns.back().matrix() == rec.T_align.matrix()))
+      aligns.push_back(rec.T_align);
+  };
+  const FeedbackRun r = run(o, Variant::kV3, countRecords, [](OdometryOptions* p) {
+    p->ir_settle_s = 1;
+    p->ir_align_s = 2.5;
+  });
+  double se = 0;
+  int n = 0;
+  for (size_t i = 0; i < r.est.size(); ++i) {
+    if ((r.est[i].t_ns - r.est[0].t_ns) * 1e-9 < 2.6) continue;
+    se += centreDistanceMm(r.est[i].T_w_c, r.truth[i]);
+    ++n;
+  }
+  std::printf("%d unsettled records, %d settled by 2 s, %zu alignments, then %.3f mm\n", unsettled,
+              settled_by_2s, aligns.size(), se / std::max(n, 1));
+  EXPECT_GT(unsettled, 0);
+  EXPECT_GT(settled_by_2s, 0);
+  ASSERT_EQ(aligns.size(), 2u);
+  const SE3d step2 = aligns[1] * aligns[0].inverse();
+  EXPECT_LT(step2.so3().log().norm(), 1e-12);
+  EXPECT_GT(step2.translation().norm(), 1e-5);
+  EXPECT_LT(se / std::max(n, 1), 1.5);  // the first pose alone: ~2.6 mm (the test above)
 }
 
 // Through frames vision does not support (a full occlusion), the gyro's prediction moves along

@@ -5,6 +5,7 @@
 #include <random>
 
 #include "core/odometry/gyro_integrator.h"
+#include "core/odometry/ir_alignment.h"
 #include "core/odometry/known_rotation_pnp.h"
 #include "core/odometry/pose_refiner.h"
 #include "core/odometry/rate_pieces.h"
@@ -312,4 +313,74 @@ TEST(GyroIntegrator, CarriesOnWithTheBoardsThatDeliver) {
   EXPECT_EQ(g.coveredUntil(), 175'000'000);
   g.setBoardLag(10'000'000);
   EXPECT_EQ(g.coveredUntil(), 200'000'000);
+}
+
+// IrAlignment: pairs of an IR pose (0.25 mm, 0.03 deg noise, the simulator's tracker) and the
+// odometry's pose in a world moved by a known D, at 20 Hz while the scope sweeps.
+namespace {
+struct IrTrial {
+  SE3d D;
+  IrAlignment fit;
+  std::vector<SE3d> truth, odo;
+};
+// `lift_m(tau)`: how far the odometry's world has moved along z since the first pair (tissue).
+template <class Lift>
+IrTrial irTrial(std::mt19937* rng, double seconds, Lift&& lift_m) {
+  std::normal_distribution<double> n01;
+  auto noise = [&](double s) {
+    return Eigen::Vector3d(s * n01(*rng), s * n01(*rng), s * n01(*rng));
+  };
+  IrTrial r;
+  r.D = SE3d(SO3d::exp(noise(0.01)), noise(0.003));
+  for (double tau = 0; tau < seconds - 1e-9; tau += 0.05) {
+    const SE3d T_w_c(SO3d::exp(Eigen::Vector3d(0.3 * tau, 0.1, 0.2 - 0.2 * tau)),
+                     Eigen::Vector3d(0.05 + 0.01 * tau, -0.01, -0.06 + 0.004 * tau));
+    const SE3d T_w_c_ir(SO3d::exp(noise(0.03 * M_PI / 180)) * T_w_c.so3(),
+                        T_w_c.translation() + noise(0.00025));
+    r.truth.push_back(T_w_c);
+    r.odo.push_back(r.D.inverse() * SE3d(SO3d(), Eigen::Vector3d(0, 0, -lift_m(tau))) * T_w_c);
+    r.fit.add(T_w_c_ir, r.odo.back());
+  }
+  return r;
+}
+double rmsCentreErrorMm(const IrTrial& r, const SE3d& D) {
+  double se = 0;
+  for (size_t i = 0; i < r.truth.size(); ++i)
+    se += ((D * r.odo[i]).translation() - r.truth[i].translation()).squaredNorm();
+  return 1e3 * std::sqrt(se / static_cast<double>(r.truth.size()));
+}
+}  // namespace
+
+TEST(IrAlignment, AveragesTheTrackersNoiseAndABreathWhereverItStarted) {
+  std::mt19937 rng(5);
+  EXPECT_EQ(IrAlignment().solve().log().norm(), 0.0);
+  // A still world: 20 pairs take the first pose's sqrt(3) 0.25 = 0.43 mm to 0.097 mm.
+  double se = 0, se_rot = 0;
+  const int kTrials = 500;
+  for (int k = 0; k < kTrials; ++k) {
+    const IrTrial still = irTrial(&rng, 1.0, [](double) { return 0.0; });
+    const SE3d D = still.fit.solve();
+    se += (D.translation() - still.D.translation()).squaredNorm();
+    se_rot += ominus(D.so3(), still.D.so3()).squaredNorm();
+  }
+  const double mm = 1e3 * std::sqrt(se / kTrials), deg = std::sqrt(se_rot / kTrials) * 180 / M_PI;
+  EXPECT_LT(mm, 0.12);
+  EXPECT_LT(deg, 0.015);
+  // A 4 mm breath at 0.25 Hz aligned over one breath: the same error at every phase of the
+  // start (the tissue's lift about its mean height, 4/sqrt(2) = 2.83 mm RMS). Aligned on the
+  // first pair, the error depends on the phase: 2.83 mm starting at the mean, 4.9 at a peak.
+  for (double phase : {0.0, M_PI / 2, M_PI, 3 * M_PI / 2}) {
+    auto lift = [phase](double tau) {
+      return 0.004 * (std::sin(2 * M_PI * 0.25 * tau + phase) - std::sin(phase));
+    };
+    const IrTrial breath = irTrial(&rng, 4.0, lift);
+    const double aligned = rmsCentreErrorMm(breath, breath.fit.solve());
+    const double first = rmsCentreErrorMm(breath, breath.D);
+    std::printf("breath from phase %.2f: %.2f mm aligned over it, %.2f on the first pose\n", phase,
+                aligned, first);
+    EXPECT_NEAR(aligned, 2.83, 0.05);
+    if (std::abs(std::sin(phase)) > 0.5) {
+      EXPECT_GT(first, 4.5);
+    }
+  }
 }
