@@ -36,6 +36,19 @@ std::string fmtMatRows(const SE3d& T, const std::string& indent) {
   return s;
 }
 
+std::string vecList(const Eigen::Vector3d& v) {
+  return "[" + formatDouble(v.x()) + ", " + formatDouble(v.y()) + ", " + formatDouble(v.z()) + "]";
+}
+
+// The imu.yaml keys of a board whose readings are raw (empty for corrected ones).
+std::string rawIntrinsics(const ImuIntrinsics& k) {
+  const ImuIntrinsics neutral;
+  if (k.b_g == neutral.b_g && k.b_a == neutral.b_a && k.d_a == neutral.d_a) return "";
+  return "\n  trocar_gyroscope_bias: " + vecList(k.b_g) +
+         "  # rad/s\n  trocar_accelerometer_bias: " + vecList(k.b_a) +
+         "  # m/s^2\n  trocar_accelerometer_scale_divisor: " + formatDouble(k.d_a);
+}
+
 std::string quatFields(const SO3d& R) {
   const Eigen::Quaterniond& q = R.quaternion();
   return formatDouble(q.w()) + "," + formatDouble(q.x()) + "," + formatDouble(q.y()) + "," +
@@ -160,9 +173,16 @@ void EurocWriter::writeSensorYamls() {
          formatDouble(k.p2) + "]\n# k3 (if non-zero) is in mav0/trocar.yaml\n";
     writeText("mav0/cam" + std::to_string(c) + "/sensor.yaml", y);
   }
-  std::string kal_imu;
+  // Kalibr's imu.yaml has no place for a known bias or scale: say what the readings carry.
+  std::string kal_imu =
+      "# Kalibr-style IMU chain. Stamps are true time + time_offset (s). Readings of a board with\n"
+      "# trocar_* keys are raw: they carry those biases and the accelerometer's scale (the\n"
+      "# paper's model, mav0/trocar.yaml: f = d_a (a_raw - b_a), w = w_raw - b_g). `trocar export\n"
+      "# SEQUENCE --synced --out DIR` writes a copy without offsets and with the readings\n"
+      "# corrected (docs/benchmark.md).\n";
   for (size_t i = 0; i < calib_.imus.size(); ++i) {
     const ImuCalibration& m = calib_.imus[i];
+    const ImuIntrinsics& k = m.intrinsics;
     const SE3d T_b_i = T_b_c0 * m.T_c_i;
     std::string y = "#Default imu sensor yaml file\nsensor_type: imu\ncomment: trocar simulated "
                     "IMU board " + std::to_string(i) + "\n\n# Sensor extrinsics wrt. the body-frame.\nT_BS:\n" +
@@ -181,7 +201,8 @@ void EurocWriter::writeSensorYamls() {
                "\n  accelerometer_random_walk: " + formatDouble(m.noise.accel_random_walk) +
                "\n  gyroscope_noise_density: " + formatDouble(m.noise.gyro_noise_density) +
                "\n  gyroscope_random_walk: " + formatDouble(m.noise.gyro_random_walk) +
-               "\n  model: calibrated\n  rostopic: /imu" + std::to_string(i) +
+               "\n  model: " + std::string(k.d_a == 1.0 ? "calibrated" : "scale-misalignment") +
+               rawIntrinsics(k) + "\n  rostopic: /imu" + std::to_string(i) +
                "\n  time_offset: " + formatDouble(m.time_offset_ns * 1e-9) +
                "\n  update_rate: " + formatDouble(m.rate_hz) + "\n";
   }
@@ -212,6 +233,26 @@ void EurocWriter::addFrame(const StereoFrame& f) {
     png_->write(*img[c], path);
     *cam_[c] << f.t_ns << "," << name << "\n";
   }
+}
+
+bool EurocWriter::linkFrame(int64_t t_ns, const std::string& left, const std::string& right) {
+  const std::string name = std::to_string(t_ns) + ".png";
+  const std::string* src[2] = {&left, &right};
+  bool hard = true;
+  for (int c = 0; c < 2; ++c) {
+    const fs::path to = fs::path(partial_) / ("mav0/cam" + std::to_string(c) + "/data") / name;
+    std::error_code ec;
+    fs::create_hard_link(*src[c], to, ec);
+    if (ec) {
+      hard = false;
+      ec.clear();
+      fs::create_symlink(fs::absolute(*src[c]), to, ec);
+    }
+    if (ec)
+      throw InputError(*src[c] + ": cannot link into " + to.string() + " (" + ec.message() + ")");
+    *cam_[c] << t_ns << "," << name << "\n";
+  }
+  return hard;
 }
 
 void EurocWriter::addImu(const ImuSample& s) {

@@ -44,6 +44,10 @@ class EurocWriter {
   /// Queues the pair's PNGs for the encoding workers (they share the images' storage: do not
   /// write into them again; ImageU8::allocate gives a new buffer while they are shared).
   void addFrame(const StereoFrame& frame);
+  /// The pair as links to existing image files (hard links; symbolic ones, to the absolute
+  /// path, across file systems). Returns whether both were hard links. Throws InputError naming
+  /// the file it cannot link.
+  bool linkFrame(int64_t t_ns, const std::string& left_path, const std::string& right_path);
   void addImu(const ImuSample& s);
   void addMag(const MagSample& s);
   void addIr(const PoseStamped& p);

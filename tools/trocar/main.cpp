@@ -1,5 +1,5 @@
-// trocar: the command-line tool (simulate, info, replay, eval, study, listen, record, devices,
-// imu-probe).
+// trocar: the command-line tool (simulate, info, export, replay, eval, study, listen, record,
+// devices, imu-probe).
 // Exit codes: 0 success, 2 bad input or usage, 1 anything else.
 #include <cstdio>
 #include <cstring>
@@ -16,6 +16,7 @@ void usage(FILE* f) {
                "commands:\n"
                "  simulate  write a synthetic laparoscopy sequence (EuRoC layout)\n"
                "  info      read a sequence back and print its summary\n"
+               "  export    a copy of a sequence for other VIO systems (offsets taken out)\n"
                "  eval      compare an estimated trajectory with a sequence's ground truth\n"
                "  replay    run the odometry over a sequence, write a TUM trajectory\n"
                "  study     the paper's studies on simulated sequences (variants)\n"
@@ -36,6 +37,7 @@ int main(int argc, char** argv) {
   try {
     if (cmd == "simulate") return trocar::cli::simulate(argc, argv);
     if (cmd == "info") return trocar::cli::info(argc, argv);
+    if (cmd == "export") return trocar::cli::exportCommand(argc, argv);
     if (cmd == "eval") return trocar::cli::eval(argc, argv);
     if (cmd == "replay") return trocar::cli::replay(argc, argv);
     if (cmd == "study") return trocar::cli::study(argc, argv);
