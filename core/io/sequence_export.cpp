@@ -10,11 +10,11 @@ namespace fs = std::filesystem;
 namespace trocar {
 
 namespace {
-// The calibration of the copy: offsets 0 where synced, neutral intrinsics where corrected.
+// The calibration of the copy: offsets 0, and neutral intrinsics where corrected.
 SequenceCalibration exportedCalibration(SequenceCalibration c, const ExportOptions& o) {
-  if (o.synced) c.ir_time_offset_ns = 0;
+  c.ir_time_offset_ns = 0;
   for (ImuCalibration& m : c.imus) {
-    if (o.synced) m.time_offset_ns = 0;
+    m.time_offset_ns = 0;
     if (o.corrected) m.intrinsics = ImuIntrinsics{};
   }
   return c;
@@ -29,7 +29,7 @@ ExportSummary exportSequence(const std::string& in_dir, const std::string& out_d
   EurocReader r(in_dir);
   const SequenceCalibration& in = r.calibration();
   EurocWriter w(out_dir, exportedCalibration(in, o), o.overwrite);
-  auto offset = [&](int board) { return o.synced ? in.imus.at(board).time_offset_ns : 0; };
+  auto offset = [&](int board) { return in.imus.at(board).time_offset_ns; };
   ExportSummary s;
   SequenceEvent e;
   while (r.next(&e)) {
@@ -60,7 +60,7 @@ ExportSummary exportSequence(const std::string& in_dir, const std::string& out_d
       }
       case SequenceEvent::Kind::kIr: {
         PoseStamped p = e.ir;
-        if (o.synced) p.t_ns -= in.ir_time_offset_ns;
+        p.t_ns -= in.ir_time_offset_ns;
         w.addIr(p);
         ++s.ir_poses;
         break;

@@ -6,7 +6,7 @@
 // offset, mav0/trocar.yaml), and raw readings that carry each board's biases and scale (the
 // paper's model, core/models/imu_model.h). trocar reads both from trocar.yaml; a peer that
 // ignores a camera-IMU offset, or takes imu.yaml's `model: calibrated` at its word, does not.
-//   synced:    every IMU, magnetometer and IR stamp moved back by its offset, so all streams
+//   always:    every IMU, magnetometer and IR stamp moved back by its offset, so all streams
 //              are on the cameras' clock; the calibration's offsets become 0.
 //   corrected: every IMU and magnetometer reading with its board's calibrated biases and scale
 //              taken out (ImuIntrinsics::correct*); the calibration's become neutral, so
@@ -20,7 +20,6 @@
 namespace trocar {
 
 struct ExportOptions {
-  bool synced = true;
   bool corrected = true;
   bool overwrite = false;
 };

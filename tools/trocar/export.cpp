@@ -27,7 +27,6 @@ int exportCommand(int argc, char** argv) {
     return a.has("help") ? 0 : 2;
   }
   ExportOptions o;
-  o.synced = true;
   o.corrected = !a.has("raw");
   o.overwrite = a.has("force");
   const std::string out = a.get("out");
