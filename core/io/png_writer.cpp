@@ -21,17 +21,17 @@ PngWriter::~PngWriter() {
   for (std::thread& t : workers_) t.join();
 }
 
-// Compression 1 with Huffman coding alone: on the simulator's textured tissue the smallest
-// files and the fastest encode of zlib's strategies (1080p: 0.96 MB in ~36 ms against the
-// default strategy's 1.14 MB in ~55 ms); the pixels are the same, PNG being lossless.
+// Huffman coding alone, and no compression level: OpenCV's encoder then filters every row with
+// Sub and deflates at level 1 (grfmt_png.cpp; a level given switches on libpng's adaptive
+// filters, mostly Paeth here). On the simulator's tissue at 1080p: 1.08 MB in 15 ms and 12.2 ms
+// to decode, against 1.00 MB in 35 ms and 13.5 ms with level 1 and adaptive filters, and
+// 1.18 MB in 42 ms with zlib's default strategy. The pixels are the same, PNG being lossless.
 uint64_t PngWriter::encode(const Job& j) {
   const cv::Mat m(j.image.height, j.image.width, CV_8UC1, const_cast<uint8_t*>(j.image.data),
                   static_cast<size_t>(j.image.stride));
   bool ok = false;
   try {
-    ok = cv::imwrite(j.path, m,
-                     {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY,
-                      cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY});
+    ok = cv::imwrite(j.path, m, {cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY});
   } catch (const cv::Exception& e) {
     throw InputError(j.path + ": cannot write image (" + e.what() + ")");
   }

@@ -387,6 +387,47 @@ TEST(FrameDecoder, ABrokenImageIsItsFramesErrorAndTheDecoderStopsCleanly) {
   fs::remove_all(d);
 }
 
+// The reader decodes in place from one read of the file; OpenCV's own imread is the oracle for
+// the pixels. A missing, empty, broken or wrongly sized image is an error naming its file.
+TEST(EurocReader, LoadsFramesAsImreadDoesAndNamesEveryBadImage) {
+  const std::string d = tempPath("loadframe");
+  simulateTiny(d);
+  EurocReader reader(d);
+  const std::vector<SequenceEvent> frames = frameEvents(&reader);
+  ASSERT_GE(frames.size(), 4u);
+  StereoFrame f;
+  for (int i = 0; i < 2; ++i) {  // twice into the same frame: its storage is reused
+    reader.loadFrame(frames[i], &f);
+    const cv::Mat want = cv::imread(frames[i].right_path, cv::IMREAD_GRAYSCALE);
+    ASSERT_EQ(f.right.width, want.cols);
+    ASSERT_EQ(f.right.height, want.rows);
+    for (int y = 0; y < want.rows; ++y)
+      ASSERT_TRUE(
+          std::equal(want.ptr<uint8_t>(y), want.ptr<uint8_t>(y) + want.cols, f.right.row(y)))
+          << "row " << y;
+  }
+  auto error = [&](const SequenceEvent& e) -> std::string {
+    try {
+      StereoFrame g;
+      reader.loadFrame(e, &g);
+    } catch (const InputError& err) {
+      return err.what();
+    }
+    return "";
+  };
+  write(frames[0].left_path, "");
+  write(frames[1].left_path, "\x89PNG but no more");
+  cv::imwrite(frames[2].left_path, cv::Mat(10, 12, CV_8UC1, cv::Scalar(7)));
+  fs::remove(frames[3].right_path);
+  for (int i = 0; i < 4; ++i) {
+    const std::string& bad = i == 3 ? frames[i].right_path : frames[i].left_path;
+    EXPECT_NE(error(frames[i]).find(bad), std::string::npos) << i << ": " << error(frames[i]);
+  }
+  EXPECT_NE(error(frames[2]).find("image is 12x10, calibration says 96x64"), std::string::npos)
+      << error(frames[2]);
+  fs::remove_all(d);
+}
+
 // Written on two workers (or on the caller with none), every image reads back as it was
 // given, whatever order the workers finished in; the caller's next image into the same
 // ImageU8 gets a buffer of its own while a queued one is shared.
