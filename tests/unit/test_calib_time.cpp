@@ -1,0 +1,189 @@
+// calibrate time's estimator on motions with a known offset: a board's gyro at 220 Hz and an IR
+// tracker at 20 Hz, both stamped late, against a camera at 60 Hz, each in its own frame.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "core/calib/rotation_track.h"
+#include "core/calib/time_offset.h"
+#include "core/util/error.h"
+
+namespace trocar {
+namespace {
+
+constexpr int64_t kMs = 1'000'000;
+constexpr double kPi = 3.14159265358979323846;
+
+// A scope turned by hand: body rates made of a few incommensurate sines (rad/s).
+Eigen::Vector3d handRate(double t) {
+  return {0.35 * std::sin(2 * kPi * 0.31 * t) + 0.12 * std::sin(2 * kPi * 1.7 * t + 1),
+          0.25 * std::sin(2 * kPi * 0.23 * t + 2) + 0.08 * std::sin(2 * kPi * 2.3 * t),
+          0.30 * std::sin(2 * kPi * 0.41 * t + 4) + 0.10 * std::sin(2 * kPi * 1.1 * t + 3)};
+}
+
+// The body's attitude on a 0.1 ms grid over [0, seconds], integrated from `rate`.
+struct Motion {
+  template <typename Rate>
+  Motion(double seconds, Rate rate) {
+    const int n = static_cast<int>(seconds / kDt);
+    R.resize(n + 1);
+    for (int k = 0; k < n; ++k) R[k + 1] = R[k] * SO3d::exp(rate((k + 0.5) * kDt) * kDt);
+    w = [rate](double t) { return rate(t); };
+  }
+  SO3d at(double t) const {
+    const double x = t / kDt;
+    const int k = std::clamp(static_cast<int>(x), 0, static_cast<int>(R.size()) - 2);
+    return R[k] * SO3d::exp(w((k + 0.5) * kDt) * ((x - k) * kDt));
+  }
+  static constexpr double kDt = 1e-4;
+  std::vector<SO3d> R;
+  std::function<Eigen::Vector3d(double)> w;
+};
+
+// A camera at 60 Hz on true time, attitudes in a world of its own, with `noise` rad per axis.
+RotationTrack camera(const Motion& m, double seconds, double noise, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n(0, noise);
+  const SO3d R_v_w = SO3d::exp({0.3, -1.2, 0.7});
+  std::vector<int64_t> t;
+  std::vector<SO3d> R;
+  for (int64_t k = 0; k * 1e9 / 60 < seconds * 1e9; ++k) {
+    t.push_back(k * 1'000'000'000 / 60);
+    R.push_back(R_v_w * m.at(static_cast<double>(t.back()) * 1e-9) *
+                SO3d::exp({n(rng), n(rng), n(rng)}));
+  }
+  return RotationTrack::fromAttitudes(t, R, 40 * kMs);
+}
+
+// A board's gyro in its frame i (R_i_c), stamped `offset` late, white noise per sample.
+RotationTrack gyro(const Motion& m, double seconds, int64_t offset, double noise, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n(0, noise);
+  const SO3d R_i_c = SO3d::exp({2.0, 0.4, -0.9});
+  std::vector<int64_t> t;
+  std::vector<Eigen::Vector3d> w;
+  for (int64_t k = 0; k * 1e9 / 220 < seconds * 1e9; ++k) {
+    const int64_t t_true = k * 1'000'000'000 / 220;
+    t.push_back(t_true + offset);
+    w.push_back(R_i_c * m.w(static_cast<double>(t_true) * 1e-9) +
+                Eigen::Vector3d(n(rng), n(rng), n(rng)));
+  }
+  return RotationTrack::fromRates(t, w, 20 * kMs);
+}
+
+// An IR tracker's marker (R_m_c apart from the camera) at 20 Hz, stamped `offset` late.
+RotationTrack tracker(const Motion& m, double seconds, int64_t offset) {
+  const SO3d R_c_m = SO3d::exp({-0.5, 0.1, 1.4});
+  std::vector<int64_t> t;
+  std::vector<SO3d> R;
+  for (int64_t k = 0; k * 50 * kMs < static_cast<int64_t>(seconds * 1e9); ++k) {
+    t.push_back(k * 50 * kMs + offset);
+    R.push_back(m.at(k * 0.05) * R_c_m);
+  }
+  return RotationTrack::fromAttitudes(t, R, 150 * kMs);
+}
+
+std::string errorOf(const RotationTrack& a, const RotationTrack& b, const TimeOffsetOptions& o) {
+  try {
+    estimateTimeOffset(a, b, o);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+// Relative rotations of a track do not depend on where it started or how it was sampled.
+TEST(RotationTrack, IntegratedRatesAndAttitudesAgreeAndHolesAreNotCrossed) {
+  const Motion m(4.0, handRate);
+  const RotationTrack g = gyro(m, 4.0, 0, 0, 1), c = camera(m, 4.0, 0, 1);
+  for (int frame : {12, 63, 150}) {
+    const int64_t ta = frame * 1'000'000'000LL / 60, tb = (frame + 2) * 1'000'000'000LL / 60;
+    const double truth = (m.at(ta * 1e-9).inverse() * m.at(tb * 1e-9)).log().norm();
+    // At its stamps the camera's attitudes are exact; the 220 Hz rates integrate to the same
+    // angle, to a few microradians.
+    EXPECT_NEAR(c.angle(ta, tb), truth, 1e-9) << frame;
+    EXPECT_NEAR(g.angle(ta, tb), truth, 5e-6) << frame;
+  }
+  std::vector<int64_t> t = {0, 10 * kMs, 20 * kMs, 200 * kMs, 210 * kMs};
+  std::vector<SO3d> R(t.size());
+  const RotationTrack holed = RotationTrack::fromAttitudes(t, R, 50 * kMs);
+  EXPECT_TRUE(holed.covers(0, 20 * kMs));
+  EXPECT_TRUE(holed.covers(200 * kMs, 210 * kMs));
+  EXPECT_FALSE(holed.covers(15 * kMs, 205 * kMs));
+  EXPECT_FALSE(holed.covers(-1, 5 * kMs));
+  EXPECT_FALSE(holed.covers(205 * kMs, 211 * kMs));
+}
+
+// The simulator's offsets and others (−40 ms, 250 ms): sub-millisecond without noise, within
+// the issue's ±2 ms with a camera's and a gyro's noise, whatever the boards' and marker's frames.
+TEST(TimeOffset, FindsTheOffsetOfAGyroAndOfAnIrTrackerAgainstTheCamera) {
+  const double seconds = 20;
+  const Motion m(seconds, handRate);
+  TimeOffsetOptions o;
+  for (int64_t offset : {166 * kMs, -40 * kMs, 250 * kMs, 0 * kMs}) {
+    const RotationTrack exact_cam = camera(m, seconds, 0, 2);
+    const TimeOffsetResult g = estimateTimeOffset(exact_cam, gyro(m, seconds, offset, 0, 3), o);
+    EXPECT_NEAR(static_cast<double>(g.offset_ns - offset), 0, 0.2 * kMs) << offset;
+    const TimeOffsetResult ir = estimateTimeOffset(exact_cam, tracker(m, seconds, offset), o);
+    EXPECT_NEAR(static_cast<double>(ir.offset_ns - offset), 0, 0.5 * kMs) << offset;
+    // 0.3 mrad per axis per frame (PnP at 1080p), 0.1 °/s per axis per gyro sample.
+    const RotationTrack cam = camera(m, seconds, 3e-4, 4);
+    const TimeOffsetResult gn = estimateTimeOffset(cam, gyro(m, seconds, offset, 1.7e-3, 5), o);
+    EXPECT_NEAR(static_cast<double>(gn.offset_ns - offset), 0, 0.5 * kMs) << offset;
+    EXPECT_LT(gn.sigma_ns, 1.0 * kMs);
+    EXPECT_GT(gn.contrast, 20);
+    const TimeOffsetResult irn = estimateTimeOffset(cam, tracker(m, seconds, offset), o);
+    EXPECT_NEAR(static_cast<double>(irn.offset_ns - offset), 0, 0.5 * kMs) << offset;
+    // Without the camera's smoothing, its noise read between its stamps pulls the IR off.
+    TimeOffsetOptions raw = o;
+    raw.smooth_half_width = 0;
+    const TimeOffsetResult irr = estimateTimeOffset(cam, tracker(m, seconds, offset), raw);
+    EXPECT_GT(std::abs(static_cast<double>(irr.offset_ns - offset)), 1.0 * kMs) << offset;
+    EXPECT_GT(g.intervals, 1000);
+    EXPECT_GT(ir.intervals, 300);
+  }
+}
+
+// Motions that cannot be timed are refused, saying why, rather than given a number.
+TEST(TimeOffset, RefusesMotionsThatCannotTellOffsetsApart) {
+  const double seconds = 12;
+  TimeOffsetOptions o;
+  // At rest (a scope left on its holder).
+  const Motion still(seconds, [](double) { return Eigen::Vector3d(0, 0, 1e-4); });
+  EXPECT_NE(errorOf(camera(still, seconds, 0, 1), gyro(still, seconds, 0, 0, 1), o)
+                .find("too little rotation"),
+            std::string::npos);
+  // Turning at a steady rate: every offset fits as well.
+  const Motion steady(seconds, [](double) { return Eigen::Vector3d(0.3, 0, 0.2); });
+  EXPECT_NE(errorOf(camera(steady, seconds, 2e-4, 1), gyro(steady, seconds, 0, 1e-3, 1), o)
+                .find("hardly depends"),
+            std::string::npos);
+  // A swing of 0.4 s period searched over ±0.5 s: valleys 0.4 s apart.
+  const Motion swing(
+      seconds, [](double t) { return Eigen::Vector3d(0.4 * std::sin(2 * kPi * 2.5 * t), 0, 0); });
+  EXPECT_NE(errorOf(camera(swing, seconds, 0, 1), gyro(swing, seconds, 100 * kMs, 0, 1), o)
+                .find("ambiguous"),
+            std::string::npos);
+  // Outside the search.
+  const Motion hand(seconds, handRate);
+  o.search_ns = 100 * kMs;
+  EXPECT_NE(errorOf(camera(hand, seconds, 0, 1), gyro(hand, seconds, 166 * kMs, 0, 1), o)
+                .find("edge of the search"),
+            std::string::npos);
+  // Two recordings that barely overlap.
+  o.search_ns = 500 * kMs;
+  EXPECT_NE(errorOf(camera(hand, 1.0, 0, 1), gyro(hand, 1.0, 0, 0, 1), o).find("intervals"),
+            std::string::npos);
+  o.step_ns = 0;
+  EXPECT_NE(errorOf(camera(hand, seconds, 0, 1), gyro(hand, seconds, 0, 0, 1), o).find("step"),
+            std::string::npos);
+}
+
+}  // namespace trocar
