@@ -36,6 +36,7 @@ RotationTrack RotationTrack::fromAttitudes(const std::vector<int64_t>& t_ns,
                                            const std::vector<SO3d>& R_w_s, int64_t max_gap_ns) {
   if (t_ns.size() != R_w_s.size()) throw std::invalid_argument("RotationTrack: stamps, attitudes");
   RotationTrack r;
+  r.absolute_ = true;
   r.t_ns_ = t_ns;
   r.R_ = R_w_s;
   countHoles(t_ns, max_gap_ns, &r.hole_before_);

@@ -31,6 +31,14 @@ class RotationTrack {
 
   /// True if [a, b] lies within the track and crosses no hole.
   bool covers(int64_t a, int64_t b) const;
+  /// The attitude at t (within the track): as given for attitudes, integrated from the first
+  /// stamp's identity for rates.
+  SO3d attitude(int64_t t) const {
+    size_t k = 0;
+    return at(t, &k);
+  }
+  /// Whether the track was made from attitudes (an absolute sensor: camera, IR tracker).
+  bool absolute() const { return absolute_; }
   /// R(a)ᵀ R(b); [a, b] must be covered.
   SO3d between(int64_t a, int64_t b) const;
   /// The angle of between(a, b), rad.
@@ -46,6 +54,7 @@ class RotationTrack {
   std::vector<SO3d> R_;                ///< attitude at each stamp
   std::vector<Eigen::Vector3d> rate_;  ///< body rate over [t_k, t_k+1] (rad/s)
   std::vector<int> hole_before_;       ///< holes among segments 0..k-1, for covers()
+  bool absolute_ = false;
 };
 
 }  // namespace trocar

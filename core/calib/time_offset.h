@@ -9,9 +9,18 @@
 // (the reference's interval shifted by −δ instead when the sensor is the slower one), and
 //   f(δ) = 1/n Σ_j ((θ_ref,j − θ_s,j) / (b_j − a_j))²,   δ̂ = argmin f
 // over a grid of `step_ns`, then golden-section search between the grid's neighbours of its
-// best point, to 1 µs. Sensor stamp = reference stamp + δ̂ at the same instant, which is the
-// calibration's `time_offset_ns` (stamp = true time + offset) when the reference is the camera.
-// The intervals are the ones both tracks cover at every δ tried, so f compares the same sums.
+// best point, to 1 µs. Then, near it, the velocity vectors themselves: with R solved at each δ
+// (Kabsch: the rotation from the reference's frame to the sensor's),
+//   g(δ) = min_R 1/n Σ_j |ω_s,j(δ) − R ω_ref,j|²,   ω = log(R(a)ᵀ R(b)) / (b − a),
+// which is sharper, the directions changing where the speed does not. When both tracks are
+// attitudes (camera and IR tracker), a third stage matches the attitudes themselves,
+//   h(δ) = min_{X,Y} 1/n Σ_j ∠(X R_ref(s_j − δ) Y, R_s(s_j))²,
+// X between the two worlds and Y = R_ref_s: each pose counts once, not twice over a window's
+// length, which for a noisy tracker on a slow scope is several times sharper. Sensor stamp =
+// reference stamp + δ̂ at the same instant, which is the calibration's `time_offset_ns` (stamp =
+// true time + offset) when the reference is the camera. The intervals are the ones both tracks
+// cover at every δ tried, so f compares the same sums.
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -37,7 +46,7 @@ struct TimeOffsetOptions {
   double min_speed_rad_s = 0.02;  ///< RMS angular speed below this: too little rotation
   /// The cost's median over the grid must be this many times its minimum: a flatter curve
   /// says the motion cannot tell offsets apart.
-  double min_contrast = 4.0;
+  double min_contrast = 2.0;
   /// A second valley this much (or less) above the best one and more than `valley_ns` away
   /// makes the offset ambiguous (periodic motion, or a search wider than the motion's period).
   double ambiguity_ratio = 1.5;
@@ -45,13 +54,20 @@ struct TimeOffsetOptions {
 };
 
 struct TimeOffsetResult {
-  int64_t offset_ns = 0;          ///< sensor stamp − reference stamp for the same instant
-  double residual_rms_rad_s = 0;  ///< √f(δ̂)
-  double sigma_ns = 0;            ///< formal 1σ from the curvature (white residuals assumed)
-  double contrast = 0;            ///< median of f over the grid / its minimum
-  double speed_rms_rad_s = 0;     ///< RMS angular speed over the intervals (the slower track's)
+  int64_t offset_ns = 0;  ///< sensor stamp − reference stamp for the same instant
+  double sigma_ns = 0;    ///< formal 1σ from the curvature (white residuals assumed)
+  /// The rotation from the reference's frame to the sensor's that the velocities were matched
+  /// with: R_i_c for a board against the cameras (its extrinsic rotation), R_m_c for a marker.
+  SO3d R_s_ref;
+  double residual_rms_rad_s = 0;   ///< RMS of |ω_s − R_s_ref ω_ref| at the offset
+  int64_t speed_offset_ns = 0;     ///< stage 1's answer, from speeds alone
+  int64_t velocity_offset_ns = 0;  ///< stage 2's, from velocities
+  double attitude_rms_rad = NAN;   ///< stage 3 (both tracks attitudes): RMS angle at the offset
+  double speed_sigma_ns = 0;
+  double contrast = 0;         ///< stage 1: median of f over the grid / its minimum
+  double speed_rms_rad_s = 0;  ///< RMS angular speed over the intervals (the slower track's)
   int intervals = 0;
-  std::vector<double> grid_offset_s, grid_cost;  ///< f over the grid, for the plot
+  std::vector<double> grid_offset_s, grid_cost;  ///< stage 1's f over the grid, for the plot
 };
 
 /// The angular speeds of both tracks over the intervals, at offset `offset_ns`: what the plot

@@ -67,17 +67,23 @@ double percentile(std::vector<double> v, double p) {
 }  // namespace
 
 ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
-                             const std::string& out, ReplayStreams streams, int decode_threads) {
+                             const std::string& out, ReplayStreams streams, int decode_threads,
+                             const SequenceCalibration* rig) {
   // Found out before the run, not at its end (the rename onto a directory would fail).
   if (std::filesystem::is_directory(out)) throw InputError(out + ": is a directory");
   EurocReader reader(dir);
-  Odometry odo(reader.calibration(), opt);
   const bool frames_only = streams == ReplayStreams::kFramesOnly;
+  const SequenceCalibration& calib = rig ? *rig : reader.calibration();
+  if (!frames_only && calib.imus.size() != reader.calibration().imus.size()) {
+    throw InputError(dir + ": the sequence has " +
+                     std::to_string(reader.calibration().imus.size()) +
+                     " IMU boards, the calibration given " + std::to_string(calib.imus.size()));
+  }
+  Odometry odo(calib, opt);
   const bool ir = streams == ReplayStreams::kAll;
   odo.expectIr(reader.hasIr() && ir);
   std::unique_ptr<KeyframeOptimizer> kopt;
-  if (opt.optimise)
-    kopt = std::make_unique<KeyframeOptimizer>(reader.calibration(), opt.optimization);
+  if (opt.optimise) kopt = std::make_unique<KeyframeOptimizer>(calib, opt.optimization);
   KeyframeRecord record;
   MapCorrection correction;
   ReplaySummary sum;

@@ -37,8 +37,11 @@ enum class ReplayStreams : uint8_t { kAll, kWithoutIr, kFramesOnly };
 /// The images are decoded ahead on `decode_threads` workers (core/io/frame_decoder.h; 0: on
 /// the tracker's thread), which changes the wall time and nothing else. Two suit a 2-core
 /// machine: a 1080p pair is ~35 ms of their CPU against the tracker's ~7 ms.
+/// `rig`, when given, is the calibration the odometry runs with instead of the sequence's own
+/// (a rig calibrated apart from the recording); with IMU streams it must have as many boards.
 ReplaySummary replaySequence(const std::string& sequence_dir, const OdometryOptions& options,
                              const std::string& tum_path,
-                             ReplayStreams streams = ReplayStreams::kAll, int decode_threads = 2);
+                             ReplayStreams streams = ReplayStreams::kAll, int decode_threads = 2,
+                             const SequenceCalibration* rig = nullptr);
 
 }  // namespace trocar

@@ -1,9 +1,12 @@
 // calibrate time's estimator on motions with a known offset: a board's gyro at 220 Hz and an IR
 // tracker at 20 Hz, both stamped late, against a camera at 60 Hz, each in its own frame.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <functional>
 #include <random>
 #include <string>
@@ -11,6 +14,7 @@
 
 #include "core/calib/rotation_track.h"
 #include "core/calib/time_offset.h"
+#include "core/io/calibration.h"
 #include "core/util/error.h"
 
 namespace trocar {
@@ -137,15 +141,22 @@ TEST(TimeOffset, FindsTheOffsetOfAGyroAndOfAnIrTrackerAgainstTheCamera) {
     const RotationTrack cam = camera(m, seconds, 3e-4, 4);
     const TimeOffsetResult gn = estimateTimeOffset(cam, gyro(m, seconds, offset, 1.7e-3, 5), o);
     EXPECT_NEAR(static_cast<double>(gn.offset_ns - offset), 0, 0.5 * kMs) << offset;
+    // The velocities were matched with the board's extrinsic rotation and the marker's.
+    const double deg = 180 / kPi;
+    EXPECT_LT((gn.R_s_ref.inverse() * SO3d::exp({2.0, 0.4, -0.9})).log().norm() * deg, 0.05);
+    EXPECT_LT((g.R_s_ref.inverse() * SO3d::exp({2.0, 0.4, -0.9})).log().norm() * deg, 0.02);
+    EXPECT_LT((ir.R_s_ref * SO3d::exp({-0.5, 0.1, 1.4})).log().norm() * deg, 0.02);
     EXPECT_LT(gn.sigma_ns, 1.0 * kMs);
     EXPECT_GT(gn.contrast, 20);
     const TimeOffsetResult irn = estimateTimeOffset(cam, tracker(m, seconds, offset), o);
     EXPECT_NEAR(static_cast<double>(irn.offset_ns - offset), 0, 0.5 * kMs) << offset;
-    // Without the camera's smoothing, its noise read between its stamps pulls the IR off.
+    // Without the camera's smoothing, its noise read between its stamps pulls the speeds' IR
+    // offset off (the attitudes' stage does not read the camera between stamps so much).
     TimeOffsetOptions raw = o;
     raw.smooth_half_width = 0;
     const TimeOffsetResult irr = estimateTimeOffset(cam, tracker(m, seconds, offset), raw);
-    EXPECT_GT(std::abs(static_cast<double>(irr.offset_ns - offset)), 1.0 * kMs) << offset;
+    EXPECT_GT(std::abs(static_cast<double>(irr.speed_offset_ns - offset)), 1.0 * kMs) << offset;
+    EXPECT_NEAR(static_cast<double>(irr.offset_ns - offset), 0, 0.5 * kMs) << offset;
     EXPECT_GT(g.intervals, 1000);
     EXPECT_GT(ir.intervals, 300);
   }
@@ -184,6 +195,43 @@ TEST(TimeOffset, RefusesMotionsThatCannotTellOffsetsApart) {
   o.step_ns = 0;
   EXPECT_NE(errorOf(camera(hand, seconds, 0, 1), gyro(hand, seconds, 0, 0, 1), o).find("step"),
             std::string::npos);
+}
+
+namespace {
+int trocar(const std::string& args) {
+  const std::string cmd = std::string(TROCAR_BIN_DIR) + "/trocar " + args + " >/dev/null 2>&1";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+}  // namespace
+
+// The whole tool on a simulated recording: boards at the simulator's 166 ms and a tracker at
+// -40 ms. 720p, 16 s (the issue's ±2 ms are at 1080p, docs/calibration.md): within 3 ms here.
+TEST(CalibrateTime, FindsASimulatedRigsOffsetsAndRefusesBadInput) {
+  const std::string d = ::testing::TempDir() + "/calib_time";
+  std::filesystem::remove_all(d);
+  ASSERT_EQ(trocar("simulate --scenario sweep --seconds 16 --resolution 1280x720 --seed 5 --set "
+                   "ir.time_offset_s=-0.04 --out " +
+                   d + "/rec"),
+            0);
+  ASSERT_EQ(trocar("calibrate time " + d + "/rec --out " + d + "/cal/rig.yaml"), 0);
+  const SequenceCalibration c = readCalibration(d + "/cal/rig.yaml");
+  ASSERT_EQ(c.imus.size(), 2u);
+  for (const ImuCalibration& b : c.imus)
+    EXPECT_NEAR(static_cast<double>(b.time_offset_ns - 166 * kMs), 0, 3 * kMs);
+  EXPECT_NEAR(static_cast<double>(c.ir_time_offset_ns + 40 * kMs), 0, 3 * kMs);
+  EXPECT_TRUE(std::filesystem::is_regular_file(d + "/cal/rig.time.png"));
+  // The rest of the file is the recording's.
+  const SequenceCalibration rec = readCalibration(d + "/rec/mav0/trocar.yaml");
+  EXPECT_EQ(c.rig.cam0.fx, rec.rig.cam0.fx);
+  EXPECT_TRUE(c.imus[1].T_c_i.so3().quaternion().isApprox(rec.imus[1].T_c_i.so3().quaternion()));
+  EXPECT_EQ(trocar("calibrate time " + d + "/rec"), 2);                 // no --out
+  EXPECT_EQ(trocar("calibrate wobble " + d + "/rec --out x.yaml"), 2);  // no such tool
+  EXPECT_EQ(trocar("calibrate time " + d + "/none --out " + d + "/x.yaml"), 2);
+  EXPECT_EQ(trocar("calibrate time " + d + "/rec --search-ms 5 --out " + d + "/x.yaml"), 2);
+  EXPECT_EQ(trocar("calibrate time " + d + "/rec --out " + d + "/cal"), 2);  // a directory
+  EXPECT_FALSE(std::filesystem::exists(d + "/x.yaml"));
+  std::filesystem::remove_all(d);
 }
 
 }  // namespace trocar

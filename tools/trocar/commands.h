@@ -16,6 +16,7 @@ int record(int argc, char** argv);
 int devices(int argc, char** argv);
 int imuProbe(int argc, char** argv);
 int exportCommand(int argc, char** argv);
+int calibrate(int argc, char** argv);
 /// Odometry options from a flat YAML file (replay.cpp); InputError names file, line and key.
 void loadOdometryOptions(const std::string& path, OdometryOptions* o);
 }  // namespace trocar::cli

@@ -1,5 +1,5 @@
-// trocar: the command-line tool (simulate, info, export, replay, eval, study, listen, record,
-// devices, imu-probe).
+// trocar: the command-line tool (simulate, info, export, replay, eval, study, calibrate, listen,
+// record, devices, imu-probe).
 // Exit codes: 0 success, 2 bad input or usage, 1 anything else.
 #include <cstdio>
 #include <cstring>
@@ -20,6 +20,7 @@ void usage(FILE* f) {
                "  eval      compare an estimated trajectory with a sequence's ground truth\n"
                "  replay    run the odometry over a sequence, write a TUM trajectory\n"
                "  study     the paper's studies on simulated sequences (variants)\n"
+               "  calibrate a rig's calibration from recordings of it (time offsets)\n"
                "  listen    receive the daemon's poses (shm, UDP, OpenIGTLink) and check them\n"
                "  record    write trocard's live inputs as a sequence (EuRoC layout)\n"
                "  devices   list the V4L2 capture devices and the MetaMotion boards (BLE, USB)\n"
@@ -41,6 +42,7 @@ int main(int argc, char** argv) {
     if (cmd == "eval") return trocar::cli::eval(argc, argv);
     if (cmd == "replay") return trocar::cli::replay(argc, argv);
     if (cmd == "study") return trocar::cli::study(argc, argv);
+    if (cmd == "calibrate") return trocar::cli::calibrate(argc, argv);
     if (cmd == "listen") return trocar::cli::listen(argc, argv);
     if (cmd == "record") return trocar::cli::record(argc, argv);
     if (cmd == "devices") return trocar::cli::devices(argc, argv);

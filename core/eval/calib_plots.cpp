@@ -1,0 +1,90 @@
+#include "core/eval/calib_plots.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include "core/eval/plot_canvas.h"
+
+namespace trocar {
+
+using namespace plot;  // NOLINT: the figures' own drawing kit
+
+namespace {
+
+const cv::Scalar kCamera(60, 60, 60), kSensor(30, 120, 235), kCost(160, 90, 30);
+
+Axes axesOver(cv::Rect box, double x0, double x1, double y_max) {
+  Axes ax;
+  ax.box = box;
+  ax.x0 = x0, ax.x1 = x1 > x0 ? x1 : x0 + 1;
+  ax.xstep = niceStep(ax.x1 - ax.x0, 8);
+  ax.y0 = 0;
+  ax.ystep = niceStep(std::max(y_max, 1e-9) * 1.1, 5);
+  ax.y1 = std::ceil(std::max(y_max, 1e-9) * 1.05 / ax.ystep) * ax.ystep;
+  return ax;
+}
+
+void speedPanel(cv::Mat& img, cv::Rect box, const TimeOffsetPanel& p, double seconds, bool last) {
+  std::vector<double> t, cam, sen;
+  double hi = 0;
+  for (size_t i = 0; i < p.speeds.t_s.size() && p.speeds.t_s[i] <= seconds; ++i) {
+    t.push_back(p.speeds.t_s[i]);
+    cam.push_back(p.speeds.reference_rad_s[i] * 180 / M_PI);
+    sen.push_back(p.speeds.sensor_rad_s[i] * 180 / M_PI);
+    hi = std::max({hi, cam.back(), sen.back()});
+  }
+  const Axes ax = axesOver(box, 0, seconds, hi);
+  drawFrame(img, ax, last ? "time [s]" : "", p.name + ": speed [deg/s]", true);
+  const double gap = 0.25;  // a hole in either track is not bridged
+  plotLine(img, ax, t, cam, t, gap, kCamera, 2);
+  plotLine(img, ax, t, sen, t, gap, kSensor, 1);
+}
+
+void costPanel(cv::Mat& img, cv::Rect box, const TimeOffsetPanel& p, bool last) {
+  const TimeOffsetResult& r = p.result;
+  std::vector<double> x, y;
+  double hi = 0;
+  for (size_t i = 0; i < r.grid_offset_s.size(); ++i) {
+    x.push_back(r.grid_offset_s[i] * 1e3);
+    y.push_back(std::sqrt(r.grid_cost[i]) * 180 / M_PI);  // RMS speed residual, deg/s
+    hi = std::max(hi, y.back());
+  }
+  if (x.empty()) return;
+  Axes ax = axesOver(box, x.front(), x.back(), hi);
+  ax.xstep = niceStep(ax.x1 - ax.x0, 5);  // a narrower panel: fewer labels
+  drawFrame(img, ax, last ? "offset tried [ms]" : "", "RMS residual [deg/s]", true);
+  plotLine(img, ax, x, y, x, std::numeric_limits<double>::infinity(), kCost, 2);
+  const cv::Point top = ax.absolute(r.offset_ns * 1e-6, ax.y1);
+  const cv::Point bottom = ax.absolute(r.offset_ns * 1e-6, ax.y0);
+  cv::line(img, top, bottom, kSensor, 1, cv::LINE_AA);
+  char text[96];
+  std::snprintf(text, sizeof text, "%.2f ms (1 sigma %.2f ms), %d intervals", r.offset_ns * 1e-6,
+                r.sigma_ns * 1e-6, r.intervals);
+  label(img, text, {ax.box.x + ax.box.width - 8, ax.box.y + 16}, Align::kRight, 0.5, kInk);
+}
+
+}  // namespace
+
+void writeTimeOffsetPlot(const std::string& png, const std::vector<TimeOffsetPanel>& panels,
+                         double seconds) {
+  const int rows = std::max<int>(1, static_cast<int>(panels.size()));
+  const int row_h = 300, top = 110, bottom = 80;
+  cv::Mat img(top + rows * row_h + bottom, kW, CV_8UC3, kWhite);
+  label(img, "Time offsets against the cameras: angular speeds matched", {kW / 2, 24},
+        Align::kCentre, 0.75, kInk, 2);
+  legendRow(img, {kW / 2, 62}, Align::kCentre,
+            {{"cameras (vision only)", kCamera},
+             {"sensor, shifted by its offset", kSensor, LegendItem::kLine, 1},
+             {"cost over the offsets tried", kCost}});
+  for (int k = 0; k < static_cast<int>(panels.size()); ++k) {
+    const int y = top + k * row_h;
+    const bool last = k + 1 == static_cast<int>(panels.size());
+    speedPanel(img, cv::Rect(130, y, 860, row_h - 70), panels[k], seconds, last);
+    costPanel(img, cv::Rect(1120, y, 440, row_h - 70), panels[k], last);
+  }
+  save(png, img);
+}
+
+}  // namespace trocar
