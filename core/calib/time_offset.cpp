@@ -1,5 +1,6 @@
 #include "core/calib/time_offset.h"
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
@@ -87,6 +88,17 @@ class Matcher {
     for (size_t j = 0; j < intervals_.size(); ++j) sum += (s[j] - R * r[j]).squaredNorm();
     if (R_s_ref) *R_s_ref = R;
     return sum / static_cast<double>(intervals_.size());
+  }
+
+  // Σ_j ω_ref,j ω_ref,jᵀ at δ: how many directions the motion turned about.
+  Eigen::Matrix3d referenceScatter(int64_t delta) const {
+    Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+    for (size_t j = 0; j < intervals_.size(); ++j) {
+      Eigen::Vector3d r, s;
+      velocities(j, delta, &r, &s);
+      S += r * r.transpose();
+    }
+    return S;
   }
 
   double referenceSpeedRms() const {
@@ -223,6 +235,15 @@ void byVelocities(const Matcher& m, TimeOffsetResult* r) {
   r->residual_rms_rad_s = std::sqrt(m.vectorCost(d, &R));
   r->R_s_ref = SO3d::fromMatrix(R);
   r->sigma_ns = sigmaAt(f, d, r->intervals, 500'000);
+  // The rotation's worst axis e has variance σ²/(eᵀ(tr S − S)e) for S = Σ ω ωᵀ and σ² the
+  // per-axis residual; the worst is about S's largest eigenvector: σ²/(λ2 + λ3).
+  const Eigen::Vector3d lambda =
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(m.referenceScatter(d)).eigenvalues();
+  r->excitation = lambda(2) > 0 ? lambda(1) / lambda(2) : 0;
+  r->rotation_sigma_rad =
+      lambda(0) + lambda(1) > 0
+          ? std::sqrt(r->residual_rms_rad_s * r->residual_rms_rad_s / 3 / (lambda(0) + lambda(1)))
+          : INFINITY;
 }
 
 // The rotation nearest M (polar decomposition), a proper one.

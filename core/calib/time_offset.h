@@ -60,6 +60,11 @@ struct TimeOffsetResult {
   /// with: R_i_c for a board against the cameras (its extrinsic rotation), R_m_c for a marker.
   SO3d R_s_ref;
   double residual_rms_rad_s = 0;   ///< RMS of |ω_s − R_s_ref ω_ref| at the offset
+  /// Formal 1σ of R_s_ref about its worst axis (white residuals), and the motion's second
+  /// direction against its first (eigenvalues of Σ ω ωᵀ): near 0, a turn about one axis only,
+  /// and R_s_ref is not known about it.
+  double rotation_sigma_rad = 0;
+  double excitation = 0;
   int64_t speed_offset_ns = 0;     ///< stage 1's answer, from speeds alone
   int64_t velocity_offset_ns = 0;  ///< stage 2's, from velocities
   double attitude_rms_rad = NAN;   ///< stage 3 (both tracks attitudes): RMS angle at the offset

@@ -157,6 +157,8 @@ TEST(TimeOffset, FindsTheOffsetOfAGyroAndOfAnIrTrackerAgainstTheCamera) {
     const TimeOffsetResult irr = estimateTimeOffset(cam, tracker(m, seconds, offset), raw);
     EXPECT_GT(std::abs(static_cast<double>(irr.speed_offset_ns - offset)), 1.0 * kMs) << offset;
     EXPECT_NEAR(static_cast<double>(irr.offset_ns - offset), 0, 0.5 * kMs) << offset;
+    EXPECT_GT(gn.excitation, 0.1);
+    EXPECT_LT(gn.rotation_sigma_rad * 180 / kPi, 0.05);
     EXPECT_GT(g.intervals, 1000);
     EXPECT_GT(ir.intervals, 300);
   }
@@ -225,6 +227,22 @@ TEST(CalibrateTime, FindsASimulatedRigsOffsetsAndRefusesBadInput) {
   const SequenceCalibration rec = readCalibration(d + "/rec/mav0/trocar.yaml");
   EXPECT_EQ(c.rig.cam0.fx, rec.rig.cam0.fx);
   EXPECT_TRUE(c.imus[1].T_c_i.so3().quaternion().isApprox(rec.imus[1].T_c_i.so3().quaternion()));
+  // extrinsics: from a file whose boards are turned 3° off, their rotations back to within
+  // the 0.2°, their lever arms and offsets left as they were.
+  SequenceCalibration off = rec;
+  for (ImuCalibration& b : off.imus)
+    b.T_c_i = SE3d(b.T_c_i.so3() * SO3d::exp({0.04, -0.03, 0.02}), b.T_c_i.translation());
+  writeCalibration(d + "/off.yaml", off);
+  ASSERT_EQ(trocar("calibrate extrinsics " + d + "/rec --calibration " + d + "/off.yaml --out " +
+                   d + "/cal/ext.yaml"),
+            0);
+  const SequenceCalibration ext = readCalibration(d + "/cal/ext.yaml");
+  for (size_t b = 0; b < 2; ++b) {
+    const double deg = (ext.imus[b].T_c_i.so3().inverse() * rec.imus[b].T_c_i.so3()).log().norm();
+    EXPECT_LT(deg * 180 / kPi, 0.2) << b;
+    EXPECT_EQ(ext.imus[b].T_c_i.translation(), off.imus[b].T_c_i.translation());
+    EXPECT_EQ(ext.imus[b].time_offset_ns, off.imus[b].time_offset_ns);
+  }
   EXPECT_EQ(trocar("calibrate time " + d + "/rec"), 2);                 // no --out
   EXPECT_EQ(trocar("calibrate wobble " + d + "/rec --out x.yaml"), 2);  // no such tool
   EXPECT_EQ(trocar("calibrate time " + d + "/none --out " + d + "/x.yaml"), 2);

@@ -1,6 +1,7 @@
 // trocar calibrate: the numbers of a rig's calibration file from recordings of it (issue 11).
 // `time`: each board's and the IR tracker's time offset against the cameras, by matching how
-// fast each turns (core/calib/time_offset.h, docs/calibration.md).
+// fast each turns (core/calib/time_offset.h, docs/calibration.md); `extrinsics`: each board's
+// rotation, the one its velocities were matched with on the way.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -98,17 +99,24 @@ void printResult(const std::string& name, const TimeOffsetResult& r) {
               r.speed_rms_rad_s * 180 / M_PI, r.intervals);
 }
 
-int usageTime(bool help) {
+int usage(const std::string& sub, bool help) {
+  const bool time = sub == "time";
+  std::fprintf(help ? stdout : stderr,
+               "usage: trocar calibrate %s RECORDING --out FILE [--calibration FILE]\n"
+               "                             [--search-ms 500] [--guess-ms 0] [--plot PNG]\n\n",
+               sub.c_str());
+  std::fputs(time ? "The time offset of each IMU board and of the IR tracker against the cameras\n"
+                    "(stamp = true time + offset), from how fast each turns: the cameras'\n"
+                    "rotation from vision alone, each board's gyro, the tracker's poses.\n"
+                  : "Each IMU board's rotation against the cameras (T_c_i; its lever arm stays as\n"
+                    "in the file: rotation alone does not show it), from the board's angular\n"
+                    "velocity against the cameras', with its time offset found on the way.\n",
+             help ? stdout : stderr);
   std::fputs(
-      "usage: trocar calibrate time RECORDING --out FILE [--calibration FILE]\n"
-      "                             [--search-ms 500] [--guess-ms 0] [--plot PNG]\n\n"
-      "The time offset of each IMU board and of the IR tracker against the cameras\n"
-      "(stamp = true time + offset), from how fast each turns: the cameras' rotation from\n"
-      "vision alone, each board's gyro, the tracker's poses. Turn the scope about, in\n"
-      "every direction and not at a steady rate, for 20 s or more.\n\n"
-      "  --calibration FILE  the rig's calibration (its cameras are used, its offsets\n"
+      "Turn the scope about, in every direction and not at a steady rate, for 20 s or more.\n\n"
+      "  --calibration FILE  the rig's calibration (its cameras are used, the numbers found\n"
       "                      replaced); default: the recording's mav0/trocar.yaml\n"
-      "  --out FILE          the calibration with the offsets found (trocar-calibration-1)\n"
+      "  --out FILE          the calibration with the numbers found (trocar-calibration-1)\n"
       "  --search-ms N       offsets tried: guess +- N ms (default 500)\n"
       "  --guess-ms N        the search's centre (default 0)\n"
       "  --plot PNG          the figure (default: beside --out, <stem>.time.png)\n",
@@ -116,9 +124,65 @@ int usageTime(bool help) {
   return help ? 0 : 2;
 }
 
-int calibrateTime(int argc, char** argv) {
+// One sensor timed against the cameras; board -1 is the IR tracker.
+struct Timed {
+  int board;
+  TimeOffsetPanel panel;
+};
+
+// Every sensor with data, timed against the cameras' vision-only rotation.
+std::vector<Timed> timeSensors(const std::string& seq, const SequenceCalibration& calib,
+                               const TimeOffsetOptions& o, const std::string& scratch) {
+  const RotationTrack cameras = cameraTrack(seq, calib, scratch);
+  const SensorStreams s = readSensors(seq, calib);
+  std::printf("%s: %zu camera frames with vision\n", seq.c_str(), cameras.stamps().size());
+  std::vector<Timed> out;
+  auto time = [&](int board, const std::string& name, const RotationTrack& sensor) {
+    try {
+      const TimeOffsetResult r = estimateTimeOffset(cameras, sensor, o);
+      out.push_back({board, {name, angularSpeeds(cameras, sensor, o, r.offset_ns), r}});
+      printResult(name, r);
+    } catch (const InputError& e) {
+      throw InputError(seq + ": " + name + ": " + e.what());
+    }
+  };
+  for (size_t b = 0; b < calib.imus.size(); ++b) {
+    const std::string name = "imu" + std::to_string(b);
+    if (s.gyro_t[b].size() < 2) {
+      std::printf("  %-5s no samples: left as it was\n", name.c_str());
+      continue;
+    }
+    const int64_t gap = static_cast<int64_t>(5e9 / calib.imus[b].rate_hz);
+    time(static_cast<int>(b), name, RotationTrack::fromRates(s.gyro_t[b], s.gyro_w[b], gap));
+  }
+  if (s.ir_t.size() >= 2)
+    time(-1, "ir", RotationTrack::fromAttitudes(s.ir_t, s.ir_R, 150'000'000));
+  else
+    std::printf("  ir    no poses: left as it was\n");
+  return out;
+}
+
+// A board's rotation from the velocities it was timed with; refused when the motion turned
+// about one axis only.
+void applyRotation(const Timed& t, ImuCalibration* b) {
+  const TimeOffsetResult& r = t.panel.result;
+  const double deg = 180 / M_PI;
+  if (r.excitation < 1e-3) {
+    throw InputError(t.panel.name + ": the scope turned about one axis only (second direction " +
+                     std::to_string(r.excitation) + " of the first): its rotation about it " +
+                     "cannot be told");
+  }
+  const SO3d R_c_i = r.R_s_ref.inverse();
+  std::printf("  %-5s rotation moved %.3f deg from the file's (1 sigma %.3f deg)\n",
+              t.panel.name.c_str(), (b->T_c_i.so3().inverse() * R_c_i).log().norm() * deg,
+              r.rotation_sigma_rad * deg);
+  b->T_c_i = SE3d(R_c_i, b->T_c_i.translation());
+}
+
+int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
   const Args a(argc, argv, 3, {"out", "calibration", "search-ms", "guess-ms", "plot"}, {"help"});
-  if (a.has("help") || a.positional().size() != 1 || !a.has("out")) return usageTime(a.has("help"));
+  if (a.has("help") || a.positional().size() != 1 || !a.has("out"))
+    return usage(sub, a.has("help"));
   const std::string seq = a.positional()[0], out = a.get("out");
   TimeOffsetOptions o;
   o.search_ns = std::llround(a.number("search-ms", 500) * kMsToNs);
@@ -130,36 +194,16 @@ int calibrateTime(int argc, char** argv) {
   if (!parent.empty()) std::filesystem::create_directories(parent);
   SequenceCalibration calib =
       a.has("calibration") ? readCalibration(a.get("calibration")) : EurocReader(seq).calibration();
-  const RotationTrack cameras = cameraTrack(seq, calib, stemOf(out) + ".cameras.partial.tum");
-  const SensorStreams s = readSensors(seq, calib);
+  std::printf("calibrate %s ", sub.c_str());
+  const std::vector<Timed> timed = timeSensors(seq, calib, o, stemOf(out) + ".cameras.partial.tum");
   std::vector<TimeOffsetPanel> panels;
-  auto time = [&](const std::string& name, const RotationTrack& sensor) {
-    try {
-      const TimeOffsetResult r = estimateTimeOffset(cameras, sensor, o);
-      panels.push_back({name, angularSpeeds(cameras, sensor, o, r.offset_ns), r});
-      printResult(name, r);
-      return r.offset_ns;
-    } catch (const InputError& e) {
-      throw InputError(seq + ": " + name + ": " + e.what());
-    }
-  };
-  std::printf("calibrate time %s: %zu camera frames with vision\n", seq.c_str(),
-              cameras.stamps().size());
-  for (size_t b = 0; b < calib.imus.size(); ++b) {
-    const std::string name = "imu" + std::to_string(b);
-    if (s.gyro_t[b].size() < 2) {
-      std::printf("  %-5s no samples: its offset stays %.2f ms\n", name.c_str(),
-                  calib.imus[b].time_offset_ns * 1e-6);
-      continue;
-    }
-    const int64_t gap = static_cast<int64_t>(5e9 / calib.imus[b].rate_hz);
-    calib.imus[b].time_offset_ns =
-        time(name, RotationTrack::fromRates(s.gyro_t[b], s.gyro_w[b], gap));
-  }
-  if (s.ir_t.size() >= 2) {
-    calib.ir_time_offset_ns = time("ir", RotationTrack::fromAttitudes(s.ir_t, s.ir_R, 150'000'000));
-  } else {
-    std::printf("  ir    no poses: its offset stays %.2f ms\n", calib.ir_time_offset_ns * 1e-6);
+  for (const Timed& t : timed) {
+    panels.push_back(t.panel);
+    if (sub == "time" && t.board >= 0)
+      calib.imus[static_cast<size_t>(t.board)].time_offset_ns = t.panel.result.offset_ns;
+    if (sub == "time" && t.board < 0) calib.ir_time_offset_ns = t.panel.result.offset_ns;
+    if (sub == "extrinsics" && t.board >= 0)
+      applyRotation(t, &calib.imus[static_cast<size_t>(t.board)]);
   }
   writeCalibration(out, calib);
   const std::string png = a.get("plot", stemOf(out) + ".time.png");
@@ -172,11 +216,12 @@ int calibrateTime(int argc, char** argv) {
 
 int calibrate(int argc, char** argv) {
   const std::string sub = argc > 2 ? argv[2] : "";
-  if (sub == "time") return calibrateTime(argc, argv);
+  if (sub == "time" || sub == "extrinsics") return calibrateWithMotion(sub, argc, argv);
   const bool help = sub == "--help" || sub == "-h";
   std::fputs(
       "usage: trocar calibrate SUBCOMMAND RECORDING --out FILE [options]\n\n"
-      "  time   the IMU boards' and the IR tracker's time offsets against the cameras\n\n"
+      "  time        the IMU boards' and the IR tracker's time offsets against the cameras\n"
+      "  extrinsics  the IMU boards' rotations against the cameras\n\n"
       "`trocar calibrate SUBCOMMAND --help` shows its options.\n",
       help ? stdout : stderr);
   if (!help && !sub.empty())

@@ -20,7 +20,7 @@ void usage(FILE* f) {
                "  eval      compare an estimated trajectory with a sequence's ground truth\n"
                "  replay    run the odometry over a sequence, write a TUM trajectory\n"
                "  study     the paper's studies on simulated sequences (variants)\n"
-               "  calibrate a rig's calibration from recordings of it (time offsets)\n"
+               "  calibrate a rig's calibration from recordings of it (time offsets, extrinsics)\n"
                "  listen    receive the daemon's poses (shm, UDP, OpenIGTLink) and check them\n"
                "  record    write trocard's live inputs as a sequence (EuRoC layout)\n"
                "  devices   list the V4L2 capture devices and the MetaMotion boards (BLE, USB)\n"
