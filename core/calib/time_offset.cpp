@@ -343,7 +343,7 @@ TimeOffsetResult estimateTimeOffset(const RotationTrack& reference, const Rotati
   bySpeeds(m, o, &r);
   byVelocities(m, &r);
   r.velocity_offset_ns = r.offset_ns;
-  if (ref.absolute() && sensor.absolute()) byAttitudes(ref, sensor, o, &r);
+  if (o.match_attitudes && ref.absolute() && sensor.absolute()) byAttitudes(ref, sensor, o, &r);
   return r;
 }
 

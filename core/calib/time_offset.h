@@ -13,7 +13,7 @@
 // (Kabsch: the rotation from the reference's frame to the sensor's),
 //   g(δ) = min_R 1/n Σ_j |ω_s,j(δ) − R ω_ref,j|²,   ω = log(R(a)ᵀ R(b)) / (b − a),
 // which is sharper, the directions changing where the speed does not. When both tracks are
-// attitudes (camera and IR tracker), a third stage matches the attitudes themselves,
+// attitudes (camera and IR tracker), an optional third stage matches the attitudes themselves,
 //   h(δ) = min_{X,Y} 1/n Σ_j ∠(X R_ref(s_j − δ) Y, R_s(s_j))²,
 // X between the two worlds and Y = R_ref_s: each pose counts once, not twice over a window's
 // length, which for a noisy tracker on a slow scope is several times sharper. Sensor stamp =
@@ -42,6 +42,10 @@ struct TimeOffsetOptions {
   /// between its stamps, and its noise, unsmoothed, moved an IR tracker's offset by 1.5 ms
   /// (0.3 mrad per axis at 60 Hz); smoothed, by less than 0.01 ms.
   int smooth_half_width = 2;
+  /// Stage 3 (both tracks attitudes). Off by default: against the cameras' attitudes from
+  /// vision alone it was sharper on one 1080p sweep (IR 6.5 → 2.1 ms off) and worse on
+  /// fast-lateral (0.3 → 6.8 ms off): vision's attitude errors move with the motion.
+  bool match_attitudes = false;
   int min_intervals = 100;        ///< fewer covered at every offset: an error
   double min_speed_rad_s = 0.02;  ///< RMS angular speed below this: too little rotation
   /// The cost's median over the grid must be this many times its minimum: a flatter curve

@@ -201,7 +201,10 @@ class Fields {
 void writeCalibration(const std::string& path, const SequenceCalibration& c) {
   YAML::Emitter e;
   e.SetDoublePrecision(17);
-  e << YAML::Comment("trocar sequence calibration. Frames: w = world with the trocar at the origin, z against gravity; c0/c1 = left/right camera; i<k> = IMU board k. T_a_b maps points of b into a. Time: stamp = true time + time_offset_ns.");
+  e << YAML::Comment(
+      "trocar sequence calibration. Frames: w = world with the trocar at the origin, z against "
+      "gravity; c0/c1 = left/right camera; i<k> = IMU board k; m = the IR tracker's marker. T_a_b "
+      "maps points of b into a. Time: stamp = true time + time_offset_ns.");
   e << YAML::BeginMap;
   e << YAML::Key << "format" << YAML::Value << "trocar-calibration-1";
   e << YAML::Key << "camera_rate_hz" << YAML::Value << c.camera_rate_hz;
@@ -224,6 +227,8 @@ void writeCalibration(const std::string& path, const SequenceCalibration& c) {
   e << YAML::Key << "m_w_ut" << YAML::Value;
   emitVec(e, c.m_w);
   e << YAML::Key << "ir_time_offset_ns" << YAML::Value << c.ir_time_offset_ns;
+  e << YAML::Key << "T_c_m" << YAML::Value;
+  emitPose(e, c.T_c_m);
   e << YAML::Key << "imus" << YAML::Value << YAML::BeginSeq;
   for (const ImuCalibration& imu : c.imus) {
     e << YAML::BeginMap;
@@ -316,7 +321,7 @@ SequenceCalibration readOurs(const std::string& path, const YAML::Node& root) {
   const Fields f(path);
   f.keys(root, "",
          {"format", "camera_rate_hz", "cam0", "cam1", "T_c0_c1", "shaft", "p_w_trocar", "g_w",
-          "m_w_ut", "ir_time_offset_ns", "imus"});
+          "m_w_ut", "ir_time_offset_ns", "T_c_m", "imus"});
   const YAML::Node format = f.child(root, "format", "");
   if (!format.IsScalar() || format.Scalar() != "trocar-calibration-1")
     f.fail(format, "format",
@@ -338,6 +343,7 @@ SequenceCalibration readOurs(const std::string& path, const YAML::Node& root) {
            "|g| must be in [9, 10.5] m/s² (Earth's gravity), got " + formatDouble(c.g_w.norm()));
   c.m_w = f.vec(root, "m_w_ut", "", 3, 1000);
   c.ir_time_offset_ns = f.timeOffset(root, "ir_time_offset_ns", "");
+  if (root["T_c_m"]) c.T_c_m = f.pose(root, "T_c_m", "");  // optional: files before it had none
   const YAML::Node imus = f.child(root, "imus", "");
   if (!imus.IsSequence()) f.fail(imus, "imus", "expected a list");
   for (size_t k = 0; k < imus.size(); ++k)

@@ -37,6 +37,10 @@ struct SequenceCalibration {
   Eigen::Vector3d m_w = Eigen::Vector3d(48.6, 0, 0);     ///< µT
   std::vector<ImuCalibration> imus;
   int64_t ir_time_offset_ns = 0;
+  /// The IR tracker's marker in c0. The tracker reports T_w_m (mav0/ir0/data.csv);
+  /// EurocReader hands out T_w_c = T_w_m T_c_m⁻¹. Optional in the file (identity: the marker's
+  /// pose is the camera's).
+  SE3d T_c_m;
 };
 
 /// Writes / reads mav0/trocar.yaml.

@@ -305,6 +305,7 @@ EurocReader::EurocReader(const std::string& dir) : dir_(dir) {
   const std::string m = dir + "/mav0";
   if (!fs::is_directory(m)) throw InputError(dir + ": no mav0/ (not a EuRoC-layout sequence)");
   calib_ = readCalibration(m + "/trocar.yaml");
+  T_m_c_ = calib_.T_c_m.inverse();
   auto add = [&](SequenceEvent::Kind k, int board, const std::string& rel, int fields) {
     auto s = std::make_unique<Stream>();
     s->kind = k;
@@ -383,7 +384,7 @@ bool EurocReader::advance(Stream& s) {
       if (!s.csv->next(&t, &v)) return false;
       checkUnitQuaternion(*s.csv, v, 3);
       s.ev.ir.t_ns = t;
-      s.ev.ir.T_w_c = poseFrom(v, 0, 3);
+      s.ev.ir.T_w_c = poseFrom(v, 0, 3) * T_m_c_;  // the file holds the marker's T_w_m
       break;
     }
   }

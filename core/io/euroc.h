@@ -50,6 +50,7 @@ class EurocWriter {
   bool linkFrame(int64_t t_ns, const std::string& left_path, const std::string& right_path);
   void addImu(const ImuSample& s);
   void addMag(const MagSample& s);
+  /// An IR row: the tracker's pose of its marker, T_w_m (p.T_w_c holds it).
   void addIr(const PoseStamped& p);
   void addGroundTruth(const GroundTruthSample& g);
   /// Flushes and renames DIR.partial → DIR. Throws on I/O failure.
@@ -106,6 +107,7 @@ class EurocReader {
 
   std::string dir_;
   SequenceCalibration calib_;
+  SE3d T_m_c_;  ///< IR rows are the marker's pose; events the camera's
   std::vector<std::unique_ptr<Stream>> streams_;
   std::unique_ptr<CsvReader> gt_;
   int64_t frames_ = 0;

@@ -10,9 +10,11 @@ namespace fs = std::filesystem;
 namespace trocar {
 
 namespace {
-// The calibration of the copy: offsets 0, and neutral intrinsics where corrected.
+// The calibration of the copy: offsets 0, neutral intrinsics where corrected, and the IR rows
+// the camera's pose (the reader hands them out so), so no marker.
 SequenceCalibration exportedCalibration(SequenceCalibration c, const ExportOptions& o) {
   c.ir_time_offset_ns = 0;
+  c.T_c_m = SE3d();
   for (ImuCalibration& m : c.imus) {
     m.time_offset_ns = 0;
     if (o.corrected) m.intrinsics = ImuIntrinsics{};

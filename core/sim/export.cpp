@@ -19,6 +19,7 @@ SequenceCalibration calibrationOf(const Simulator& sim) {
   c.g_w = gravityWorld();
   c.m_w = sim.field().m_w;
   c.ir_time_offset_ns = sim.irTimeOffsetNs();
+  c.T_c_m = sim.T_c_m();
   for (const SimImu& m : sim.imus()) {
     ImuCalibration ic;
     ic.T_c_i = m.T_c_i;

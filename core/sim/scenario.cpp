@@ -83,6 +83,8 @@ template <class V> void visit(V& v, IrOptions& i) {
   v("noise_m", i.noise_m);
   v("noise_rad", i.noise_rad);
   v("time_offset_s", i.time_offset_s);
+  v("marker_position_m", i.marker_position_m);
+  v("marker_rpy_deg", i.marker_rpy_deg);
 }
 template <class V> void visit(V& v, SceneOptions& s) {
   v("cavity_axes_m", s.cavity_axes_m);

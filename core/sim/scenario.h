@@ -92,6 +92,10 @@ struct IrOptions {
   double noise_m = 0.00025;
   double noise_rad = 0.0005;
   double time_offset_s = 0.100;
+  /// The tracker's marker on the scope, in camera c0 (T_c_m): the tracker reports T_w_m.
+  /// Zero: the marker sits on the camera and the tracker reports the camera's pose.
+  std::array<double, 3> marker_position_m{0, 0, 0};
+  std::array<double, 3> marker_rpy_deg{0, 0, 0};
 };
 
 struct SceneOptions {

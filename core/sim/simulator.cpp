@@ -74,6 +74,7 @@ Simulator::Simulator(const Scenario& sc) : sc_(sc) {
                            sc.seed * 1000 + 101 * (b + 1));
   }
   ir_offset_ns_ = toNs(sc.ir.time_offset_s);
+  T_c_m_ = SE3d(rpy(sc.ir.marker_rpy_deg), vec(sc.ir.marker_position_m));
   ir_rng_state_ = sc.seed * 7919 + 3;
 
   traj_ = std::make_unique<ScopeTrajectory>(sc.motion, constraint_, sc.seed);
@@ -150,7 +151,7 @@ bool Simulator::next(SimEvent& e) {
       break;
     }
     case SimEvent::Kind::kIr: {
-      const SE3d T = traj_->T_w_c(t);
+      const SE3d T = traj_->T_w_c(t) * T_c_m_;  // the marker's pose, as a tracker reports it
       const Eigen::Vector3d dth = sc_.ir.noise_rad * gaussAt(ir_rng_state_, j, 0);
       const Eigen::Vector3d dp = sc_.ir.noise_m * gaussAt(ir_rng_state_, j, 1);
       e.ir.t_ns = best_stamp;

@@ -53,6 +53,7 @@ class Simulator {
   const std::vector<SimImu>& imus() const { return imus_; }
   const MagneticField& field() const { return field_; }
   int64_t irTimeOffsetNs() const { return ir_offset_ns_; }
+  const SE3d& T_c_m() const { return T_c_m_; }
 
   int64_t frameCount() const { return n_frames_; }
   int64_t frameTime(int64_t k) const;
@@ -98,6 +99,7 @@ class Simulator {
   std::vector<Stream> streams_;
   int64_t n_frames_ = 0;
   int64_t ir_offset_ns_ = 0;
+  SE3d T_c_m_;  ///< the IR marker in c0
   uint64_t ir_rng_state_ = 0;
 };
 

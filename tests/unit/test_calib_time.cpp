@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "core/calib/hand_eye.h"
 #include "core/calib/rotation_track.h"
 #include "core/calib/time_offset.h"
 #include "core/io/calibration.h"
@@ -131,6 +132,7 @@ TEST(TimeOffset, FindsTheOffsetOfAGyroAndOfAnIrTrackerAgainstTheCamera) {
   const double seconds = 20;
   const Motion m(seconds, handRate);
   TimeOffsetOptions o;
+  o.match_attitudes = true;  // for the tracker; a gyro track has no attitudes to match
   for (int64_t offset : {166 * kMs, -40 * kMs, 250 * kMs, 0 * kMs}) {
     const RotationTrack exact_cam = camera(m, seconds, 0, 2);
     const TimeOffsetResult g = estimateTimeOffset(exact_cam, gyro(m, seconds, offset, 0, 3), o);
@@ -197,6 +199,48 @@ TEST(TimeOffset, RefusesMotionsThatCannotTellOffsetsApart) {
   o.step_ns = 0;
   EXPECT_NE(errorOf(camera(hand, seconds, 0, 1), gyro(hand, seconds, 0, 0, 1), o).find("step"),
             std::string::npos);
+}
+
+// The marker from poses made exactly by T_v_m = Z T_w_c X, then with a tracker's noise; a
+// recording too short to pair is refused.
+TEST(HandEye, RecoversTheMarkerAndTheTrackersWorld) {
+  const Motion m(20, handRate);
+  const SE3d X(SO3d::exp({0.35, -0.17, 0.79}), Eigen::Vector3d(0.03, -0.02, 0.12));
+  const SE3d Z(SO3d::exp({-1.0, 0.4, 2.2}), Eigen::Vector3d(0.8, -0.3, 1.1));
+  // The scope pivots about a trocar 0.12 m ahead along its shaft (camera z).
+  auto camera = [&](double t) {
+    const SO3d R = m.at(t);
+    return SE3d(R, -(R * Eigen::Vector3d(0, 0, -0.12)));
+  };
+  std::vector<int64_t> ct, it;
+  std::vector<SE3d> cT, iT, iT_noisy;
+  for (int k = 0; k < 1200; ++k)
+    ct.push_back(k * 1'000'000'000LL / 60), cT.push_back(camera(k / 60.0));
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> n(0, 1);
+  const int64_t offset = 100 * kMs;
+  for (int k = 0; k < 399; ++k) {
+    const double t = k * 0.05;
+    it.push_back(static_cast<int64_t>(k) * 50 * kMs + offset);
+    iT.push_back(Z * camera(t) * X);
+    iT_noisy.push_back(iT.back() * SE3d(SO3d::exp(5e-4 * Eigen::Vector3d(n(rng), n(rng), n(rng))),
+                                        2.5e-4 * Eigen::Vector3d(n(rng), n(rng), n(rng))));
+  }
+  const HandEyeResult exact = solveHandEye(it, iT, ct, cT, offset, 40 * kMs);
+  // Between frames the camera is interpolated: a few µm and millidegrees off, no more.
+  EXPECT_LT((exact.T_c_m.translation() - X.translation()).norm(), 2e-5);
+  EXPECT_LT((exact.T_c_m.so3().inverse() * X.so3()).log().norm() * 180 / kPi, 2e-3);
+  EXPECT_LT((exact.T_v_w.translation() - Z.translation()).norm(), 2e-5);
+  const HandEyeResult noisy = solveHandEye(it, iT_noisy, ct, cT, offset, 40 * kMs);
+  EXPECT_LT((noisy.T_c_m.translation() - X.translation()).norm(), 5e-4);
+  EXPECT_LT((noisy.T_c_m.so3().inverse() * X.so3()).log().norm() * 180 / kPi, 0.1);
+  EXPECT_GT(noisy.sigma_t_m, 0);
+  EXPECT_LT(noisy.sigma_t_m, 5e-4);
+  EXPECT_NEAR(noisy.rms_m, 2.5e-4 * std::sqrt(3.0), 1e-4);
+  EXPECT_EQ(noisy.pairs, 399);
+  const std::vector<int64_t> few(it.begin(), it.begin() + 10);
+  const std::vector<SE3d> fewT(iT.begin(), iT.begin() + 10);
+  EXPECT_THROW(solveHandEye(few, fewT, ct, cT, offset, 40 * kMs), InputError);
 }
 
 namespace {

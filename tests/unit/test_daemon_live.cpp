@@ -516,6 +516,7 @@ double absoluteAte(const Trajectory& gt, const Trajectory& est) {
 struct BoardsRun {
   double ate_mm = -1;
   uint64_t imu = 0, lost = 0, without_imu = 0;
+  uint64_t camera_stalls = 0;  ///< the emulated grabber starved (a loaded machine)
 };
 
 // A sequence through the live path: its frames from the emulated grabbers, its two boards'
@@ -580,6 +581,7 @@ BoardsRun liveWithBoards(const std::string& seq, int w, int h, uint64_t frames, 
     r.lost += live->imus()->board(i).counters().lost.load();
   }
   r.without_imu = d.stats().processed_without_imu;
+  r.camera_stalls = live->cameraCounters().stalls.load();
   std::printf("  live %s with 2 %s boards: ATE %.3f mm over %zu poses; %llu IMU samples, %llu "
               "lost, %llu frames without IMU\n%s",
               toString(v), toString(transport), r.ate_mm, d.accuracy().poses,
@@ -620,7 +622,9 @@ void boardsEqualReplay(LiveImuConfig::Transport transport) {
                                        transport);
     EXPECT_EQ(b.lost, 0u);
     EXPECT_GT(b.imu, static_cast<uint64_t>(r.frames) * 3 * 2 * 9 / 10);  // 200 Hz, two boards
-    EXPECT_LE(b.without_imu, 3u);
+    // A camera stall (the emulator's grabber starved on a loaded machine: seen once in a CI dry
+    // run beside two other jobs) leaves a frame or two around it without IMU.
+    EXPECT_LE(b.without_imu, 3u + 2 * b.camera_stalls);
     live.push_back(b.ate_mm);
   }
   std::sort(live.begin(), live.end());

@@ -105,9 +105,11 @@ TEST(Calibration, RoundTripsAndRejectsBadFields) {
   imu.intrinsics.b_a = Eigen::Vector3d(0.1, 0.2, 0.3);
   imu.intrinsics.d_m = 0.97;
   c.imus.push_back(imu);
+  c.T_c_m = SE3d(SO3d::exp(Eigen::Vector3d(0.3, -0.2, 0.7)), Eigen::Vector3d(0.03, -0.02, 0.12));
   const std::string p = tempPath("calib") + ".yaml";
   writeCalibration(p, c);
   const SequenceCalibration r = readCalibration(p);
+  EXPECT_LT((r.T_c_m.matrix() - c.T_c_m.matrix()).norm(), 1e-12);
   EXPECT_DOUBLE_EQ(r.rig.cam0.fx, c.rig.cam0.fx);
   EXPECT_DOUBLE_EQ(r.rig.cam0.k1, -0.2);
   EXPECT_LT((r.rig.T_c0_c1.matrix() - c.rig.T_c0_c1.matrix()).norm(), 1e-12);
@@ -425,6 +427,64 @@ TEST(EurocReader, LoadsFramesAsImreadDoesAndNamesEveryBadImage) {
   }
   EXPECT_NE(error(frames[2]).find("image is 12x10, calibration says 96x64"), std::string::npos)
       << error(frames[2]);
+  fs::remove_all(d);
+}
+
+// The IR rows are the tracker's pose of its marker; the reader hands out the camera's, which
+// (without the tracker's noise) is the ground truth at the pose's true time. A file without
+// T_c_m (before the marker) reads as identity.
+TEST(EurocReader, IrRowsAreTheMarkersPoseAndComeOutAsTheCamerasOwn) {
+  const std::string d = tempPath("marker");
+  simulateToEuroc(loadScenario("sweep", {"duration_s=1.0", "camera.width=96", "camera.height=64",
+                                         "scene.texture_size=64", "ir.noise_m=0", "ir.noise_rad=0",
+                                         "ir.marker_position_m=[0.03,-0.02,0.12]",
+                                         "ir.marker_rpy_deg=[20,-10,45]"}),
+                  d, false);
+  EurocReader reader(d);
+  const SequenceCalibration& c = reader.calibration();
+  ASSERT_GT(c.T_c_m.translation().norm(), 0.1);
+  GroundTruthSample g;
+  std::vector<GroundTruthSample> gt;
+  while (reader.nextGroundTruth(&g)) gt.push_back(g);
+  ASSERT_GE(gt.size(), 55u);  // 60 Hz
+  SequenceEvent e;
+  int checked = 0;
+  while (reader.next(&e)) {
+    if (e.kind != SequenceEvent::Kind::kIr) continue;
+    const int64_t t = e.ir.t_ns - c.ir_time_offset_ns;
+    for (const GroundTruthSample& s : gt) {
+      if (s.t_ns != t) continue;
+      EXPECT_LT((e.ir.T_w_c.translation() - s.T_w_c0.translation()).norm(), 1e-9);
+      EXPECT_LT((e.ir.T_w_c.so3().inverse() * s.T_w_c0.so3()).log().norm(), 1e-9);
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 0) << "no IR pose at a ground-truth stamp";
+  // The raw row is the marker's: 12 cm from the camera.
+  CsvReader raw(d + "/mav0/ir0/data.csv", 8);
+  int64_t t = 0;
+  std::vector<double> v;
+  ASSERT_TRUE(raw.next(&t, &v));
+  const Eigen::Vector3d p_marker(v[0], v[1], v[2]);
+  bool found = false;
+  for (const GroundTruthSample& s : gt) {
+    if (s.t_ns != t - c.ir_time_offset_ns) continue;
+    EXPECT_NEAR((p_marker - s.T_w_c0.translation()).norm(), c.T_c_m.translation().norm(), 1e-9);
+    found = true;
+  }
+  EXPECT_TRUE(found);
+  // Without the key, identity.
+  SequenceCalibration none = c;
+  none.T_c_m = SE3d();
+  const std::string p = d + "/none.yaml";
+  writeCalibration(p, none);
+  std::ifstream in(p);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t at = text.find("T_c_m:");
+  ASSERT_NE(at, std::string::npos);
+  text.erase(at, text.find("imus:") - at);
+  write(p, text);
+  EXPECT_TRUE(readCalibration(p).T_c_m.matrix().isIdentity(0));
   fs::remove_all(d);
 }
 

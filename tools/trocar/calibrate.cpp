@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "core/calib/hand_eye.h"
 #include "core/calib/time_offset.h"
 #include "core/eval/calib_plots.h"
 #include "core/eval/trajectory.h"
@@ -22,6 +23,7 @@ namespace trocar::cli {
 namespace {
 
 constexpr double kMsToNs = 1e6;
+constexpr int64_t kIrGapNs = 150'000'000;  // 3 poses at 20 Hz: an occluded marker
 
 // The stem of `out` without its .yaml/.yml, for the files written beside it.
 std::string stemOf(const std::string& out) {
@@ -33,10 +35,21 @@ std::string stemOf(const std::string& out) {
   return out;
 }
 
-// The cameras' attitude from vision alone (V2 over the frames, no IMU, no IR), the frames
-// whose pose vision supported. Runs with `rig`'s cameras.
-RotationTrack cameraTrack(const std::string& seq, const SequenceCalibration& rig,
-                          const std::string& scratch_tum) {
+// The cameras' poses from vision alone (V2 over the frames, no IMU, no IR), the frames whose
+// pose vision supported. Runs with `rig`'s cameras.
+struct CameraPoses {
+  std::vector<int64_t> t_ns;
+  std::vector<SE3d> T_w_c;
+  int64_t max_gap_ns = 0;  ///< neighbours further apart are a hole
+  RotationTrack rotations() const {
+    std::vector<SO3d> R;
+    for (const SE3d& T : T_w_c) R.push_back(T.so3());
+    return RotationTrack::fromAttitudes(t_ns, R, max_gap_ns);
+  }
+};
+
+CameraPoses cameraPoses(const std::string& seq, const SequenceCalibration& rig,
+                        const std::string& scratch_tum) {
   OdometryOptions opt;
   opt.variant = Variant::kV2;
   const ReplaySummary sum =
@@ -45,26 +58,25 @@ RotationTrack cameraTrack(const std::string& seq, const SequenceCalibration& rig
   const std::vector<FrameStatus> status = readStatus(sum.status_path);
   std::filesystem::remove(sum.tum_path);
   std::filesystem::remove(sum.status_path);
-  std::vector<int64_t> t;
-  std::vector<SO3d> R;
+  CameraPoses c;
   size_t s = 0;
   for (size_t i = 0; i < traj.size(); ++i) {
     while (s < status.size() && status[s].t_ns < traj.t_ns[i]) ++s;
     if (s < status.size() && status[s].t_ns == traj.t_ns[i] && status[s].status == "tracking" &&
         status[s].rejection.empty()) {
-      t.push_back(traj.t_ns[i]);
-      R.push_back(traj.T_w_c[i].so3());
+      c.t_ns.push_back(traj.t_ns[i]);
+      c.T_w_c.push_back(traj.T_w_c[i]);
     }
   }
-  const int64_t period = static_cast<int64_t>(1e9 / rig.camera_rate_hz);
-  return RotationTrack::fromAttitudes(t, R, period * 5 / 2);
+  c.max_gap_ns = static_cast<int64_t>(1e9 / rig.camera_rate_hz) * 5 / 2;
+  return c;
 }
 
 struct SensorStreams {
   std::vector<std::vector<int64_t>> gyro_t;
   std::vector<std::vector<Eigen::Vector3d>> gyro_w;  ///< bias taken out, the board's frame
   std::vector<int64_t> ir_t;
-  std::vector<SO3d> ir_R;
+  std::vector<SE3d> ir_T_v_m;  ///< the tracker's poses of its marker, as recorded
 };
 
 SensorStreams readSensors(const std::string& seq, const SequenceCalibration& calib) {
@@ -80,10 +92,9 @@ SensorStreams readSensors(const std::string& seq, const SequenceCalibration& cal
       if (!e.imu.gyro_i.allFinite()) continue;
       s.gyro_t[static_cast<size_t>(e.imu.imu)].push_back(e.imu.t_ns);
       s.gyro_w[static_cast<size_t>(e.imu.imu)].push_back(b.intrinsics.correctGyro(e.imu.gyro_i));
-    } else if (e.kind == SequenceEvent::Kind::kIr &&
-               e.ir.T_w_c.so3().quaternion().coeffs().allFinite()) {
-      s.ir_t.push_back(e.ir.t_ns);
-      s.ir_R.push_back(e.ir.T_w_c.so3());
+    } else if (e.kind == SequenceEvent::Kind::kIr) {
+      s.ir_t.push_back(e.ir.t_ns);  // the reader gave T_w_c: back to the marker's pose
+      s.ir_T_v_m.push_back(e.ir.T_w_c * reader.calibration().T_c_m);
     }
   }
   return s;
@@ -97,21 +108,32 @@ void printResult(const std::string& name, const TimeOffsetResult& r) {
     std::printf("   attitude RMS %.3f deg", r.attitude_rms_rad * 180 / M_PI);
   std::printf("   %.3f of %.2f deg/s   %d intervals\n", r.residual_rms_rad_s * 180 / M_PI,
               r.speed_rms_rad_s * 180 / M_PI, r.intervals);
+  // The formal 1σ was honest on the gentle sweeps tried: 7 ms for an IR tracker found 8 ms off.
+  if (r.sigma_ns > 2e6)
+    std::printf(
+        "  warning: %s is known to %.1f ms (1 sigma) only: record a faster turn, about "
+        "every axis\n",
+        name.c_str(), r.sigma_ns * 1e-6);
 }
 
 int usage(const std::string& sub, bool help) {
-  const bool time = sub == "time";
   std::fprintf(help ? stdout : stderr,
                "usage: trocar calibrate %s RECORDING --out FILE [--calibration FILE]\n"
                "                             [--search-ms 500] [--guess-ms 0] [--plot PNG]\n\n",
                sub.c_str());
-  std::fputs(time ? "The time offset of each IMU board and of the IR tracker against the cameras\n"
-                    "(stamp = true time + offset), from how fast each turns: the cameras'\n"
-                    "rotation from vision alone, each board's gyro, the tracker's poses.\n"
-                  : "Each IMU board's rotation against the cameras (T_c_i; its lever arm stays as\n"
-                    "in the file: rotation alone does not show it), from the board's angular\n"
-                    "velocity against the cameras', with its time offset found on the way.\n",
-             help ? stdout : stderr);
+  const char* what =
+      sub == "time"
+          ? "The time offset of each IMU board and of the IR tracker against the cameras\n"
+            "(stamp = true time + offset), from how fast each turns: the cameras'\n"
+            "rotation from vision alone, each board's gyro, the tracker's poses.\n"
+      : sub == "extrinsics"
+          ? "Each IMU board's rotation against the cameras (T_c_i; its lever arm stays as\n"
+            "in the file: rotation alone does not show it), from the board's angular\n"
+            "velocity against the cameras', with its time offset found on the way.\n"
+          : "The IR tracker's marker on the scope, T_c_m (the tracker reports T_w_m), from\n"
+            "its poses against the cameras' poses from vision, at the tracker's time offset\n"
+            "found on the way (AX = ZB: one pose each, one rotation between the worlds).\n";
+  std::fputs(what, help ? stdout : stderr);
   std::fputs(
       "Turn the scope about, in every direction and not at a steady rate, for 20 s or more.\n\n"
       "  --calibration FILE  the rig's calibration (its cameras are used, the numbers found\n"
@@ -130,35 +152,62 @@ struct Timed {
   TimeOffsetPanel panel;
 };
 
-// Every sensor with data, timed against the cameras' vision-only rotation.
+// Every sensor with data timed against the cameras' vision-only rotation: the boards directly,
+// the IR tracker through the best-timed board's gyro when there is one. The gyro is a cleaner
+// reference than vision: on a 1080p fast-lateral sweep the tracker came out 0.1 ms off against
+// it and 0.3 ms off against the cameras (and 6.8 ms with the attitudes matched).
 std::vector<Timed> timeSensors(const std::string& seq, const SequenceCalibration& calib,
-                               const TimeOffsetOptions& o, const std::string& scratch) {
-  const RotationTrack cameras = cameraTrack(seq, calib, scratch);
-  const SensorStreams s = readSensors(seq, calib);
+                               const TimeOffsetOptions& o, const CameraPoses& poses,
+                               const SensorStreams& s) {
+  const RotationTrack cameras = poses.rotations();
   std::printf("%s: %zu camera frames with vision\n", seq.c_str(), cameras.stamps().size());
   std::vector<Timed> out;
-  auto time = [&](int board, const std::string& name, const RotationTrack& sensor) {
+  std::vector<RotationTrack> gyros;
+  auto time = [&](int board, const std::string& name, const RotationTrack& reference,
+                  const RotationTrack& sensor, const TimeOffsetOptions& opt, int64_t shift,
+                  double shift_sigma) {
     try {
-      const TimeOffsetResult r = estimateTimeOffset(cameras, sensor, o);
-      out.push_back({board, {name, angularSpeeds(cameras, sensor, o, r.offset_ns), r}});
+      TimeOffsetResult r = estimateTimeOffset(reference, sensor, opt);
+      TimeOffsetPanel panel{name, angularSpeeds(reference, sensor, opt, r.offset_ns), r};
+      r.offset_ns += shift, r.speed_offset_ns += shift, r.velocity_offset_ns += shift;
+      r.sigma_ns = std::hypot(r.sigma_ns, shift_sigma);
+      panel.result = r;
+      out.push_back({board, panel});
       printResult(name, r);
     } catch (const InputError& e) {
       throw InputError(seq + ": " + name + ": " + e.what());
     }
   };
+  int best = -1;
   for (size_t b = 0; b < calib.imus.size(); ++b) {
     const std::string name = "imu" + std::to_string(b);
-    if (s.gyro_t[b].size() < 2) {
+    gyros.push_back(RotationTrack::fromRates(s.gyro_t[b], s.gyro_w[b],
+                                             static_cast<int64_t>(5e9 / calib.imus[b].rate_hz)));
+    if (gyros.back().empty()) {
       std::printf("  %-5s no samples: left as it was\n", name.c_str());
       continue;
     }
-    const int64_t gap = static_cast<int64_t>(5e9 / calib.imus[b].rate_hz);
-    time(static_cast<int>(b), name, RotationTrack::fromRates(s.gyro_t[b], s.gyro_w[b], gap));
+    time(static_cast<int>(b), name, cameras, gyros.back(), o, 0, 0);
+    if (best < 0 ||
+        out.back().panel.result.sigma_ns < out[static_cast<size_t>(best)].panel.result.sigma_ns)
+      best = static_cast<int>(out.size()) - 1;
   }
-  if (s.ir_t.size() >= 2)
-    time(-1, "ir", RotationTrack::fromAttitudes(s.ir_t, s.ir_R, 150'000'000));
-  else
+  std::vector<SO3d> ir_R;
+  for (const SE3d& T : s.ir_T_v_m) ir_R.push_back(T.so3());
+  const RotationTrack ir = RotationTrack::fromAttitudes(s.ir_t, ir_R, kIrGapNs);
+  if (ir.empty()) {
     std::printf("  ir    no poses: left as it was\n");
+  } else if (best < 0) {
+    time(-1, "ir", cameras, ir, o, 0, 0);
+  } else {
+    const TimeOffsetResult& g = out[static_cast<size_t>(best)].panel.result;
+    TimeOffsetOptions via = o;
+    via.guess_ns = o.guess_ns - g.offset_ns;  // the tracker's stamp less the board's
+    via.smooth_half_width = 0;                // integrated rates: nothing to smooth
+    const int b = out[static_cast<size_t>(best)].board;
+    time(-1, "ir (against imu" + std::to_string(b) + ")", gyros[static_cast<size_t>(b)], ir, via,
+         g.offset_ns, g.sigma_ns);
+  }
   return out;
 }
 
@@ -179,6 +228,24 @@ void applyRotation(const Timed& t, ImuCalibration* b) {
   b->T_c_i = SE3d(R_c_i, b->T_c_i.translation());
 }
 
+// The marker from the tracker's poses against the cameras', at the offset just found.
+SE3d handEye(const CameraPoses& poses, const SensorStreams& s, const TimeOffsetResult& ir) {
+  const HandEyeResult h =
+      solveHandEye(s.ir_t, s.ir_T_v_m, poses.t_ns, poses.T_w_c, ir.offset_ns, poses.max_gap_ns);
+  const double deg = 180 / M_PI;
+  const Eigen::Vector3d p = h.T_c_m.translation() * 1e3, r = h.T_c_m.so3().log() * deg;
+  std::printf(
+      "  marker T_c_m: p [%.2f %.2f %.2f] mm (1 sigma %.2f), rotation vector [%.3f %.3f "
+      "%.3f] deg; residual %.2f mm, %.3f deg over %d poses\n",
+      p.x(), p.y(), p.z(), h.sigma_t_m * 1e3, r.x(), r.y(), r.z(), h.rms_m * 1e3, h.rms_rad * deg,
+      h.pairs);
+  if (h.sigma_t_m > 1e-3) {
+    throw InputError("the marker's position is known to " + std::to_string(h.sigma_t_m * 1e3) +
+                     " mm only: turn the scope about more than one axis");
+  }
+  return h.T_c_m;
+}
+
 int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
   const Args a(argc, argv, 3, {"out", "calibration", "search-ms", "guess-ms", "plot"}, {"help"});
   if (a.has("help") || a.positional().size() != 1 || !a.has("out"))
@@ -195,7 +262,9 @@ int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
   SequenceCalibration calib =
       a.has("calibration") ? readCalibration(a.get("calibration")) : EurocReader(seq).calibration();
   std::printf("calibrate %s ", sub.c_str());
-  const std::vector<Timed> timed = timeSensors(seq, calib, o, stemOf(out) + ".cameras.partial.tum");
+  const CameraPoses poses = cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
+  const SensorStreams streams = readSensors(seq, calib);
+  const std::vector<Timed> timed = timeSensors(seq, calib, o, poses, streams);
   std::vector<TimeOffsetPanel> panels;
   for (const Timed& t : timed) {
     panels.push_back(t.panel);
@@ -204,7 +273,10 @@ int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
     if (sub == "time" && t.board < 0) calib.ir_time_offset_ns = t.panel.result.offset_ns;
     if (sub == "extrinsics" && t.board >= 0)
       applyRotation(t, &calib.imus[static_cast<size_t>(t.board)]);
+    if (sub == "hand-eye" && t.board < 0) calib.T_c_m = handEye(poses, streams, t.panel.result);
   }
+  if (sub == "hand-eye" && (timed.empty() || timed.back().board >= 0))
+    throw InputError(seq + ": no IR poses to find the marker with");
   writeCalibration(out, calib);
   const std::string png = a.get("plot", stemOf(out) + ".time.png");
   if (!panels.empty()) writeTimeOffsetPlot(png, panels);
@@ -216,12 +288,14 @@ int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
 
 int calibrate(int argc, char** argv) {
   const std::string sub = argc > 2 ? argv[2] : "";
-  if (sub == "time" || sub == "extrinsics") return calibrateWithMotion(sub, argc, argv);
+  if (sub == "time" || sub == "extrinsics" || sub == "hand-eye")
+    return calibrateWithMotion(sub, argc, argv);
   const bool help = sub == "--help" || sub == "-h";
   std::fputs(
       "usage: trocar calibrate SUBCOMMAND RECORDING --out FILE [options]\n\n"
       "  time        the IMU boards' and the IR tracker's time offsets against the cameras\n"
-      "  extrinsics  the IMU boards' rotations against the cameras\n\n"
+      "  extrinsics  the IMU boards' rotations against the cameras\n"
+      "  hand-eye    the IR tracker's marker on the scope (T_c_m)\n\n"
       "`trocar calibrate SUBCOMMAND --help` shows its options.\n",
       help ? stdout : stderr);
   if (!help && !sub.empty())
