@@ -14,8 +14,10 @@
 
 #include "core/calib/hand_eye.h"
 #include "core/calib/rotation_track.h"
+#include "core/calib/shaft_axis.h"
 #include "core/calib/time_offset.h"
 #include "core/io/calibration.h"
+#include "core/models/trocar_constraint.h"
 #include "core/util/error.h"
 
 namespace trocar {
@@ -243,6 +245,43 @@ TEST(HandEye, RecoversTheMarkerAndTheTrackersWorld) {
   EXPECT_THROW(solveHandEye(few, fewT, ct, cT, offset, 40 * kMs), InputError);
 }
 
+// A 30° scope with its shaft off the lens centre, pivoting and sliding in a trocar that is not
+// at the world's origin: the line and the trocar back, exactly and then from noisy poses (vision:
+// 0.2 mm, 0.02°); without sliding the direction's 1σ says it is unknown.
+TEST(ShaftAxis, FindsTheShaftOfAnObliqueScopeFromItsPoses) {
+  const TrocarConstraint truth = TrocarConstraint::oblique(30 * kPi / 180, {0.003, -0.001, 0});
+  const Eigen::Vector3d p_w(0.01, -0.02, 0.03);
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> n(0, 1);
+  auto poses = [&](double slide_m, double noise) {
+    std::vector<SE3d> T;
+    for (int k = 0; k < 600; ++k) {
+      const double t = k / 60.0;
+      const SO3d R_c_w = SO3d::exp({0.25 * std::sin(0.7 * t), 0.2 * std::sin(0.45 * t + 1),
+                                    0.5 * std::sin(0.3 * t + 2)}) *
+                         SO3d::exp({2.0, 0.3, 0.1});
+      const double s = 0.085 + slide_m * std::sin(0.9 * t);
+      const SE3d T_c_w(R_c_w, truth.o_c() + s * truth.d_c() - (R_c_w * p_w));
+      const SE3d e(SO3d::exp(noise * 3.5e-4 * Eigen::Vector3d(n(rng), n(rng), n(rng))),
+                   noise * 2e-4 * Eigen::Vector3d(n(rng), n(rng), n(rng)));
+      T.push_back(T_c_w.inverse() * e);
+    }
+    return T;
+  };
+  const ShaftAxisFit exact = fitShaftAxis(poses(0.01, 0));
+  EXPECT_LT(std::acos(std::min(1.0, exact.d_c.dot(truth.d_c()))), 1e-7);
+  EXPECT_LT((exact.o_c - truth.o_c()).norm(), 1e-7);
+  EXPECT_LT((exact.p_w - p_w).norm(), 1e-7);
+  const ShaftAxisFit noisy = fitShaftAxis(poses(0.01, 1));
+  EXPECT_LT(std::acos(std::min(1.0, noisy.d_c.dot(truth.d_c()))) * 180 / kPi, 0.2);
+  EXPECT_LT((noisy.o_c - truth.o_c()).norm(), 0.3e-3);
+  EXPECT_LT(noisy.direction_sigma_rad * 180 / kPi, 0.2);
+  const ShaftAxisFit still = fitShaftAxis(poses(0, 1));
+  EXPECT_GT(still.direction_sigma_rad * 180 / kPi, 1.0);
+  EXPECT_THROW(fitShaftAxis(std::vector<SE3d>(10)), InputError);
+  EXPECT_THROW(fitShaftAxis(std::vector<SE3d>(100)), InputError);  // never turned
+}
+
 namespace {
 int trocar(const std::string& args) {
   const std::string cmd = std::string(TROCAR_BIN_DIR) + "/trocar " + args + " >/dev/null 2>&1";
@@ -287,6 +326,15 @@ TEST(CalibrateTime, FindsASimulatedRigsOffsetsAndRefusesBadInput) {
     EXPECT_EQ(ext.imus[b].T_c_i.translation(), off.imus[b].T_c_i.translation());
     EXPECT_EQ(ext.imus[b].time_offset_ns, off.imus[b].time_offset_ns);
   }
+  // shaft: runs and writes a line (its accuracy from vision's poses is in docs/calibration.md;
+  // the solver's own in ShaftAxis.*), keeping the rest.
+  ASSERT_EQ(trocar("calibrate shaft " + d + "/rec --out " + d + "/cal/shaft.yaml"), 0);
+  const SequenceCalibration sh = readCalibration(d + "/cal/shaft.yaml");
+  EXPECT_NEAR(sh.constraint.d_c().norm(), 1.0, 1e-12);
+  EXPECT_GT(sh.constraint.d_c().dot(rec.constraint.d_c()), std::cos(20 * kPi / 180));
+  EXPECT_EQ(sh.imus[1].time_offset_ns, rec.imus[1].time_offset_ns);
+  EXPECT_EQ(trocar("calibrate shaft " + d + "/rec"), 2);
+  EXPECT_EQ(trocar("calibrate shaft --help"), 0);
   EXPECT_EQ(trocar("calibrate time " + d + "/rec"), 2);                 // no --out
   EXPECT_EQ(trocar("calibrate wobble " + d + "/rec --out x.yaml"), 2);  // no such tool
   EXPECT_EQ(trocar("calibrate time " + d + "/none --out " + d + "/x.yaml"), 2);

@@ -2,6 +2,7 @@
 // `time`: each board's and the IR tracker's time offset against the cameras, by matching how
 // fast each turns (core/calib/time_offset.h, docs/calibration.md); `extrinsics`: each board's
 // rotation, the one its velocities were matched with on the way.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -9,6 +10,7 @@
 #include <vector>
 
 #include "core/calib/hand_eye.h"
+#include "core/calib/shaft_axis.h"
 #include "core/calib/time_offset.h"
 #include "core/eval/calib_plots.h"
 #include "core/eval/trajectory.h"
@@ -284,18 +286,78 @@ int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
   return 0;
 }
 
+int calibrateShaft(int argc, char** argv) {
+  const Args a(argc, argv, 3, {"out", "calibration"}, {"help"});
+  if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
+    std::fputs(
+        "usage: trocar calibrate shaft RECORDING --out FILE [--calibration FILE]\n\n"
+        "Where the shaft runs in the camera frame (shaft.o_c, shaft.d_c), from the camera's\n"
+        "poses from vision while the scope pivots in its trocar and slides in and out of it\n"
+        "(the sliding shows the direction: 2 cm or more of it). Everything else is kept.\n",
+        a.has("help") ? stdout : stderr);
+    return a.has("help") ? 0 : 2;
+  }
+  const std::string seq = a.positional()[0], out = a.get("out");
+  if (std::filesystem::is_directory(out)) throw InputError(out + ": is a directory");
+  const std::filesystem::path parent = std::filesystem::path(out).parent_path();
+  if (!parent.empty()) std::filesystem::create_directories(parent);
+  SequenceCalibration calib =
+      a.has("calibration") ? readCalibration(a.get("calibration")) : EurocReader(seq).calibration();
+  const CameraPoses poses = cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
+  ShaftAxisFit f;
+  try {
+    f = fitShaftAxis(poses.T_w_c);
+  } catch (const InputError& e) {
+    throw InputError(seq + ": " + e.what());
+  }
+  const double deg = 180 / M_PI;
+  std::printf("calibrate shaft %s: %d poses with vision\n", seq.c_str(), f.poses);
+  std::printf("  d_c [%.5f %.5f %.5f] (1 sigma %.3f deg, %.3f deg from the file's)\n", f.d_c.x(),
+              f.d_c.y(), f.d_c.z(), f.direction_sigma_rad * deg,
+              std::acos(std::clamp(f.d_c.dot(calib.constraint.d_c()), -1.0, 1.0)) * deg);
+  std::printf(
+      "  o_c [%.3f %.3f %.3f] mm (%.3f mm from the file's); poses %.3f mm off the line, "
+      "slid %.1f mm RMS\n",
+      f.o_c.x() * 1e3, f.o_c.y() * 1e3, f.o_c.z() * 1e3,
+      (f.o_c - calib.constraint.o_c()).norm() * 1e3, f.rms_m * 1e3, f.spread_m * 1e3);
+  if (f.spread_m < 1e-3) {
+    throw InputError(
+        seq + ": the scope slid " + std::to_string(f.spread_m * 1e3) +
+        " mm RMS only: slide it in and out of the trocar to show the shaft's direction");
+  }
+  // The formal 1σ takes vision's errors as white; they are not. The two halves of the
+  // recording fitted apart say how far the answer holds.
+  const size_t half = poses.T_w_c.size() / 2;
+  const ShaftAxisFit a1 = fitShaftAxis({poses.T_w_c.begin(), poses.T_w_c.begin() + half});
+  const ShaftAxisFit a2 = fitShaftAxis({poses.T_w_c.begin() + half, poses.T_w_c.end()});
+  const double halves_deg = std::acos(std::clamp(a1.d_c.dot(a2.d_c), -1.0, 1.0)) * deg;
+  const double halves_mm = (a1.o_c - a2.o_c).norm() * 1e3;
+  std::printf("  the recording's halves apart: %.3f deg and %.3f mm from each other\n", halves_deg,
+              halves_mm);
+  if (f.direction_sigma_rad * deg > 0.2 || halves_deg > 0.2 || halves_mm > 0.3)
+    std::printf(
+        "  warning: the shaft is not known to 0.2 deg and 0.3 mm: slide further, pivot "
+        "wider, or calibrate against a board\n");
+  calib.constraint = TrocarConstraint(f.o_c, f.d_c);
+  writeCalibration(out, calib);
+  std::printf("wrote %s\n", out.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int calibrate(int argc, char** argv) {
   const std::string sub = argc > 2 ? argv[2] : "";
   if (sub == "time" || sub == "extrinsics" || sub == "hand-eye")
     return calibrateWithMotion(sub, argc, argv);
+  if (sub == "shaft") return calibrateShaft(argc, argv);
   const bool help = sub == "--help" || sub == "-h";
   std::fputs(
       "usage: trocar calibrate SUBCOMMAND RECORDING --out FILE [options]\n\n"
       "  time        the IMU boards' and the IR tracker's time offsets against the cameras\n"
       "  extrinsics  the IMU boards' rotations against the cameras\n"
-      "  hand-eye    the IR tracker's marker on the scope (T_c_m)\n\n"
+      "  hand-eye    the IR tracker's marker on the scope (T_c_m)\n"
+      "  shaft       where the shaft runs in the camera frame (o_c, d_c)\n\n"
       "`trocar calibrate SUBCOMMAND --help` shows its options.\n",
       help ? stdout : stderr);
   if (!help && !sub.empty())
