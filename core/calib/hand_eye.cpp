@@ -2,22 +2,15 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
-#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 #include <string>
 
+#include "core/calib/procrustes.h"
 #include "core/util/error.h"
 
 namespace trocar {
 namespace {
-
-Eigen::Matrix3d nearestRotation(const Eigen::Matrix3d& M) {
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
-  return svd.matrixU() * D * svd.matrixV().transpose();
-}
 
 // The camera's pose at t, on the geodesic between its neighbours; false across a hole.
 bool cameraAt(const std::vector<int64_t>& t, const std::vector<SE3d>& T, int64_t at,

@@ -1,12 +1,12 @@
 #include "core/calib/time_offset.h"
 
 #include <Eigen/Eigenvalues>
-#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
 
+#include "core/calib/procrustes.h"
 #include "core/util/error.h"
 
 namespace trocar {
@@ -80,10 +80,7 @@ class Matcher {
       velocities(j, delta, &r[j], &s[j]);
       H += r[j] * s[j].transpose();
     }
-    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-    D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
-    const Eigen::Matrix3d R = svd.matrixV() * D * svd.matrixU().transpose();
+    const Eigen::Matrix3d R = nearestRotation(H.transpose());  // H = Σ r sᵀ
     double sum = 0;
     for (size_t j = 0; j < intervals_.size(); ++j) sum += (s[j] - R * r[j]).squaredNorm();
     if (R_s_ref) *R_s_ref = R;
@@ -244,14 +241,6 @@ void byVelocities(const Matcher& m, TimeOffsetResult* r) {
       lambda(0) + lambda(1) > 0
           ? std::sqrt(r->residual_rms_rad_s * r->residual_rms_rad_s / 3 / (lambda(0) + lambda(1)))
           : INFINITY;
-}
-
-// The rotation nearest M (polar decomposition), a proper one.
-Eigen::Matrix3d nearestRotation(const Eigen::Matrix3d& M) {
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
-  return svd.matrixU() * D * svd.matrixV().transpose();
 }
 
 // Stage 3, for a sensor of attitudes (an IR tracker): A_j = X B_j(δ) Y with A_j its attitude

@@ -37,6 +37,17 @@ std::string stemOf(const std::string& out) {
   return out;
 }
 
+// The calibration the numbers found are written into (--calibration, else the recording's),
+// with --out checked and its directory made first.
+SequenceCalibration startingCalibration(const Args& a, const std::string& seq,
+                                        const std::string& out) {
+  if (std::filesystem::is_directory(out)) throw InputError(out + ": is a directory");
+  const std::filesystem::path parent = std::filesystem::path(out).parent_path();
+  if (!parent.empty()) std::filesystem::create_directories(parent);
+  return a.has("calibration") ? readCalibration(a.get("calibration"))
+                              : EurocReader(seq).calibration();
+}
+
 // The cameras' poses from vision alone (V2 over the frames, no IMU, no IR), the frames whose
 // pose vision supported. Runs with `rig`'s cameras.
 struct CameraPoses {
@@ -258,11 +269,7 @@ int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
   o.guess_ns = std::llround(a.number("guess-ms", 0) * kMsToNs);
   if (o.search_ns < 10 * 1'000'000 || o.search_ns > 10'000'000'000LL)
     throw InputError("--search-ms: must be within [10, 10000]");
-  if (std::filesystem::is_directory(out)) throw InputError(out + ": is a directory");
-  const std::filesystem::path parent = std::filesystem::path(out).parent_path();
-  if (!parent.empty()) std::filesystem::create_directories(parent);
-  SequenceCalibration calib =
-      a.has("calibration") ? readCalibration(a.get("calibration")) : EurocReader(seq).calibration();
+  SequenceCalibration calib = startingCalibration(a, seq, out);
   std::printf("calibrate %s ", sub.c_str());
   const CameraPoses poses = cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
   const SensorStreams streams = readSensors(seq, calib);
@@ -298,11 +305,7 @@ int calibrateShaft(int argc, char** argv) {
     return a.has("help") ? 0 : 2;
   }
   const std::string seq = a.positional()[0], out = a.get("out");
-  if (std::filesystem::is_directory(out)) throw InputError(out + ": is a directory");
-  const std::filesystem::path parent = std::filesystem::path(out).parent_path();
-  if (!parent.empty()) std::filesystem::create_directories(parent);
-  SequenceCalibration calib =
-      a.has("calibration") ? readCalibration(a.get("calibration")) : EurocReader(seq).calibration();
+  SequenceCalibration calib = startingCalibration(a, seq, out);
   const CameraPoses poses = cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
   ShaftAxisFit f;
   try {
