@@ -88,3 +88,58 @@ void writeTimeOffsetPlot(const std::string& png, const std::vector<TimeOffsetPan
 }
 
 }  // namespace trocar
+
+namespace trocar {
+namespace {
+
+const cv::Scalar kFront(40, 40, 215), kBehind(215, 110, 20), kRaw(200, 200, 200);
+
+// One view of a sphere panel: the coordinates (a, b) across, c towards the viewer.
+void sphereView(cv::Mat& img, cv::Rect box, const SpherePanel& p, int a, int b, int c,
+                const char* axes) {
+  double extent = p.radius;
+  for (const auto* pts : {&p.corrected, &p.raw})
+    for (const Eigen::Vector3d& v : *pts)
+      extent = std::max({extent, std::abs(v(a)), std::abs(v(b))});
+  extent *= 1.08;
+  const double s = box.width / (2 * extent);
+  const cv::Point2d o(box.x + box.width / 2.0, box.y + box.height / 2.0);
+  auto px = [&](const Eigen::Vector3d& v) {
+    return cv::Point(static_cast<int>(std::lround(o.x + s * v(a))),
+                     static_cast<int>(std::lround(o.y - s * v(b))));
+  };
+  cv::rectangle(img, box, kGrid, 1);
+  for (const Eigen::Vector3d& v : p.raw) cv::circle(img, px(v), 1, kRaw, -1, cv::LINE_AA);
+  cv::circle(img, o, static_cast<int>(std::lround(s * p.radius)), kZero, 1, cv::LINE_AA);
+  for (const Eigen::Vector3d& v : p.corrected)
+    cv::circle(img, px(v), 2, v(c) >= 0 ? kFront : kBehind, -1, cv::LINE_AA);
+  label(img, axes, {box.x + 6, box.y + 14}, Align::kLeft, 0.45, kInk);
+}
+
+}  // namespace
+
+void writeSpherePlot(const std::string& png, const std::vector<SpherePanel>& panels) {
+  const int rows = std::max<int>(1, static_cast<int>(panels.size()));
+  const int row_h = 380, top = 100, side = 330;
+  cv::Mat img(top + rows * row_h, kW, CV_8UC3, kWhite);
+  label(img, "Corrected readings on their sphere (paper Fig. 1)", {kW / 2, 24}, Align::kCentre,
+        0.75, kInk, 2);
+  legendRow(img, {kW / 2, 62}, Align::kCentre,
+            {{"corrected, in front of the centre", kFront, LegendItem::kLine, 3},
+             {"behind it", kBehind, LegendItem::kLine, 3},
+             {"as recorded", kRaw, LegendItem::kLine, 3},
+             {"the sphere", kZero}});
+  for (int k = 0; k < static_cast<int>(panels.size()); ++k) {
+    const SpherePanel& p = panels[static_cast<size_t>(k)];
+    const int y = top + k * row_h;
+    label(img, p.name + " [" + p.unit + "]", {60, y + 10}, Align::kLeft, 0.6, kInk, 2);
+    sphereView(img, cv::Rect(60, y + 30, side, side), p, 0, 1, 2, "x right, y up");
+    sphereView(img, cv::Rect(60 + side + 30, y + 30, side, side), p, 1, 2, 0, "y right, z up");
+    for (size_t l = 0; l < p.summary.size(); ++l)
+      label(img, p.summary[l], {60 + 2 * side + 70, y + 60 + 26 * static_cast<int>(l)},
+            Align::kLeft, 0.55, kInk);
+  }
+  save(png, img);
+}
+
+}  // namespace trocar

@@ -1,5 +1,6 @@
 #pragma once
 // The figures `trocar calibrate` writes for a person to check its numbers.
+#include <Eigen/Core>
 #include <string>
 #include <vector>
 
@@ -19,5 +20,19 @@ struct TimeOffsetPanel {
 /// Throws InputError if the file cannot be written.
 void writeTimeOffsetPlot(const std::string& png, const std::vector<TimeOffsetPanel>& panels,
                          double seconds = 10.0);
+
+/// One sensor's readings once corrected (the paper's Fig. 1): they lie on a sphere of `radius`
+/// when the fit is right. `raw` (optional) are the readings as recorded, drawn paler.
+struct SpherePanel {
+  std::string name;  ///< "imu0 accelerometer"
+  std::string unit;  ///< "m/s^2"
+  double radius = 1;
+  std::vector<Eigen::Vector3d> corrected, raw;
+  std::vector<std::string> summary;  ///< lines beside the views (the fit's numbers)
+};
+
+/// Each panel seen along two axes (z, then x): a point red in front of the sphere's centre,
+/// blue behind, over the sphere's outline. Throws InputError if the file cannot be written.
+void writeSpherePlot(const std::string& png, const std::vector<SpherePanel>& panels);
 
 }  // namespace trocar

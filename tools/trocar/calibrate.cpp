@@ -2,6 +2,8 @@
 // `time`: each board's and the IR tracker's time offset against the cameras, by matching how
 // fast each turns (core/calib/time_offset.h, docs/calibration.md); `extrinsics`: each board's
 // rotation, the one its velocities were matched with on the way.
+#include "tools/trocar/calibrate.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -22,12 +24,7 @@
 #include "tools/trocar/commands.h"
 
 namespace trocar::cli {
-namespace {
 
-constexpr double kMsToNs = 1e6;
-constexpr int64_t kIrGapNs = 150'000'000;  // 3 poses at 20 Hz: an occluded marker
-
-// The stem of `out` without its .yaml/.yml, for the files written beside it.
 std::string stemOf(const std::string& out) {
   for (const char* ext : {".yaml", ".yml"}) {
     const std::string e = ext;
@@ -37,8 +34,6 @@ std::string stemOf(const std::string& out) {
   return out;
 }
 
-// The calibration the numbers found are written into (--calibration, else the recording's),
-// with --out checked and its directory made first.
 SequenceCalibration startingCalibration(const Args& a, const std::string& seq,
                                         const std::string& out) {
   if (std::filesystem::is_directory(out)) throw InputError(out + ": is a directory");
@@ -47,6 +42,11 @@ SequenceCalibration startingCalibration(const Args& a, const std::string& seq,
   return a.has("calibration") ? readCalibration(a.get("calibration"))
                               : EurocReader(seq).calibration();
 }
+
+namespace {
+
+constexpr double kMsToNs = 1e6;
+constexpr int64_t kIrGapNs = 150'000'000;  // 3 poses at 20 Hz: an occluded marker
 
 // The cameras' poses from vision alone (V2 over the frames, no IMU, no IR), the frames whose
 // pose vision supported. Runs with `rig`'s cameras.
@@ -354,13 +354,17 @@ int calibrate(int argc, char** argv) {
   if (sub == "time" || sub == "extrinsics" || sub == "hand-eye")
     return calibrateWithMotion(sub, argc, argv);
   if (sub == "shaft") return calibrateShaft(argc, argv);
+  if (sub == "imu") return calibrateImu(argc, argv);
+  if (sub == "mag") return calibrateMag(argc, argv);
   const bool help = sub == "--help" || sub == "-h";
   std::fputs(
       "usage: trocar calibrate SUBCOMMAND RECORDING --out FILE [options]\n\n"
       "  time        the IMU boards' and the IR tracker's time offsets against the cameras\n"
       "  extrinsics  the IMU boards' rotations against the cameras\n"
       "  hand-eye    the IR tracker's marker on the scope (T_c_m)\n"
-      "  shaft       where the shaft runs in the camera frame (o_c, d_c)\n\n"
+      "  shaft       where the shaft runs in the camera frame (o_c, d_c)\n"
+      "  imu         each board's accelerometer bias and scale and gyro bias, from rests\n"
+      "  mag         each board's magnetometer bias and scale, and the field's inclination\n\n"
       "`trocar calibrate SUBCOMMAND --help` shows its options.\n",
       help ? stdout : stderr);
   if (!help && !sub.empty())

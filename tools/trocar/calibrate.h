@@ -1,0 +1,20 @@
+#pragma once
+// What `trocar calibrate`'s subcommands share (calibrate.cpp, calibrate_imu.cpp).
+#include <string>
+
+#include "core/io/calibration.h"
+#include "tools/trocar/args.h"
+
+namespace trocar::cli {
+
+/// The stem of `out` without its .yaml/.yml, for the files written beside it.
+std::string stemOf(const std::string& out);
+/// The calibration the numbers found are written into (--calibration, else the recording's),
+/// with --out checked and its directory made first.
+SequenceCalibration startingCalibration(const Args& a, const std::string& seq,
+                                        const std::string& out);
+
+int calibrateImu(int argc, char** argv);
+int calibrateMag(int argc, char** argv);
+
+}  // namespace trocar::cli
