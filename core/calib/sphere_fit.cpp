@@ -33,6 +33,22 @@ double directionSpread(const std::vector<Eigen::Vector3d>& r, const Eigen::Vecto
   return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S).eigenvalues()(0);
 }
 
+// How far the readings themselves spread, before any fit: the smallest variance of their
+// cloud over its mean squared distance from the origin (≈ the sphere's radius², a bias being
+// small beside it). 1/3 for an even cover, 1/12 for a hemisphere, 0 for a ring or one
+// orientation, whatever centre a fit would pick for them.
+double cloudSpread(const std::vector<Eigen::Vector3d>& r) {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  double norm2 = 0;
+  for (const Eigen::Vector3d& x : r) mean += x, norm2 += x.squaredNorm();
+  mean /= static_cast<double>(r.size());
+  norm2 /= static_cast<double>(r.size());
+  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+  for (const Eigen::Vector3d& x : r) C += (x - mean) * (x - mean).transpose();
+  C /= static_cast<double>(r.size());
+  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(C).eigenvalues()(0) / norm2;
+}
+
 // Residuals, χ² and the reported statistics of a fit whose b and W are set.
 void finish(const std::vector<Eigen::Vector3d>& r, const std::vector<double>& sigma, double R,
             int params, SphereFitResult* f) {
@@ -70,7 +86,7 @@ SphereFitResult fitSphere(const std::vector<Eigen::Vector3d>& r, const std::vect
   SphereFitResult f;
   f.b = x.head<3>();
   const double r2 = x(3) + f.b.squaredNorm();
-  const double spread = directionSpread(r, f.b);
+  const double spread = cloudSpread(r);
   if (!(r2 > 0) || !(spread >= min_spread))
     throw InputError(std::string(what) + ": its readings point along too few directions to tell " +
                      "its bias from its scale (spread " + std::to_string(spread) + ", at least " +

@@ -11,7 +11,9 @@
 // Each reports its formal 1σ, scaled up by √(χ²/dof) when the residuals exceed their noise,
 // and the spread of the readings' directions, the smallest eigenvalue of 1/n Σ u_k u_kᵀ
 // (u_k = (r_k − b) / |r_k − b|): 1/3 when they cover the sphere evenly, 0 when they lie in
-// one plane or along one axis, where b along its normal and d cannot be told apart.
+// one plane or along one axis, where b along its normal and d cannot be told apart. Before
+// fitting, the readings' own cloud must spread (its smallest variance over its mean |r|²,
+// 1/3 even, 1/12 a hemisphere): a ring or a cluster would fit a sphere of any centre.
 #include <Eigen/Core>
 #include <vector>
 
@@ -31,7 +33,7 @@ struct SphereFitResult {
 };
 
 /// Throws InputError with fewer than 5 readings, mismatched sizes, or a degenerate spread
-/// (below `min_spread`), naming `what` ("board 0's accelerometer") in the message.
+/// cloud (its spread below `min_spread`), naming `what` ("board 0's accelerometer") in the message.
 SphereFitResult fitSphere(const std::vector<Eigen::Vector3d>& r, const std::vector<double>& sigma,
                           double radius, const char* what, double min_spread = 0.02);
 /// Starts from `start` (fitSphere's); W's formal 1σ is not reported, b's is.

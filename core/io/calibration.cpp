@@ -3,8 +3,8 @@
 #include <sys/stat.h>
 #include <yaml-cpp/yaml.h>
 
+#include <Eigen/Eigenvalues>
 #include <cerrno>
-
 #include <charconv>
 #include <cmath>
 #include <fstream>
@@ -119,6 +119,22 @@ class Fields {
     Eigen::VectorXd v(size);
     for (int i = 0; i < size; ++i) v[i] = number(c[i], at, -max_abs, max_abs, "must be within ±");
     return v;
+  }
+  /// A symmetric 3x3 matrix, row-major as 9 numbers, of determinant 1 and axes within
+  /// [0.5, 2] (the magnetometer's soft iron).
+  Eigen::Matrix3d softIron(const YAML::Node& n, const std::string& key,
+                           const std::string& path) const {
+    const Eigen::VectorXd v = vec(n, key, path, 9, 2);
+    Eigen::Matrix3d S;
+    for (int i = 0; i < 9; ++i) S(i / 3, i % 3) = v[i];
+    const YAML::Node c = child(n, key, path);
+    if ((S - S.transpose()).cwiseAbs().maxCoeff() > 1e-9) fail(c, join(path, key), "not symmetric");
+    const Eigen::Vector3d ax = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S).eigenvalues();
+    if (ax.minCoeff() < 0.5 || ax.maxCoeff() > 2)
+      fail(c, join(path, key), "its axes must be within [0.5, 2]");
+    if (std::abs(S.determinant() - 1) > 1e-6)
+      fail(c, join(path, key), "its determinant must be 1 (the scale is d_m's)");
+    return S;
   }
   /// A 4x4 rigid transform: finite, its rotation orthonormal, its last row 0 0 0 1.
   SE3d pose(const YAML::Node& n, const std::string& key, const std::string& path) const {
@@ -245,6 +261,12 @@ void writeCalibration(const std::string& path, const SequenceCalibration& c) {
     e << YAML::Key << "b_m" << YAML::Value;
     emitVec(e, imu.intrinsics.b_m);
     e << YAML::Key << "d_m" << YAML::Value << imu.intrinsics.d_m;
+    if (!imu.intrinsics.mag_soft_iron.isIdentity(0)) {
+      const Eigen::Matrix3d& S = imu.intrinsics.mag_soft_iron;
+      e << YAML::Key << "mag_soft_iron" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+      for (int i = 0; i < 9; ++i) e << S(i / 3, i % 3);
+      e << YAML::EndSeq;
+    }
     e << YAML::Key << "gyro_noise_density" << YAML::Value << imu.noise.gyro_noise_density;
     e << YAML::Key << "gyro_random_walk" << YAML::Value << imu.noise.gyro_random_walk;
     e << YAML::Key << "accel_noise_density" << YAML::Value << imu.noise.accel_noise_density;
@@ -296,8 +318,8 @@ PinholeRadtan ourCamera(const Fields& f, const YAML::Node& root, const std::stri
 ImuCalibration readImu(const Fields& f, const YAML::Node& n, const std::string& p) {
   f.keys(n, p,
          {"T_c_i", "time_offset_ns", "rate_hz", "mag_rate_hz", "b_g", "b_a", "d_a", "b_m", "d_m",
-          "gyro_noise_density", "gyro_random_walk", "accel_noise_density", "accel_random_walk",
-          "mag_noise_ut"});
+          "mag_soft_iron", "gyro_noise_density", "gyro_random_walk", "accel_noise_density",
+          "accel_random_walk", "mag_noise_ut"});
   ImuCalibration imu;
   imu.T_c_i = f.pose(n, "T_c_i", p);
   imu.time_offset_ns = f.timeOffset(n, "time_offset_ns", p);
@@ -308,6 +330,7 @@ ImuCalibration readImu(const Fields& f, const YAML::Node& n, const std::string& 
   imu.intrinsics.d_a = f.num(n, "d_a", p, 0.5, 2);   // scale divisors, as the simulator's
   imu.intrinsics.b_m = f.vec(n, "b_m", p, 3, 1000);  // µT
   imu.intrinsics.d_m = f.num(n, "d_m", p, 0.5, 2);
+  if (n["mag_soft_iron"]) imu.intrinsics.mag_soft_iron = f.softIron(n, "mag_soft_iron", p);
   // >= 0, not > 0: a noiseless simulation writes 0 (nothing divides by them).
   imu.noise.gyro_noise_density = f.num(n, "gyro_noise_density", p, 0, 1);
   imu.noise.gyro_random_walk = f.num(n, "gyro_random_walk", p, 0, 1);

@@ -33,11 +33,16 @@ struct ImuIntrinsics {
   Eigen::Vector3d b_m = Eigen::Vector3d::Zero();  ///< µT
   double d_a = 1.0;                               ///< accelerometer scale divisor
   double d_m = 1.0;                               ///< magnetometer scale divisor
+  /// Beyond the paper: soft iron, a symmetric matrix of determinant 1 (`trocar calibrate mag
+  /// --ellipsoid`); identity is the paper's model.
+  Eigen::Matrix3d mag_soft_iron = Eigen::Matrix3d::Identity();
 
   Eigen::Vector3d correctGyro(const Eigen::Vector3d& w_meas) const { return w_meas - b_g; }
   /// Specific force f = a - g in the IMU frame.
   Eigen::Vector3d correctAccel(const Eigen::Vector3d& a_meas) const { return d_a * (a_meas - b_a); }
-  Eigen::Vector3d correctMag(const Eigen::Vector3d& m_meas) const { return d_m * (m_meas - b_m); }
+  Eigen::Vector3d correctMag(const Eigen::Vector3d& m_meas) const {
+    return d_m * (mag_soft_iron * (m_meas - b_m));
+  }
 };
 
 /// Earth field plus an optional magnetic dipole (a steel table, a monitor arm) that distorts

@@ -104,6 +104,9 @@ TEST(Calibration, RoundTripsAndRejectsBadFields) {
   imu.time_offset_ns = 166'000'000;
   imu.intrinsics.b_a = Eigen::Vector3d(0.1, 0.2, 0.3);
   imu.intrinsics.d_m = 0.97;
+  const Eigen::Matrix3d Q = SO3d::exp(Eigen::Vector3d(0.2, 0.5, -0.1)).matrix();
+  imu.intrinsics.mag_soft_iron =
+      Q * Eigen::Vector3d(0.9, 1.0, 1 / 0.9).asDiagonal() * Q.transpose();
   c.imus.push_back(imu);
   c.T_c_m = SE3d(SO3d::exp(Eigen::Vector3d(0.3, -0.2, 0.7)), Eigen::Vector3d(0.03, -0.02, 0.12));
   const std::string p = tempPath("calib") + ".yaml";
@@ -117,6 +120,11 @@ TEST(Calibration, RoundTripsAndRejectsBadFields) {
   EXPECT_LT((r.imus[0].T_c_i.matrix() - imu.T_c_i.matrix()).norm(), 1e-12);
   EXPECT_EQ(r.imus[0].time_offset_ns, 166'000'000);
   EXPECT_DOUBLE_EQ(r.imus[0].intrinsics.d_m, 0.97);
+  EXPECT_LT((r.imus[0].intrinsics.mag_soft_iron - imu.intrinsics.mag_soft_iron).norm(), 1e-12);
+  EXPECT_LT((r.imus[0].intrinsics.correctMag(Eigen::Vector3d(20, -30, 10)) -
+             imu.intrinsics.correctMag(Eigen::Vector3d(20, -30, 10)))
+                .norm(),
+            1e-9);
   // A bad field names the file, line and key.
   std::ifstream in(p);
   std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
@@ -229,6 +237,18 @@ TEST(Calibration, ValuesOutsideSaneRangesAreRefused) {
   EXPECT_EQ(refused("g_w: [0, 0, -9.81", "g_w: [0, 0, -98.1", "g_w: "), "");
   EXPECT_EQ(refused("d_a: 1", "d_a: 1e9", "imus[0].d_a: out of range"), "");
   EXPECT_EQ(refused("b_g: [0,", "b_g: [1e9,", "imus[0].b_g: "), "");
+  const std::string soft = "d_m: 1\n    mag_soft_iron: ";
+  EXPECT_EQ(refused("d_m: 1\n", soft + "[1, 0.1, 0, 0, 1, 0, 0, 0, 1]\n",
+                    "imus[0].mag_soft_iron: not symmetric"),
+            "");
+  EXPECT_EQ(refused("d_m: 1\n", soft + "[2, 0, 0, 0, 1, 0, 0, 0, 1]\n",
+                    "imus[0].mag_soft_iron: its determinant must be 1"),
+            "");
+  EXPECT_EQ(refused("d_m: 1\n", soft + "[2, 0, 0, 0, 1.25, 0, 0, 0, 0.4]\n",
+                    "imus[0].mag_soft_iron: its axes"),
+            "");
+  EXPECT_EQ(
+      refused("d_m: 1\n", soft + "[1, 0, 0]\n", "imus[0].mag_soft_iron: expected a list of 9"), "");
 }
 
 // The strict reader still takes what we write: the simulator's calibration and its Kalibr

@@ -292,9 +292,10 @@ int magUsage(bool help) {
   return help ? 0 : 2;
 }
 
-// The field's residual RMS above which it is too distorted to use, in µT: 2.5 times the
-// noise, and 0.5 µT at least (the odometry's field term weighs 2 µT per component, Table II).
-double distortionLimit(double noise_ut) { return std::max(0.5, 2.5 * noise_ut); }
+// The field's residual RMS above which it is too distorted to use, in µT: 1.5 times the
+// noise (which alone gives 1.0), 0.5 µT at least. The bias found is about that far off: a
+// steel table's dipole that left 0.76 µT RMS (noise 0.4) put b_m 0.7 µT off, beyond 0.5.
+double distortionLimit(double noise_ut) { return std::max(0.5, 1.5 * noise_ut); }
 
 SphereFitResult fitMagnetometer(const std::string& name, const BoardData& d, double field,
                                 double noise_ut, bool ellipsoid) {
@@ -391,6 +392,7 @@ int calibrateMag(int argc, char** argv) {
     ImuIntrinsics& x = calib.imus[b].intrinsics;
     x.b_m = f.b;
     x.d_m = f.d;
+    x.mag_soft_iron = f.W / f.d;  // identity for the sphere
     printMag(name, f, noise, boards[b].mag.size());
     dips.push_back(fieldDip(boards[b], x, RestOptions{}));
     if (dips.back().rests >= 3)
