@@ -143,3 +143,72 @@ void writeSpherePlot(const std::string& png, const std::vector<SpherePanel>& pan
 }
 
 }  // namespace trocar
+
+namespace trocar {
+namespace {
+
+const cv::Scalar kLeftEye(40, 40, 200), kRightEye(200, 110, 20), kDropped(150, 150, 150);
+
+void viewErrorPanel(cv::Mat& img, cv::Rect box, const StereoCalibrationResult& r) {
+  double hi = 0.1;
+  for (const ViewResidual& v : r.views) hi = std::max({hi, v.left_px, v.right_px});
+  Axes ax;
+  ax.box = box;
+  ax.x0 = -0.5, ax.x1 = std::max<double>(1, static_cast<double>(r.views.size())) - 0.5;
+  ax.xstep = niceStep(ax.x1 - ax.x0, 10);
+  ax.y0 = 0, ax.ystep = niceStep(hi * 1.1, 5);
+  ax.y1 = std::ceil(hi * 1.05 / ax.ystep) * ax.ystep;
+  drawFrame(img, ax, "view", "reprojection RMS [px]", true);
+  for (size_t k = 0; k < r.views.size(); ++k) {
+    const ViewResidual& v = r.views[k];
+    const double x = static_cast<double>(k);
+    for (int e = 0; e < 2; ++e) {
+      const double y = e == 0 ? v.left_px : v.right_px;
+      const cv::Scalar c = v.dropped ? kDropped : e == 0 ? kLeftEye : kRightEye;  // both eyes' bars
+      if (y < 0) continue;
+      cv::rectangle(img, ax.absolute(x - 0.4 + 0.4 * e, 0), ax.absolute(x + 0.4 * e, y), c,
+                    cv::FILLED);
+    }
+  }
+}
+
+void coveragePanel(cv::Mat& img, cv::Rect box, const std::vector<BoardView>& views,
+                   const StereoCalibrationResult& r, int eye) {
+  const PinholeRadtan& cam = eye == 0 ? r.rig.cam0 : r.rig.cam1;
+  const double s = std::min(box.width / static_cast<double>(cam.width),
+                            box.height / static_cast<double>(cam.height));
+  const cv::Rect frame(box.x, box.y, static_cast<int>(cam.width * s),
+                       static_cast<int>(cam.height * s));
+  cv::rectangle(img, frame, kInk, 1);
+  for (size_t k = 0; k < views.size(); ++k) {
+    const std::vector<Eigen::Vector2d>& c = eye == 0 ? views[k].left : views[k].right;
+    const bool used = !r.views[k].dropped;
+    for (const Eigen::Vector2d& p : c)
+      cv::circle(img,
+                 {frame.x + static_cast<int>(p.x() * s), frame.y + static_cast<int>(p.y() * s)}, 2,
+                 used ? (eye == 0 ? kLeftEye : kRightEye) : kDropped, cv::FILLED, cv::LINE_AA);
+  }
+  char t[96];
+  std::snprintf(t, sizeof t, "%s eye: %d views, RMS %.3f px", eye == 0 ? "left" : "right",
+                eye == 0 ? r.views_left : r.views_right, eye == 0 ? r.rms_left_px : r.rms_right_px);
+  label(img, t, {frame.x, frame.y + frame.height + 18}, Align::kLeft, 0.55, kInk);
+}
+
+}  // namespace
+
+void writeCameraCalibrationPlot(const std::string& png, const StereoCalibrationResult& r,
+                                const std::vector<BoardView>& views) {
+  cv::Mat img(900, kW, CV_8UC3, kWhite);
+  label(img, "Camera calibration: reprojection per view, and the image covered", {kW / 2, 24},
+        Align::kCentre, 0.75, kInk, 2);
+  legendRow(img, {kW / 2, 60}, Align::kCentre,
+            {{"left eye", kLeftEye, LegendItem::kPatch},
+             {"right eye", kRightEye, LegendItem::kPatch},
+             {"dropped (far above the others)", kDropped, LegendItem::kPatch}});
+  viewErrorPanel(img, cv::Rect(130, 100, 1400, 300), r);
+  coveragePanel(img, cv::Rect(130, 480, 680, 383), views, r, 0);
+  coveragePanel(img, cv::Rect(850, 480, 680, 383), views, r, 1);
+  save(png, img);
+}
+
+}  // namespace trocar

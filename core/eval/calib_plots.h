@@ -4,6 +4,7 @@
 #include <string>
 #include <vector>
 
+#include "core/calib/stereo_calibration.h"
 #include "core/calib/time_offset.h"
 
 namespace trocar {
@@ -34,5 +35,11 @@ struct SpherePanel {
 /// Each panel seen along two axes (z, then x): a point red in front of the sphere's centre,
 /// blue behind, over the sphere's outline. Throws InputError if the file cannot be written.
 void writeSpherePlot(const std::string& png, const std::vector<SpherePanel>& panels);
+
+/// A camera calibration for a person to check: each view's reprojection RMS per eye (dropped
+/// views marked), and every corner used drawn where it fell in each eye's image (coverage: the
+/// distortion is known only where corners were).
+void writeCameraCalibrationPlot(const std::string& png, const StereoCalibrationResult& r,
+                                const std::vector<BoardView>& views);
 
 }  // namespace trocar

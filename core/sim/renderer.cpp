@@ -47,7 +47,7 @@ inline uint32_t hash32(uint32_t x) {
 
 /// One object per frame, in world coordinates (float), with its bounding cone from the eye.
 struct FrameObject {
-  int kind;  // 0 sphere, 1 instrument
+  int kind;  // 0 sphere, 1 instrument, 2 calibration board
   const CubeTexture* tex;
   float cx, cy, cz, r;         // sphere centre/radius, or instrument entry/radius
   float ax, ay, az, len;       // instrument axis and length
@@ -55,7 +55,37 @@ struct FrameObject {
   float dir_x, dir_y, dir_z;   // bounding-sphere direction in camera frame
   float cos_a, sin_a;
   bool always;
+  // Board: its origin relative to the eye is (cx, cy, cz), its normal (ax, ay, az); the
+  // in-plane axes, its checkered extent, a square's size and the margin around.
+  float ux, uy, uz, vx, vy, vz, w, h, square, margin;
 };
+
+/// ∫₀ᵘ of the square wave +1 on [0, s), −1 on [s, 2s): a triangle wave.
+inline float squareWaveIntegral(float u, float s) {
+  const float p = u - 2 * s * std::floor(u / (2 * s));
+  return p < s ? p : 2 * s - p;
+}
+
+/// The chessboard's albedo at (u, v) on it, box-filtered over a footprint of `w` (exact for a
+/// separable pattern under a separable filter): black 0.03, white 0.5, the margin white (paper
+/// at the scope's light, bright but below saturation at 5 cm).
+inline float boardAlbedo(const FrameObject& f, float u, float v, float w) {
+  if (u < 0 || v < 0 || u > f.w || v > f.h) return 0.5f;
+  const float hw = std::max(w, 1e-6f) * 0.5f;
+  // At the checkers' outer edge the margin is white, not the next square of the wave: there
+  // (the outer edge only, no inner corner) the pattern is sampled, not filtered.
+  if (u < hw || v < hw || u > f.w - hw || v > f.h - hw) {
+    const bool odd = (static_cast<int>(u / f.square) + static_cast<int>(v / f.square)) & 1;
+    return odd ? 0.5f : 0.03f;
+  }
+  const float gu =
+      (squareWaveIntegral(u + hw, f.square) - squareWaveIntegral(u - hw, f.square)) / (2 * hw);
+  const float gv =
+      (squareWaveIntegral(v + hw, f.square) - squareWaveIntegral(v - hw, f.square)) / (2 * hw);
+  // The first square (u, v < square) is black: g = +1 there, so black where gu·gv > 0.
+  const float white = 0.5f - 0.5f * gu * gv;
+  return 0.03f + 0.47f * white;
+}
 
 }  // namespace
 
@@ -107,6 +137,7 @@ void StereoRenderer::setupEye(Eye& eye, const PinholeRadtan& cam, const SE3d& T_
   eye.width = cam.width;
   eye.height = cam.height;
   eye.T_c0_c = T_c0_c;
+  eye.pixel_angle = static_cast<float>(1.0 / cam.fx);
   const size_t n = static_cast<size_t>(cam.width) * cam.height;
   eye.rx.resize(n), eye.ry.resize(n), eye.rz.resize(n), eye.gain.resize(n);
   const double corner = std::hypot(cam.width * 0.5, cam.height * 0.5);
@@ -332,6 +363,31 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
     obj_detail.push_back(0.0f);
   }
 
+  if (state.board) {
+    const CalibrationBoard& b = scene_.board();
+    const BoardOptions& bo = b.options();
+    FrameObject f{};
+    f.kind = 2;
+    const Eigen::Matrix3d R = state.T_w_b.so3().matrix();
+    const Eigen::Vector3d o = state.T_w_b.translation() - o_w;
+    f.cx = static_cast<float>(o.x()), f.cy = static_cast<float>(o.y()),
+    f.cz = static_cast<float>(o.z());
+    f.ux = static_cast<float>(R(0, 0)), f.uy = static_cast<float>(R(1, 0)),
+    f.uz = static_cast<float>(R(2, 0));
+    f.vx = static_cast<float>(R(0, 1)), f.vy = static_cast<float>(R(1, 1)),
+    f.vz = static_cast<float>(R(2, 1));
+    f.ax = static_cast<float>(R(0, 2)), f.ay = static_cast<float>(R(1, 2)),
+    f.az = static_cast<float>(R(2, 2));
+    f.square = static_cast<float>(bo.square_m);
+    f.w = static_cast<float>(bo.squares[0] * bo.square_m);
+    f.h = static_cast<float>(bo.squares[1] * bo.square_m);
+    f.margin = static_cast<float>(bo.margin_m);
+    const Eigen::Vector3d centre = state.T_w_b * Eigen::Vector3d(f.w / 2, f.h / 2, 0);
+    cone(f, centre, std::hypot(f.w / 2 + f.margin, f.h / 2 + f.margin));
+    objs.push_back(f);
+    obj_detail.push_back(0.0f);
+  }
+
   // Candidates per tile (objects whose bounding cone meets the tile's cone).
   const int tiles_x = (eye.width + kTile - 1) / kTile;
   std::vector<uint8_t> cand_n(eye.tiles.size());
@@ -366,7 +422,16 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
     for (int k = 0; k < cand_n[ti]; ++k) {
       const int o = cand[ti * 32 + k];
       const FrameObject& f = objs[o];
-      if (f.kind == 0) {
+      if (f.kind == 2) {
+        const float dn_ = dx * f.ax + dy * f.ay + dz * f.az;
+        if (std::fabs(dn_) < 1e-6f) continue;
+        const float th = (f.cx * f.ax + f.cy * f.ay + f.cz * f.az) / dn_;
+        if (!(th > 1e-4f && th < t)) continue;
+        const float qx = th * dx - f.cx, qy = th * dy - f.cy, qz = th * dz - f.cz;
+        const float u = qx * f.ux + qy * f.uy + qz * f.uz, v = qx * f.vx + qy * f.vy + qz * f.vz;
+        if (u < -f.margin || v < -f.margin || u > f.w + f.margin || v > f.h + f.margin) continue;
+        t = th, r.obj = o, r.axial = u, r.fx = v, r.fy = std::fabs(dn_);
+      } else if (f.kind == 0) {
         const float bb = f.ocx * dx + f.ocy * dy + f.ocz * dz;
         const float disc = bb * bb - f.cterm;
         if (disc <= 0) continue;
@@ -392,6 +457,10 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
       const float qx = opx + t * dpx, qy = opy + t * dpy, qz = opz + t * dpz;
       nx = qx * iax, ny = qy * iay, nz = qz * iaz;
       cubeCoords(qx, qy, qz, wall.n, wall_detail, r);
+    } else if (objs[r.obj].kind == 2) {
+      const FrameObject& f = objs[r.obj];
+      nx = f.ax, ny = f.ay, nz = f.az;
+      r.face = -2;
     } else if (objs[r.obj].kind == 0) {
       const FrameObject& f = objs[r.obj];
       nx = f.ocx + t * dx, ny = f.ocy + t * dy, nz = f.ocz + t * dz;
@@ -432,11 +501,21 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
     const float c2 = r.c * r.c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
     return (0.22f + band) * r.c + 2.5f * spec * c32;
   };
+  // A printed board: matte, a faint sheen. Its footprint: a pixel's angle at distance t,
+  // stretched by the incidence (r.fy = |cos|).
+  auto shadeBoard = [&](const RaySample& r) {
+    const float t = 1.0f / std::sqrt(r.inv_t2);
+    const float w = t * eye.pixel_angle / std::max(r.fy, 0.05f);
+    const float c2 = r.c * r.c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
+    return boardAlbedo(objs[r.obj], r.axial, r.fx, w) * r.c + 0.05f * spec * c32;
+  };
   auto exact = [&](int x, int y) {
     const size_t i = static_cast<size_t>(y) * eye.width + x;
     const RaySample r = trace(i, x, y);
     float rad;
-    if (r.face < 0) {
+    if (r.face == -2) {
+      rad = shadeBoard(r);
+    } else if (r.face < 0) {
       rad = shadeInstrument(r);
     } else {
       int n;
@@ -472,8 +551,9 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
       const RaySample& b = grid[j * gw + k + 1];
       const RaySample& c = grid[(j + 1) * gw + k];
       const RaySample& d = grid[(j + 1) * gw + k + 1];
+      // A board's squares are finer than a block: traced pixel by pixel.
       const bool uniform = a.obj == b.obj && a.obj == c.obj && a.obj == d.obj && a.face == b.face &&
-                           a.face == c.face && a.face == d.face;
+                           a.face == c.face && a.face == d.face && a.face != -2;
       if (!uniform) {
         for (int y = y0; y < y_end; ++y)
           for (int x = x0; x < x_end; ++x) exact(x, y);

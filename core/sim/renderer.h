@@ -47,6 +47,7 @@ class StereoRenderer {
   struct Eye {
     int width = 0, height = 0;
     std::vector<float> rx, ry, rz, gain;  ///< unit ray per pixel (camera frame), light gain
+    float pixel_angle = 0;                ///< rad per pixel at the centre (1 / fx)
     std::vector<Tile> tiles;
     SE3d T_c0_c;
   };

@@ -86,6 +86,19 @@ template <class V> void visit(V& v, IrOptions& i) {
   v("marker_position_m", i.marker_position_m);
   v("marker_rpy_deg", i.marker_rpy_deg);
 }
+template <class V>
+void visit(V& v, BoardOptions& b) {
+  v("squares", b.squares);
+  v("square_m", b.square_m);
+  v("margin_m", b.margin_m);
+  v("centre_m", b.centre_m);
+  v("x_m", b.x_m);
+  v("y_m", b.y_m);
+  v("z_m", b.z_m);
+  v("tilt_x_deg", b.tilt_x_deg);
+  v("tilt_y_deg", b.tilt_y_deg);
+  v("spin_deg", b.spin_deg);
+}
 template <class V> void visit(V& v, SceneOptions& s) {
   v("cavity_axes_m", s.cavity_axes_m);
   v("organs", s.organs);
@@ -94,6 +107,7 @@ template <class V> void visit(V& v, SceneOptions& s) {
   v("dipole_moment", s.dipole_moment);
   v("dipole_position_m", s.dipole_position_m);
   v("texture_size", s.texture_size);
+  v("board", s.board);
 }
 template <class V> void visit(V& v, Interval& i) {
   v("start_s", i.start_s);
@@ -303,6 +317,14 @@ void validate(const Scenario& s, const std::map<std::string, std::string>& where
             (s.scene.texture_size & (s.scene.texture_size - 1)) == 0,
         "scene.texture_size", "must be a power of two in [64, 4096]");
   check(s.scene.field_ut > 0 && s.scene.field_ut < 1000, "scene.field_ut", "must be in (0, 1000) µT");
+  const BoardOptions& bo = s.scene.board;
+  const bool no_board = bo.squares[0] == 0 && bo.squares[1] == 0;
+  check(no_board || (bo.squares[0] >= 3 && bo.squares[1] >= 3 && bo.squares[0] <= 40 &&
+                     bo.squares[1] <= 40),
+        "scene.board.squares", "must be [0, 0] (no board) or 3..40 columns and rows");
+  check(bo.square_m >= 0.0005 && bo.square_m <= 0.1, "scene.board.square_m",
+        "must be in [0.5, 100] mm");
+  check(bo.margin_m >= 0 && bo.margin_m <= 0.1, "scene.board.margin_m", "must be in [0, 100] mm");
   const auto& d = s.disturbances;
   check(d.instruments >= 0 && d.instruments <= 4, "disturbances.instruments", "must be in [0, 4]");
   for (const auto& o : d.occlusions) {

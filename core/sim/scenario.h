@@ -98,6 +98,20 @@ struct IrOptions {
   std::array<double, 3> marker_rpy_deg{0, 0, 0};
 };
 
+/// A flat chessboard held in front of the scope (`trocar calibrate camera`): `squares` columns
+/// by rows, alternating from a black one at the board's origin, in a white margin. Its frame b:
+/// origin at the first square's outer corner, x along the columns, y along the rows, z out of
+/// the printed face. Its centre moves about `centre_m` by the offsets (world axes), its face
+/// turns about the world's x, then y, then its own normal, from facing up (+z).
+struct BoardOptions {
+  std::array<int, 2> squares{0, 0};  ///< columns, rows; 0: no board
+  double square_m = 0.005;
+  double margin_m = 0.004;
+  std::array<double, 3> centre_m{0.0, 0.0, -0.15};
+  DofMotion x_m{}, y_m{}, z_m{};
+  DofMotion tilt_x_deg{}, tilt_y_deg{}, spin_deg{};
+};
+
 struct SceneOptions {
   std::array<double, 3> cavity_axes_m{0.15, 0.12, 0.10};  ///< abdomen ellipsoid semi-axes
   int organs = 6;                                         ///< spheres on the floor
@@ -106,6 +120,7 @@ struct SceneOptions {
   std::array<double, 3> dipole_moment{0.0, 0.0, 0.0};  ///< A·m², a table-like distortion
   std::array<double, 3> dipole_position_m{0.0, 0.0, -0.45};
   int texture_size = 1024;  ///< cube-map face size of each surface
+  BoardOptions board;
 };
 
 struct Interval {

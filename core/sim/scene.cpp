@@ -144,7 +144,7 @@ std::vector<uint8_t> toBytes(const cv::Mat& m, double mean, double amp) {
 }  // namespace
 
 AbdomenScene::AbdomenScene(const SceneOptions& scene, const DisturbanceOptions& dist, uint64_t seed)
-    : opt_(scene), dist_(dist) {
+    : opt_(scene), dist_(dist), board_(scene.board, seed) {
   std::mt19937_64 rng(seed * 0xD1B54A32D192ED03ull + 5);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   const double A = scene.cavity_axes_m[0], B = scene.cavity_axes_m[1], H = scene.cavity_axes_m[2];
@@ -179,6 +179,7 @@ AbdomenScene::AbdomenScene(const SceneOptions& scene, const DisturbanceOptions& 
 SceneState AbdomenScene::state(double t) const {
   SceneState s;
   s.t_s = t;
+  if (board_.present()) s.board = true, s.T_w_b = board_.T_w_b(t);
   const double H = opt_.cavity_axes_m[2];
   const double w = 2 * M_PI * dist_.breathing_freq_hz;
   const double phase = w * t + dist_.breathing_phase_rad;

@@ -7,6 +7,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/geometry/se3.h"
+#include "core/sim/board.h"
 #include "core/sim/scenario.h"
 
 namespace trocar {
@@ -41,6 +43,8 @@ struct SceneState {
   double smoke = 0;   ///< 0 … 1
   double fog = 0;     ///< 0 … 1: fogged / wiped lens (full occlusion at 1)
   double t_s = 0;
+  bool board = false;  ///< a calibration board in the scene (scenario's scene.board)
+  SE3d T_w_b;
 };
 
 class AbdomenScene {
@@ -48,6 +52,7 @@ class AbdomenScene {
   AbdomenScene(const SceneOptions& scene, const DisturbanceOptions& disturbances, uint64_t seed);
 
   SceneState state(double t_s) const;
+  const CalibrationBoard& board() const { return board_; }
   const std::vector<CubeTexture>& textures() const { return textures_; }  ///< 0: cavity wall
   const std::vector<uint8_t>& detail() const { return detail_; }          ///< tileable
   int detailSize() const { return detail_n_; }
@@ -57,6 +62,7 @@ class AbdomenScene {
  private:
   SceneOptions opt_;
   DisturbanceOptions dist_;
+  CalibrationBoard board_;
   std::vector<Sphere> organs_;
   std::vector<Eigen::Vector3d> ports_;
   std::vector<double> port_phase_;

@@ -116,6 +116,10 @@ double Simulator::rayDistance(int64_t t, const Eigen::Vector3d& ray_c0) const {
   return renderer_->rayDistance(scene_->state(seconds(t)), T_w_c(t), ray_c0);
 }
 
+SE3d Simulator::T_w_b(int64_t t_true_ns) const {
+  return scene_->board().present() ? scene_->board().T_w_b(seconds(t_true_ns)) : SE3d();
+}
+
 bool Simulator::next(SimEvent& e) {
   Stream* best = nullptr;
   int64_t best_stamp = std::numeric_limits<int64_t>::max();

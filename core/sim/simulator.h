@@ -71,6 +71,10 @@ class Simulator {
   /// Distance from c0 along the ray ray_c0 to the cavity wall or an organ (m).
   double rayDistance(int64_t t_true_ns, const Eigen::Vector3d& ray_c0) const;
 
+  /// The calibration board's pose at true time t_ns (the scenario's scene.board; identity when
+  /// it has none).
+  SE3d T_w_b(int64_t t_true_ns) const;
+
   /// Next event in stamp order; false when the sequence is over.
   bool next(SimEvent& e);
   /// Renders frame k; reuses out's buffers.

@@ -2,7 +2,6 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
-#include <random>
 
 namespace trocar {
 
@@ -10,37 +9,7 @@ namespace {
 constexpr double kDeg = M_PI / 180.0;
 
 SO3d axisAngle(const Eigen::Vector3d& axis, double angle) { return SO3d::exp(axis * angle); }
-
-/// Quintic smootherstep 0→1 on [0, 1].
-double smootherstep(double x) {
-  if (x <= 0) return 0;
-  if (x >= 1) return 1;
-  return x * x * x * (x * (x * 6 - 15) + 10);
-}
 }  // namespace
-
-double ScopeTrajectory::Dof::eval(double t) const {
-  double v = mean;
-  for (size_t k = 0; k < amp.size(); ++k) v += amp[k] * std::sin(omega[k] * t + phase[k]);
-  for (const Ramp& r : ramps) v += r.delta * smootherstep((t - r.start_s) / r.duration_s);
-  return v * scale;
-}
-
-ScopeTrajectory::Dof ScopeTrajectory::makeDof(const DofMotion& m, double scale,
-                                              uint64_t& state) const {
-  Dof d;
-  d.mean = m.mean;
-  d.scale = scale;
-  d.amp = m.amplitude;
-  d.ramps = m.ramps;
-  std::mt19937_64 rng(state++);
-  std::uniform_real_distribution<double> phase(0.0, 2 * M_PI);
-  for (double f : m.freq_hz) {
-    d.omega.push_back(2 * M_PI * f);
-    d.phase.push_back(phase(rng));
-  }
-  return d;
-}
 
 ScopeTrajectory::ScopeTrajectory(const MotionOptions& motion, const TrocarConstraint& constraint,
                                  uint64_t seed)
@@ -48,20 +17,20 @@ ScopeTrajectory::ScopeTrajectory(const MotionOptions& motion, const TrocarConstr
   // Shaft z forward: down into the abdomen, tilted towards +x by tilt_deg.
   R_base_ = axisAngle(Eigen::Vector3d::UnitY(), M_PI - motion.tilt_deg * kDeg);
   uint64_t state = seed * 0x9E3779B97F4A7C15ull + 17;
-  px_ = makeDof(motion.pivot_x_deg, kDeg, state);
-  py_ = makeDof(motion.pivot_y_deg, kDeg, state);
-  roll_ = makeDof(motion.roll_deg, kDeg, state);
-  depth_ = makeDof(motion.insertion_m, 1.0, state);
+  px_ = SmoothDof(motion.pivot_x_deg, kDeg, state);
+  py_ = SmoothDof(motion.pivot_y_deg, kDeg, state);
+  roll_ = SmoothDof(motion.roll_deg, kDeg, state);
+  depth_ = SmoothDof(motion.insertion_m, 1.0, state);
 }
 
 SO3d ScopeTrajectory::R_w_s(double t) const {
   // Pivot swings about world x, then the shaft's own y, then roll about the shaft axis.
-  return axisAngle(Eigen::Vector3d::UnitX(), px_.eval(t)) * R_base_ *
-         axisAngle(Eigen::Vector3d::UnitY(), py_.eval(t)) *
-         axisAngle(Eigen::Vector3d::UnitZ(), roll_.eval(t));
+  return axisAngle(Eigen::Vector3d::UnitX(), px_(t)) * R_base_ *
+         axisAngle(Eigen::Vector3d::UnitY(), py_(t)) *
+         axisAngle(Eigen::Vector3d::UnitZ(), roll_(t));
 }
 
-double ScopeTrajectory::insertion(double t) const { return depth_.eval(t); }
+double ScopeTrajectory::insertion(double t) const { return depth_(t); }
 
 SE3d ScopeTrajectory::T_w_c(double t) const {
   const SO3d R_c_w = (R_w_s(t) * R_s_c_).inverse();

@@ -9,6 +9,7 @@
 
 #include "core/geometry/se3.h"
 #include "core/models/trocar_constraint.h"
+#include "core/sim/dof.h"
 #include "core/sim/scenario.h"
 
 namespace trocar {
@@ -32,18 +33,10 @@ class ScopeTrajectory {
   const TrocarConstraint& constraint() const { return constraint_; }
 
  private:
-  struct Dof {
-    double mean = 0, scale = 1;
-    std::vector<double> amp, omega, phase;
-    std::vector<Ramp> ramps;
-    double eval(double t) const;
-  };
-  Dof makeDof(const DofMotion& m, double scale, uint64_t& state) const;
-
   TrocarConstraint constraint_;
   SO3d R_base_;  ///< shaft frame at zero pivot angles
   SO3d R_s_c_;
-  Dof px_, py_, roll_, depth_;
+  SmoothDof px_, py_, roll_, depth_;
 };
 
 }  // namespace trocar

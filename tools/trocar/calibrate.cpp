@@ -356,9 +356,11 @@ int calibrate(int argc, char** argv) {
   if (sub == "shaft") return calibrateShaft(argc, argv);
   if (sub == "imu") return calibrateImu(argc, argv);
   if (sub == "mag") return calibrateMag(argc, argv);
+  if (sub == "camera") return calibrateCamera(argc, argv);
   const bool help = sub == "--help" || sub == "-h";
   std::fputs(
       "usage: trocar calibrate SUBCOMMAND RECORDING --out FILE [options]\n\n"
+      "  camera      the stereo rig (intrinsics, distortion, T_c0_c1) from a chessboard\n"
       "  time        the IMU boards' and the IR tracker's time offsets against the cameras\n"
       "  extrinsics  the IMU boards' rotations against the cameras\n"
       "  hand-eye    the IR tracker's marker on the scope (T_c_m)\n"

@@ -16,5 +16,6 @@ SequenceCalibration startingCalibration(const Args& a, const std::string& seq,
 
 int calibrateImu(int argc, char** argv);
 int calibrateMag(int argc, char** argv);
+int calibrateCamera(int argc, char** argv);
 
 }  // namespace trocar::cli
