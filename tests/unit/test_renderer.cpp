@@ -224,36 +224,38 @@ TEST(Renderer, TheCalibrationBoardsCornersAreWhereTheCameraProjectsThem) {
   int views = 0;
   double worst = 0, sum2 = 0;
   int n = 0;
-  sim.renderFrame(k, f);
-  const int64_t t = sim.frameTime(k);
-  const SE3d T_c0_b = sim.T_w_c(t).inverse() * sim.T_w_b(t);
-  for (int eye = 0; eye < 2; ++eye) {
-    std::vector<Eigen::Vector2d> found;
-    if (!detectChessboard(eye == 0 ? f.left : f.right, spec, &found)) continue;
-    ++views;
-    const SE3d T_c_b = eye == 0 ? T_c0_b : sim.rig().T_c0_c1.inverse() * T_c0_b;
-    const PinholeRadtan& cam = eye == 0 ? sim.rig().cam0 : sim.rig().cam1;
-    // The detector's first corner is one of the board's four, its rows along either way:
-    // match the order that fits.
-    double best = 1e9;
-    std::vector<double> best_err;
-    const int nx = spec.cornersX(), ny = spec.cornersY();
-    for (int flip = 0; flip < 4; ++flip) {
-      std::vector<double> err;
-      double s = 0;
-      for (int c = 0; c < spec.corners(); ++c) {
-        Eigen::Vector2d u;
-        const int i = flip & 1 ? nx - 1 - c % nx : c % nx, j = flip & 2 ? ny - 1 - c / nx : c / nx;
-        const int cc = j * nx + i;
-        ASSERT_TRUE(cam.project(Eigen::Vector3d(T_c_b * spec.corner(cc)), &u));
-        err.push_back((u - found[static_cast<size_t>(c)]).norm());
-        s += err.back();
+  for (int64_t k = 0; k < sim.frameCount(); k += 60) {
+    sim.renderFrame(k, f);
+    const int64_t t = sim.frameTime(k);
+    const SE3d T_c0_b = sim.T_w_c(t).inverse() * sim.T_w_b(t);
+    for (int eye = 0; eye < 2; ++eye) {
+      std::vector<Eigen::Vector2d> found;
+      if (!detectChessboard(eye == 0 ? f.left : f.right, spec, &found)) continue;
+      ++views;
+      const SE3d T_c_b = eye == 0 ? T_c0_b : sim.rig().T_c0_c1.inverse() * T_c0_b;
+      const PinholeRadtan& cam = eye == 0 ? sim.rig().cam0 : sim.rig().cam1;
+      // The detector's first corner is one of the board's four, its rows along either way:
+      // match the order that fits.
+      double best = 1e9;
+      std::vector<double> best_err;
+      const int nx = spec.cornersX(), ny = spec.cornersY();
+      for (int flip = 0; flip < 4; ++flip) {
+        std::vector<double> err;
+        double s = 0;
+        for (int c = 0; c < spec.corners(); ++c) {
+          Eigen::Vector2d u;
+          const int i = flip & 1 ? nx - 1 - c % nx : c % nx,
+                    j = flip & 2 ? ny - 1 - c / nx : c / nx;
+          const int cc = j * nx + i;
+          ASSERT_TRUE(cam.project(Eigen::Vector3d(T_c_b * spec.corner(cc)), &u));
+          err.push_back((u - found[static_cast<size_t>(c)]).norm());
+          s += err.back();
+        }
+        if (s < best) best = s, best_err = err;
       }
-      if (s < best) best = s, best_err = err;
+      for (double e : best_err) worst = std::max(worst, e), sum2 += e * e, ++n;
     }
-    for (double e : best_err) worst = std::max(worst, e), sum2 += e * e, ++n;
   }
-}
 EXPECT_GE(views, 6);
 EXPECT_LT(std::sqrt(sum2 / std::max(n, 1)), 0.1);
 EXPECT_LT(worst, 0.5);
