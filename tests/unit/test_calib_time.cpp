@@ -282,6 +282,43 @@ TEST(ShaftAxis, FindsTheShaftOfAnObliqueScopeFromItsPoses) {
   EXPECT_THROW(fitShaftAxis(std::vector<SE3d>(100)), InputError);  // never turned
 }
 
+// A roll about the shaft shows its direction from rotations alone, to 0.01° (the few turns
+// that straddle the roll's end and the pivots' start lean), although the pivots after it turn
+// about axes that are not across the shaft (about the world's x with the shaft tilted 35°:
+// part roll); then o_c follows without any sliding. Without a roll the
+// pivots dominate and the roll's share says so.
+TEST(ShaftAxis, TheRollsAxisIsTheShaftsDirection) {
+  const TrocarConstraint truth = TrocarConstraint::oblique(30 * kPi / 180, {0.003, -0.001, 0});
+  auto poses = [&](double roll_deg) {
+    std::vector<SE3d> T;
+    for (int k = 0; k < 1200; ++k) {
+      const double t = k / 60.0;
+      const double roll = t < 7.854 ? roll_deg * kPi / 180 * std::sin(0.8 * t) : 0.0;  // 2π/0.8
+      const double pivot = t < 8 ? 0.0 : 0.25 * std::sin(0.9 * (t - 8));
+      const SO3d R_w_s = SO3d::exp({pivot, 0.6 * pivot * std::cos(0.5 * t), 0}) *
+                         SO3d::exp({0, kPi - 35 * kPi / 180, 0}) * SO3d::exp({0, 0, roll});
+      const SO3d R_c_w = (R_w_s * truth.R_s_c()).inverse();
+      T.push_back(truth.pose(R_c_w, 0.085).inverse());
+    }
+    return T;
+  };
+  const std::vector<SE3d> T = poses(60);
+  std::vector<SO3d> R;
+  for (const SE3d& x : T) R.push_back(x.so3());
+  const RollAxis r = rollAxis(R, 30);
+  EXPECT_GT(r.dominance, 4) << r.pairs;
+  EXPECT_LT(std::acos(std::min(1.0, std::abs(r.d_c.dot(truth.d_c())))), 2e-4);
+  const ShaftAxisFit f = fitShaftAxis(T, &r.d_c);
+  EXPECT_LT(std::acos(std::min(1.0, f.d_c.dot(truth.d_c()))), 2e-4);  // turned to the trocar
+  EXPECT_LT((f.o_c - truth.o_c()).norm(), 2e-5);
+  EXPECT_LT(f.spread_m, 1e-9);  // it never slid
+  std::vector<SO3d> no_roll;
+  for (const SE3d& x : poses(0)) no_roll.push_back(x.so3());
+  EXPECT_LT(rollAxis(no_roll, 30).dominance * std::abs(rollAxis(no_roll, 30).d_c.dot(truth.d_c())),
+            4);
+  EXPECT_THROW(rollAxis(std::vector<SO3d>(30), 30), InputError);
+}
+
 namespace {
 int trocar(const std::string& args) {
   const std::string cmd = std::string(TROCAR_BIN_DIR) + "/trocar " + args + " >/dev/null 2>&1";

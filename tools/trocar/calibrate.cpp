@@ -293,28 +293,67 @@ int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
   return 0;
 }
 
-int calibrateShaft(int argc, char** argv) {
-  const Args a(argc, argv, 3, {"out", "calibration"}, {"help"});
-  if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
-    std::fputs(
-        "usage: trocar calibrate shaft RECORDING --out FILE [--calibration FILE]\n\n"
-        "Where the shaft runs in the camera frame (shaft.o_c, shaft.d_c), from the camera's\n"
-        "poses from vision while the scope pivots in its trocar and slides in and out of it\n"
-        "(the sliding shows the direction: 2 cm or more of it). Everything else is kept.\n",
-        a.has("help") ? stdout : stderr);
-    return a.has("help") ? 0 : 2;
+// The shaft's direction comes from a roll when the recording has one that outweighs its
+// pivots (rotations alone: exact whatever vision's depth errors), else from the sliding.
+constexpr double kRollDominance = 4;
+constexpr double kMinRollRad = 5 * M_PI / 180;  // RMS about the axis over half-second turns
+
+struct ShaftSolution {
+  ShaftAxisFit fit;
+  RollAxis roll;
+  bool from_roll = false;
+};
+
+// `gyro`, when given, is the roll axis from the boards' gyros (in c): used for the direction
+// instead of vision's when there is a roll.
+ShaftSolution solveShaft(const std::vector<SE3d>& T_w_c, int stride,
+                         const RollAxis* gyro = nullptr) {
+  std::vector<SO3d> R;
+  for (const SE3d& T : T_w_c) R.push_back(T.so3());
+  ShaftSolution s;
+  s.roll = rollAxis(R, stride);
+  s.from_roll = s.roll.dominance >= kRollDominance && s.roll.roll_rms_rad >= kMinRollRad;
+  if (s.from_roll && gyro) s.roll = *gyro;
+  s.fit = fitShaftAxis(T_w_c, s.from_roll ? &s.roll.d_c : nullptr);
+  if (s.from_roll) s.fit.direction_sigma_rad = s.roll.sigma_rad;
+  return s;
+}
+
+// The roll axis from each board's gyro (its bias and rotation from the calibration), in c:
+// the boards' mean, with the angle between them. Vision's relative rotations leaned 0.3°
+// off the roll's axis on a 1080p recording where the gyro's agree with the truth to its
+// extrinsics. False without boards, or when they saw no roll.
+bool gyroRollAxis(const SensorStreams& s, const SequenceCalibration& calib, RollAxis* out,
+                  double* boards_apart_rad) {
+  std::vector<Eigen::Vector3d> axes;
+  for (size_t b = 0; b < s.gyro_t.size(); ++b) {
+    if (s.gyro_t[b].size() < 1000) continue;
+    const RotationTrack track = RotationTrack::fromRates(s.gyro_t[b], s.gyro_w[b], 50'000'000);
+    std::vector<SO3d> R;
+    for (int64_t t : s.gyro_t[b]) R.push_back(track.attitude(t));
+    const int stride = std::max(1, static_cast<int>(std::lround(calib.imus[b].rate_hz / 2)));
+    RollAxis r = rollAxis(R, stride);
+    if (r.dominance < kRollDominance || r.roll_rms_rad < kMinRollRad) continue;
+    r.d_c = calib.imus[b].T_c_i.so3() * r.d_c;
+    if (!axes.empty() && r.d_c.dot(axes[0]) < 0) r.d_c = -r.d_c;
+    axes.push_back(r.d_c);
+    if (axes.size() == 1) *out = r;
   }
-  const std::string seq = a.positional()[0], out = a.get("out");
-  SequenceCalibration calib = startingCalibration(a, seq, out);
-  const CameraPoses poses = cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
-  ShaftAxisFit f;
-  try {
-    f = fitShaftAxis(poses.T_w_c);
-  } catch (const InputError& e) {
-    throw InputError(seq + ": " + e.what());
-  }
+  if (axes.empty()) return false;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& a : axes) mean += a;
+  out->d_c = mean.normalized();
+  *boards_apart_rad = axes.size() > 1 ? std::acos(std::clamp(axes[0].dot(axes[1]), -1.0, 1.0)) : 0;
+  return true;
+}
+
+void printShaft(const std::string& seq, const ShaftSolution& s, const SequenceCalibration& calib) {
+  const ShaftAxisFit& f = s.fit;
   const double deg = 180 / M_PI;
-  std::printf("calibrate shaft %s: %d poses with vision\n", seq.c_str(), f.poses);
+  std::printf("calibrate shaft %s: %d poses with vision; the direction from %s\n", seq.c_str(),
+              f.poses, s.from_roll ? "the roll" : "the sliding (no roll outweighs the pivots)");
+  std::printf("  roll: %.1f deg RMS over half-second turns, %.1f times the rest\n",
+              s.roll.roll_rms_rad * deg, s.roll.dominance);
   std::printf("  d_c [%.5f %.5f %.5f] (1 sigma %.3f deg, %.3f deg from the file's)\n", f.d_c.x(),
               f.d_c.y(), f.d_c.z(), f.direction_sigma_rad * deg,
               std::acos(std::clamp(f.d_c.dot(calib.constraint.d_c()), -1.0, 1.0)) * deg);
@@ -323,25 +362,83 @@ int calibrateShaft(int argc, char** argv) {
       "slid %.1f mm RMS\n",
       f.o_c.x() * 1e3, f.o_c.y() * 1e3, f.o_c.z() * 1e3,
       (f.o_c - calib.constraint.o_c()).norm() * 1e3, f.rms_m * 1e3, f.spread_m * 1e3);
-  if (f.spread_m < 1e-3) {
-    throw InputError(
-        seq + ": the scope slid " + std::to_string(f.spread_m * 1e3) +
-        " mm RMS only: slide it in and out of the trocar to show the shaft's direction");
+}
+
+// The formal 1σ takes vision's errors as white; they are not. The two halves of the recording
+// fitted apart say how far the answer holds; false when a half cannot be fitted alone.
+bool halvesAgree(const std::vector<SE3d>& T_w_c, int stride, const RollAxis* gyro, double* deg,
+                 double* mm) {
+  const size_t half = T_w_c.size() / 2;
+  try {
+    const ShaftSolution a = solveShaft({T_w_c.begin(), T_w_c.begin() + half}, stride, gyro);
+    const ShaftSolution b = solveShaft({T_w_c.begin() + half, T_w_c.end()}, stride, gyro);
+    *deg = std::acos(std::clamp(a.fit.d_c.dot(b.fit.d_c), -1.0, 1.0)) * 180 / M_PI;
+    *mm = (a.fit.o_c - b.fit.o_c).norm() * 1e3;
+    return true;
+  } catch (const InputError&) {
+    return false;
   }
-  // The formal 1σ takes vision's errors as white; they are not. The two halves of the
-  // recording fitted apart say how far the answer holds.
-  const size_t half = poses.T_w_c.size() / 2;
-  const ShaftAxisFit a1 = fitShaftAxis({poses.T_w_c.begin(), poses.T_w_c.begin() + half});
-  const ShaftAxisFit a2 = fitShaftAxis({poses.T_w_c.begin() + half, poses.T_w_c.end()});
-  const double halves_deg = std::acos(std::clamp(a1.d_c.dot(a2.d_c), -1.0, 1.0)) * deg;
-  const double halves_mm = (a1.o_c - a2.o_c).norm() * 1e3;
-  std::printf("  the recording's halves apart: %.3f deg and %.3f mm from each other\n", halves_deg,
-              halves_mm);
-  if (f.direction_sigma_rad * deg > 0.2 || halves_deg > 0.2 || halves_mm > 0.3)
+}
+
+int calibrateShaft(int argc, char** argv) {
+  const Args a(argc, argv, 3, {"out", "calibration"}, {"help"});
+  if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
+    std::fputs(
+        "usage: trocar calibrate shaft RECORDING --out FILE [--calibration FILE]\n\n"
+        "Where the shaft runs in the camera frame (shaft.o_c, shaft.d_c), from the camera's\n"
+        "poses from vision while the scope rolls about its shaft (45 deg or more each way:\n"
+        "the direction) and pivots in its trocar (the line's place), as `trocar simulate\n"
+        "--scenario shaft-calibration` does. Without a roll, sliding 2 cm or more in and out\n"
+        "shows the direction, less well. Everything else is kept.\n",
+        a.has("help") ? stdout : stderr);
+    return a.has("help") ? 0 : 2;
+  }
+  const std::string seq = a.positional()[0], out = a.get("out");
+  SequenceCalibration calib = startingCalibration(a, seq, out);
+  const CameraPoses poses = cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
+  const int stride = std::max(1, static_cast<int>(std::lround(calib.camera_rate_hz / 2)));
+  RollAxis gyro;
+  double boards_apart = 0;
+  const bool with_gyro = gyroRollAxis(readSensors(seq, calib), calib, &gyro, &boards_apart);
+  ShaftSolution s;
+  try {
+    s = solveShaft(poses.T_w_c, stride, with_gyro ? &gyro : nullptr);
+  } catch (const InputError& e) {
+    throw InputError(seq + ": " + e.what());
+  }
+  printShaft(seq, s, calib);
+  if (s.from_roll && with_gyro) {
+    std::vector<SO3d> R;
+    for (const SE3d& T : poses.T_w_c) R.push_back(T.so3());
+    const RollAxis v = rollAxis(R, stride);
     std::printf(
-        "  warning: the shaft is not known to 0.2 deg and 0.3 mm: slide further, pivot "
-        "wider, or calibrate against a board\n");
-  calib.constraint = TrocarConstraint(f.o_c, f.d_c);
+        "  the roll's axis from the gyros (%.3f deg between the boards; its 1 sigma is the "
+        "gyros', the boards' rotations from `calibrate extrinsics` add theirs); vision's "
+        "is %.3f deg from it\n",
+        boards_apart * 180 / M_PI,
+        std::acos(std::min(1.0, std::abs(v.d_c.dot(gyro.d_c)))) * 180 / M_PI);
+  }
+  if (!s.from_roll && s.fit.spread_m < 1e-3) {
+    throw InputError(seq + ": the scope neither rolled (" +
+                     std::to_string(s.roll.roll_rms_rad * 180 / M_PI) + " deg RMS) nor slid (" +
+                     std::to_string(s.fit.spread_m * 1e3) +
+                     " mm RMS): roll it about its shaft, 45 deg or more each way, to show the "
+                     "shaft's direction");
+  }
+  double halves_deg = 0, halves_mm = 0;
+  const bool halves =
+      halvesAgree(poses.T_w_c, stride, with_gyro ? &gyro : nullptr, &halves_deg, &halves_mm);
+  if (halves)
+    std::printf("  the recording's halves apart: %.3f deg and %.3f mm from each other\n",
+                halves_deg, halves_mm);
+  else
+    std::printf("  the recording's halves cannot be fitted apart: not checked\n");
+  if (s.fit.direction_sigma_rad * 180 / M_PI > 0.2 || !halves || halves_deg > 0.2 ||
+      halves_mm > 0.3)
+    std::printf(
+        "  warning: the shaft is not known to 0.2 deg and 0.3 mm: roll further, pivot wider, "
+        "twice (both halves of the recording)\n");
+  calib.constraint = TrocarConstraint(s.fit.o_c, s.fit.d_c);
   writeCalibration(out, calib);
   std::printf("wrote %s\n", out.c_str());
   return 0;

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <string>
 
+#include "core/io/calibration.h"
 #include "core/odometry/odometry.h"
 #include "core/odometry/odometry_options_yaml.h"
 #include "core/util/error.h"
@@ -54,12 +55,12 @@ void printWindows(const ReplaySummary& r) {
 }  // namespace
 
 int replay(int argc, char** argv) {
-  const Args a(argc, argv, 2, {"out", "variant", "config"},
+  const Args a(argc, argv, 2, {"out", "variant", "config", "calibration"},
                {"quiet", "help", "frames-only", "no-ir"});
   if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
     std::fputs(
         "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant "
-        "V1|V2|V3|V4|full|full-adaptive] [--config FILE] "
+        "V1|V2|V3|V4|full|full-adaptive] [--config FILE] [--calibration FILE] "
         "[--frames-only | --no-ir] [--quiet]\n\n"
         "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
         "trajectory and, beside it, <out stem>.status.csv "
@@ -71,7 +72,9 @@ int replay(int argc, char** argv) {
         "--variant full: V4 with the paper's windowed optimisation run after every keyframe and\n"
         "its corrections fed back (landmarks, pose, gyro bias); deterministic.\n"
         "--variant full-adaptive: full with each residual type's variance estimated from the\n"
-        "windows' residuals instead of the paper's Table II.\n",
+        "windows' residuals instead of the paper's Table II.\n"
+        "--calibration FILE: run with this rig calibration (trocar-calibration-1, e.g. from\n"
+        "`trocar calibrate`) instead of the sequence's own mav0/trocar.yaml; as many boards.\n",
         a.has("help") ? stdout : stderr);
     return a.has("help") ? 0 : 2;
   }
@@ -87,10 +90,13 @@ int replay(int argc, char** argv) {
   } else if (a.has("variant")) {
     opt.variant = parseVariant(a.get("variant"));
   }
+  SequenceCalibration rig;
+  if (a.has("calibration")) rig = readCalibration(a.get("calibration"));
   const ReplaySummary r = replaySequence(a.positional()[0], opt, a.get("out"),
                                          a.has("frames-only") ? ReplayStreams::kFramesOnly
                                          : a.has("no-ir")     ? ReplayStreams::kWithoutIr
-                                                              : ReplayStreams::kAll);
+                                                              : ReplayStreams::kAll,
+                                         2, a.has("calibration") ? &rig : nullptr);
   if (!a.has("quiet")) {
     std::printf("replay %s: %lld frames (",
                 !opt.optimise                              ? toString(opt.variant)
