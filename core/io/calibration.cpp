@@ -424,4 +424,132 @@ SequenceCalibration readRigCalibration(const std::string& path) {
                    "(cam0.camera_model:)");
 }
 
+namespace {
+
+// A Kalibr camchain into `c`: the cameras and T_c0_c1, and, when it is a camera-IMU chain,
+// imu0's T_c_i (T_cam_imu of cam0) and time offset (timeshift_cam_imu: t_imu = t_cam + shift,
+// our time_offset_ns). Boards are added as needed.
+void importKalibrCamchain(const std::string& path, const YAML::Node& root, SequenceCalibration* c) {
+  const Fields f(path);
+  const SequenceCalibration cams = readKalibrCamchain(path, root);
+  c->rig = cams.rig;
+  const YAML::Node cam0 = root["cam0"];
+  if (cam0["T_cam_imu"]) {
+    if (c->imus.empty()) c->imus.resize(1);
+    c->imus[0].T_c_i = f.pose(cam0, "T_cam_imu", "cam0");
+  }
+  if (cam0["timeshift_cam_imu"]) {
+    if (c->imus.empty()) c->imus.resize(1);
+    const double s = f.num(cam0, "timeshift_cam_imu", "cam0", -3600, 3600);
+    c->imus[0].time_offset_ns = static_cast<int64_t>(std::llround(s * 1e9));
+  }
+}
+
+// A Kalibr IMU chain into `c`: each imuN's noise figures, rate and time offset, its pose
+// against imu0 (T_i_b, the body being imu0; so imu0 must already be placed in c0, by the
+// camchain, for the others to be), and our raw-reading keys when present.
+void importKalibrImu(const std::string& path, const YAML::Node& root, SequenceCalibration* c) {
+  const Fields f(path);
+  f.keys(root, "", {});
+  for (int i = 0; root["imu" + std::to_string(i)]; ++i) {
+    const std::string key = "imu" + std::to_string(i);
+    const YAML::Node n = root[key];
+    f.keys(n, key,
+           {"T_i_b", "accelerometer_noise_density", "accelerometer_random_walk",
+            "gyroscope_noise_density", "gyroscope_random_walk", "model", "rostopic", "time_offset",
+            "update_rate", "trocar_gyroscope_bias", "trocar_accelerometer_bias",
+            "trocar_accelerometer_scale_divisor"});
+    if (c->imus.size() <= static_cast<size_t>(i)) c->imus.resize(static_cast<size_t>(i) + 1);
+    ImuCalibration& b = c->imus[static_cast<size_t>(i)];
+    b.noise.accel_noise_density = f.num(n, "accelerometer_noise_density", key, 0, 10);
+    b.noise.accel_random_walk = f.num(n, "accelerometer_random_walk", key, 0, 10);
+    b.noise.gyro_noise_density = f.num(n, "gyroscope_noise_density", key, 0, 1);
+    b.noise.gyro_random_walk = f.num(n, "gyroscope_random_walk", key, 0, 1);
+    if (n["update_rate"]) b.rate_hz = f.positive(n, "update_rate", key, kMaxRateHz);
+    if (n["time_offset"])
+      b.time_offset_ns =
+          static_cast<int64_t>(std::llround(f.num(n, "time_offset", key, -3600, 3600) * 1e9));
+    if (n["T_i_b"] && i > 0) b.T_c_i = c->imus[0].T_c_i * f.pose(n, "T_i_b", key).inverse();
+    if (n["trocar_gyroscope_bias"])
+      b.intrinsics.b_g = f.vec(n, "trocar_gyroscope_bias", key, 3, 10);
+    if (n["trocar_accelerometer_bias"])
+      b.intrinsics.b_a = f.vec(n, "trocar_accelerometer_bias", key, 3, 50);
+    if (n["trocar_accelerometer_scale_divisor"])
+      b.intrinsics.d_a = f.num(n, "trocar_accelerometer_scale_divisor", key, 0.5, 2);
+  }
+}
+
+// A 3x3 or 3x4 matrix of a ROS camera_info file: {rows, cols, data}.
+Eigen::MatrixXd rosMatrix(const Fields& f, const YAML::Node& n, const std::string& key, int rows,
+                          int cols) {
+  const YAML::Node m = f.child(n, key, "");
+  f.keys(m, key, {"rows", "cols", "data"});
+  const Eigen::VectorXd d = f.vec(m, "data", key, rows * cols, 1e7);
+  Eigen::MatrixXd M(rows, cols);
+  for (int r = 0; r < rows; ++r)
+    for (int k = 0; k < cols; ++k) M(r, k) = d[r * cols + k];
+  return M;
+}
+
+struct RosCamera {
+  PinholeRadtan cam;
+  Eigen::Matrix3d R_rect;  ///< rectification_matrix: the camera into the rectified frame
+  Eigen::Matrix<double, 3, 4> P;
+};
+
+RosCamera readRosCamera(const std::string& path) {
+  const YAML::Node n = loadDocument(path);
+  const Fields f(path);
+  f.keys(n, "",
+         {"image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
+          "distortion_coefficients", "rectification_matrix", "projection_matrix"});
+  RosCamera r;
+  r.cam.width = static_cast<int>(f.positive(n, "image_width", "", kMaxImageSide));
+  r.cam.height = static_cast<int>(f.positive(n, "image_height", "", kMaxImageSide));
+  const Eigen::MatrixXd K = rosMatrix(f, n, "camera_matrix", 3, 3);
+  r.cam.fx = K(0, 0), r.cam.fy = K(1, 1), r.cam.cx = K(0, 2), r.cam.cy = K(1, 2);
+  const YAML::Node model = f.child(n, "distortion_model", "");
+  if (model.as<std::string>("") != "plumb_bob")
+    f.fail(model, "distortion_model",
+           "only plumb_bob (k1 k2 p1 p2 k3) is supported, got '" + model.as<std::string>("") + "'");
+  const Eigen::MatrixXd D = rosMatrix(f, n, "distortion_coefficients", 1, 5);
+  r.cam.k1 = D(0), r.cam.k2 = D(1), r.cam.p1 = D(2), r.cam.p2 = D(3), r.cam.k3 = D(4);
+  r.cam.finalize();
+  r.R_rect = rosMatrix(f, n, "rectification_matrix", 3, 3);
+  r.P = rosMatrix(f, n, "projection_matrix", 3, 4);
+  return r;
+}
+
+}  // namespace
+
+void importRosStereo(const std::string& left, const std::string& right, SequenceCalibration* c) {
+  const RosCamera l = readRosCamera(left), r = readRosCamera(right);
+  // Both rectified frames are parallel, the right one B along x: p_rl = p_rr + (B, 0, 0) with
+  // P_right(0, 3) = −fx' B. So p_c0 = R1ᵀ (R2 p_c1 + B e_x).
+  const double B = -r.P(0, 3) / r.P(0, 0);
+  if (!(std::abs(B) > 1e-6 && std::abs(B) < kMaxTranslationM))
+    throw InputError(right + ": projection_matrix: its P[0][3] = -fx B gives no baseline (B = " +
+                     formatDouble(B) + " m); is this the right camera's file?");
+  const Eigen::Matrix3d R = l.R_rect.transpose() * r.R_rect;
+  c->rig.cam0 = l.cam;
+  c->rig.cam1 = r.cam;
+  c->rig.T_c0_c1 = SE3d(SO3d::fromMatrix(R), l.R_rect.transpose() * Eigen::Vector3d(B, 0, 0));
+}
+
+void importCalibration(const std::string& path, SequenceCalibration* c) {
+  const YAML::Node root = loadDocument(path);
+  if (root.IsMap() && root["format"]) {
+    *c = readOurs(path, root);
+  } else if (root.IsMap() && root["cam0"] && root["cam0"].IsMap() && root["cam0"]["camera_model"]) {
+    importKalibrCamchain(path, root, c);
+  } else if (root.IsMap() && root["imu0"] && root["imu0"].IsMap()) {
+    importKalibrImu(path, root, c);
+  } else {
+    throw InputError(path +
+                     ": not a calibration trocar reads: ours (format:), a Kalibr camchain "
+                     "(cam0.camera_model:) or IMU chain (imu0:); a ROS camera_info pair and an "
+                     "OpenCV FileStorage file have their own options");
+  }
+}
+
 }  // namespace trocar

@@ -51,4 +51,17 @@ SequenceCalibration readCalibration(const std::string& path);
 /// can run on it). Throws InputError naming the file, line and key.
 SequenceCalibration readRigCalibration(const std::string& path);
 
+/// One file imported into `c` (`trocar calibrate import`), what it holds replacing c's: ours
+/// (all of it), a Kalibr camchain (the cameras, T_c0_c1; with T_cam_imu and
+/// timeshift_cam_imu also imu0's T_c_i and time offset), a Kalibr IMU chain (each board's noise,
+/// rate, time offset and, against imu0, its pose). Throws InputError naming file, line and key.
+void importCalibration(const std::string& path, SequenceCalibration* c);
+/// A ROS camera_info pair (plumb_bob) into c's cameras and T_c0_c1 (from the rectification
+/// matrices and the right projection's baseline).
+void importRosStereo(const std::string& left, const std::string& right, SequenceCalibration* c);
+/// An OpenCV FileStorage file of a stereo calibration (stereo_calib's M1 D1 M2 D2 R T, or
+/// K1/K2, cameraMatrix1/2, distCoeffs1/2; image_width and image_height if present, else c's
+/// resolution) into c's cameras and T_c0_c1 (R, T: p_c1 = R p_c0 + T).
+void importOpenCvStereo(const std::string& path, SequenceCalibration* c);
+
 }  // namespace trocar

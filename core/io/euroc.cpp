@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/io/kalibr.h"
 #include "core/util/error.h"
 
 namespace fs = std::filesystem;
@@ -17,37 +18,6 @@ namespace {
 // at 1080p) before addFrame waits.
 constexpr int kPngThreads = 2;
 constexpr size_t kPngPending = 4;
-
-std::string fmtPose4x4(const SE3d& T) {
-  const Eigen::Matrix4d M = T.matrix();
-  std::string s = "  cols: 4\n  rows: 4\n  data: [";
-  for (int r = 0; r < 4; ++r)
-    for (int c = 0; c < 4; ++c) s += formatDouble(M(r, c)) + (r == 3 && c == 3 ? "" : ", ");
-  return s + "]\n";
-}
-
-std::string fmtMatRows(const SE3d& T, const std::string& indent) {
-  const Eigen::Matrix4d M = T.matrix();
-  std::string s;
-  for (int r = 0; r < 4; ++r) {
-    s += indent + "- [";
-    for (int c = 0; c < 4; ++c) s += formatDouble(M(r, c)) + (c == 3 ? "]\n" : ", ");
-  }
-  return s;
-}
-
-std::string vecList(const Eigen::Vector3d& v) {
-  return "[" + formatDouble(v.x()) + ", " + formatDouble(v.y()) + ", " + formatDouble(v.z()) + "]";
-}
-
-// The imu.yaml keys of a board whose readings are raw (empty for corrected ones).
-std::string rawIntrinsics(const ImuIntrinsics& k) {
-  const ImuIntrinsics neutral;
-  if (k.b_g == neutral.b_g && k.b_a == neutral.b_a && k.d_a == neutral.d_a) return "";
-  return "\n  trocar_gyroscope_bias: " + vecList(k.b_g) +
-         "  # rad/s\n  trocar_accelerometer_bias: " + vecList(k.b_a) +
-         "  # m/s^2\n  trocar_accelerometer_scale_divisor: " + formatDouble(k.d_a);
-}
 
 std::string quatFields(const SO3d& R) {
   const Eigen::Quaterniond& q = R.quaternion();
@@ -163,7 +133,7 @@ void EurocWriter::writeSensorYamls() {
     const PinholeRadtan& k = *cams[c];
     std::string y = "# General sensor definitions.\nsensor_type: camera\ncomment: trocar simulated "
                     "laparoscope, " + std::string(c == 0 ? "left" : "right") + " eye\n\n";
-    y += "# Sensor extrinsics wrt. the body-frame (imu0).\nT_BS:\n" + fmtPose4x4(T_b_c[c]);
+    y += "# Sensor extrinsics wrt. the body-frame (imu0).\nT_BS:\n" + eurocMatrixBlock(T_b_c[c]);
     y += "\n# Camera specific definitions.\nrate_hz: " + formatDouble(calib_.camera_rate_hz) +
          "\nresolution: [" + std::to_string(k.width) + ", " + std::to_string(k.height) +
          "]\ncamera_model: pinhole\nintrinsics: [" + formatDouble(k.fx) + ", " + formatDouble(k.fy) +
@@ -173,56 +143,27 @@ void EurocWriter::writeSensorYamls() {
          formatDouble(k.p2) + "]\n# k3 (if non-zero) is in mav0/trocar.yaml\n";
     writeText("mav0/cam" + std::to_string(c) + "/sensor.yaml", y);
   }
-  // Kalibr's imu.yaml has no place for a known bias or scale: say what the readings carry.
-  std::string kal_imu =
-      "# Kalibr-style IMU chain. Stamps are true time + time_offset (s). Readings of a board with\n"
-      "# trocar_* keys are raw: they carry those biases and the accelerometer's scale (the\n"
-      "# paper's model, mav0/trocar.yaml: f = d_a (a_raw - b_a), w = w_raw - b_g). `trocar export\n"
-      "# SEQUENCE --synced --out DIR` writes a copy without offsets and with the readings\n"
-      "# corrected (docs/benchmark.md).\n";
   for (size_t i = 0; i < calib_.imus.size(); ++i) {
     const ImuCalibration& m = calib_.imus[i];
-    const ImuIntrinsics& k = m.intrinsics;
     const SE3d T_b_i = T_b_c0 * m.T_c_i;
-    std::string y = "#Default imu sensor yaml file\nsensor_type: imu\ncomment: trocar simulated "
-                    "IMU board " + std::to_string(i) + "\n\n# Sensor extrinsics wrt. the body-frame.\nT_BS:\n" +
-                    fmtPose4x4(T_b_i) + "rate_hz: " + formatDouble(m.rate_hz) +
-                    "\n\n# inertial sensor noise model parameters (static)\n"
-                    "gyroscope_noise_density: " + formatDouble(m.noise.gyro_noise_density) +
-                    "     # [ rad / s / sqrt(Hz) ]\ngyroscope_random_walk: " +
-                    formatDouble(m.noise.gyro_random_walk) +
-                    "     # [ rad / s^2 / sqrt(Hz) ]\naccelerometer_noise_density: " +
-                    formatDouble(m.noise.accel_noise_density) +
-                    "     # [ m / s^2 / sqrt(Hz) ]\naccelerometer_random_walk: " +
-                    formatDouble(m.noise.accel_random_walk) + "     # [ m / s^3 / sqrt(Hz) ]\n";
+    std::string y =
+        "#Default imu sensor yaml file\nsensor_type: imu\ncomment: trocar simulated "
+        "IMU board " +
+        std::to_string(i) + "\n\n# Sensor extrinsics wrt. the body-frame.\nT_BS:\n" +
+        eurocMatrixBlock(T_b_i) + "rate_hz: " + formatDouble(m.rate_hz) +
+        "\n\n# inertial sensor noise model parameters (static)\n"
+        "gyroscope_noise_density: " +
+        formatDouble(m.noise.gyro_noise_density) +
+        "     # [ rad / s / sqrt(Hz) ]\ngyroscope_random_walk: " +
+        formatDouble(m.noise.gyro_random_walk) +
+        "     # [ rad / s^2 / sqrt(Hz) ]\naccelerometer_noise_density: " +
+        formatDouble(m.noise.accel_noise_density) +
+        "     # [ m / s^2 / sqrt(Hz) ]\naccelerometer_random_walk: " +
+        formatDouble(m.noise.accel_random_walk) + "     # [ m / s^3 / sqrt(Hz) ]\n";
     writeText("mav0/imu" + std::to_string(i) + "/sensor.yaml", y);
-    kal_imu += "imu" + std::to_string(i) + ":\n  T_i_b:\n" + fmtMatRows(T_b_i.inverse(), "  ") +
-               "  accelerometer_noise_density: " + formatDouble(m.noise.accel_noise_density) +
-               "\n  accelerometer_random_walk: " + formatDouble(m.noise.accel_random_walk) +
-               "\n  gyroscope_noise_density: " + formatDouble(m.noise.gyro_noise_density) +
-               "\n  gyroscope_random_walk: " + formatDouble(m.noise.gyro_random_walk) +
-               "\n  model: " + std::string(k.d_a == 1.0 ? "calibrated" : "scale-misalignment") +
-               rawIntrinsics(k) + "\n  rostopic: /imu" + std::to_string(i) +
-               "\n  time_offset: " + formatDouble(m.time_offset_ns * 1e-9) +
-               "\n  update_rate: " + formatDouble(m.rate_hz) + "\n";
   }
-  writeText("imu.yaml", kal_imu);
-  // Kalibr camchain: T_cam_imu relative to imu0, timeshift_cam_imu: t_imu = t_cam + shift.
-  std::string chain;
-  for (int c = 0; c < 2; ++c) {
-    const PinholeRadtan& k = *cams[c];
-    chain += "cam" + std::to_string(c) + ":\n  T_cam_imu:\n" + fmtMatRows(T_b_c[c].inverse(), "  ");
-    if (c == 1) chain += "  T_cn_cnm1:\n" + fmtMatRows(calib_.rig.T_c0_c1.inverse(), "  ");
-    chain += "  cam_overlaps: [" + std::string(c == 0 ? "1" : "0") +
-             "]\n  camera_model: pinhole\n  distortion_coeffs: [" + formatDouble(k.k1) + ", " +
-             formatDouble(k.k2) + ", " + formatDouble(k.p1) + ", " + formatDouble(k.p2) +
-             "]\n  distortion_model: radtan\n  intrinsics: [" + formatDouble(k.fx) + ", " +
-             formatDouble(k.fy) + ", " + formatDouble(k.cx) + ", " + formatDouble(k.cy) +
-             "]\n  resolution: [" + std::to_string(k.width) + ", " + std::to_string(k.height) +
-             "]\n  rostopic: /cam" + std::to_string(c) + "/image_raw\n  timeshift_cam_imu: " +
-             formatDouble(calib_.imus.empty() ? 0.0 : calib_.imus[0].time_offset_ns * 1e-9) + "\n";
-  }
-  writeText("camchain-imucam.yaml", chain);
+  writeText("imu.yaml", kalibrImuYaml(calib_));
+  writeText("camchain-imucam.yaml", kalibrCamchainYaml(calib_));
 }
 
 void EurocWriter::addFrame(const StereoFrame& f) {

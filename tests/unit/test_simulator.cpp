@@ -258,9 +258,15 @@ TEST(Simulator, BuiltinScenariosStayWithinTheAbdomen) {
       const SE3d T_c_w = sim.T_w_c(t).inverse();
       EXPECT_LT(sim.constraint().pivotResidual(T_c_w).norm(), 1e-12);
     }
-    EXPECT_GT(dmin, 0.03) << n;
-    EXPECT_LT(dmax, 0.20) << n;
-    EXPECT_LT(wmax, 120.0) << n;
-    EXPECT_GT(wmax, 2.0) << n;
+    // The calibration scenarios are not surgeries: imu-calibration turns the scope over off
+    // the patient (at up to 150 deg/s), camera-calibration holds it still under a moving board.
+    if (n != "imu-calibration") {
+      EXPECT_GT(dmin, 0.03) << n;
+      EXPECT_LT(dmax, 0.20) << n;
+      EXPECT_LT(wmax, 120.0) << n;
+    }
+    if (n != "camera-calibration") {
+      EXPECT_GT(wmax, 2.0) << n;
+    }
   }
 }

@@ -454,6 +454,8 @@ int calibrate(int argc, char** argv) {
   if (sub == "imu") return calibrateImu(argc, argv);
   if (sub == "mag") return calibrateMag(argc, argv);
   if (sub == "camera") return calibrateCamera(argc, argv);
+  if (sub == "import") return calibrateImport(argc, argv);
+  if (sub == "export") return calibrateExport(argc, argv);
   const bool help = sub == "--help" || sub == "-h";
   std::fputs(
       "usage: trocar calibrate SUBCOMMAND RECORDING --out FILE [options]\n\n"
@@ -463,7 +465,9 @@ int calibrate(int argc, char** argv) {
       "  hand-eye    the IR tracker's marker on the scope (T_c_m)\n"
       "  shaft       where the shaft runs in the camera frame (o_c, d_c)\n"
       "  imu         each board's accelerometer bias and scale and gyro bias, from rests\n"
-      "  mag         each board's magnetometer bias and scale, and the field's inclination\n\n"
+      "  mag         each board's magnetometer bias and scale, and the field's inclination\n"
+      "  import      OpenCV, Kalibr and ROS calibration files into ours\n"
+      "  export      ours as Kalibr's camchain and imu.yaml\n\n"
       "`trocar calibrate SUBCOMMAND --help` shows its options.\n",
       help ? stdout : stderr);
   if (!help && !sub.empty())

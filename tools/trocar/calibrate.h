@@ -17,5 +17,7 @@ SequenceCalibration startingCalibration(const Args& a, const std::string& seq,
 int calibrateImu(int argc, char** argv);
 int calibrateMag(int argc, char** argv);
 int calibrateCamera(int argc, char** argv);
+int calibrateImport(int argc, char** argv);
+int calibrateExport(int argc, char** argv);
 
 }  // namespace trocar::cli
