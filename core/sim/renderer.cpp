@@ -60,6 +60,28 @@ struct FrameObject {
   float ux, uy, uz, vx, vy, vz, w, h, square, margin;
 };
 
+/// The calibration board as a frame object, seen from the eye at o_w (its bounding cone not
+/// yet set).
+FrameObject boardObject(const SE3d& T_w_b, const BoardOptions& bo, const Eigen::Vector3d& o_w) {
+  FrameObject f{};
+  f.kind = 2;
+  const Eigen::Matrix3d R = T_w_b.so3().matrix();
+  const Eigen::Vector3d o = T_w_b.translation() - o_w;
+  f.cx = static_cast<float>(o.x()), f.cy = static_cast<float>(o.y()),
+  f.cz = static_cast<float>(o.z());
+  f.ux = static_cast<float>(R(0, 0)), f.uy = static_cast<float>(R(1, 0)),
+  f.uz = static_cast<float>(R(2, 0));
+  f.vx = static_cast<float>(R(0, 1)), f.vy = static_cast<float>(R(1, 1)),
+  f.vz = static_cast<float>(R(2, 1));
+  f.ax = static_cast<float>(R(0, 2)), f.ay = static_cast<float>(R(1, 2)),
+  f.az = static_cast<float>(R(2, 2));
+  f.square = static_cast<float>(bo.square_m);
+  f.w = static_cast<float>(bo.squares[0] * bo.square_m);
+  f.h = static_cast<float>(bo.squares[1] * bo.square_m);
+  f.margin = static_cast<float>(bo.margin_m);
+  return f;
+}
+
 /// ∫₀ᵘ of the square wave +1 on [0, s), −1 on [s, 2s): a triangle wave.
 inline float squareWaveIntegral(float u, float s) {
   const float p = u - 2 * s * std::floor(u / (2 * s));
@@ -364,26 +386,9 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
   }
 
   if (state.board) {
-    const CalibrationBoard& b = scene_.board();
-    const BoardOptions& bo = b.options();
-    FrameObject f{};
-    f.kind = 2;
-    const Eigen::Matrix3d R = state.T_w_b.so3().matrix();
-    const Eigen::Vector3d o = state.T_w_b.translation() - o_w;
-    f.cx = static_cast<float>(o.x()), f.cy = static_cast<float>(o.y()),
-    f.cz = static_cast<float>(o.z());
-    f.ux = static_cast<float>(R(0, 0)), f.uy = static_cast<float>(R(1, 0)),
-    f.uz = static_cast<float>(R(2, 0));
-    f.vx = static_cast<float>(R(0, 1)), f.vy = static_cast<float>(R(1, 1)),
-    f.vz = static_cast<float>(R(2, 1));
-    f.ax = static_cast<float>(R(0, 2)), f.ay = static_cast<float>(R(1, 2)),
-    f.az = static_cast<float>(R(2, 2));
-    f.square = static_cast<float>(bo.square_m);
-    f.w = static_cast<float>(bo.squares[0] * bo.square_m);
-    f.h = static_cast<float>(bo.squares[1] * bo.square_m);
-    f.margin = static_cast<float>(bo.margin_m);
-    const Eigen::Vector3d centre = state.T_w_b * Eigen::Vector3d(f.w / 2, f.h / 2, 0);
-    cone(f, centre, std::hypot(f.w / 2 + f.margin, f.h / 2 + f.margin));
+    FrameObject f = boardObject(state.T_w_b, scene_.board().options(), o_w);
+    cone(f, state.T_w_b * Eigen::Vector3d(f.w / 2, f.h / 2, 0),
+         std::hypot(f.w / 2 + f.margin, f.h / 2 + f.margin));
     objs.push_back(f);
     obj_detail.push_back(0.0f);
   }
