@@ -29,6 +29,7 @@ constexpr double kOffSphereSigmas = 6;
 
 struct BoardData {
   ImuSeries imu;
+  std::vector<int64_t> mag_t;
   std::vector<Eigen::Vector3d> mag;
 };
 
@@ -47,6 +48,7 @@ std::vector<BoardData> readBoards(const std::string& seq, size_t boards) {
       s.accel.push_back(e.imu.accel_i);
     } else if (e.kind == SequenceEvent::Kind::kMag && e.mag.imu >= 0 &&
                static_cast<size_t>(e.mag.imu) < boards && e.mag.mag_i.allFinite()) {
+      d[static_cast<size_t>(e.mag.imu)].mag_t.push_back(e.mag.t_ns);
       d[static_cast<size_t>(e.mag.imu)].mag.push_back(e.mag.mag_i);
     }
   }
@@ -157,7 +159,7 @@ std::string vec(const Eigen::Vector3d& v, double scale, const char* fmt = "%.4f"
   return s + "]";
 }
 
-void printAccel(const std::string& name, const AccelFit& a, double noise_ms2) {
+void printAccel(const std::string& name, const AccelFit& a) {
   const SphereFitResult& f = a.fit;
   std::printf(
       "  %s: %zu rests (%.1f s)%s, directions spread %.2f (0.33 even)\n", name.c_str(),
@@ -170,7 +172,7 @@ void printAccel(const std::string& name, const AccelFit& a, double noise_ms2) {
               vec(a.b_g_sigma, kDeg).c_str());
   std::printf("    rests off the sphere: RMS %.4f m/s^2, at most %.4f (chi2/dof %.2f)\n", f.rms,
               f.max_abs, f.chi2_dof);
-  if (f.chi2_dof > 9 && f.rms > noise_ms2)
+  if (f.chi2_dof > 9)
     std::printf(
         "    warning: the rests are %.1f times further off one sphere than their noise allows: "
         "the board moved during a rest, or its axes need scales of their own (beyond the "
@@ -230,18 +232,14 @@ struct Dip {
 
 Dip fieldDip(const BoardData& d, const ImuIntrinsics& x, const RestOptions& o) {
   const std::vector<RestInterval> rests = findRests(d.imu, o);
-  // Magnetometer samples are not stamped here, so each rest takes the mag samples over the
-  // same share of the recording (both streams are regular and span it).
+  // The board's magnetometer shares its clock: the samples stamped within each rest.
   std::vector<double> dips;
-  if (d.imu.t_ns.size() < 2 || d.mag.size() < 2) return {};
-  const double n_imu = static_cast<double>(d.imu.t_ns.size()),
-               n_mag = static_cast<double>(d.mag.size());
   for (const RestInterval& r : rests) {
-    const size_t m0 = static_cast<size_t>(std::ceil(r.first / n_imu * n_mag));
-    const size_t m1 = static_cast<size_t>(std::floor((r.first + r.count) / n_imu * n_mag));
-    if (m1 <= m0 + 2 || m1 > d.mag.size()) continue;
     Eigen::Vector3d m = Eigen::Vector3d::Zero();
-    for (size_t k = m0; k < m1; ++k) m += x.correctMag(d.mag[k]);
+    int n = 0;
+    for (size_t k = 0; k < d.mag.size(); ++k)
+      if (d.mag_t[k] >= r.t0_ns && d.mag_t[k] <= r.t1_ns) m += x.correctMag(d.mag[k]), ++n;
+    if (n < 3) continue;
     const Eigen::Vector3d up = x.correctAccel(r.accel).normalized();
     dips.push_back(std::asin(std::clamp(-up.dot(m.normalized()), -1.0, 1.0)));
   }
@@ -357,8 +355,7 @@ int calibrateImu(int argc, char** argv) {
     x.b_a = fit.fit.b;
     x.d_a = fit.fit.d;
     x.b_g = fit.b_g;
-    const ImuCalibration& c = calib.imus[b];
-    printAccel(name, fit, c.noise.accel_noise_density * std::sqrt(c.rate_hz) / 10);
+    printAccel(name, fit);
     panels.push_back(accelPanel(name, fit, x));
   }
   if (panels.empty()) throw InputError(seq + ": no board has IMU samples");
