@@ -56,7 +56,8 @@ FROM debian:12
 # Runtime libraries: OpenCV, yaml-cpp, spdlog/fmt (trocar, trocard); libsystemd0 (trocard's
 # sd_notify and journal sink); libsdbus-c++1 (BlueZ) and libusb-1.0-0 (MetaMotion S over USB)
 # for the IMU drivers; libjpeg62-turbo (the V4L2 driver decodes MJPEG with libjpeg);
-# libbenchmark1debian (trocar-bench links libbenchmark.so); libceres3 (core/optimization's
+# libbenchmark1debian (trocar-bench links libbenchmark.so); libopencv-videoio406 (trocar's
+# debug view writes videos; trocard does not link it); libceres3 (core/optimization's
 # window solver, in trocar_core: every binary links it).
 RUN rm -f /etc/apt/apt.conf.d/docker-clean \
  && echo 'Binary::apt::APT::Keep-Downloaded-Packages "true";' >/etc/apt/apt.conf.d/keep-cache
@@ -65,8 +66,9 @@ RUN --mount=type=cache,id=trocar-apt-cache,target=/var/cache/apt \
     apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 libopencv-video406 \
-      libopencv-features2d406 libopencv-calib3d406 libyaml-cpp0.7 libspdlog1.10 libfmt9 \
-      libsystemd0 libsdbus-c++1 libusb-1.0-0 libjpeg62-turbo libbenchmark1debian libceres3 \
+      libopencv-features2d406 libopencv-calib3d406 libopencv-videoio406 libyaml-cpp0.7 \
+      libspdlog1.10 libfmt9 libsystemd0 libsdbus-c++1 libusb-1.0-0 libjpeg62-turbo \
+      libbenchmark1debian libceres3 \
  && useradd --system --user-group --create-home --home-dir /var/lib/trocar \
       --shell /usr/sbin/nologin trocar
 COPY --from=build /build/bin/ /usr/local/bin/

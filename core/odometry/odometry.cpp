@@ -52,6 +52,30 @@ const char* toString(Rejection r) {
   return "?";
 }
 
+const char* describe(Rejection r) {
+  switch (r) {
+    case Rejection::kNone:
+      return "";
+    case Rejection::kImages:
+      return "the images could not be tracked (LK refused them)";
+    case Rejection::kFewTracks:
+      return "fewer tracked landmarks than min_inliers";
+    case Rejection::kPnp:
+      return "PnP-RANSAC found no pose with min_inliers inliers";
+    case Rejection::kPivot:
+      return "PnP's translation is off the trocar constraint by more than sanity_pivot_m";
+    case Rejection::kInliers:
+      return "the refined pose kept fewer than min_inliers landmarks";
+    case Rejection::kRms:
+      return "the refined reprojection RMS is above max_rms_px";
+    case Rejection::kRotation:
+      return "the refined rotation is off the gyro's by more than sanity_rotation_deg";
+    case Rejection::kHeldRms:
+      return "at the gyro's fused attitude the RMS is above max_rms_px";
+  }
+  return "?";
+}
+
 const char* toString(TrackingStatus s) {
   switch (s) {
     case TrackingStatus::kInitialising:
@@ -320,14 +344,19 @@ OdometryEstimate Odometry::startTracking(const StereoFrame& f, const SE3d& T) {
 OdometryEstimate Odometry::track(const StereoFrame& f) {
   if (f.left.empty() || f.right.empty())
     throw InputError("frame " + std::to_string(f.t_ns) + ": empty image");
+  if (inspect_) inspect_->clear(), inspect_new_id_ = next_landmark_id_;
   if (!initialised_) {
     SE3d T;
-    if (initialise(f.t_ns, &T)) return startTracking(f, T);
-    lk_[0]->push(f.left);
-    lk_[1]->push(f.right);
     OdometryEstimate out;
-    out.t_ns = f.t_ns;
-    out.status = TrackingStatus::kInitialising;
+    if (initialise(f.t_ns, &T)) {
+      out = startTracking(f, T);
+    } else {
+      lk_[0]->push(f.left);
+      lk_[1]->push(f.right);
+      out.t_ns = f.t_ns;
+      out.status = TrackingStatus::kInitialising;
+    }
+    if (inspect_) finishInspection(FrameStep{}, out);
     return out;
   }
   // The right eye goes to the helper after the prediction: wake it now, not then.
@@ -361,6 +390,7 @@ OdometryEstimate Odometry::track(const StereoFrame& f) {
   if (ir_align_.active) accumulateIrAlignment(s.t, s.status == TrackingStatus::kTracking);
   OdometryEstimate e = estimate(s, keyframe);
   e.T_w_c = published(e.T_w_c);
+  if (inspect_) finishInspection(s, e);
   return e;
 }
 
@@ -496,6 +526,10 @@ void Odometry::trackLandmarks(const StereoFrame& f, FrameStep* s) {
       if (l.seen[e->k]) l.u[e->k] = e->cur[i];
     }
   }
+  if (inspect_) {
+    for (const Landmark& l : lms_)
+      if (!l.seen[0] && !l.seen[1]) inspectPoint(l, PointFate::kLost);
+  }
   lms_.erase(std::remove_if(lms_.begin(), lms_.end(),
                             [](const Landmark& l) { return !l.seen[0] && !l.seen[1]; }),
              lms_.end());
@@ -580,6 +614,7 @@ void Odometry::refinePose(const SE3d& T_pnp, FrameStep* s) {
     if (l.seen[1]) sc.obs.push_back({l.p_w, l.u[1].cast<double>(), 1}), sc.who.push_back(j);
   }
   s->T = s->have_gyro ? s->T_pred : T_pnp;
+  s->refined = true;
   const bool prior = usesImu() && trocarKnown();
   // Rotation prior: the prediction (with gyro_attitude that is the fused attitude propagated by
   // the gyro; without, pulled towards the gyro-only attitude).
@@ -624,6 +659,14 @@ void Odometry::keepSupportingLandmarks(FrameStep* s) {
   sc.keep.assign(lms_.size(), 0);
   for (size_t j = 0; j < sc.obs.size(); ++j)
     if (sc.good[j] && sc.obs[j].cam == 0) sc.keep[sc.who[j]] = 1, ++s->inliers;
+  if (inspect_) {
+    std::vector<uint8_t> in_pnp(lms_.size(), 0);
+    for (size_t i = 0; i < sc.in.size() && i < sc.pidx.size(); ++i) in_pnp[sc.pidx[i]] = sc.in[i];
+    for (size_t j = 0; j < lms_.size(); ++j) {
+      if (sc.keep[j] || !lms_[j].seen[0]) continue;
+      inspectPoint(lms_[j], in_pnp[j] ? PointFate::kRefineOutlier : PointFate::kRansacOutlier);
+    }
+  }
   size_t w = 0;
   for (size_t j = 0; j < lms_.size(); ++j)
     if (sc.keep[j] || !lms_[j].seen[0]) lms_[w++] = lms_[j];
@@ -671,6 +714,10 @@ bool Odometry::decideKeyframe(const FrameStep& s) {
       s.why == Rejection::kRms || s.why == Rejection::kHeldRms ? map_conflicts_ + 1 : 0;
   const bool refresh = job_idle && map_conflicts_ >= kMapRefreshFrames;
   if (refresh) {
+    if (inspect_) {
+      inspect_->map_refreshed = true;
+      for (const Landmark& l : lms_) inspectPoint(l, PointFate::kLost);
+    }
     lms_.clear();
     map_conflicts_ = 0;
   }
@@ -918,6 +965,10 @@ void Odometry::mergeKeyframe() {
   const EyeJob &e0 = *eye_job_[0], &e1 = *eye_job_[1];
   const SE3d T_w_kf = j.T_c_w.inverse();
   const size_t n = e0.kf_points;
+  if (inspect_) {
+    inspect_->keyframe_t_ns = j.t_ns;
+    inspect_->keyframe_matches = static_cast<int>(j.points.size());
+  }
   for (size_t i = 0; i < n; ++i) {
     if (!e0.kf_status[i] && !e1.kf_status[i]) continue;
     const StereoPoint& p = j.points[i];
@@ -938,6 +989,37 @@ void Odometry::mergeKeyframe() {
   record_ready_ = record_.index == keyframes_;
   ++keyframes_;
   j.state.store(KeyframeJob::kIdle, std::memory_order_release);
+}
+
+void Odometry::inspectPoint(const Landmark& l, PointFate fate) {
+  FrameInspection::Point& p = inspect_->points.emplace_back();
+  p.id = l.id;
+  p.u[0] = l.u[0], p.u[1] = l.u[1];
+  p.seen[0] = l.seen[0], p.seen[1] = l.seen[1];
+  p.fate = fate;
+  p.p_w = l.p_w;
+}
+
+// The frame's outcome and its live landmarks: new, inlier (the left eye's, when the pose was
+// refined on them) or merely tracked.
+void Odometry::finishInspection(const FrameStep& s, const OdometryEstimate& e) {
+  FrameInspection& in = *inspect_;
+  in.t_ns = e.t_ns;
+  in.status = e.status;
+  in.rejection = e.rejection;
+  in.keyframe = e.keyframe;
+  in.refined = s.refined;
+  in.tracked = e.tracked;
+  in.rms_px = e.rms_px;
+  in.T_w_c = e.T_w_c;
+  in.p_w_trocar = e.p_w_trocar;
+  in.trocar_trusted = e.trocar_trusted;
+  in.trocar_lines = trocar_est_.lines();
+  for (const Landmark& l : lms_) {
+    inspectPoint(l, l.id >= inspect_new_id_  ? PointFate::kNew
+                    : s.refined && l.seen[0] ? PointFate::kInlier
+                                             : PointFate::kTracked);
+  }
 }
 
 }  // namespace trocar

@@ -17,6 +17,7 @@
 #include "core/frontend/lk_tracker.h"
 #include "core/frontend/stereo_matcher.h"
 #include "core/io/calibration.h"
+#include "core/odometry/frame_inspection.h"
 #include "core/odometry/gyro_integrator.h"
 #include "core/odometry/ir_alignment.h"
 #include "core/odometry/keyframe_record.h"
@@ -49,6 +50,8 @@ enum class Rejection {
 constexpr int kRejectionCount = static_cast<int>(Rejection::kHeldRms) + 1;
 /// "", "images", "few-tracks", "pnp", "pivot", "inliers", "rms", "rotation", "held-rms".
 const char* toString(Rejection r);
+/// The check that failed, in a sentence naming its option ("" for kNone).
+const char* describe(Rejection r);
 /// "V1".."V4" (case-insensitive); throws InputError otherwise.
 Variant parseVariant(const std::string& s);
 const char* toString(Variant v);
@@ -185,6 +188,9 @@ class Odometry {
   void useHelper(Helper* helper) { helper_ = helper; }
   /// Eyes the helper was late for and track() tracked itself.
   uint64_t eyesTakenBack() const;
+  /// From now on every track() fills *out with what it did with each landmark (the debug view;
+  /// null: stop). Offline only: filling it allocates.
+  void inspect(FrameInspection* out) { inspect_ = out; }
 
  private:
   struct Landmark {
@@ -204,6 +210,7 @@ class Odometry {
     bool images_ok = false;  ///< both pyramids were built
     SE3d T;                  ///< the pose so far
     TrackingStatus status = TrackingStatus::kLost;
+    bool refined = false;  ///< refinePose ran (the landmarks' fates are judged)
     double rms = 0;
     int inliers = 0;
     Rejection why = Rejection::kNone;
@@ -291,6 +298,12 @@ class Odometry {
   /// centre by correction_resolution_deg.
   SE3d shrinkWorldMap(const SE3d& D, bool* shrunk) const;
   std::vector<Eigen::Vector3d> bias_next_;  ///< reserved per board
+  /// The inspection (inspect()): the landmarks dropped in this frame are added as they go, the
+  /// live ones by finishInspection at the end.
+  FrameInspection* inspect_ = nullptr;
+  uint32_t inspect_new_id_ = 0;  ///< landmarks with this id or above joined this frame
+  void inspectPoint(const Landmark& l, PointFate fate);
+  void finishInspection(const FrameStep& s, const OdometryEstimate& e);
   int map_conflicts_ = 0;  ///< consecutive frames whose landmarks do not fit any sane pose
   int keyframes_ = 0;
   std::unique_ptr<KeyframeJob> job_;

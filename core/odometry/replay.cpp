@@ -68,7 +68,7 @@ double percentile(std::vector<double> v, double p) {
 
 ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
                              const std::string& out, ReplayStreams streams, int decode_threads,
-                             const SequenceCalibration* rig) {
+                             const SequenceCalibration* rig, FrameSink* sink) {
   // Found out before the run, not at its end (the rename onto a directory would fail).
   if (std::filesystem::is_directory(out)) throw InputError(out + ": is a directory");
   EurocReader reader(dir);
@@ -82,6 +82,8 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
   Odometry odo(calib, opt);
   const bool ir = streams == ReplayStreams::kAll;
   odo.expectIr(reader.hasIr() && ir);
+  FrameInspection inspection;
+  if (sink) odo.inspect(&inspection);
   std::unique_ptr<KeyframeOptimizer> kopt;
   if (opt.optimise) kopt = std::make_unique<KeyframeOptimizer>(calib, opt.optimization);
   KeyframeRecord record;
@@ -110,6 +112,7 @@ ReplaySummary replaySequence(const std::string& dir, const OdometryOptions& opt,
       sum.largest_correction_deg = std::max(sum.largest_correction_deg, applied.rotation_deg);
       sum.gyro_bias = correction.gyro_bias;
     }
+    if (sink) sink->frame(f, inspection);
     ++sum.status_counts[toString(e.status)];
     if (e.status != TrackingStatus::kInitialising) tum << tumLine(e.t_ns, e.T_w_c);
     st << e.t_ns << "," << toString(e.status) << "," << formatDouble(e.quality) << "," << e.tracked

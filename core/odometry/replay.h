@@ -39,9 +39,11 @@ enum class ReplayStreams : uint8_t { kAll, kWithoutIr, kFramesOnly };
 /// machine: a 1080p pair is ~35 ms of their CPU against the tracker's ~7 ms.
 /// `rig`, when given, is the calibration the odometry runs with instead of the sequence's own
 /// (a rig calibrated apart from the recording); with IMU streams it must have as many boards.
+/// `sink`, when given, receives every frame with the odometry's inspection of it (the debug
+/// view), after its estimate and before the next frame; the estimates are the same without.
 ReplaySummary replaySequence(const std::string& sequence_dir, const OdometryOptions& options,
                              const std::string& tum_path,
                              ReplayStreams streams = ReplayStreams::kAll, int decode_threads = 2,
-                             const SequenceCalibration* rig = nullptr);
+                             const SequenceCalibration* rig = nullptr, FrameSink* sink = nullptr);
 
 }  // namespace trocar

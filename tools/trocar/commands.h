@@ -10,6 +10,7 @@ int simulate(int argc, char** argv);
 int info(int argc, char** argv);
 int eval(int argc, char** argv);
 int replay(int argc, char** argv);
+int view(int argc, char** argv);
 int study(int argc, char** argv);
 int listen(int argc, char** argv);
 int record(int argc, char** argv);

@@ -1,6 +1,6 @@
-// trocar: the command-line tool (simulate, info, export, replay, eval, study, calibrate, listen,
-// record, devices, imu-probe).
-// Exit codes: 0 success, 2 bad input or usage, 1 anything else.
+// trocar: the command-line tool (simulate, info, export, replay, view, eval, study, calibrate,
+// listen, record, devices, imu-probe). Exit codes: 0 success, 2 bad input or usage, 1 anything
+// else.
 #include <cstdio>
 #include <cstring>
 #include <exception>
@@ -19,6 +19,7 @@ void usage(FILE* f) {
                "  export    a copy of a sequence for other VIO systems (offsets taken out)\n"
                "  eval      compare an estimated trajectory with a sequence's ground truth\n"
                "  replay    run the odometry over a sequence, write a TUM trajectory\n"
+               "  view      the paper's debug view of an estimate: tracks, checks, shaft lines\n"
                "  study     the paper's studies on simulated sequences (variants)\n"
                "  calibrate a rig's calibration from recordings of it (time offsets, extrinsics)\n"
                "  listen    receive the daemon's poses (shm, UDP, OpenIGTLink) and check them\n"
@@ -41,6 +42,7 @@ int main(int argc, char** argv) {
     if (cmd == "export") return trocar::cli::exportCommand(argc, argv);
     if (cmd == "eval") return trocar::cli::eval(argc, argv);
     if (cmd == "replay") return trocar::cli::replay(argc, argv);
+    if (cmd == "view") return trocar::cli::view(argc, argv);
     if (cmd == "study") return trocar::cli::study(argc, argv);
     if (cmd == "calibrate") return trocar::cli::calibrate(argc, argv);
     if (cmd == "listen") return trocar::cli::listen(argc, argv);

@@ -7,12 +7,15 @@
 #include <string>
 
 #include "core/io/calibration.h"
+#include "core/io/euroc.h"
 #include "core/odometry/odometry.h"
 #include "core/odometry/odometry_options_yaml.h"
 #include "core/util/error.h"
 #include "core/util/yaml_file.h"
 #include "tools/trocar/args.h"
 #include "tools/trocar/commands.h"
+#include "tools/trocar/debug_view_writer.h"
+#include "tools/trocar/replay_options.h"
 
 namespace trocar::cli {
 
@@ -54,31 +57,9 @@ void printWindows(const ReplaySummary& r) {
 }
 }  // namespace
 
-int replay(int argc, char** argv) {
-  const Args a(argc, argv, 2, {"out", "variant", "config", "calibration"},
-               {"quiet", "help", "frames-only", "no-ir"});
-  if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
-    std::fputs(
-        "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant "
-        "V1|V2|V3|V4|full|full-adaptive] [--config FILE] [--calibration FILE] "
-        "[--frames-only | --no-ir] [--quiet]\n\n"
-        "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
-        "trajectory and, beside it, <out stem>.status.csv "
-        "(t_ns,status,quality,tracked,trocar,rejection: why vision did not support the pose).\n"
-        "--frames-only: leave out the IMU, magnetometer and IR streams, as trocard's live source\n"
-        "sees a rig of cameras alone (with V2: the same estimates as trocard on that rig).\n"
-        "--no-ir: leave out the IR tracker only, as trocard's live source with its MetaMotion\n"
-        "boards sees the rig (V4 starts from gravity, the magnetic field and a nominal depth).\n"
-        "--variant full: V4 with the paper's windowed optimisation run after every keyframe and\n"
-        "its corrections fed back (landmarks, pose, gyro bias); deterministic.\n"
-        "--variant full-adaptive: full with each residual type's variance estimated from the\n"
-        "windows' residuals instead of the paper's Table II.\n"
-        "--calibration FILE: run with this rig calibration (trocar-calibration-1, e.g. from\n"
-        "`trocar calibrate`) instead of the sequence's own mav0/trocar.yaml; as many boards.\n",
-        a.has("help") ? stdout : stderr);
-    return a.has("help") ? 0 : 2;
-  }
-  OdometryOptions opt;
+ReplayRequest replayRequest(const Args& a) {
+  ReplayRequest r;
+  OdometryOptions& opt = r.options;
   if (a.has("config")) loadOdometryOptions(a.get("config"), &opt);
   const bool full = a.has("variant") && a.get("variant") == "full";
   const bool adaptive = a.has("variant") && a.get("variant") == "full-adaptive";
@@ -90,24 +71,67 @@ int replay(int argc, char** argv) {
   } else if (a.has("variant")) {
     opt.variant = parseVariant(a.get("variant"));
   }
-  SequenceCalibration rig;
-  if (a.has("calibration")) rig = readCalibration(a.get("calibration"));
-  const ReplaySummary r = replaySequence(a.positional()[0], opt, a.get("out"),
-                                         a.has("frames-only") ? ReplayStreams::kFramesOnly
-                                         : a.has("no-ir")     ? ReplayStreams::kWithoutIr
-                                                              : ReplayStreams::kAll,
-                                         2, a.has("calibration") ? &rig : nullptr);
+  if (a.has("calibration"))
+    r.rig = std::make_unique<SequenceCalibration>(readCalibration(a.get("calibration")));
+  r.streams = a.has("frames-only") ? ReplayStreams::kFramesOnly
+              : a.has("no-ir")     ? ReplayStreams::kWithoutIr
+                                   : ReplayStreams::kAll;
+  return r;
+}
+
+std::string ReplayRequest::name() const {
+  return !options.optimise                              ? toString(options.variant)
+         : options.optimization.solver.adaptive_weights ? "full-adaptive"
+                                                        : "full";
+}
+
+const char* const kReplayOptionsUsage =
+    "--frames-only: leave out the IMU, magnetometer and IR streams, as trocard's live source\n"
+    "sees a rig of cameras alone (with V2: the same estimates as trocard on that rig).\n"
+    "--no-ir: leave out the IR tracker only, as trocard's live source with its MetaMotion\n"
+    "boards sees the rig (V4 starts from gravity, the magnetic field and a nominal depth).\n"
+    "--variant full: V4 with the paper's windowed optimisation run after every keyframe and\n"
+    "its corrections fed back (landmarks, pose, gyro bias); deterministic.\n"
+    "--variant full-adaptive: full with each residual type's variance estimated from the\n"
+    "windows' residuals instead of the paper's Table II.\n"
+    "--calibration FILE: run with this rig calibration (trocar-calibration-1, e.g. from\n"
+    "`trocar calibrate`) instead of the sequence's own mav0/trocar.yaml; as many boards.\n";
+
+int replay(int argc, char** argv) {
+  const Args a(argc, argv, 2, {"out", "variant", "config", "calibration", "debug-view"},
+               {"quiet", "help", "frames-only", "no-ir"});
+  if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
+    std::fprintf(
+        a.has("help") ? stdout : stderr,
+        "usage: trocar replay SEQUENCE_DIR --out traj.tum [--variant "
+        "V1|V2|V3|V4|full|full-adaptive] [--config FILE] [--calibration FILE] "
+        "[--frames-only | --no-ir] [--debug-view view.mp4|view.avi|DIR] [--quiet]\n\n"
+        "Runs the odometry over a EuRoC-layout sequence as fast as it can; writes the TUM\n"
+        "trajectory and, beside it, <out stem>.status.csv "
+        "(t_ns,status,quality,tracked,trocar,rejection: why vision did not support the "
+        "pose).\n%s"
+        "--debug-view OUT: the paper's debug view of every frame (as `trocar view`).\n",
+        kReplayOptionsUsage);
+    return a.has("help") ? 0 : 2;
+  }
+  const ReplayRequest q = replayRequest(a);
+  const std::string seq = a.positional()[0];
+  std::unique_ptr<DebugViewWriter> view;
+  if (a.has("debug-view")) {
+    const SequenceCalibration calib = q.rig ? *q.rig : EurocReader(seq).calibration();
+    view = std::make_unique<DebugViewWriter>(calib, a.get("debug-view"), DebugViewRange{});
+  }
+  const ReplaySummary r =
+      replaySequence(seq, q.options, a.get("out"), q.streams, 2, q.rig.get(), view.get());
+  const int drawn = view ? view->finish() : 0;
   if (!a.has("quiet")) {
-    std::printf("replay %s: %lld frames (",
-                !opt.optimise                              ? toString(opt.variant)
-                : opt.optimization.solver.adaptive_weights ? "full-adaptive"
-                                                           : "full",
-                static_cast<long long>(r.frames));
+    std::printf("replay %s: %lld frames (", q.name().c_str(), static_cast<long long>(r.frames));
     bool first = true;
     for (const auto& [k, n] : r.status_counts)
       std::printf("%s%s %d", first ? "" : ", ", k.c_str(), n), first = false;
     std::printf(")\n  per frame: median %.2f ms, p99 %.2f ms\n  wrote %s and %s\n", r.median_ms,
                 r.p99_ms, r.tum_path.c_str(), r.status_path.c_str());
+    if (view) std::printf("  debug view: %d frames to %s\n", drawn, a.get("debug-view").c_str());
     if (r.optimised) printWindows(r);
   }
   return 0;
