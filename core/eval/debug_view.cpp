@@ -278,7 +278,8 @@ void DebugView::drawInset(const FrameInspection& in, const SE3d* T_w_c_other) {
   const Eigen::Vector3d u = direction(in.T_w_c);
   fit.push_back(origin(in.T_w_c) + u * (1.2 * (in.p_w_trocar - origin(in.T_w_c)).dot(u)));
   for (const FrameInspection::Point& p : in.points)
-    if (p.fate == PointFate::kInlier && (p.p_w - in.T_w_c.translation()).norm() < 0.3)
+    if ((p.fate == PointFate::kInlier || p.fate == PointFate::kNew) &&
+        (p.p_w - in.T_w_c.translation()).norm() < 0.3)
       fit.push_back(p.p_w);
   const InsetView v = fitInset(fit, direction(in.T_w_c), box);
   const cv::Mat roi = picture_(box);

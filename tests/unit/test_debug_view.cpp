@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 #include <set>
@@ -247,6 +248,12 @@ TEST(DebugView, TheCommandsWriteFramesAndVideosAndRefuseWhatTheyCannot) {
   const CommandResult rep =
       cli("replay " + seq + " --out " + tum + " --variant V4 --quiet" + " --debug-view " + avi);
   ASSERT_EQ(rep.code, 0) << rep.out;
+  // The view watches and changes nothing: the same trajectory without it, byte for byte.
+  const std::string plain = (d / "plain.tum").string();
+  ASSERT_EQ(cli("replay " + seq + " --out " + plain + " --variant V4 --quiet").code, 0);
+  std::ifstream a(tum), b(plain);
+  EXPECT_EQ(std::string(std::istreambuf_iterator<char>(a), {}),
+            std::string(std::istreambuf_iterator<char>(b), {}));
   cv::VideoCapture cap(avi, cv::CAP_OPENCV_MJPEG);
   ASSERT_TRUE(cap.isOpened());
   EXPECT_EQ(static_cast<int>(cap.get(cv::CAP_PROP_FRAME_COUNT)), 60);
