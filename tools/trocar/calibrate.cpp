@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "core/calib/board_pose.h"
 #include "core/calib/hand_eye.h"
 #include "core/calib/shaft_axis.h"
 #include "core/calib/time_offset.h"
@@ -82,6 +83,89 @@ CameraPoses cameraPoses(const std::string& seq, const SequenceCalibration& rig,
     }
   }
   c.max_gap_ns = static_cast<int64_t>(1e9 / rig.camera_rate_hz) * 5 / 2;
+  return c;
+}
+
+// A board of another size than --square-mm says scales every pose, and the shaft's offset with
+// them: the stereo rig's baseline, seen through the board (each eye's pose apart), tells. Each
+// eye's rotation error times the board's distance is a part of the 4.5 mm measured: 0.3 % off
+// at 1080p, 3.4 % at 640x360. So above 10 % (a square of 5 mm given for 4) it is an error,
+// above 3 % a warning.
+void checkBoardScale(const std::string& seq, const SequenceCalibration& rig,
+                     const ChessboardSpec& spec, std::vector<double> baselines) {
+  if (baselines.size() < 5) {
+    std::printf(
+        "  the board's size not checked against the baseline (the right eye saw it in "
+        "%zu frames)\n",
+        baselines.size());
+    return;
+  }
+  std::sort(baselines.begin(), baselines.end());
+  const double ratio = baselines[baselines.size() / 2] / rig.rig.T_c0_c1.translation().norm();
+  std::printf("  the baseline through the board: %.2f %% of the file's\n", 100 * ratio);
+  if (std::abs(ratio - 1) > 0.03 && std::abs(ratio - 1) <= 0.1)
+    std::printf(
+        "  warning: the board's squares may be %.2f mm rather than %.2f (within what "
+        "this image size resolves, ~3 %%): check --square-mm\n",
+        spec.square_m * 1e3 / ratio, spec.square_m * 1e3);
+  if (std::abs(ratio - 1) > 0.1) {
+    char msg[200];
+    std::snprintf(msg, sizeof msg,
+                  ": through the board the stereo baseline is %.1f %% of the file's: its squares "
+                  "are %.2f mm, not %.2f (check --square-mm, or calibrate the camera first)",
+                  100 * ratio, spec.square_m * 1e3 / ratio, spec.square_m * 1e3);
+    throw InputError(seq + msg);
+  }
+}
+
+// The cameras' poses against a chessboard on the table (the board's frame the world): the left
+// eye's PnP on the board's corners in up to `frames` frames spread over the recording, each
+// order chosen to continue the last pose's. Poses whose corners reproject worse than 1 px are
+// left out (a corner on the wrong square).
+CameraPoses boardPoses(const std::string& seq, const SequenceCalibration& rig,
+                       const ChessboardSpec& spec, int frames, int* step_out) {
+  EurocReader reader(seq);
+  std::vector<SequenceEvent> all;
+  SequenceEvent e;
+  while (reader.next(&e))
+    if (e.kind == SequenceEvent::Kind::kFrame) all.push_back(e);
+  if (all.empty()) throw InputError(seq + ": no camera frames");
+  const size_t step = (all.size() + static_cast<size_t>(frames) - 1) / static_cast<size_t>(frames);
+  CameraPoses c;
+  StereoFrame f;
+  SO3d last;
+  std::vector<double> baselines;
+  for (size_t k = 0; k < all.size(); k += step) {
+    reader.loadFrame(all[k], &f);
+    BoardPose p;
+    if (!boardPose(f.left, rig.rig.cam0, spec, c.T_w_c.empty() ? nullptr : &last, &p) ||
+        p.rms_px > 1.0)
+      continue;
+    last = p.T_c_b.so3();
+    c.t_ns.push_back(all[k].t_ns);
+    c.T_w_c.push_back(p.T_c_b.inverse());
+    // Every 5th: the right eye's pose too, whose distance from the left's is the baseline as
+    // the board's size says it.
+    BoardPose q;
+    const SO3d R_c1_b = rig.rig.T_c0_c1.so3().inverse() * last;
+    if (c.T_w_c.size() % 5 == 1 && boardPose(f.right, rig.rig.cam1, spec, &R_c1_b, &q) &&
+        q.rms_px <= 1.0)
+      baselines.push_back((p.T_c_b * q.T_c_b.inverse()).translation().norm());
+  }
+  const size_t examined = (all.size() + step - 1) / step;
+  std::printf("  the board seen whole in %zu of %zu frames examined\n", c.T_w_c.size(), examined);
+  if (c.T_w_c.size() < 50) {
+    char spec_text[64];
+    std::snprintf(spec_text, sizeof spec_text, "%dx%d board of %.1f mm squares", spec.squares_x,
+                  spec.squares_y, spec.square_m * 1e3);
+    throw InputError(seq + ": the " + spec_text + " was seen whole in " +
+                     std::to_string(c.T_w_c.size()) + " of " + std::to_string(examined) +
+                     " frames examined; 50 are needed: keep the whole board in view while "
+                     "pivoting (or check --board and --square-mm)");
+  }
+  checkBoardScale(seq, rig, spec, baselines);
+  c.max_gap_ns = static_cast<int64_t>(1e9 / rig.camera_rate_hz * static_cast<double>(step)) * 5 / 2;
+  *step_out = static_cast<int>(step);
   return c;
 }
 
@@ -306,14 +390,16 @@ struct ShaftSolution {
 
 // `gyro`, when given, is the roll axis from the boards' gyros (in c): used for the direction
 // instead of vision's when there is a roll.
-ShaftSolution solveShaft(const std::vector<SE3d>& T_w_c, int stride,
-                         const RollAxis* gyro = nullptr) {
+ShaftSolution solveShaft(const std::vector<SE3d>& T_w_c, int stride, const RollAxis* gyro = nullptr,
+                         bool prefer_gyro = true) {
   std::vector<SO3d> R;
   for (const SE3d& T : T_w_c) R.push_back(T.so3());
   ShaftSolution s;
   s.roll = rollAxis(R, stride);
   s.from_roll = s.roll.dominance >= kRollDominance && s.roll.roll_rms_rad >= kMinRollRad;
-  if (s.from_roll && gyro) s.roll = *gyro;
+  // The gyros saw a roll that dominated (gyroRollAxis): theirs when preferred, or where the
+  // poses missed it.
+  if (gyro && (prefer_gyro || !s.from_roll)) s.roll = *gyro, s.from_roll = true;
   s.fit = fitShaftAxis(T_w_c, s.from_roll ? &s.roll.d_c : nullptr);
   if (s.from_roll) s.fit.direction_sigma_rad = s.roll.sigma_rad;
   return s;
@@ -347,11 +433,12 @@ bool gyroRollAxis(const SensorStreams& s, const SequenceCalibration& calib, Roll
   return true;
 }
 
-void printShaft(const std::string& seq, const ShaftSolution& s, const SequenceCalibration& calib) {
+void printShaft(const std::string& seq, const ShaftSolution& s, const SequenceCalibration& calib,
+                const char* source) {
   const ShaftAxisFit& f = s.fit;
   const double deg = 180 / M_PI;
-  std::printf("calibrate shaft %s: %d poses with vision; the direction from %s\n", seq.c_str(),
-              f.poses, s.from_roll ? "the roll" : "the sliding (no roll outweighs the pivots)");
+  std::printf("calibrate shaft %s: %d poses %s; the direction from %s\n", seq.c_str(), f.poses,
+              source, s.from_roll ? "the roll" : "the sliding (no roll outweighs the pivots)");
   std::printf("  roll: %.1f deg RMS over half-second turns, %.1f times the rest\n",
               s.roll.roll_rms_rad * deg, s.roll.dominance);
   std::printf("  d_c [%.5f %.5f %.5f] (1 sigma %.3f deg, %.3f deg from the file's)\n", f.d_c.x(),
@@ -366,22 +453,70 @@ void printShaft(const std::string& seq, const ShaftSolution& s, const SequenceCa
 
 // The formal 1σ takes vision's errors as white; they are not. The two halves of the recording
 // fitted apart say how far the answer holds; false when a half cannot be fitted alone.
-bool halvesAgree(const std::vector<SE3d>& T_w_c, int stride, const RollAxis* gyro, double* deg,
-                 double* mm) {
-  const size_t half = T_w_c.size() / 2;
+bool halvesAgree(const CameraPoses& poses, int stride, const RollAxis* gyro, bool prefer_gyro,
+                 double* deg, double* mm) {
+  // Halves of the recording's time, not of its poses: where the poses are fewer in one part (a
+  // board out of view during a roll), halves by count would split a pivot.
+  const std::vector<SE3d>& T = poses.T_w_c;
+  if (T.empty()) return false;
+  const int64_t mid = (poses.t_ns.front() + poses.t_ns.back()) / 2;
+  const auto half =
+      std::lower_bound(poses.t_ns.begin(), poses.t_ns.end(), mid) - poses.t_ns.begin();
   try {
-    const ShaftSolution a = solveShaft({T_w_c.begin(), T_w_c.begin() + half}, stride, gyro);
-    const ShaftSolution b = solveShaft({T_w_c.begin() + half, T_w_c.end()}, stride, gyro);
+    const ShaftSolution a = solveShaft({T.begin(), T.begin() + half}, stride, gyro, prefer_gyro);
+    const ShaftSolution b = solveShaft({T.begin() + half, T.end()}, stride, gyro, prefer_gyro);
+    std::printf("  halves: o_c [%.3f %.3f %.3f] and [%.3f %.3f %.3f] mm\n", a.fit.o_c.x() * 1e3,
+                a.fit.o_c.y() * 1e3, a.fit.o_c.z() * 1e3, b.fit.o_c.x() * 1e3, b.fit.o_c.y() * 1e3,
+                b.fit.o_c.z() * 1e3);
     *deg = std::acos(std::clamp(a.fit.d_c.dot(b.fit.d_c), -1.0, 1.0)) * 180 / M_PI;
     *mm = (a.fit.o_c - b.fit.o_c).norm() * 1e3;
     return true;
-  } catch (const InputError&) {
+  } catch (const InputError& e) {
+    std::printf("  a half alone: %s\n", e.what());
     return false;
   }
 }
 
+// How the boards' gyros' roll axis (gyroRollAxis) is used for the direction. Against a board
+// the poses' axis is better (0.005 deg at 1080p; the gyros carry their extrinsics' error, 0.13
+// deg from the chain's `calibrate extrinsics`): the gyros' only stands in where the poses miss
+// the roll (an oblique scope's roll turns the board out of view). From vision over tissue the
+// gyros' is better (0.13 against vision's 0.26) and preferred. Either way, more than 1 deg from
+// the poses' axis, the file's extrinsics are wrong and the gyros are not used.
+enum class GyroAxis { kNone, kFallback, kPreferred };
+
+GyroAxis gyroAxisToUse(const std::string& seq, const SequenceCalibration& calib,
+                       const CameraPoses& poses, int stride, bool board, RollAxis* gyro) {
+  double boards_apart = 0;
+  if (!gyroRollAxis(readSensors(seq, calib), calib, gyro, &boards_apart)) return GyroAxis::kNone;
+  if (boards_apart > 1.0 * M_PI / 180) {
+    std::printf(
+        "  warning: the boards' gyros see the roll's axis %.2f deg apart: their rotations "
+        "in the file are wrong, their gyros are not used; run `trocar calibrate "
+        "extrinsics` first\n",
+        boards_apart * 180 / M_PI);
+    return GyroAxis::kNone;
+  }
+  const GyroAxis use = board ? GyroAxis::kFallback : GyroAxis::kPreferred;
+  std::vector<SO3d> R;
+  for (const SE3d& T : poses.T_w_c) R.push_back(T.so3());
+  if (R.size() < 2 * static_cast<size_t>(stride) + 20) return use;
+  const RollAxis v = rollAxis(R, stride);
+  if (v.dominance < kRollDominance || v.roll_rms_rad < kMinRollRad) return use;  // cannot check
+  const double apart = std::acos(std::min(1.0, std::abs(v.d_c.dot(gyro->d_c)))) * 180 / M_PI;
+  std::printf(
+      "  the roll's axis from the boards' gyros (%.3f deg between the boards) is %.3f deg "
+      "from the %s poses' axis\n",
+      boards_apart * 180 / M_PI, apart, board ? "board" : "vision");
+  if (apart <= 1.0) return use;
+  std::printf(
+      "  warning: that is too far for the boards' rotations in the file: their gyros are "
+      "not used; run `trocar calibrate extrinsics` first\n");
+  return GyroAxis::kNone;
+}
+
 int calibrateShaft(int argc, char** argv) {
-  const Args a(argc, argv, 3, {"out", "calibration"}, {"help"});
+  const Args a(argc, argv, 3, {"out", "calibration", "board", "square-mm", "frames"}, {"help"});
   if (a.has("help") || a.positional().size() != 1 || !a.has("out")) {
     std::fputs(
         "usage: trocar calibrate shaft RECORDING --out FILE [--calibration FILE]\n\n"
@@ -389,35 +524,35 @@ int calibrateShaft(int argc, char** argv) {
         "poses from vision while the scope rolls about its shaft (45 deg or more each way:\n"
         "the direction) and pivots in its trocar (the line's place), as `trocar simulate\n"
         "--scenario shaft-calibration` does. Without a roll, sliding 2 cm or more in and out\n"
-        "shows the direction, less well. Everything else is kept.\n",
+        "shows the direction, less well. Everything else is kept.\n"
+        "--board 9x6 [--square-mm 5] [--frames 600]: the poses from a chessboard on the\n"
+        "table instead (PnP on its corners, far better than vision's over tissue: the board\n"
+        "whole in view while pivoting, as `--scenario shaft-board`), in up to --frames\n"
+        "frames spread over the recording.\n",
         a.has("help") ? stdout : stderr);
     return a.has("help") ? 0 : 2;
   }
   const std::string seq = a.positional()[0], out = a.get("out");
   SequenceCalibration calib = startingCalibration(a, seq, out);
-  const CameraPoses poses = cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
-  const int stride = std::max(1, static_cast<int>(std::lround(calib.camera_rate_hz / 2)));
+  int step = 1;
+  const long long frames = a.integer("frames", 600);
+  if (frames < 50 || frames > 1000000) throw InputError("--frames: within [50, 1000000]");
+  const CameraPoses poses =
+      a.has("board") ? boardPoses(seq, calib, boardSpec(a), static_cast<int>(frames), &step)
+                     : cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
+  // Half a second of poses.
+  const int stride = std::max(1, static_cast<int>(std::lround(calib.camera_rate_hz / 2 / step)));
   RollAxis gyro;
-  double boards_apart = 0;
-  const bool with_gyro = gyroRollAxis(readSensors(seq, calib), calib, &gyro, &boards_apart);
+  const GyroAxis use = gyroAxisToUse(seq, calib, poses, stride, a.has("board"), &gyro);
+  const RollAxis* with_gyro = use == GyroAxis::kNone ? nullptr : &gyro;
+  const bool prefer = use == GyroAxis::kPreferred;
   ShaftSolution s;
   try {
-    s = solveShaft(poses.T_w_c, stride, with_gyro ? &gyro : nullptr);
+    s = solveShaft(poses.T_w_c, stride, with_gyro, prefer);
   } catch (const InputError& e) {
     throw InputError(seq + ": " + e.what());
   }
-  printShaft(seq, s, calib);
-  if (s.from_roll && with_gyro) {
-    std::vector<SO3d> R;
-    for (const SE3d& T : poses.T_w_c) R.push_back(T.so3());
-    const RollAxis v = rollAxis(R, stride);
-    std::printf(
-        "  the roll's axis from the gyros (%.3f deg between the boards; its 1 sigma is the "
-        "gyros', the boards' rotations from `calibrate extrinsics` add theirs); vision's "
-        "is %.3f deg from it\n",
-        boards_apart * 180 / M_PI,
-        std::acos(std::min(1.0, std::abs(v.d_c.dot(gyro.d_c)))) * 180 / M_PI);
-  }
+  printShaft(seq, s, calib, a.has("board") ? "against the board" : "with vision");
   if (!s.from_roll && s.fit.spread_m < 1e-3) {
     throw InputError(seq + ": the scope neither rolled (" +
                      std::to_string(s.roll.roll_rms_rad * 180 / M_PI) + " deg RMS) nor slid (" +
@@ -426,15 +561,15 @@ int calibrateShaft(int argc, char** argv) {
                      "shaft's direction");
   }
   double halves_deg = 0, halves_mm = 0;
-  const bool halves =
-      halvesAgree(poses.T_w_c, stride, with_gyro ? &gyro : nullptr, &halves_deg, &halves_mm);
+  const bool halves = halvesAgree(poses, stride, with_gyro, prefer, &halves_deg, &halves_mm);
   if (halves)
     std::printf("  the recording's halves apart: %.3f deg and %.3f mm from each other\n",
                 halves_deg, halves_mm);
-  else
-    std::printf("  the recording's halves cannot be fitted apart: not checked\n");
-  if (s.fit.direction_sigma_rad * 180 / M_PI > 0.2 || !halves || halves_deg > 0.2 ||
-      halves_mm > 0.3)
+  if (!halves)
+    std::printf(
+        "  warning: not checked: a half of the recording cannot be fitted alone; roll and "
+        "pivot twice (both halves of the recording) to have the result checked\n");
+  else if (s.fit.direction_sigma_rad * 180 / M_PI > 0.2 || halves_deg > 0.2 || halves_mm > 0.3)
     std::printf(
         "  warning: the shaft is not known to 0.2 deg and 0.3 mm: roll further, pivot wider, "
         "twice (both halves of the recording)\n");

@@ -2,6 +2,7 @@
 // What `trocar calibrate`'s subcommands share (calibrate.cpp, calibrate_imu.cpp).
 #include <string>
 
+#include "core/calib/chessboard.h"
 #include "core/io/calibration.h"
 #include "tools/trocar/args.h"
 
@@ -13,6 +14,10 @@ std::string stemOf(const std::string& out);
 /// with --out checked and its directory made first.
 SequenceCalibration startingCalibration(const Args& a, const std::string& seq,
                                         const std::string& out);
+
+/// --board COLUMNSxROWS (squares, default 9x6) and --square-mm (default 5); InputError names
+/// the option.
+ChessboardSpec boardSpec(const Args& a);
 
 int calibrateImu(int argc, char** argv);
 int calibrateMag(int argc, char** argv);

@@ -14,7 +14,6 @@
 #include "tools/trocar/calibrate.h"
 
 namespace trocar::cli {
-namespace {
 
 ChessboardSpec boardSpec(const Args& a) {
   ChessboardSpec s;
@@ -34,6 +33,8 @@ ChessboardSpec boardSpec(const Args& a) {
     throw InputError("--square-mm: within [0.5, 100]");
   return s;
 }
+
+namespace {
 
 // The board's corners in up to `frames` frames spread over the recording; the views either
 // eye saw it whole in, at most `max_views` of them, spread the same way.
