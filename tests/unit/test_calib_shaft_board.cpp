@@ -82,8 +82,9 @@ TEST(BoardPose, AgainstTheSimulatorsBoardWithinHundredthsOfAMillimetreThroughARo
 // The shaft from a recording over the board, from a file whose shaft is 3° and 2 mm off and
 // whose boards are turned 3° (so their gyros are refused): the truth's within the issue's
 // targets, the rest of the file kept; then a 30° oblique scope, whose roll turns the board out
-// of view (the direction then from the gyros of a file with the true boards).
-TEST(CalibrateShaft, AgainstABoardMeetsTheTargetsForAZeroAndAnObliqueScope) {
+// of view (the direction then from the gyros of a file with the true boards). On the 0° scope's
+// recording, `time`, `extrinsics` and `hand-eye` against the board too.
+TEST(CalibrateShaft, AgainstABoardMeetsTheTargetsForAZeroAndAnObliqueScopeAsDoTimeAndHandEye) {
   const auto d = test::TempDirs::make("shaft_board").string();
   struct Case {
     const char* name;
@@ -91,7 +92,10 @@ TEST(CalibrateShaft, AgainstABoardMeetsTheTargetsForAZeroAndAnObliqueScope) {
     bool turn_boards;
   };
   for (const Case& c :
-       {Case{"zero", "", true},
+       {Case{"zero",
+             " --set ir.marker_position_m=[0.01,0.02,0.12] --set ir.marker_rpy_deg=[20,-10,45] "
+             "--set ir.time_offset_s=0.25",
+             true},
         Case{"oblique", " --set scope.type=oblique30 --set scene.board.centre_m=[0,-0.043,-0.16]",
              false}}) {
     const std::string rec = d + "/" + c.name;
@@ -128,6 +132,33 @@ TEST(CalibrateShaft, AgainstABoardMeetsTheTargetsForAZeroAndAnObliqueScope) {
     EXPECT_TRUE(
         got.imus[0].T_c_i.so3().quaternion().isApprox(off.imus[0].T_c_i.so3().quaternion()));
   }
+  // time, extrinsics and hand-eye against the board on the same recording (boards turned 3°
+  // in the file, the marker 12 cm up the shaft and turned, the tracker 250 ms late).
+  const std::string rec = d + "/zero";
+  const SequenceCalibration truth = readCalibration(rec + "/mav0/trocar.yaml");
+  for (const char* sub : {"time", "extrinsics", "hand-eye"}) {
+    const CommandResult r = cli(std::string("calibrate ") + sub + " " + rec +
+                                " --board 9x6 --square-mm 4 --calibration " + d + "/off.yaml" +
+                                " --out " + d + "/" + sub + ".yaml");
+    ASSERT_EQ(r.code, 0) << r.out;
+  }
+  const SequenceCalibration time = readCalibration(d + "/time.yaml");
+  for (const ImuCalibration& b : time.imus)
+    EXPECT_NEAR(1e-6 * static_cast<double>(b.time_offset_ns), 166, 2);
+  EXPECT_NEAR(1e-6 * static_cast<double>(time.ir_time_offset_ns), 250, 2);
+  const SequenceCalibration ext = readCalibration(d + "/extrinsics.yaml");
+  for (size_t b = 0; b < 2; ++b) {
+    const double deg = (ext.imus[b].T_c_i.so3().inverse() * truth.imus[b].T_c_i.so3()).log().norm();
+    std::printf("extrinsics against the board: board %zu %.4f deg from the truth\n", b, deg / kDeg);
+    EXPECT_LT(deg / kDeg, 0.2) << b;
+  }
+  const SE3d he = readCalibration(d + "/hand-eye.yaml").T_c_m;
+  const double he_mm = 1e3 * (he.translation() - truth.T_c_m.translation()).norm();
+  const double he_deg = (he.so3().inverse() * truth.T_c_m.so3()).log().norm() / kDeg;
+  std::printf("hand-eye against the board: %.3f mm, %.4f deg from the truth\n", he_mm, he_deg);
+  EXPECT_LT(he_mm, 0.5);
+  EXPECT_LT(he_deg, 0.1);
+
   // A board of 5 mm squares given for the 4 mm one: refused, nothing written.
   const CommandResult wrong = cli("calibrate shaft " + d + "/zero --board 9x6 --square-mm 5 " +
                                   "--out " + d + "/wrong.yaml");

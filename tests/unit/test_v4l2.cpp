@@ -475,10 +475,12 @@ TEST_P(Layouts, EachEyeIsTheFeedsEye) {
   int64_t t_prev = 0;
   for (int n = 0; n < 6; ++n) {
     ASSERT_EQ(rig.cap->wait(500), StereoCapture::Next::kPair);
-    ASSERT_TRUE(rig.cap->convert(l, r));
+    // Fresh when it is handed out, before the (MJPEG: slow, and under a loaded machine's
+    // scheduling slower) conversion: a CI run beside two busy tests failed here on the decode.
     const int64_t t = rig.cap->pairTime();
-    EXPECT_GT(t, t_prev);
     EXPECT_LT(std::llabs(monotonicNs() - t), 20'000'000);  // a fresh frame
+    ASSERT_TRUE(rig.cap->convert(l, r));
+    EXPECT_GT(t, t_prev);
     t_prev = t;
     rig.cap->release();
     SE3d truth;

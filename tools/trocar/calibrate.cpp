@@ -216,7 +216,8 @@ void printResult(const std::string& name, const TimeOffsetResult& r) {
 int usage(const std::string& sub, bool help) {
   std::fprintf(help ? stdout : stderr,
                "usage: trocar calibrate %s RECORDING --out FILE [--calibration FILE]\n"
-               "                             [--search-ms 500] [--guess-ms 0] [--plot PNG]\n\n",
+               "                             [--search-ms 500] [--guess-ms 0] [--plot PNG]\n"
+               "                             [--board 9x6 --square-mm 5 [--frames N]]\n\n",
                sub.c_str());
   const char* what =
       sub == "time"
@@ -238,7 +239,10 @@ int usage(const std::string& sub, bool help) {
       "  --out FILE          the calibration with the numbers found (trocar-calibration-1)\n"
       "  --search-ms N       offsets tried: guess +- N ms (default 500)\n"
       "  --guess-ms N        the search's centre (default 0)\n"
-      "  --plot PNG          the figure (default: beside --out, <stem>.time.png)\n",
+      "  --plot PNG          the figure (default: beside --out, <stem>.time.png)\n"
+      "  --board CxR         the cameras' poses from a chessboard kept whole in view (PnP on\n"
+      "                      its corners) instead of vision over tissue; --square-mm its\n"
+      "                      squares, --frames how many frames to use (default all)\n",
       help ? stdout : stderr);
   return help ? 0 : 2;
 }
@@ -344,7 +348,10 @@ SE3d handEye(const CameraPoses& poses, const SensorStreams& s, const TimeOffsetR
 }
 
 int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
-  const Args a(argc, argv, 3, {"out", "calibration", "search-ms", "guess-ms", "plot"}, {"help"});
+  const Args a(
+      argc, argv, 3,
+      {"out", "calibration", "search-ms", "guess-ms", "plot", "board", "square-mm", "frames"},
+      {"help"});
   if (a.has("help") || a.positional().size() != 1 || !a.has("out"))
     return usage(sub, a.has("help"));
   const std::string seq = a.positional()[0], out = a.get("out");
@@ -355,7 +362,13 @@ int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
     throw InputError("--search-ms: must be within [10, 10000]");
   SequenceCalibration calib = startingCalibration(a, seq, out);
   std::printf("calibrate %s ", sub.c_str());
-  const CameraPoses poses = cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
+  // Against a board every frame by default: the offsets want the rates densely.
+  int step = 1;
+  const long long frames = a.integer("frames", 1000000);
+  if (frames < 50 || frames > 1000000) throw InputError("--frames: within [50, 1000000]");
+  const CameraPoses poses =
+      a.has("board") ? boardPoses(seq, calib, boardSpec(a), static_cast<int>(frames), &step)
+                     : cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
   const SensorStreams streams = readSensors(seq, calib);
   const std::vector<Timed> timed = timeSensors(seq, calib, o, poses, streams);
   std::vector<TimeOffsetPanel> panels;
