@@ -125,11 +125,7 @@ void checkBoardScale(const std::string& seq, const SequenceCalibration& rig,
 CameraPoses boardPoses(const std::string& seq, const SequenceCalibration& rig,
                        const ChessboardSpec& spec, int frames, int* step_out) {
   EurocReader reader(seq);
-  std::vector<SequenceEvent> all;
-  SequenceEvent e;
-  while (reader.next(&e))
-    if (e.kind == SequenceEvent::Kind::kFrame) all.push_back(e);
-  if (all.empty()) throw InputError(seq + ": no camera frames");
+  const std::vector<SequenceEvent> all = frameEvents(reader, seq);
   const size_t step = (all.size() + static_cast<size_t>(frames) - 1) / static_cast<size_t>(frames);
   CameraPoses c;
   StereoFrame f;
@@ -167,6 +163,17 @@ CameraPoses boardPoses(const std::string& seq, const SequenceCalibration& rig,
   c.max_gap_ns = static_cast<int64_t>(1e9 / rig.camera_rate_hz * static_cast<double>(step)) * 5 / 2;
   *step_out = static_cast<int>(step);
   return c;
+}
+
+// The poses a motion tool works on: against the board with --board (in up to --frames frames,
+// `step` apart), else vision's over tissue (every frame).
+CameraPoses posesFor(const Args& a, const std::string& seq, const SequenceCalibration& calib,
+                     const std::string& out, long long default_frames, int* step) {
+  *step = 1;
+  if (!a.has("board")) return cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
+  const long long frames = a.integer("frames", default_frames);
+  if (frames < 50 || frames > 1000000) throw InputError("--frames: within [50, 1000000]");
+  return boardPoses(seq, calib, boardSpec(a), static_cast<int>(frames), step);
 }
 
 struct SensorStreams {
@@ -364,11 +371,7 @@ int calibrateWithMotion(const std::string& sub, int argc, char** argv) {
   std::printf("calibrate %s ", sub.c_str());
   // Against a board every frame by default: the offsets want the rates densely.
   int step = 1;
-  const long long frames = a.integer("frames", 1000000);
-  if (frames < 50 || frames > 1000000) throw InputError("--frames: within [50, 1000000]");
-  const CameraPoses poses =
-      a.has("board") ? boardPoses(seq, calib, boardSpec(a), static_cast<int>(frames), &step)
-                     : cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
+  const CameraPoses poses = posesFor(a, seq, calib, out, 1000000, &step);
   const SensorStreams streams = readSensors(seq, calib);
   const std::vector<Timed> timed = timeSensors(seq, calib, o, poses, streams);
   std::vector<TimeOffsetPanel> panels;
@@ -548,11 +551,7 @@ int calibrateShaft(int argc, char** argv) {
   const std::string seq = a.positional()[0], out = a.get("out");
   SequenceCalibration calib = startingCalibration(a, seq, out);
   int step = 1;
-  const long long frames = a.integer("frames", 600);
-  if (frames < 50 || frames > 1000000) throw InputError("--frames: within [50, 1000000]");
-  const CameraPoses poses =
-      a.has("board") ? boardPoses(seq, calib, boardSpec(a), static_cast<int>(frames), &step)
-                     : cameraPoses(seq, calib, stemOf(out) + ".cameras.partial.tum");
+  const CameraPoses poses = posesFor(a, seq, calib, out, 600, &step);
   // Half a second of poses.
   const int stride = std::max(1, static_cast<int>(std::lround(calib.camera_rate_hz / 2 / step)));
   RollAxis gyro;

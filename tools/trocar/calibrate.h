@@ -1,9 +1,11 @@
 #pragma once
 // What `trocar calibrate`'s subcommands share (calibrate.cpp, calibrate_imu.cpp).
 #include <string>
+#include <vector>
 
 #include "core/calib/chessboard.h"
 #include "core/io/calibration.h"
+#include "core/io/euroc.h"
 #include "tools/trocar/args.h"
 
 namespace trocar::cli {
@@ -18,6 +20,9 @@ SequenceCalibration startingCalibration(const Args& a, const std::string& seq,
 /// --board COLUMNSxROWS (squares, default 9x6) and --square-mm (default 5); InputError names
 /// the option.
 ChessboardSpec boardSpec(const Args& a);
+
+/// The recording's camera frames (read through `reader`), in order; InputError without any.
+std::vector<SequenceEvent> frameEvents(EurocReader& reader, const std::string& seq);
 
 int calibrateImu(int argc, char** argv);
 int calibrateMag(int argc, char** argv);

@@ -34,6 +34,15 @@ ChessboardSpec boardSpec(const Args& a) {
   return s;
 }
 
+std::vector<SequenceEvent> frameEvents(EurocReader& reader, const std::string& seq) {
+  std::vector<SequenceEvent> all;
+  SequenceEvent e;
+  while (reader.next(&e))
+    if (e.kind == SequenceEvent::Kind::kFrame) all.push_back(e);
+  if (all.empty()) throw InputError(seq + ": no camera frames");
+  return all;
+}
+
 namespace {
 
 // The board's corners in up to `frames` frames spread over the recording; the views either
@@ -41,11 +50,7 @@ namespace {
 std::vector<BoardView> findBoard(const std::string& seq, const ChessboardSpec& spec, int frames,
                                  int max_views, int* width, int* height, int* examined) {
   EurocReader reader(seq);
-  std::vector<SequenceEvent> all;
-  SequenceEvent e;
-  while (reader.next(&e))
-    if (e.kind == SequenceEvent::Kind::kFrame) all.push_back(e);
-  if (all.empty()) throw InputError(seq + ": no camera frames");
+  const std::vector<SequenceEvent> all = frameEvents(reader, seq);
   const size_t step = (all.size() + static_cast<size_t>(frames) - 1) / static_cast<size_t>(frames);
   std::vector<BoardView> seen;
   StereoFrame f;
