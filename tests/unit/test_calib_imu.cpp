@@ -7,7 +7,9 @@
 #include <Eigen/Eigenvalues>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -225,6 +227,57 @@ TEST(CalibrateImu, MeetsTheTargetsOnASimulatedRecordingAndRefusesOneOrientation)
   const CommandResult none = trocar("calibrate imu " + d + "/none --out " + d + "/x.yaml");
   EXPECT_EQ(none.code, 2);
   EXPECT_FALSE(std::filesystem::exists(d + "/x.yaml"));
+  std::filesystem::remove_all(d);
+}
+
+// One rest's accelerometer readings 5 % too large (the board knocked while set down, say): that
+// rest is far off the sphere, dropped, said so, and the fit keeps the targets. Kept, it
+// would pull the scale by ~0.4 %.
+TEST(CalibrateImu, DropsARestOffTheSphereAndSaysSo) {
+  const std::string d = ::testing::TempDir() + "/calib_imu_drop";
+  std::filesystem::remove_all(d);
+  ASSERT_EQ(trocar("simulate --scenario imu-calibration --out " + d + "/rec" + kSmall).code, 0);
+  // The third rest, 8.5 to 11 s (the turns before and after it end and start there).
+  const std::string csv = d + "/rec/mav0/imu0/data.csv";
+  std::ifstream in(csv);
+  std::ostringstream edited;
+  std::string line;
+  int64_t t0 = -1;
+  int scaled = 0;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') {
+      edited << line << "\n";
+      continue;
+    }
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    const int64_t t = std::stoll(f[0]) - 166'000'000;  // the board's offset: true time
+    if (t0 < 0) t0 = t;
+    const double s_since = 1e-9 * static_cast<double>(t - t0);
+    if (s_since > 8.6 && s_since < 10.9) {
+      for (int k = 4; k < 7; ++k) {
+        char buf[64];
+        std::snprintf(buf, sizeof buf, "%.17g", 1.05 * std::stod(f[static_cast<size_t>(k)]));
+        f[static_cast<size_t>(k)] = buf;
+      }
+      ++scaled;
+    }
+    for (size_t k = 0; k < f.size(); ++k) edited << (k ? "," : "") << f[k];
+    edited << "\n";
+  }
+  in.close();
+  ASSERT_GT(scaled, 400);
+  std::ofstream(csv) << edited.str();
+  const CommandResult imu = trocar("calibrate imu " + d + "/rec --out " + d + "/imu.yaml");
+  ASSERT_EQ(imu.code, 0) << imu.out;
+  EXPECT_NE(imu.out.find("1 dropped off the sphere"), std::string::npos) << imu.out;
+  const Simulator sim(loadScenario("imu-calibration", {"camera.width=320", "camera.height=180",
+                                                       "camera.rate_hz=10", "seed=12"}));
+  const ImuIntrinsics truth = meanTruth(sim, 0);
+  const ImuIntrinsics& x = readCalibration(d + "/imu.yaml").imus[0].intrinsics;
+  EXPECT_LT((x.b_a - truth.b_a).cwiseAbs().maxCoeff(), 0.01);
+  EXPECT_NEAR(x.d_a, truth.d_a, 1e-3 * truth.d_a);
   std::filesystem::remove_all(d);
 }
 

@@ -23,9 +23,11 @@ constexpr double kDeg = 180 / M_PI;
 // Rests whose gravity is this far apart count as different orientations; the fit needs 6.
 constexpr double kDistinctRad = 20 / kDeg;
 constexpr int kMinOrientations = 6;
-// A rest this many of its own σ off the fitted sphere did not hold still (bumped, or slid):
-// dropped once, and the sphere fitted again.
+// A rest this many of its own σ off the sphere the others fit did not hold still (bumped, or
+// slid): dropped (dropOffSphereRest), up to kMaxDropped of them.
 constexpr double kOffSphereSigmas = 6;
+constexpr double kFitsChi2 = 4;  // chi2/dof below: the rests fit one sphere
+constexpr int kMaxDropped = 2;
 
 struct BoardData {
   ImuSeries imu;
@@ -106,6 +108,36 @@ SphereFitResult fitRests(const std::vector<RestInterval>& rests, double g,
   return fitSphere(p, sigma, g, (name + "'s accelerometer").c_str(), 0.05);
 }
 
+// A rest off the sphere pulls a least-squares fit towards it and spreads its misfit over every
+// rest, so its own residual need not stand out (a rest 5 % off left all twelve 0.1 m/s² off).
+// So each rest is left out in turn. When the others then fit one sphere (chi2/dof below
+// kFitsChi2, from above it), and the rest left out is more than kOffSphereSigmas of its σ off
+// their sphere, it is dropped. A model error all rests share (the axes' own scales) fits no
+// better without any one of them: nothing is dropped, and the chi2 warning says so.
+bool dropOffSphereRest(AccelFit* a, double g, const std::string& name) {
+  if (a->fit.chi2_dof <= kFitsChi2) return false;
+  size_t worst = a->rests.size();
+  SphereFitResult best;
+  best.chi2_dof = a->fit.chi2_dof;
+  for (size_t k = 0; k < a->rests.size(); ++k) {
+    std::vector<RestInterval> kept = a->rests;
+    kept.erase(kept.begin() + static_cast<std::ptrdiff_t>(k));
+    if (distinctOrientations(kept) < kMinOrientations) continue;
+    try {
+      SphereFitResult f = fitRests(kept, g, name);
+      if (f.chi2_dof < best.chi2_dof) best = std::move(f), worst = k;
+    } catch (const InputError&) {  // the others alone are degenerate
+    }
+  }
+  if (worst == a->rests.size() || best.chi2_dof > kFitsChi2) return false;
+  const RestInterval& r = a->rests[worst];
+  const double off = best.d * (r.accel - best.b).norm() - g;
+  if (std::abs(off) <= kOffSphereSigmas * restSigma(r)) return false;
+  a->rests.erase(a->rests.begin() + static_cast<std::ptrdiff_t>(worst));
+  a->fit = std::move(best);
+  return true;
+}
+
 AccelFit fitAccelerometer(const std::string& name, const ImuSeries& s, const RestOptions& o,
                           double g) {
   AccelFit a;
@@ -119,22 +151,7 @@ AccelFit fitAccelerometer(const std::string& name, const ImuSeries& s, const Res
                      ": set the scope down still, 2 s or more each, in more orientations "
                      "(upside down and on each side)");
   a.fit = fitRests(a.rests, g, name);
-  // Off the sphere by more than kOffSphereSigmas of its own σ, scaled by the rests' robust
-  // spread (so a model error shared by all drops none of them).
-  std::vector<double> z;
-  for (size_t k = 0; k < a.rests.size(); ++k)
-    z.push_back(std::abs(a.fit.residuals[k]) / restSigma(a.rests[k]));
-  std::vector<double> sorted = z;
-  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-  const double scale = std::max(1.0, 1.4826 * sorted[sorted.size() / 2]);
-  std::vector<RestInterval> kept;
-  for (size_t k = 0; k < a.rests.size(); ++k)
-    if (z[k] <= kOffSphereSigmas * scale) kept.push_back(a.rests[k]);
-  if (kept.size() < a.rests.size() && distinctOrientations(kept) >= kMinOrientations) {
-    a.dropped = static_cast<int>(a.rests.size() - kept.size());
-    a.rests = kept;
-    a.fit = fitRests(a.rests, g, name);
-  }
+  while (a.dropped < kMaxDropped && dropOffSphereRest(&a, g, name)) ++a.dropped;
   // The gyro reads its bias at rest: every rest sample weighs the same.
   double n = 0;
   Eigen::Vector3d var = Eigen::Vector3d::Zero();
