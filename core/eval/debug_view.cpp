@@ -256,10 +256,14 @@ void DebugView::drawStatus(const FrameInspection& in, const std::string& note) {
     lx += 30 + cv::getTextSize(label, kFont, 0.5, 1, &base).width;
   }
   y += 26;
-  text(picture_,
-       in.trocar_trusted ? format("trocar trusted (%.0f shaft lines)", in.trocar_lines)
-                         : format("trocar not yet trusted (%.0f shaft lines)", in.trocar_lines),
-       {x, y}, in.trocar_trusted ? kTrusted : kUntrusted);
+  // V4 estimates the trocar from keyframes' shaft lines; V3 is given it; V1 and V2 have none.
+  const std::string trocar =
+      !in.trocar_estimated ? (in.trocar_trusted ? "trocar given (the calibration's)"
+                                                : "no trocar estimate (this variant makes none)")
+                           : format(in.trocar_trusted ? "trocar trusted (%.0f shaft lines)"
+                                                      : "trocar not yet trusted (%.0f shaft lines)",
+                                    in.trocar_lines);
+  text(picture_, trocar, {x, y}, in.trocar_trusted ? kTrusted : kUntrusted);
   if (!note.empty()) text(picture_, note, {x, y + 24}, kOther);
 }
 

@@ -49,6 +49,7 @@ struct FrameInspection {
   SE3d T_w_c;  ///< the published pose
   Eigen::Vector3d p_w_trocar = Eigen::Vector3d::Zero();
   bool trocar_trusted = false;
+  bool trocar_estimated = false;  ///< V4: from the keyframes' shaft lines (V3: given)
   int trocar_lines = 0;
   /// The keyframe whose stereo matches joined this frame (0: none), and how many it matched.
   int64_t keyframe_t_ns = 0;

@@ -1014,6 +1014,7 @@ void Odometry::finishInspection(const FrameStep& s, const OdometryEstimate& e) {
   in.T_w_c = e.T_w_c;
   in.p_w_trocar = e.p_w_trocar;
   in.trocar_trusted = e.trocar_trusted;
+  in.trocar_estimated = opt_.variant == Variant::kV4;
   in.trocar_lines = trocar_est_.lines();
   for (const Landmark& l : lms_) {
     inspectPoint(l, l.id >= inspect_new_id_  ? PointFate::kNew
