@@ -168,11 +168,20 @@ std::vector<StereoPoint> StereoMatcher::match(const ImageU8& left, const ImageU8
       left.height != rig_.cam0.height || right.width != rig_.cam1.width ||
       right.height != rig_.cam1.height)
     return out;
+  detectBoth(left, right, occupied_u0, helper);
+  if (s_->v0.kp.empty() || s_->v1.kp.empty()) return out;
+  searchAlongEpipolars();
+  if (!refineConsistentPairs(left, right)) return out;
+  triangulateRefined(&out);
+  return out;
+}
+
+// 1. The left view on the helper while the right (three times the corners, the longer job) is
+// detected here: a helper that wakes late then delays the matching least.
+void StereoMatcher::detectBoth(const ImageU8& left, const ImageU8& right,
+                               const std::vector<Eigen::Vector2d>& occupied_u0, Helper* helper) {
   State& s = *s_;
   const cv::Mat L = wrap(left), R = wrap(right);
-
-  // The left view on the helper while the right (three times the corners, the longer job) is
-  // detected here: a helper that wakes late then delays the matching least.
   const cv::Mat* mask = nullptr;
   if (!occupied_u0.empty()) {
     s.mask.create(L.size(), CV_8UC1);
@@ -191,13 +200,17 @@ std::vector<StereoPoint> StereoMatcher::match(const ImageU8& left, const ImageU8
     helper->finish(0);  // taken back and run here if the helper has not started it
   else
     DetectJob::run(&s.left);
+}
+
+// 2-3. Each left corner's right candidates along its depth range's epipolar segment, found in
+// the right corners sorted by normalized y (the segment is near-horizontal; a rotated rig only
+// widens the searched band); the best by Hamming distance if distinct enough (best_right), and
+// per right corner its best left candidate (best_left) for the consistency check.
+void StereoMatcher::searchAlongEpipolars() {
+  State& s = *s_;
   const View& v0 = s.v0;
   const View& v1 = s.v1;
   const int n0 = static_cast<int>(v0.kp.size()), n1 = static_cast<int>(v1.kp.size());
-  if (n0 == 0 || n1 == 0) return out;
-
-  // Right keypoints by normalized y, for the band search along the (near-horizontal) epipolar
-  // segment; any rig works, a rotated one only widens the searched band.
   s.order1.clear();
   for (int j = 0; j < n1; ++j)
     if (v1.valid[j]) s.order1.push_back(j);
@@ -207,11 +220,9 @@ std::vector<StereoPoint> StereoMatcher::match(const ImageU8& left, const ImageU8
   for (size_t k = 0; k < s.order1.size(); ++k) s.y1[k] = v1.xn[s.order1[k]].y();
 
   const SE3d T_c1_c0 = rig_.T_c0_c1.inverse();
-  const double baseline = rig_.T_c0_c1.translation().norm();
-  const Eigen::Matrix3d E = rig_.essential() / baseline;
+  const Eigen::Matrix3d E = rig_.essential() / rig_.T_c0_c1.translation().norm();
   const double f0 = std::min(rig_.cam0.fx, rig_.cam0.fy), f1 = std::min(rig_.cam1.fx, rig_.cam1.fy);
-  const double slack = kCornerSlackPx / std::min(f0, f1);
-  const double search_epi = opt_.epipolar_max + slack;
+  const double search_epi = opt_.epipolar_max + kCornerSlackPx / std::min(f0, f1);
 
   s.best_right.assign(n0, -1);
   s.best_left.assign(n1, -1);
@@ -259,21 +270,25 @@ std::vector<StereoPoint> StereoMatcher::match(const ImageU8& left, const ImageU8
     if (second != std::numeric_limits<int>::max() && best >= opt_.ratio * second) continue;
     s.best_right[i] = best_j;
   }
+}
 
+// 3-4. The left-right consistent pairs, each right corner refined to sub-pixel with the
+// tracker's kernel on this one level (normalised patches: the two sensors' gains differ);
+// OpenCV's LK spent more on the whole images' Scharr derivatives than on the few hundred
+// points. False when no pair is consistent.
+bool StereoMatcher::refineConsistentPairs(const ImageU8& left, const ImageU8& right) {
+  State& s = *s_;
   s.lk0.clear();
   s.lk1.clear();
   s.lk_left.clear();
-  for (int i = 0; i < n0; ++i) {
+  for (int i = 0; i < static_cast<int>(s.best_right.size()); ++i) {
     const int j = s.best_right[i];
     if (j < 0 || s.best_left[j] != i) continue;  // left-right consistency
-    s.lk0.push_back(v0.kp[i].pt);
-    s.lk1.push_back(v1.kp[j].pt);
+    s.lk0.push_back(s.v0.kp[i].pt);
+    s.lk1.push_back(s.v1.kp[j].pt);
     s.lk_left.push_back(i);
   }
-  if (s.lk0.empty()) return out;
-  // The tracker's kernel on this one level (normalised patches: the two sensors' gains differ),
-  // from the right corner; OpenCV's LK spent more on the whole images' Scharr derivatives than
-  // on the few hundred points.
+  if (s.lk0.empty()) return false;
   LkOptions refine;
   refine.max_iterations = 30;
   refine.epsilon = 0.01;
@@ -284,28 +299,34 @@ std::vector<StereoPoint> StereoMatcher::match(const ImageU8& left, const ImageU8
         LkTracker::refine(left, right, Eigen::Vector2f(s.lk0[k].x, s.lk0[k].y), &u1, refine);
     s.lk1[k] = cv::Point2f(u1.x(), u1.y());
   }
+  return true;
+}
 
+// 4. The refined pairs that stay near their corner and on the epipolar line, triangulated, kept
+// within the depth range and with enough parallax.
+void StereoMatcher::triangulateRefined(std::vector<StereoPoint>* out) const {
+  const State& s = *s_;
+  const Eigen::Matrix3d E = rig_.essential() / rig_.T_c0_c1.translation().norm();
   const double min_parallax = opt_.min_parallax_deg * std::numbers::pi / 180.0;
-  out.reserve(s.lk0.size());
+  out->reserve(s.lk0.size());
   for (size_t k = 0; k < s.lk0.size(); ++k) {
     if (!s.lk_status[k]) continue;
     const int i = s.lk_left[k], j = s.best_right[i];
-    const cv::Point2f shift = s.lk1[k] - v1.kp[j].pt;
+    const cv::Point2f shift = s.lk1[k] - s.v1.kp[j].pt;
     if (shift.dot(shift) > kMaxRefineShiftPx * kMaxRefineShiftPx) continue;
     StereoPoint p;
     p.u0 = Eigen::Vector2d(s.lk0[k].x, s.lk0[k].y);
     p.u1 = Eigen::Vector2d(s.lk1[k].x, s.lk1[k].y);
     Eigen::Vector2d x1;
     if (!rig_.cam1.undistort(p.u1, &x1)) continue;
-    const Eigen::Vector3d h0(v0.xn[i].x(), v0.xn[i].y(), 1.0), h1(x1.x(), x1.y(), 1.0);
+    const Eigen::Vector3d h0(s.v0.xn[i].x(), s.v0.xn[i].y(), 1.0), h1(x1.x(), x1.y(), 1.0);
     if (epipolarError(h0, h1, E) > opt_.epipolar_max) continue;
     if (!triangulate(h0, h1, rig_.T_c0_c1, &p.p_c0, &p.parallax_rad)) continue;
     if (p.parallax_rad < min_parallax || p.p_c0.z() < opt_.min_depth_m ||
         p.p_c0.z() > opt_.max_depth_m)
       continue;
-    out.push_back(p);
+    out->push_back(p);
   }
-  return out;
 }
 
 }  // namespace trocar

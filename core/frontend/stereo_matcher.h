@@ -71,6 +71,13 @@ class StereoMatcher {
 
  private:
   struct State;
+  // The steps above, in order; each works on State's buffers.
+  void detectBoth(const ImageU8& left, const ImageU8& right,
+                  const std::vector<Eigen::Vector2d>& occupied_u0, Helper* helper);  // 1
+  void searchAlongEpipolars();                                                       // 2, 3
+  bool refineConsistentPairs(const ImageU8& left, const ImageU8& right);             // 3, 4
+  void triangulateRefined(std::vector<StereoPoint>* out) const;                      // 4
+
   StereoRig rig_;
   StereoMatcherOptions opt_;
   std::unique_ptr<State> s_;
