@@ -86,116 +86,170 @@ void jsonLatency(FILE* f, const char* key, const LatencyStats::Summary& s) {
                  s.p99, s.max);
 }
 
-}  // namespace
+// What the command line asks for, checked.
+struct ListenRequest {
+  PoseListenerOptions o;
+  const char* source_name = "shm";
+  bool timed = false, json = false, quiet = false, all = false;
+  double seconds = 0;
+  std::string seconds_arg, csv_path;
+  bool shm() const { return o.source == PoseListenerOptions::Source::kShm; }
+};
 
-int listen(int argc, char** argv) {
-  std::string shm_arg;
-  std::vector<char*> av = withShmDefault(argc, argv, &shm_arg);
-  const Args a(int(av.size()), av.data(), 2,
-               {"shm", "udp", "igtl", "seconds", "latency-csv", "owner"},
-               {"help", "all", "quiet", "json"});
-  if (a.has("help")) {
-    std::fputs(kUsage, stdout);
-    return 0;
-  }
+ListenRequest parseRequest(const Args& a) {
   if (!a.positional().empty())
     throw InputError("unexpected argument '" + a.positional()[0] + "' (see --help)");
   const int sources = int(a.has("shm")) + int(a.has("udp")) + int(a.has("igtl"));
   if (sources != 1) throw InputError("give exactly one of --shm, --udp, --igtl (see --help)");
   if (a.has("owner") && !a.has("shm")) throw InputError("--owner: only with --shm");
-  const bool timed = a.has("seconds");
-  const double seconds = a.number("seconds", 0);
-  if (timed && !(seconds > 0 && std::isfinite(seconds)))
+  ListenRequest r;
+  r.timed = a.has("seconds");
+  r.seconds = a.number("seconds", 0);
+  r.seconds_arg = a.get("seconds");
+  if (r.timed && !(r.seconds > 0 && std::isfinite(r.seconds)))
     throw InputError("--seconds: must be > 0, got '" + a.get("seconds") + "'");
-
-  PoseListenerOptions o;
-  const char* source_name = "shm";
   if (a.has("shm")) {
-    o.source = PoseListenerOptions::Source::kShm;
-    o.address = a.get("shm");
-    if (a.has("owner")) o.owner = a.get("owner");
+    r.o.source = PoseListenerOptions::Source::kShm;
+    r.o.address = a.get("shm");
+    if (a.has("owner")) r.o.owner = a.get("owner");
   } else if (a.has("udp")) {
-    o.source = PoseListenerOptions::Source::kUdp;
-    o.address = a.get("udp");
-    source_name = "udp";
+    r.o.source = PoseListenerOptions::Source::kUdp;
+    r.o.address = a.get("udp");
+    r.source_name = "udp";
   } else {
-    o.source = PoseListenerOptions::Source::kIgtl;
-    o.address = a.get("igtl");
-    source_name = "igtl";
+    r.o.source = PoseListenerOptions::Source::kIgtl;
+    r.o.address = a.get("igtl");
+    r.source_name = "igtl";
   }
-  if (timed) o.reserve_samples = size_t(std::min(seconds, 86400.0) * 250) + 64;
-  const bool shm = o.source == PoseListenerOptions::Source::kShm;
+  if (r.timed) r.o.reserve_samples = size_t(std::min(r.seconds, 86400.0) * 250) + 64;
+  r.json = a.has("json");
+  r.quiet = a.has("quiet");
+  r.all = a.has("all");
+  if (a.has("latency-csv")) r.csv_path = a.get("latency-csv");
+  return r;
+}
 
-  std::ofstream csv;
-  if (a.has("latency-csv")) {
-    csv.open(a.get("latency-csv"));
-    if (!csv)
-      throw InputError("--latency-csv " + a.get("latency-csv") +
-                       ": cannot write: " + std::strerror(errno));
-    csv << (shm ? "seq,t_ns,t_recv_ns,latency_ms,publish_latency_ms,status\n"
-                : "seq,t_ns,t_recv_ns,latency_ms\n");
+// The lines a person reads: poses (throttled), the summary each second and the totals; with
+// --json, stdout holds only the JSON object and the rest goes to stderr.
+class ListenPrinter {
+ public:
+  ListenPrinter(const ListenRequest& r, const PoseListener& listener)
+      : r_(r), listener_(listener), out_(r.json ? stderr : stdout) {
+    if (r.csv_path.empty()) return;
+    csv_.open(r.csv_path);
+    if (!csv_)
+      throw InputError("--latency-csv " + r.csv_path + ": cannot write: " + std::strerror(errno));
+    csv_ << (r.shm() ? "seq,t_ns,t_recv_ns,latency_ms,publish_latency_ms,status\n"
+                     : "seq,t_ns,t_recv_ns,latency_ms\n");
   }
+  FILE* out() const { return out_; }
+  void pose(const ReceivedPose& p);
+  void summary(const char* label, double rate, size_t first) const;
+  void totals() const;
+  void json(int64_t t0) const;
 
-  PoseListener listener(o);
-  const bool json = a.has("json"), quiet = a.has("quiet"), all = a.has("all");
-  FILE* out = json ? stderr : stdout;  // with --json, stdout holds only the JSON object
+ private:
+  const ListenRequest& r_;
+  const PoseListener& listener_;
+  FILE* out_;
+  std::ofstream csv_;
+  int64_t last_line_ = 0;
+};
 
-  struct sigaction sa {};
-  sa.sa_handler = onSignal;  // no SA_RESTART: poll and nanosleep return at once
-  sigemptyset(&sa.sa_mask);
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
+void ListenPrinter::pose(const ReceivedPose& p) {
+  if (csv_.is_open() && p.t_ns != 0) {
+    csv_ << p.seq << ',' << p.t_ns << ',' << p.t_recv_ns << ',' << p.latencyMs();
+    if (p.has_status) csv_ << ',' << double(p.t_pub_ns - p.t_ns) * 1e-6 << ',' << p.status;
+    csv_ << '\n';
+  }
+  if (r_.quiet || (!r_.all && p.t_recv_ns - last_line_ < 500'000'000)) return;
+  last_line_ = p.t_recv_ns;
+  const Eigen::Vector3d t = p.T_w_c.translation() * 1e3;
+  const Eigen::Quaterniond& q = p.T_w_c.so3().quaternion();
+  std::fprintf(
+      out_, "%s %-6llu latency %7.2f ms  t_w_c [%8.2f %8.2f %8.2f] mm  q_w_c [%.4f %.4f %.4f %.4f]",
+      p.has_status ? "seq" : "#", static_cast<unsigned long long>(p.seq),
+      p.t_ns ? p.latencyMs() : 0.0, t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
+  if (p.has_status)
+    std::fprintf(out_, "  %s q %.2f", statusName(p.status), p.quality);
+  else
+    std::fprintf(out_, "  %s", p.device.c_str());
+  std::fputc('\n', out_);
+}
 
-  const int64_t t0 = PoseListener::nowNs();
-  const int64_t end = timed ? t0 + int64_t(seconds * 1e9) : INT64_MAX;
-  int64_t last_line = 0, next_summary = t0 + 1'000'000'000, window_start = t0;
+void ListenPrinter::summary(const char* label, double rate, size_t first) const {
+  const PoseListenerStats& s = listener_.stats();
+  std::fprintf(out_, "%s %.1f Hz  count %llu  missed %llu  ", label, rate,
+               static_cast<unsigned long long>(s.received),
+               static_cast<unsigned long long>(s.missed));
+  printLatency(out_, s.latency_ms.summarize(first));
+  if (r_.shm()) {
+    for (uint32_t k = 0; k < 4; ++k)
+      if (s.status[k])
+        std::fprintf(out_, "  %s %llu", statusName(k),
+                     static_cast<unsigned long long>(s.status[k]));
+  }
+  std::fputc('\n', out_);
+}
+
+void ListenPrinter::totals() const {
+  const PoseListenerStats& s = listener_.stats();
+  const bool shm = r_.shm();
+  if (!r_.quiet || !r_.json) summary("total:", s.rateHz(), 0);
+  if (r_.json) return;
+  if (shm && (s.overruns || s.reopens || s.invalid))
+    std::fprintf(out_, "  overruns %llu  reopens %llu  invalid %llu\n",
+                 static_cast<unsigned long long>(s.overruns),
+                 static_cast<unsigned long long>(s.reopens),
+                 static_cast<unsigned long long>(s.invalid));
+  if (!shm && (s.decode_errors || s.other_messages || s.no_timestamp))
+    std::fprintf(out_, "  decode errors %llu  other messages %llu  without timestamp %llu\n",
+                 static_cast<unsigned long long>(s.decode_errors),
+                 static_cast<unsigned long long>(s.other_messages),
+                 static_cast<unsigned long long>(s.no_timestamp));
+  if (shm) {
+    std::fprintf(out_, "  daemon's share (t_pub - t_ns): ");
+    printLatency(out_, s.publish_latency_ms.summarize());
+    std::fputc('\n', out_);
+  }
+}
+
+void ListenPrinter::json(int64_t t0) const {
+  const PoseListenerStats& s = listener_.stats();
+  std::printf("{\"source\": \"%s\", \"address\": \"%s\", \"count\": %llu, \"rate_hz\": %.3f, ",
+              r_.source_name, listener_.options().address.c_str(),
+              static_cast<unsigned long long>(s.received), s.rateHz());
+  std::printf("\"seconds\": %.3f, \"missed\": %llu, ", double(PoseListener::nowNs() - t0) * 1e-9,
+              static_cast<unsigned long long>(s.missed));
+  jsonLatency(stdout, "latency_ms", s.latency_ms.summarize());
+  if (r_.shm()) {
+    std::printf(", ");
+    jsonLatency(stdout, "publish_latency_ms", s.publish_latency_ms.summarize());
+    std::printf(", \"overruns\": %llu, \"reopens\": %llu, \"invalid\": %llu, \"status\": {",
+                static_cast<unsigned long long>(s.overruns),
+                static_cast<unsigned long long>(s.reopens),
+                static_cast<unsigned long long>(s.invalid));
+    for (uint32_t k = 0; k < 4; ++k)
+      std::printf("%s\"%s\": %llu", k ? ", " : "", statusName(k),
+                  static_cast<unsigned long long>(s.status[k]));
+    std::printf("}");
+  } else {
+    std::printf(", \"decode_errors\": %llu, \"other_messages\": %llu",
+                static_cast<unsigned long long>(s.decode_errors),
+                static_cast<unsigned long long>(s.other_messages));
+  }
+  std::printf("}\n");
+}
+
+// Polls until the time is up, Ctrl-C or the source closes; a summary each second.
+void receive(const ListenRequest& r, PoseListener& listener, ListenPrinter& printer, int64_t t0) {
+  const int64_t end = r.timed ? t0 + int64_t(r.seconds * 1e9) : INT64_MAX;
+  int64_t next_summary = t0 + 1'000'000'000, window_start = t0;
   size_t window_first = 0;
   uint64_t window_count = 0;
   PoseListener::State shown = PoseListener::State::kReceiving;
   std::string shown_message;
-  if (listener.state() == PoseListener::State::kReceiving && !quiet)
-    std::fprintf(out, "listening on %s %s\n", source_name,
-                 o.source == PoseListenerOptions::Source::kUdp
-                     ? (o.address + " (port " + std::to_string(listener.port()) + ")").c_str()
-                     : listener.options().address.c_str());
-
-  auto onPose = [&](const ReceivedPose& p) {
-    if (csv.is_open() && p.t_ns != 0) {
-      csv << p.seq << ',' << p.t_ns << ',' << p.t_recv_ns << ',' << p.latencyMs();
-      if (p.has_status) csv << ',' << double(p.t_pub_ns - p.t_ns) * 1e-6 << ',' << p.status;
-      csv << '\n';
-    }
-    if (quiet || (!all && p.t_recv_ns - last_line < 500'000'000)) return;
-    last_line = p.t_recv_ns;
-    const Eigen::Vector3d t = p.T_w_c.translation() * 1e3;
-    const Eigen::Quaterniond& q = p.T_w_c.so3().quaternion();
-    std::fprintf(
-        out,
-        "%s %-6llu latency %7.2f ms  t_w_c [%8.2f %8.2f %8.2f] mm  q_w_c [%.4f %.4f %.4f %.4f]",
-        p.has_status ? "seq" : "#", static_cast<unsigned long long>(p.seq),
-        p.t_ns ? p.latencyMs() : 0.0, t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
-    if (p.has_status)
-      std::fprintf(out, "  %s q %.2f", statusName(p.status), p.quality);
-    else
-      std::fprintf(out, "  %s", p.device.c_str());
-    std::fputc('\n', out);
-  };
-
-  auto printSummary = [&](const char* label, double rate, size_t first) {
-    const PoseListenerStats& s = listener.stats();
-    std::fprintf(out, "%s %.1f Hz  count %llu  missed %llu  ", label, rate,
-                 static_cast<unsigned long long>(s.received),
-                 static_cast<unsigned long long>(s.missed));
-    printLatency(out, s.latency_ms.summarize(first));
-    if (shm) {
-      for (uint32_t k = 0; k < 4; ++k)
-        if (s.status[k])
-          std::fprintf(out, "  %s %llu", statusName(k),
-                       static_cast<unsigned long long>(s.status[k]));
-    }
-    std::fputc('\n', out);
-  };
-
+  auto onPose = [&](const ReceivedPose& p) { printer.pose(p); };
   while (!g_stop) {
     const int64_t now = PoseListener::nowNs();
     if (now >= end) break;
@@ -209,73 +263,62 @@ int listen(int argc, char** argv) {
     }
     if (st == PoseListener::State::kClosed) break;
     const int64_t t = PoseListener::nowNs();
-    if (t >= next_summary) {
-      const PoseListenerStats& s = listener.stats();
-      const double window_s = double(t - window_start) * 1e-9;
-      if (!quiet) {
-        char label[32];
-        std::snprintf(label, sizeof(label), "[%6.1f s]", double(t - t0) * 1e-9);
-        printSummary(label, double(s.received - window_count) / window_s, window_first);
-      }
-      window_start = t;
-      window_count = s.received;
-      window_first = s.latency_ms.size();
-      next_summary += 1'000'000'000;
-      if (next_summary <= t) next_summary = t + 1'000'000'000;
+    if (t < next_summary) continue;
+    const PoseListenerStats& s = listener.stats();
+    if (!r.quiet) {
+      char label[32];
+      std::snprintf(label, sizeof(label), "[%6.1f s]", double(t - t0) * 1e-9);
+      printer.summary(label, double(s.received - window_count) / (double(t - window_start) * 1e-9),
+                      window_first);
     }
+    window_start = t;
+    window_count = s.received;
+    window_first = s.latency_ms.size();
+    next_summary += 1'000'000'000;
+    if (next_summary <= t) next_summary = t + 1'000'000'000;
   }
-  std::fflush(out);
+  std::fflush(printer.out());
+}
+
+}  // namespace
+
+int listen(int argc, char** argv) {
+  std::string shm_arg;
+  std::vector<char*> av = withShmDefault(argc, argv, &shm_arg);
+  const Args a(int(av.size()), av.data(), 2,
+               {"shm", "udp", "igtl", "seconds", "latency-csv", "owner"},
+               {"help", "all", "quiet", "json"});
+  if (a.has("help")) {
+    std::fputs(kUsage, stdout);
+    return 0;
+  }
+  const ListenRequest r = parseRequest(a);
+  PoseListener listener(r.o);
+  ListenPrinter printer(r, listener);
+
+  struct sigaction sa {};
+  sa.sa_handler = onSignal;  // no SA_RESTART: poll and nanosleep return at once
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+
+  const int64_t t0 = PoseListener::nowNs();
+  if (listener.state() == PoseListener::State::kReceiving && !r.quiet)
+    std::fprintf(printer.out(), "listening on %s %s\n", r.source_name,
+                 r.o.source == PoseListenerOptions::Source::kUdp
+                     ? (r.o.address + " (port " + std::to_string(listener.port()) + ")").c_str()
+                     : listener.options().address.c_str());
+  receive(r, listener, printer, t0);
 
   const PoseListenerStats& s = listener.stats();
   // Documented choice: a segment that never appears is an error only when a time limit was
   // given; without one we wait (the daemon may start later) until Ctrl-C.
-  if (shm && s.received == 0 && s.reopens == 0 &&
-      listener.state() == PoseListener::State::kWaiting && timed && !g_stop)
+  if (r.shm() && s.received == 0 && s.reopens == 0 &&
+      listener.state() == PoseListener::State::kWaiting && r.timed && !g_stop)
     throw InputError("shared memory " + listener.options().address + " did not appear within " +
-                     a.get("seconds") + " s (is trocard running, is the name right?)");
-
-  if (!quiet || !json) printSummary("total:", s.rateHz(), 0);
-  if (shm && (s.overruns || s.reopens || s.invalid) && !json)
-    std::fprintf(out, "  overruns %llu  reopens %llu  invalid %llu\n",
-                 static_cast<unsigned long long>(s.overruns),
-                 static_cast<unsigned long long>(s.reopens),
-                 static_cast<unsigned long long>(s.invalid));
-  if (!shm && (s.decode_errors || s.other_messages || s.no_timestamp) && !json)
-    std::fprintf(out, "  decode errors %llu  other messages %llu  without timestamp %llu\n",
-                 static_cast<unsigned long long>(s.decode_errors),
-                 static_cast<unsigned long long>(s.other_messages),
-                 static_cast<unsigned long long>(s.no_timestamp));
-  if (shm && !json) {
-    const LatencyStats::Summary pub = s.publish_latency_ms.summarize();
-    std::fprintf(out, "  daemon's share (t_pub - t_ns): ");
-    printLatency(out, pub);
-    std::fputc('\n', out);
-  }
-  if (json) {
-    std::printf("{\"source\": \"%s\", \"address\": \"%s\", \"count\": %llu, \"rate_hz\": %.3f, ",
-                source_name, listener.options().address.c_str(),
-                static_cast<unsigned long long>(s.received), s.rateHz());
-    std::printf("\"seconds\": %.3f, \"missed\": %llu, ", double(PoseListener::nowNs() - t0) * 1e-9,
-                static_cast<unsigned long long>(s.missed));
-    jsonLatency(stdout, "latency_ms", s.latency_ms.summarize());
-    if (shm) {
-      std::printf(", ");
-      jsonLatency(stdout, "publish_latency_ms", s.publish_latency_ms.summarize());
-      std::printf(", \"overruns\": %llu, \"reopens\": %llu, \"invalid\": %llu, \"status\": {",
-                  static_cast<unsigned long long>(s.overruns),
-                  static_cast<unsigned long long>(s.reopens),
-                  static_cast<unsigned long long>(s.invalid));
-      for (uint32_t k = 0; k < 4; ++k)
-        std::printf("%s\"%s\": %llu", k ? ", " : "", statusName(k),
-                    static_cast<unsigned long long>(s.status[k]));
-      std::printf("}");
-    } else {
-      std::printf(", \"decode_errors\": %llu, \"other_messages\": %llu",
-                  static_cast<unsigned long long>(s.decode_errors),
-                  static_cast<unsigned long long>(s.other_messages));
-    }
-    std::printf("}\n");
-  }
+                     r.seconds_arg + " s (is trocard running, is the name right?)");
+  printer.totals();
+  if (r.json) printer.json(t0);
   std::fflush(stdout);
   if (listener.state() == PoseListener::State::kClosed)
     throw std::runtime_error(listener.stateMessage() + " after " + std::to_string(s.received) +
