@@ -82,42 +82,44 @@ SE3d umeyamaAlignment(const std::vector<Eigen::Vector3d>& src,
   return SE3d(SO3d::fromMatrix(R), mu_d - R * mu_s);
 }
 
-EvalResult evaluate(const Trajectory& gt, const Trajectory& est,
-                    const std::vector<FrameStatus>* status, const EvalOptions& options) {
-  EvalResult r;
-  r.est_poses = static_cast<int>(est.size());
-  r.gt_poses = static_cast<int>(gt.size());
-  r.rpe_delta_s = options.rpe_delta_s;
-  const auto pairs = associate(gt, est);
-  r.frames = static_cast<int>(pairs.size());
+namespace {
+using Pairs = std::vector<std::pair<size_t, size_t>>;
 
+// Per matched frame: the paper's per-component log error, position and rotation errors; the
+// ATE unaligned and after the best rigid alignment.
+void absoluteErrors(const Trajectory& gt, const Trajectory& est, const Pairs& pairs,
+                    EvalResult* r) {
   std::vector<Eigen::Vector3d> p_gt, p_est;
   for (const auto& [g, e] : pairs) {
     const SE3d& Tg = gt.T_w_c[g];
     const SE3d& Te = est.T_w_c[e];
-    r.t_ns.push_back(est.t_ns[e]);
-    r.xi.push_back(ominus(Tg.inverse(), Te.inverse()));
-    r.pos_err_mm.push_back((Tg.translation() - Te.translation()).norm() * 1e3);
-    r.rot_err_deg.push_back((Tg.so3().inverse() * Te.so3()).log().norm() * kRadToDeg);
+    r->t_ns.push_back(est.t_ns[e]);
+    r->xi.push_back(ominus(Tg.inverse(), Te.inverse()));
+    r->pos_err_mm.push_back((Tg.translation() - Te.translation()).norm() * 1e3);
+    r->rot_err_deg.push_back((Tg.so3().inverse() * Te.so3()).log().norm() * kRadToDeg);
     p_gt.push_back(Tg.translation());
     p_est.push_back(Te.translation());
   }
-  r.ate_rmse_mm = rms(r.pos_err_mm);
-  r.ate_median_mm = median(r.pos_err_mm);
-  r.ate_max_mm =
-      r.pos_err_mm.empty() ? kNaN : *std::max_element(r.pos_err_mm.begin(), r.pos_err_mm.end());
-  r.rot_rmse_deg = rms(r.rot_err_deg);
+  r->ate_rmse_mm = rms(r->pos_err_mm);
+  r->ate_median_mm = median(r->pos_err_mm);
+  r->ate_max_mm =
+      r->pos_err_mm.empty() ? kNaN : *std::max_element(r->pos_err_mm.begin(), r->pos_err_mm.end());
+  r->rot_rmse_deg = rms(r->rot_err_deg);
 
-  r.T_gt_est = umeyamaAlignment(p_est, p_gt);
+  r->T_gt_est = umeyamaAlignment(p_est, p_gt);
   std::vector<double> aligned;
   for (size_t i = 0; i < p_gt.size(); ++i)
-    aligned.push_back((p_gt[i] - r.T_gt_est * p_est[i]).norm() * 1e3);
-  r.ate_aligned_rmse_mm = rms(aligned);
+    aligned.push_back((p_gt[i] - r->T_gt_est * p_est[i]).norm() * 1e3);
+  r->ate_aligned_rmse_mm = rms(aligned);
+}
 
-  // RPE pairs over the matched frames (their stamps are sorted).
-  const int64_t delta_ns = static_cast<int64_t>(std::llround(options.rpe_delta_s * 1e9));
+// RPE over pairs of matched frames rpe_delta_s apart (their stamps are sorted), within half a
+// frame (or the association tolerance) of that.
+void relativeErrors(const Trajectory& gt, const Trajectory& est, const Pairs& pairs,
+                    double rpe_delta_s, EvalResult* r) {
+  const int64_t delta_ns = static_cast<int64_t>(std::llround(rpe_delta_s * 1e9));
   std::vector<int64_t> spacing;
-  for (size_t i = 1; i < r.t_ns.size(); ++i) spacing.push_back(r.t_ns[i] - r.t_ns[i - 1]);
+  for (size_t i = 1; i < r->t_ns.size(); ++i) spacing.push_back(r->t_ns[i] - r->t_ns[i - 1]);
   int64_t half_frame = 0;
   if (!spacing.empty()) {
     std::nth_element(spacing.begin(), spacing.begin() + spacing.size() / 2, spacing.end());
@@ -127,7 +129,7 @@ EvalResult evaluate(const Trajectory& gt, const Trajectory& est,
   std::vector<double> rpe_t, rpe_r;
   if (delta_ns > 0) {
     for (size_t i = 0; i < pairs.size(); ++i) {
-      const long j = nearest(r.t_ns, r.t_ns[i] + delta_ns, pair_tol);
+      const long j = nearest(r->t_ns, r->t_ns[i] + delta_ns, pair_tol);
       if (j <= static_cast<long>(i)) continue;
       const auto [gi, ei] = pairs[i];
       const auto [gj, ej] = pairs[static_cast<size_t>(j)];
@@ -138,38 +140,55 @@ EvalResult evaluate(const Trajectory& gt, const Trajectory& est,
       rpe_r.push_back(E.so3().log().norm() * kRadToDeg);
     }
   }
-  r.rpe_pairs = static_cast<int>(rpe_t.size());
-  r.rpe_trans_mm = rms(rpe_t);
-  r.rpe_rot_deg = rms(rpe_r);
+  r->rpe_pairs = static_cast<int>(rpe_t.size());
+  r->rpe_trans_mm = rms(rpe_t);
+  r->rpe_rot_deg = rms(rpe_r);
+}
 
-  if (status) {
-    r.status_rows = static_cast<int>(status->size());
-    std::vector<int64_t> st;
-    int tracking = 0;
-    for (const FrameStatus& s : *status) {
-      st.push_back(s.t_ns);
-      tracking += s.status == "tracking";
-    }
-    r.tracked_fraction = status->empty() ? -1.0 : static_cast<double>(tracking) / status->size();
-    int visible = 0, visible_tracking = 0;
-    for (const FrameStatus& s : *status) {
-      bool occluded = false;
-      for (const auto& [b, e] : options.occluded_ns) occluded |= s.t_ns >= b && s.t_ns <= e;
-      if (occluded) {
-        ++r.occluded_frames;
-        continue;
-      }
-      ++visible;
-      visible_tracking += s.status == "tracking";
-    }
-    r.tracked_fraction_visible = visible == 0 ? -1.0 : static_cast<double>(visible_tracking) / visible;
-    for (size_t i = 0; i < r.t_ns.size(); ++i) {
-      const long k = nearest(st, r.t_ns[i], kAssociationToleranceNs);
-      if (k >= 0 && (*status)[static_cast<size_t>(k)].status == "tracking") {
-        r.max_tracking_error_mm = std::max(r.max_tracking_error_mm, r.pos_err_mm[i]);
-      }
-    }
+// From the replay's status: the share of frames tracking (all, and outside occlusions) and the
+// largest error of a frame that said it was tracking.
+void statusFigures(const std::vector<FrameStatus>& status, const EvalOptions& options,
+                   EvalResult* r) {
+  r->status_rows = static_cast<int>(status.size());
+  std::vector<int64_t> st;
+  int tracking = 0;
+  for (const FrameStatus& s : status) {
+    st.push_back(s.t_ns);
+    tracking += s.status == "tracking";
   }
+  r->tracked_fraction = status.empty() ? -1.0 : static_cast<double>(tracking) / status.size();
+  int visible = 0, visible_tracking = 0;
+  for (const FrameStatus& s : status) {
+    bool occluded = false;
+    for (const auto& [b, e] : options.occluded_ns) occluded |= s.t_ns >= b && s.t_ns <= e;
+    if (occluded) {
+      ++r->occluded_frames;
+      continue;
+    }
+    ++visible;
+    visible_tracking += s.status == "tracking";
+  }
+  r->tracked_fraction_visible =
+      visible == 0 ? -1.0 : static_cast<double>(visible_tracking) / visible;
+  for (size_t i = 0; i < r->t_ns.size(); ++i) {
+    const long k = nearest(st, r->t_ns[i], kAssociationToleranceNs);
+    if (k >= 0 && status[static_cast<size_t>(k)].status == "tracking")
+      r->max_tracking_error_mm = std::max(r->max_tracking_error_mm, r->pos_err_mm[i]);
+  }
+}
+}  // namespace
+
+EvalResult evaluate(const Trajectory& gt, const Trajectory& est,
+                    const std::vector<FrameStatus>* status, const EvalOptions& options) {
+  EvalResult r;
+  r.est_poses = static_cast<int>(est.size());
+  r.gt_poses = static_cast<int>(gt.size());
+  r.rpe_delta_s = options.rpe_delta_s;
+  const Pairs pairs = associate(gt, est);
+  r.frames = static_cast<int>(pairs.size());
+  absoluteErrors(gt, est, pairs, &r);
+  relativeErrors(gt, est, pairs, options.rpe_delta_s, &r);
+  if (status) statusFigures(*status, options, &r);
   return r;
 }
 
