@@ -15,22 +15,30 @@ namespace trocar {
 
 using namespace plot;  // NOLINT: the figures' own drawing kit
 
-void writeTrajectoryPlot(const std::string& png, const Trajectory& gt, const Trajectory& est,
-                         const std::string& title_text) {
-  cv::Mat img(kH, kW, CV_8UC3, kWhite);
-  title(img, title_text, "camera centres in the world frame w (origin at the trocar, z up)");
+namespace {
 
-  const auto coords = [](const Trajectory& t, int k) {
-    std::vector<double> v;
-    for (const SE3d& T : t.T_w_c) v.push_back(T.translation()[k] * 1e3);
-    return v;
-  };
-  std::vector<double> g[3], e[3];
-  for (int k = 0; k < 3; ++k) g[k] = coords(gt, k), e[k] = coords(est, k);
+// Camera centres per axis, in mm.
+std::vector<double> coords(const Trajectory& t, int k) {
+  std::vector<double> v;
+  for (const SE3d& T : t.T_w_c) v.push_back(T.translation()[k] * 1e3);
+  return v;
+}
 
-  // View box: gt and est, but est only up to one gt extent beyond gt, so a diverged estimate
-  // cannot shrink the ground truth to a dot (its line runs off the panel instead).
-  double lo[3], hi[3];
+std::vector<double> times(const Trajectory& t) {
+  std::vector<double> v;
+  for (int64_t x : t.t_ns) v.push_back((x - t.t_ns.front()) * 1e-9);
+  return v;
+}
+
+// A line is broken where samples are more than three steps apart.
+double gapOf(const std::vector<double>& t) {
+  const double step = medianStep(t);
+  return step > 0 ? 3 * step : std::numeric_limits<double>::infinity();
+}
+
+// View box: gt and est, but est only up to one gt extent beyond gt, so a diverged estimate
+// cannot shrink the ground truth to a dot (its line runs off the panel instead).
+void viewBox(const std::vector<double>* g, const std::vector<double>* e, double* lo, double* hi) {
   for (int k = 0; k < 3; ++k) {
     const auto [gmin, gmax] = g[k].empty() ? std::pair(0.0, 0.0)
                                            : std::pair(*std::min_element(g[k].begin(), g[k].end()),
@@ -47,17 +55,47 @@ void writeTrajectoryPlot(const std::string& png, const Trajectory& gt, const Tra
         hi[k] = std::max(hi[k], std::min(v, gmax + reach));
     }
   }
+}
 
-  const auto times = [](const Trajectory& t) {
-    std::vector<double> v;
-    for (int64_t x : t.t_ns) v.push_back((x - t.t_ns.front()) * 1e-9);
-    return v;
-  };
+// The trocar (origin of w): marked if in view, else an arrow at the edge pointing to it,
+// labelled with its distance from the view's centre.
+void drawTrocar(cv::Mat& img, const Axes& ax, double dist_mm) {
+  const int width = ax.box.width, height = ax.box.height;
+  cv::Mat roi = img(ax.box);
+  const cv::Point2d o = ax.pixel(0, 0), c(0.5 * width, 0.5 * height);
+  const cv::Point off(ax.box.x, ax.box.y);
+  if (o.x >= 0 && o.x < width && o.y >= 0 && o.y < height) {
+    const cv::Point po(static_cast<int>(o.x), static_cast<int>(o.y));
+    cv::drawMarker(roi, po, kInk, cv::MARKER_TILTED_CROSS, 16, 2, cv::LINE_AA);
+    label(img, "trocar", po + off + cv::Point(12, -12), Align::kLeft, 0.5, kInk);
+    return;
+  }
+  const cv::Point2d d = o - c;
+  const double s = std::min(std::abs((0.5 * width - 30) / (d.x == 0 ? 1e-9 : d.x)),
+                            std::abs((0.5 * height - 30) / (d.y == 0 ? 1e-9 : d.y)));
+  const cv::Point2d u = d / std::hypot(d.x, d.y);
+  const cv::Point2d tip = c + s * d, tail = tip - 50 * u;
+  cv::arrowedLine(roi, tail, tip, kInk, 2, cv::LINE_AA, 0, 0.3);
+  const cv::Point at =
+      cv::Point(static_cast<int>(tail.x - 20 * u.x), static_cast<int>(tail.y - 20 * u.y)) + off;
+  label(img, "trocar " + fmt("%.0f", dist_mm) + " mm", at,
+        u.x > 0.3    ? Align::kRight
+        : u.x < -0.3 ? Align::kLeft
+                     : Align::kCentre,
+        0.5, kInk);
+}
+
+}  // namespace
+
+void writeTrajectoryPlot(const std::string& png, const Trajectory& gt, const Trajectory& est,
+                         const std::string& title_text) {
+  cv::Mat img(kH, kW, CV_8UC3, kWhite);
+  title(img, title_text, "camera centres in the world frame w (origin at the trocar, z up)");
+  std::vector<double> g[3], e[3];
+  for (int k = 0; k < 3; ++k) g[k] = coords(gt, k), e[k] = coords(est, k);
+  double lo[3], hi[3];
+  viewBox(g, e, lo, hi);
   const std::vector<double> tg = times(gt), te = times(est);
-  const auto gapOf = [](const std::vector<double>& t) {
-    const double step = medianStep(t);
-    return step > 0 ? 3 * step : std::numeric_limits<double>::infinity();
-  };
   const double dist = 0.5 * Eigen::Vector3d(lo[0] + hi[0], lo[1] + hi[1], lo[2] + hi[2]).norm();
 
   const int top = 95, height = kH - top - 100, width = 660;
@@ -95,29 +133,7 @@ void writeTrajectoryPlot(const std::string& png, const Trajectory& gt, const Tra
     if (!e[0].empty())
       cv::circle(roi, ax.fixed(e[0][0], e[v][0]), 4 << kShift, kEstColour, cv::FILLED, cv::LINE_AA,
                  kShift);
-
-    // The trocar (origin of w): marked if in view, else an arrow at the edge pointing to it.
-    const cv::Point2d o = ax.pixel(0, 0), c(0.5 * width, 0.5 * height);
-    const cv::Point off(ax.box.x, ax.box.y);
-    if (o.x >= 0 && o.x < width && o.y >= 0 && o.y < height) {
-      const cv::Point po(static_cast<int>(o.x), static_cast<int>(o.y));
-      cv::drawMarker(roi, po, kInk, cv::MARKER_TILTED_CROSS, 16, 2, cv::LINE_AA);
-      label(img, "trocar", po + off + cv::Point(12, -12), Align::kLeft, 0.5, kInk);
-    } else {
-      const cv::Point2d d = o - c;
-      const double s = std::min(std::abs((0.5 * width - 30) / (d.x == 0 ? 1e-9 : d.x)),
-                                std::abs((0.5 * height - 30) / (d.y == 0 ? 1e-9 : d.y)));
-      const cv::Point2d u = d / std::hypot(d.x, d.y);
-      const cv::Point2d tip = c + s * d, tail = tip - 50 * u;
-      cv::arrowedLine(roi, tail, tip, kInk, 2, cv::LINE_AA, 0, 0.3);
-      const cv::Point at =
-          cv::Point(static_cast<int>(tail.x - 20 * u.x), static_cast<int>(tail.y - 20 * u.y)) + off;
-      label(img, "trocar " + fmt("%.0f", dist) + " mm", at,
-            u.x > 0.3    ? Align::kRight
-            : u.x < -0.3 ? Align::kLeft
-                         : Align::kCentre,
-            0.5, kInk);
-    }
+    drawTrocar(img, ax, dist);
   }
   legendRow(
       img, {kW / 2, kH - 18}, Align::kCentre,
@@ -129,6 +145,107 @@ void writeTrajectoryPlot(const std::string& png, const Trajectory& gt, const Tra
   save(png, img);
 }
 
+namespace {
+
+// Status bands behind the error lines: each status row holds until the next one.
+struct Band {
+  double a, b;
+  cv::Scalar colour;
+};
+
+std::vector<Band> statusBands(const std::vector<FrameStatus>& status, int64_t t0, bool* seen) {
+  std::vector<Band> bands;
+  std::vector<double> ts;
+  for (const FrameStatus& s : status) ts.push_back((s.t_ns - t0) * 1e-9);
+  const double last_step = medianStep(ts);
+  for (size_t k = 0; k < status.size(); ++k) {
+    const std::string& s = status[k].status;
+    const int kind = s == "initialising" ? 0 : s == "degraded" ? 1 : s == "lost" ? 2 : -1;
+    if (kind < 0) continue;
+    seen[kind] = true;
+    const cv::Scalar c = kind == 0 ? kInitialising : kind == 1 ? kDegraded : kLost;
+    const double a = ts[k], b = k + 1 < ts.size() ? ts[k + 1] : ts[k] + last_step;
+    if (!bands.empty() && bands.back().colour == c && std::abs(bands.back().b - a) < 1e-12) {
+      bands.back().b = b;
+    } else {
+      bands.push_back({a, b, c});
+    }
+  }
+  return bands;
+}
+
+double maxAbs(const std::vector<double>* s, int n) {
+  double m = 0;
+  for (int k = 0; k < n; ++k) {
+    for (double x : s[k]) {
+      if (std::isfinite(x)) m = std::max(m, std::abs(x));
+    }
+  }
+  return m;
+}
+
+// Panel 1: |position error| (left scale) and rotation error (right scale, same grid), with the
+// legend of the status bands.
+void errorPanel(cv::Mat& img, Axes& ax, const std::vector<double>& t, const EvalResult& r,
+                double gap, const bool* seen, bool have_status) {
+  const std::vector<double>& pos = r.pos_err_mm;
+  const std::vector<double>& rot = r.rot_err_deg;
+  const double m = std::max(maxAbs(&pos, 1) * 1.05, 0.01);
+  ax.ystep = niceStep(m, 4);
+  const int n = std::max(1, static_cast<int>(std::ceil(m / ax.ystep - 1e-9)));
+  ax.y0 = 0;
+  ax.y1 = n * ax.ystep;
+  drawFrame(img, ax, "", "position error [mm]", false, kPosColour);
+  const double rstep = niceCeil(std::max(maxAbs(&rot, 1) * 1.05, 0.01) / n);
+  drawRightAxis(img, ax, n * rstep, n, "rotation error [deg]", kRotColour);
+  std::vector<double> rot_scaled;
+  for (double x : rot) rot_scaled.push_back(x / rstep * ax.ystep);
+  plotLine(img, ax, t, pos, t, gap, kPosColour, 2);
+  plotLine(img, ax, t, rot_scaled, t, gap, kRotColour, 2);
+  legendRow(img, {ax.box.x, ax.box.y - 14}, Align::kLeft,
+            {{"position |p_gt - p_est| (left scale)", kPosColour},
+             {"rotation |Log(R_gt^T R_est)| (right scale)", kRotColour}});
+  std::vector<LegendItem> items;
+  const char* names[3] = {"initialising", "degraded", "lost"};
+  const cv::Scalar colours[3] = {kInitialising, kDegraded, kLost};
+  for (int k = 0; k < 3; ++k) {
+    if (seen[k]) items.push_back({names[k], colours[k], LegendItem::kPatch});
+  }
+  if (!have_status)
+    items.push_back({"no status file", kInk, LegendItem::kText});
+  else if (!items.empty())
+    items.insert(items.begin(), {"status:", kInk, LegendItem::kText});
+  else
+    items.push_back({"status: tracking throughout", kInk, LegendItem::kText});
+  legendRow(img, {ax.box.x + ax.box.width, ax.box.y - 14}, Align::kRight, items);
+}
+
+// Panels 2 and 3: ξ = T_gt ⊖ T_est (T = T_c_w), rotation part ω (p 1) and translation part υ.
+void componentPanel(cv::Mat& img, Axes& ax, int p, const std::vector<double>& t,
+                    const std::vector<double>* s, double gap) {
+  const char* comp[2] = {"omega", "upsilon"};
+  const char* unit[2] = {"deg", "mm"};
+  const double m = std::max(maxAbs(s, 3) * 1.08, 0.01);
+  ax.ystep = niceStep(2 * m, 6);
+  ax.y1 = std::ceil(m / ax.ystep - 1e-9) * ax.ystep;
+  ax.y0 = -ax.y1;
+  const bool last = p == 2;
+  drawFrame(img, ax, last ? "time since the first ground-truth frame [s]" : "",
+            std::string(comp[p - 1]) + " [" + unit[p - 1] + "]", last);
+  std::vector<LegendItem> items;
+  for (int k = 0; k < 3; ++k) {
+    plotLine(img, ax, t, s[k], t, gap, kAxisColour[k], 2);
+    items.push_back({std::string(comp[p - 1]) + "_" + "xyz"[k], kAxisColour[k]});
+  }
+  legendRows(img, {ax.box.x, ax.box.y - 14}, items);
+  legendRow(img, {ax.box.x + ax.box.width, ax.box.y - 14}, Align::kRight,
+            {{p == 1 ? "xi = [omega, upsilon] = T_gt (-) T_est = Log(T_gt^-1 T_est), T = T_c_w"
+                     : "upsilon ~ p_gt - p_est in w for small rotation errors",
+              kInk, LegendItem::kText}});
+}
+
+}  // namespace
+
 void writeErrorPlot(const std::string& png, const Trajectory& gt, const EvalResult& r,
                     const std::vector<FrameStatus>* status, const std::string& title_text) {
   cv::Mat img(kH, kW, CV_8UC3, kWhite);
@@ -136,7 +253,7 @@ void writeErrorPlot(const std::string& png, const Trajectory& gt, const EvalResu
   const int64_t t0 = !gt.empty() ? gt.t_ns.front() : !r.t_ns.empty() ? r.t_ns.front() : 0;
   const auto sec = [t0](int64_t t) { return (t - t0) * 1e-9; };
 
-  std::vector<double> t, pos = r.pos_err_mm, rot = r.rot_err_deg, w[3], v[3];
+  std::vector<double> t, w[3], v[3];
   for (size_t i = 0; i < r.t_ns.size(); ++i) {
     t.push_back(sec(r.t_ns[i]));
     for (int k = 0; k < 3; ++k) {
@@ -152,46 +269,12 @@ void writeErrorPlot(const std::string& png, const Trajectory& gt, const EvalResu
   }
   if (tmax <= tmin) tmax = tmin + 1;
   // Break the error lines where frames are missing (lost, dropped) rather than bridge them.
-  const double step = medianStep(t);
-  const double gap = step > 0 ? 3 * step : std::numeric_limits<double>::infinity();
-
-  // Status bands: each row holds until the next one.
-  struct Band {
-    double a, b;
-    cv::Scalar colour;
-  };
-  std::vector<Band> bands;
+  const double gap = gapOf(t);
   bool seen[3] = {false, false, false};
-  if (status) {
-    std::vector<double> ts;
-    for (const FrameStatus& s : *status) ts.push_back(sec(s.t_ns));
-    const double last_step = medianStep(ts);
-    for (size_t k = 0; k < status->size(); ++k) {
-      const std::string& s = (*status)[k].status;
-      const int kind = s == "initialising" ? 0 : s == "degraded" ? 1 : s == "lost" ? 2 : -1;
-      if (kind < 0) continue;
-      seen[kind] = true;
-      const cv::Scalar c = kind == 0 ? kInitialising : kind == 1 ? kDegraded : kLost;
-      const double a = ts[k], b = k + 1 < ts.size() ? ts[k + 1] : ts[k] + last_step;
-      if (!bands.empty() && bands.back().colour == c && std::abs(bands.back().b - a) < 1e-12) {
-        bands.back().b = b;
-      } else {
-        bands.push_back({a, b, c});
-      }
-    }
-  }
+  const std::vector<Band> bands = status ? statusBands(*status, t0, seen) : std::vector<Band>{};
 
   const int top = 96, gap_px = 38, bottom = 62, left = 110, right = 110;
   const int h = (kH - top - bottom - 2 * gap_px) / 3;
-  const auto maxAbs = [](const std::vector<double>* s, int n) {
-    double m = 0;
-    for (int k = 0; k < n; ++k) {
-      for (double x : s[k]) {
-        if (std::isfinite(x)) m = std::max(m, std::abs(x));
-      }
-    }
-    return m;
-  };
   std::vector<Axes> axes(3);
   for (int p = 0; p < 3; ++p) {
     Axes& ax = axes[p];
@@ -206,63 +289,9 @@ void writeErrorPlot(const std::string& png, const Trajectory& gt, const EvalResu
                     cv::FILLED);
     }
   }
-
-  // Panel 1: |position error| (left scale) and rotation error (right scale, same grid).
-  {
-    Axes& ax = axes[0];
-    const double m = std::max(maxAbs(&pos, 1) * 1.05, 0.01);
-    ax.ystep = niceStep(m, 4);
-    const int n = std::max(1, static_cast<int>(std::ceil(m / ax.ystep - 1e-9)));
-    ax.y0 = 0;
-    ax.y1 = n * ax.ystep;
-    drawFrame(img, ax, "", "position error [mm]", false, kPosColour);
-    const double rstep = niceCeil(std::max(maxAbs(&rot, 1) * 1.05, 0.01) / n);
-    drawRightAxis(img, ax, n * rstep, n, "rotation error [deg]", kRotColour);
-    std::vector<double> rot_scaled;
-    for (double x : rot) rot_scaled.push_back(x / rstep * ax.ystep);
-    plotLine(img, ax, t, pos, t, gap, kPosColour, 2);
-    plotLine(img, ax, t, rot_scaled, t, gap, kRotColour, 2);
-    legendRow(img, {ax.box.x, ax.box.y - 14}, Align::kLeft,
-              {{"position |p_gt - p_est| (left scale)", kPosColour},
-               {"rotation |Log(R_gt^T R_est)| (right scale)", kRotColour}});
-    std::vector<LegendItem> items;
-    const char* names[3] = {"initialising", "degraded", "lost"};
-    const cv::Scalar colours[3] = {kInitialising, kDegraded, kLost};
-    for (int k = 0; k < 3; ++k) {
-      if (seen[k]) items.push_back({names[k], colours[k], LegendItem::kPatch});
-    }
-    if (!status)
-      items.push_back({"no status file", kInk, LegendItem::kText});
-    else if (!items.empty())
-      items.insert(items.begin(), {"status:", kInk, LegendItem::kText});
-    else
-      items.push_back({"status: tracking throughout", kInk, LegendItem::kText});
-    legendRow(img, {ax.box.x + ax.box.width, ax.box.y - 14}, Align::kRight, items);
-  }
-  // Panels 2 and 3: ξ = T_gt ⊖ T_est (T = T_c_w), rotation part ω and translation part υ.
-  const char* comp[2] = {"omega", "upsilon"};
-  const char* unit[2] = {"deg", "mm"};
-  for (int p = 1; p < 3; ++p) {
-    Axes& ax = axes[p];
-    const std::vector<double>* s = p == 1 ? w : v;
-    const double m = std::max(maxAbs(s, 3) * 1.08, 0.01);
-    ax.ystep = niceStep(2 * m, 6);
-    ax.y1 = std::ceil(m / ax.ystep - 1e-9) * ax.ystep;
-    ax.y0 = -ax.y1;
-    const bool last = p == 2;
-    drawFrame(img, ax, last ? "time since the first ground-truth frame [s]" : "",
-              std::string(comp[p - 1]) + " [" + unit[p - 1] + "]", last);
-    std::vector<LegendItem> items;
-    for (int k = 0; k < 3; ++k) {
-      plotLine(img, ax, t, s[k], t, gap, kAxisColour[k], 2);
-      items.push_back({std::string(comp[p - 1]) + "_" + "xyz"[k], kAxisColour[k]});
-    }
-    legendRows(img, {ax.box.x, ax.box.y - 14}, items);
-    legendRow(img, {ax.box.x + ax.box.width, ax.box.y - 14}, Align::kRight,
-              {{p == 1 ? "xi = [omega, upsilon] = T_gt (-) T_est = Log(T_gt^-1 T_est), T = T_c_w"
-                       : "upsilon ~ p_gt - p_est in w for small rotation errors",
-                kInk, LegendItem::kText}});
-  }
+  errorPanel(img, axes[0], t, r, gap, seen, status != nullptr);
+  componentPanel(img, axes[1], 1, t, w, gap);
+  componentPanel(img, axes[2], 2, t, v, gap);
   if (r.frames == 0) {
     label(img, "no estimated pose matches a ground-truth stamp (within 1 ms)", {kW / 2, kH / 2},
           Align::kCentre, 0.9, kLost, 2);
