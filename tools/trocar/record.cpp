@@ -30,6 +30,88 @@ constexpr const char* kUsage =
     "truth when the source knows it — as a sequence in our EuRoC layout (DIR.partial until\n"
     "complete). Stops after S seconds (default 10) or on Ctrl-C.\n";
 
+// The rings a source fills, as trocard's wiring has them, and the writer they drain into.
+class Recorder {
+ public:
+  Recorder(Source& source, EurocWriter& writer)
+      : source_(source), writer_(writer), pool_(8, source.width(), source.height()) {
+    sinks_.pool = &pool_;
+    sinks_.frames = &frames_;
+    sinks_.sensors = &sensors_;
+    for (int i = 0; i < source.boards(); ++i) {  // live MetaMotion boards: a ring each
+      boards_.push_back(std::make_unique<SensorRing>(8192));
+      sinks_.boards[static_cast<size_t>(i)] = boards_.back().get();
+    }
+    sinks_.doorbell = &bell_;
+    sinks_.heartbeat_ns = &heartbeat_;
+  }
+
+  /// Runs the source until t_end, Ctrl-C or its end, then writes what is left.
+  void run(int64_t t_end) {
+    source_.start(sinks_);
+    std::signal(SIGINT, onSignal);
+    std::signal(SIGTERM, onSignal);
+    while (!g_stop && monotonicNs() < t_end && !source_.finished()) {
+      const uint32_t seen = bell_.value();
+      drain();
+      bell_.wait(seen, 50'000'000);
+    }
+    source_.stop();
+    while (!frames_.empty() || !sensorsEmpty()) drain();
+  }
+  uint64_t written() const { return written_; }
+  uint64_t samples() const { return samples_; }
+  uint64_t framesDropped() const { return frames_.dropped(); }
+
+ private:
+  void drainRing(SensorRing& ring) {
+    SensorMsg m;
+    while (ring.try_pop(m)) {
+      ++samples_;
+      if (m.kind == SensorMsg::Kind::kImu) writer_.addImu(m.imu);
+      if (m.kind == SensorMsg::Kind::kMag) writer_.addMag(m.mag);
+      if (m.kind == SensorMsg::Kind::kIr) writer_.addIr(m.ir);
+    }
+  }
+  bool sensorsEmpty() const {
+    for (const auto& r : boards_)
+      if (!r->empty()) return false;
+    return sensors_.empty();
+  }
+  // The samples, and one frame per call: writing one takes longer than the camera period, so a
+  // loop until the ring is empty would never end; the ring drops the oldest meanwhile (counted).
+  void drain() {
+    drainRing(sensors_);
+    for (auto& r : boards_) drainRing(*r);
+    FramePool::Index i;
+    if (!frames_.try_pop(i)) return;
+    const StereoFrame& f = pool_.frame(i);
+    writer_.addFrame(f);
+    SE3d T_w_c;
+    if (source_.groundTruth(f.t_ns, &T_w_c)) {
+      GroundTruthSample g;
+      g.t_ns = f.t_ns;
+      g.T_w_c0 = T_w_c;
+      if (!source_.calibration().imus.empty())
+        g.T_w_i0 = T_w_c * source_.calibration().imus[0].T_c_i;
+      writer_.addGroundTruth(g);
+    }
+    pool_.release(i);
+    ++written_;
+  }
+
+  Source& source_;
+  EurocWriter& writer_;
+  FramePool pool_;
+  FrameRing frames_{8};
+  SensorRing sensors_{8192};
+  std::vector<std::unique_ptr<SensorRing>> boards_;
+  Doorbell bell_;
+  std::atomic<int64_t> heartbeat_{0};
+  SourceSinks sinks_;
+  uint64_t written_ = 0, samples_ = 0;
+};
+
 }  // namespace
 
 int record(int argc, char** argv) {
@@ -51,80 +133,17 @@ int record(int argc, char** argv) {
     }
   }
   const std::unique_ptr<Source> source = makeSource(config.source);
-
   EurocWriter writer(a.get("out"), source->calibration(), a.has("force"));
-  FramePool pool(8, source->width(), source->height());
-  FrameRing frames(8);
-  SensorRing sensors(8192);
-  std::vector<std::unique_ptr<SensorRing>> boards;  // live MetaMotion boards: a ring each
-  Doorbell bell;
-  std::atomic<int64_t> heartbeat{0};
-  SourceSinks sinks;
-  sinks.pool = &pool;
-  sinks.frames = &frames;
-  sinks.sensors = &sensors;
-  for (int i = 0; i < source->boards(); ++i) {
-    boards.push_back(std::make_unique<SensorRing>(8192));
-    sinks.boards[static_cast<size_t>(i)] = boards.back().get();
-  }
-  sinks.doorbell = &bell;
-  sinks.heartbeat_ns = &heartbeat;
-  source->start(sinks);
-  std::signal(SIGINT, onSignal);
-  std::signal(SIGTERM, onSignal);
-  const int64_t t_end = monotonicNs() + static_cast<int64_t>(seconds * 1e9);
-  uint64_t written = 0, samples = 0;
-  const auto drainRing = [&](SensorRing& ring) {
-    SensorMsg m;
-    while (ring.try_pop(m)) {
-      ++samples;
-      if (m.kind == SensorMsg::Kind::kImu) writer.addImu(m.imu);
-      if (m.kind == SensorMsg::Kind::kMag) writer.addMag(m.mag);
-      if (m.kind == SensorMsg::Kind::kIr) writer.addIr(m.ir);
-    }
-  };
-  const auto sensorsEmpty = [&] {
-    for (const auto& r : boards)
-      if (!r->empty()) return false;
-    return sensors.empty();
-  };
-  const auto drain = [&] {
-    drainRing(sensors);
-    for (auto& r : boards) drainRing(*r);
-    // One frame per call: writing one takes longer than the camera period, so a loop until the
-    // ring is empty would never end; the ring drops the oldest meanwhile (counted).
-    FramePool::Index i;
-    if (frames.try_pop(i)) {
-      const StereoFrame& f = pool.frame(i);
-      writer.addFrame(f);
-      SE3d T_w_c;
-      if (source->groundTruth(f.t_ns, &T_w_c)) {
-        GroundTruthSample g;
-        g.t_ns = f.t_ns;
-        g.T_w_c0 = T_w_c;
-        if (!source->calibration().imus.empty())
-          g.T_w_i0 = T_w_c * source->calibration().imus[0].T_c_i;
-        writer.addGroundTruth(g);
-      }
-      pool.release(i);
-      ++written;
-    }
-  };
-  while (!g_stop && monotonicNs() < t_end && !source->finished()) {
-    const uint32_t seen = bell.value();
-    drain();
-    bell.wait(seen, 50'000'000);
-  }
-  source->stop();
-  while (!frames.empty() || !sensorsEmpty()) drain();
+  Recorder recorder(*source, writer);
+  recorder.run(monotonicNs() + static_cast<int64_t>(seconds * 1e9));
   writer.commit();
   const SourceCounters& c = source->counters();
   std::printf(
       "recorded %s: %llu frames (%llu dropped: the writer fell behind), %llu samples "
       "(%llu dropped)\n",
-      a.get("out").c_str(), static_cast<unsigned long long>(written),
-      static_cast<unsigned long long>(frames.dropped() + c.frames_no_slot.load()),
-      static_cast<unsigned long long>(samples),
+      a.get("out").c_str(), static_cast<unsigned long long>(recorder.written()),
+      static_cast<unsigned long long>(recorder.framesDropped() + c.frames_no_slot.load()),
+      static_cast<unsigned long long>(recorder.samples()),
       static_cast<unsigned long long>(c.sensors_dropped.load()));
   return 0;
 }
