@@ -160,6 +160,88 @@ int studyResiduals(int argc, char** argv) {
   return 0;
 }
 
+namespace {
+
+// One replay per γ, and per residual type the mean cost difference of its windows (Fig. 6).
+struct GammaSweep {
+  std::vector<double> values;
+  std::vector<std::string> names;
+  std::vector<EvalResult> results;
+  std::vector<ReplaySummary> runs;
+  std::vector<Curve> delta_f;  ///< per residual type, one point per γ (NaN: no window)
+};
+
+GammaSweep sweepGamma(const StudySetup& setup, OdometryOptions o,
+                      const std::vector<double>& values) {
+  GammaSweep g;
+  g.values = values;
+  for (double v : values) {
+    o.optimization.solver.gamma = v;
+    char name[32];
+    std::snprintf(name, sizeof name, "gamma-%.2f", v);
+    g.runs.emplace_back();
+    g.results.push_back(runStudyVariant(setup, o, name, false, &g.runs.back()));
+    std::snprintf(name, sizeof name, "gamma %.2g", v);
+    g.names.push_back(name);
+  }
+  for (int t = 0; t < kResidualTypeCount; ++t) {
+    g.delta_f.push_back({toString(ResidualType(t)), {}});
+    for (const ReplaySummary& r : g.runs) {
+      const ResidualTotals& s = r.windows.residuals[t];
+      g.delta_f.back().y.push_back(s.windows ? s.meanDeltaF()
+                                             : std::numeric_limits<double>::quiet_NaN());
+    }
+  }
+  return g;
+}
+
+void printGammaJson(const GammaSweep& g) {
+  std::printf("{");
+  for (size_t k = 0; k < g.values.size(); ++k) {
+    std::printf("%s\"%.4g\": {\"eval\": %s, \"windows\": %llu, \"solved\": %llu, \"delta_f\": {",
+                k ? ", " : "", g.values[k], toJson(g.results[k]).c_str(),
+                static_cast<unsigned long long>(g.runs[k].windows.windows),
+                static_cast<unsigned long long>(g.runs[k].windows.solved));
+    for (int t = 0; t < kResidualTypeCount; ++t) {
+      const double d = g.delta_f[t].y[k];
+      if (std::isfinite(d))
+        std::printf("%s\"%s\": %.6g", t ? ", " : "", toString(ResidualType(t)), d);
+      else
+        std::printf("%s\"%s\": null", t ? ", " : "", toString(ResidualType(t)));
+    }
+    std::printf("}}");
+  }
+  std::printf("}\n");
+}
+
+void printGammaTable(const GammaSweep& g, const std::string& what, const std::string& out) {
+  std::printf(
+      "gamma on %s\n(mean Δf of one window per type: normalised cost after - before; "
+      "-: the type is off at that γ)\n\n",
+      what.c_str());
+  std::printf("  %5s %8s %8s %9s %8s |", "gamma", "ATE mm", "rot deg", "RPE mm", "solved");
+  for (int t = 0; t < kResidualTypeCount; ++t) std::printf(" %13s", toString(ResidualType(t)));
+  std::printf("\n");
+  for (size_t k = 0; k < g.values.size(); ++k) {
+    const EvalResult& e = g.results[k];
+    std::printf("  %5.2f %8.3f %8.3f %9.3f %4llu/%-3llu |", g.values[k], e.ate_rmse_mm,
+                e.rot_rmse_deg, e.rpe_trans_mm,
+                static_cast<unsigned long long>(g.runs[k].windows.solved),
+                static_cast<unsigned long long>(g.runs[k].windows.windows));
+    for (int t = 0; t < kResidualTypeCount; ++t) {
+      const double d = g.delta_f[t].y[k];
+      if (std::isfinite(d))
+        std::printf(" %13.4g", d);
+      else
+        std::printf(" %13s", "-");
+    }
+    std::printf("\n");
+  }
+  std::printf("\n  plots: %s/gamma-errors.png, %s/gamma-cost.png\n", out.c_str(), out.c_str());
+}
+
+}  // namespace
+
 int studyGamma(int argc, char** argv) {
   std::vector<std::string> options = kOptions;
   options.push_back("values");
@@ -173,79 +255,20 @@ int studyGamma(int argc, char** argv) {
   optimised({}, a, "V3");  // a bad --variant is refused before the simulation
   const StudySetup setup = prepareStudy(a, "gamma");
   const Trajectory gt = readGroundTruth(setup.sequence);
-  std::vector<std::string> names;
-  std::vector<EvalResult> results;
-  std::vector<ReplaySummary> runs;
-  OdometryOptions o = optimised(setup.base, a, "V3");
-  for (double g : values) {
-    o.optimization.solver.gamma = g;
-    char name[32];
-    std::snprintf(name, sizeof name, "gamma-%.2f", g);
-    runs.emplace_back();
-    results.push_back(runStudyVariant(setup, o, name, false, &runs.back()));
-    std::snprintf(name, sizeof name, "gamma %.2g", g);
-    names.push_back(name);
-  }
-  std::vector<Curve> curves;
-  for (int t = 0; t < kResidualTypeCount; ++t) {
-    curves.push_back({toString(ResidualType(t)), {}});
-    for (const ReplaySummary& r : runs) {
-      const ResidualTotals& s = r.windows.residuals[t];
-      curves.back().y.push_back(s.windows ? s.meanDeltaF()
-                                          : std::numeric_limits<double>::quiet_NaN());
-    }
-  }
+  const OdometryOptions o = optimised(setup.base, a, "V3");
+  const GammaSweep g = sweepGamma(setup, o, values);
   const std::string what = std::string(toString(o.variant)) +
                            " with the windowed optimisation on " + sequenceLine(setup);
-  writeVariantsPlot(setup.out + "/gamma-errors.png", gt, names, results, "gamma: " + what);
-  writeCurvesPlot(setup.out + "/gamma-cost.png", values, curves,
+  writeVariantsPlot(setup.out + "/gamma-errors.png", gt, g.names, g.results, "gamma: " + what);
+  writeCurvesPlot(setup.out + "/gamma-cost.png", values, g.delta_f,
                   "gamma (gyroscope) = 1 - beta of reprojection", "mean cost difference per window",
                   "gamma: " + what,
                   "normalised cost after minus before one window's solve, per residual type "
                   "(negative: that type was minimised)");
-  if (a.has("json")) {
-    std::printf("{");
-    for (size_t k = 0; k < values.size(); ++k) {
-      std::printf("%s\"%.4g\": {\"eval\": %s, \"windows\": %llu, \"solved\": %llu, \"delta_f\": {",
-                  k ? ", " : "", values[k], toJson(results[k]).c_str(),
-                  static_cast<unsigned long long>(runs[k].windows.windows),
-                  static_cast<unsigned long long>(runs[k].windows.solved));
-      for (int t = 0; t < kResidualTypeCount; ++t) {
-        const double d = curves[t].y[k];
-        if (std::isfinite(d))
-          std::printf("%s\"%s\": %.6g", t ? ", " : "", toString(ResidualType(t)), d);
-        else
-          std::printf("%s\"%s\": null", t ? ", " : "", toString(ResidualType(t)));
-      }
-      std::printf("}}");
-    }
-    std::printf("}\n");
-    return 0;
-  }
-  std::printf(
-      "gamma on %s\n(mean Δf of one window per type: normalised cost after - before; "
-      "-: the type is off at that γ)\n\n",
-      what.c_str());
-  std::printf("  %5s %8s %8s %9s %8s |", "gamma", "ATE mm", "rot deg", "RPE mm", "solved");
-  for (int t = 0; t < kResidualTypeCount; ++t) std::printf(" %13s", toString(ResidualType(t)));
-  std::printf("\n");
-  for (size_t k = 0; k < values.size(); ++k) {
-    const EvalResult& e = results[k];
-    std::printf("  %5.2f %8.3f %8.3f %9.3f %4llu/%-3llu |", values[k], e.ate_rmse_mm,
-                e.rot_rmse_deg, e.rpe_trans_mm,
-                static_cast<unsigned long long>(runs[k].windows.solved),
-                static_cast<unsigned long long>(runs[k].windows.windows));
-    for (int t = 0; t < kResidualTypeCount; ++t) {
-      const double d = curves[t].y[k];
-      if (std::isfinite(d))
-        std::printf(" %13.4g", d);
-      else
-        std::printf(" %13s", "-");
-    }
-    std::printf("\n");
-  }
-  std::printf("\n  plots: %s/gamma-errors.png, %s/gamma-cost.png\n", setup.out.c_str(),
-              setup.out.c_str());
+  if (a.has("json"))
+    printGammaJson(g);
+  else
+    printGammaTable(g, what, setup.out);
   return 0;
 }
 
