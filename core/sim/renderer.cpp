@@ -322,28 +322,80 @@ inline void shadeSpan8(const uint8_t* ft, int n, const uint8_t* detail, int dn, 
 
 }  // namespace
 
-TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneState& state,
-                                                    const SE3d& T_w_c, bool add,
-                                                    float* accum) const {
-  const Eigen::Matrix3f R = T_w_c.so3().matrix().cast<float>();
-  const Eigen::Vector3d o_w = T_w_c.translation();
-  // Cavity ellipsoid in its unit-sphere space: p' = (p - c) / axes.
-  const Eigen::Vector3d inv_ax = state.cavity_axes.cwiseInverse();
-  const Eigen::Vector3d op = (o_w - state.cavity_c_w).cwiseProduct(inv_ax);
-  const float iax = static_cast<float>(inv_ax.x()), iay = static_cast<float>(inv_ax.y()),
-              iaz = static_cast<float>(inv_ax.z());
-  const float opx = static_cast<float>(op.x()), opy = static_cast<float>(op.y()),
-              opz = static_cast<float>(op.z());
-  const float cc = static_cast<float>(op.squaredNorm() - 1.0);
-  const CubeTexture& wall = scene_.textures()[0];
-  // Detail texels of ~0.12 mm on every surface: repetitions of the detail tile per unit face
-  // coordinate = (face arc length) / (detail size · 0.12 mm).
-  const float kDetailTexel = 0.00012f;
-  const int dn = scene_.detailSize();
-  const float wall_detail = static_cast<float>(state.cavity_axes.mean()) * 0.785f / kDetailTexel;
+#define TROCAR_RENDER_INLINE [[gnu::always_inline]] inline
 
+// One eye's view of one frame: the camera, the cavity ellipsoid in its unit-sphere space
+// (p' = (p - c) / axes), the frame's objects with their bounding cones, and which of them each
+// tile's rays may meet. trace() and the shading run per pixel, inlined into renderEye's clones.
+struct StereoRenderer::EyeFrame {
+  EyeFrame(const StereoRenderer& r, const Eye& eye, const SceneState& state, const SE3d& T_w_c);
+
+  /// Exact trace of the ray of pixel i = (x, y).
+  TROCAR_RENDER_INLINE RaySample trace(size_t i, int x, int y) const;
+  /// The radiance of one traced ray, before the eye's gain and 1/d².
+  TROCAR_RENDER_INLINE float radiance(const RaySample& r) const;
+  TROCAR_RENDER_INLINE float shade(const uint8_t* face_texels, int n, float fx, float fy, float du,
+                                   float dv, float c) const;
+  TROCAR_RENDER_INLINE float shadeInstrument(const RaySample& r) const;
+  TROCAR_RENDER_INLINE float shadeBoard(const RaySample& r) const;
+  TROCAR_RENDER_INLINE const uint8_t* faceOf(int obj, int face, int* n) const;
+  /// A block whose four corner rays (a b / c d) see one face of one surface: the ray samples
+  /// interpolated, so a pixel costs two texture reads.
+  TROCAR_RENDER_INLINE void shadeBlock(const RaySample& a, const RaySample& b, const RaySample& c,
+                                       const RaySample& d, int x0, int x1, int x_end, int y0,
+                                       int y1, int y_end, bool add, float* accum) const;
+
+  const Eye& eye;
+  Eigen::Matrix3f R;
+  float iax, iay, iaz, opx, opy, opz, cc;
+  const CubeTexture& wall;
+  float wall_detail;
   std::vector<FrameObject> objs;
   std::vector<float> obj_detail;
+  int tiles_x;
+  std::vector<uint8_t> cand_n, cand;  ///< per tile: how many candidates, and up to 32 of them
+  float spec;
+  const uint8_t* detail;
+  int dn, dmask;
+
+ private:
+  void addObjects(const StereoRenderer& r, const SceneState& state, const SE3d& T_w_c);
+  void cullTiles();
+};
+
+namespace {
+// Detail texels of ~0.12 mm on every surface: repetitions of the detail tile per unit face
+// coordinate = (face arc length) / (detail size · 0.12 mm).
+constexpr float kDetailTexel = 0.00012f;
+// Detail coordinates are biased positive so truncation floors them.
+constexpr float kDetailBias = 1 << 20;
+}  // namespace
+
+StereoRenderer::EyeFrame::EyeFrame(const StereoRenderer& r, const Eye& e, const SceneState& state,
+                                   const SE3d& T_w_c)
+    : eye(e), wall(r.scene_.textures()[0]) {
+  R = T_w_c.so3().matrix().cast<float>();
+  const Eigen::Vector3d o_w = T_w_c.translation();
+  const Eigen::Vector3d inv_ax = state.cavity_axes.cwiseInverse();
+  const Eigen::Vector3d op = (o_w - state.cavity_c_w).cwiseProduct(inv_ax);
+  iax = static_cast<float>(inv_ax.x()), iay = static_cast<float>(inv_ax.y()),
+  iaz = static_cast<float>(inv_ax.z());
+  opx = static_cast<float>(op.x()), opy = static_cast<float>(op.y()),
+  opz = static_cast<float>(op.z());
+  cc = static_cast<float>(op.squaredNorm() - 1.0);
+  dn = r.scene_.detailSize();
+  wall_detail = static_cast<float>(state.cavity_axes.mean()) * 0.785f / kDetailTexel;
+  addObjects(r, state, T_w_c);
+  cullTiles();
+  spec = static_cast<float>(r.opt_.specular);
+  detail = r.scene_.detail().data();
+  dmask = dn - 1;
+}
+
+// Organs, instruments and the board as the rays see them, each with its bounding cone.
+void StereoRenderer::EyeFrame::addObjects(const StereoRenderer& r, const SceneState& state,
+                                          const SE3d& T_w_c) {
+  const Eigen::Vector3d o_w = T_w_c.translation();
   objs.reserve(state.organs.size() + state.instruments.size());
   auto cone = [&](FrameObject& f, const Eigen::Vector3d& centre, double radius) {
     const Eigen::Vector3d d_c = T_w_c.so3().inverse() * (centre - o_w);
@@ -358,7 +410,7 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
   for (const Sphere& s : state.organs) {
     FrameObject f{};
     f.kind = 0;
-    f.tex = &scene_.textures()[s.texture];
+    f.tex = &r.scene_.textures()[s.texture];
     f.cx = static_cast<float>(s.c_w.x()), f.cy = static_cast<float>(s.c_w.y()),
     f.cz = static_cast<float>(s.c_w.z());
     f.r = static_cast<float>(s.r);
@@ -384,19 +436,20 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
     objs.push_back(f);
     obj_detail.push_back(0.0f);
   }
-
   if (state.board) {
-    FrameObject f = boardObject(state.T_w_b, scene_.board().options(), o_w);
+    FrameObject f = boardObject(state.T_w_b, r.scene_.board().options(), o_w);
     cone(f, state.T_w_b * Eigen::Vector3d(f.w / 2, f.h / 2, 0),
          std::hypot(f.w / 2 + f.margin, f.h / 2 + f.margin));
     objs.push_back(f);
     obj_detail.push_back(0.0f);
   }
+}
 
-  // Candidates per tile (objects whose bounding cone meets the tile's cone).
-  const int tiles_x = (eye.width + kTile - 1) / kTile;
-  std::vector<uint8_t> cand_n(eye.tiles.size());
-  std::vector<uint8_t> cand(eye.tiles.size() * 32);
+// Candidates per tile: the objects whose bounding cone meets the tile's cone.
+void StereoRenderer::EyeFrame::cullTiles() {
+  tiles_x = (eye.width + kTile - 1) / kTile;
+  cand_n.assign(eye.tiles.size(), 0);
+  cand.assign(eye.tiles.size() * 32, 0);
   for (size_t ti = 0; ti < eye.tiles.size(); ++ti) {
     const Tile& tile = eye.tiles[ti];
     int nc = 0;
@@ -410,130 +463,168 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
     }
     cand_n[ti] = static_cast<uint8_t>(nc);
   }
+}
 
-  // Exact trace of the ray of pixel i.
-  auto trace = [&](size_t i, int x, int y) {
-    const size_t ti = static_cast<size_t>(y / kTile) * tiles_x + x / kTile;
-    const float cx = eye.rx[i], cy = eye.ry[i], cz = eye.rz[i];
-    const float dx = R(0, 0) * cx + R(0, 1) * cy + R(0, 2) * cz;
-    const float dy = R(1, 0) * cx + R(1, 1) * cy + R(1, 2) * cz;
-    const float dz = R(2, 0) * cx + R(2, 1) * cy + R(2, 2) * cz;
-    // Cavity: inside the ellipsoid, the far root of |op + t dp|² = 1.
-    const float dpx = dx * iax, dpy = dy * iay, dpz = dz * iaz;
-    const float a = dpx * dpx + dpy * dpy + dpz * dpz;
-    const float b = opx * dpx + opy * dpy + opz * dpz;
-    float t = (-b + std::sqrt(std::max(0.0f, b * b - a * cc))) / a;
-    RaySample r{-1, 0, 0, 0, 0, 0, 0, 0, 0};
-    for (int k = 0; k < cand_n[ti]; ++k) {
-      const int o = cand[ti * 32 + k];
-      const FrameObject& f = objs[o];
-      if (f.kind == 2) {
-        const float dn_ = dx * f.ax + dy * f.ay + dz * f.az;
-        if (std::fabs(dn_) < 1e-6f) continue;
-        const float th = (f.cx * f.ax + f.cy * f.ay + f.cz * f.az) / dn_;
-        if (!(th > 1e-4f && th < t)) continue;
-        const float qx = th * dx - f.cx, qy = th * dy - f.cy, qz = th * dz - f.cz;
-        const float u = qx * f.ux + qy * f.uy + qz * f.uz, v = qx * f.vx + qy * f.vy + qz * f.vz;
-        if (u < -f.margin || v < -f.margin || u > f.w + f.margin || v > f.h + f.margin) continue;
-        t = th, r.obj = o, r.axial = u, r.fx = v, r.fy = std::fabs(dn_);
-      } else if (f.kind == 0) {
-        const float bb = f.ocx * dx + f.ocy * dy + f.ocz * dz;
-        const float disc = bb * bb - f.cterm;
-        if (disc <= 0) continue;
-        const float th = -bb - std::sqrt(disc);
-        if (th > 1e-4f && th < t) t = th, r.obj = o;
-      } else {
-        const float da = dx * f.ax + dy * f.ay + dz * f.az;
-        const float wa = f.cx * f.ax + f.cy * f.ay + f.cz * f.az;
-        const float px = dx - da * f.ax, py = dy - da * f.ay, pz = dz - da * f.az;
-        const float qx = f.cx - wa * f.ax, qy = f.cy - wa * f.ay, qz = f.cz - wa * f.az;
-        const float A = px * px + py * py + pz * pz;
-        const float B = qx * px + qy * py + qz * pz;
-        const float C = qx * qx + qy * qy + qz * qz - f.r * f.r;
-        const float disc = B * B - A * C;
-        if (disc <= 0 || A < 1e-12f) continue;
-        const float th = (-B - std::sqrt(disc)) / A;
-        const float s = wa + th * da;
-        if (th > 1e-4f && th < t && s >= 0 && s <= f.len) t = th, r.obj = o, r.axial = s;
+RaySample StereoRenderer::EyeFrame::trace(size_t i, int x, int y) const {
+  const size_t ti = static_cast<size_t>(y / kTile) * tiles_x + x / kTile;
+  const float cx = eye.rx[i], cy = eye.ry[i], cz = eye.rz[i];
+  const float dx = R(0, 0) * cx + R(0, 1) * cy + R(0, 2) * cz;
+  const float dy = R(1, 0) * cx + R(1, 1) * cy + R(1, 2) * cz;
+  const float dz = R(2, 0) * cx + R(2, 1) * cy + R(2, 2) * cz;
+  // Cavity: inside the ellipsoid, the far root of |op + t dp|² = 1.
+  const float dpx = dx * iax, dpy = dy * iay, dpz = dz * iaz;
+  const float a = dpx * dpx + dpy * dpy + dpz * dpz;
+  const float b = opx * dpx + opy * dpy + opz * dpz;
+  float t = (-b + std::sqrt(std::max(0.0f, b * b - a * cc))) / a;
+  RaySample r{-1, 0, 0, 0, 0, 0, 0, 0, 0};
+  for (int k = 0; k < cand_n[ti]; ++k) {
+    const int o = cand[ti * 32 + k];
+    const FrameObject& f = objs[o];
+    if (f.kind == 2) {
+      const float dn_ = dx * f.ax + dy * f.ay + dz * f.az;
+      if (std::fabs(dn_) < 1e-6f) continue;
+      const float th = (f.cx * f.ax + f.cy * f.ay + f.cz * f.az) / dn_;
+      if (!(th > 1e-4f && th < t)) continue;
+      const float qx = th * dx - f.cx, qy = th * dy - f.cy, qz = th * dz - f.cz;
+      const float u = qx * f.ux + qy * f.uy + qz * f.uz, v = qx * f.vx + qy * f.vy + qz * f.vz;
+      if (u < -f.margin || v < -f.margin || u > f.w + f.margin || v > f.h + f.margin) continue;
+      t = th, r.obj = o, r.axial = u, r.fx = v, r.fy = std::fabs(dn_);
+    } else if (f.kind == 0) {
+      const float bb = f.ocx * dx + f.ocy * dy + f.ocz * dz;
+      const float disc = bb * bb - f.cterm;
+      if (disc <= 0) continue;
+      const float th = -bb - std::sqrt(disc);
+      if (th > 1e-4f && th < t) t = th, r.obj = o;
+    } else {
+      const float da = dx * f.ax + dy * f.ay + dz * f.az;
+      const float wa = f.cx * f.ax + f.cy * f.ay + f.cz * f.az;
+      const float px = dx - da * f.ax, py = dy - da * f.ay, pz = dz - da * f.az;
+      const float qx = f.cx - wa * f.ax, qy = f.cy - wa * f.ay, qz = f.cz - wa * f.az;
+      const float A = px * px + py * py + pz * pz;
+      const float B = qx * px + qy * py + qz * pz;
+      const float C = qx * qx + qy * qy + qz * qz - f.r * f.r;
+      const float disc = B * B - A * C;
+      if (disc <= 0 || A < 1e-12f) continue;
+      const float th = (-B - std::sqrt(disc)) / A;
+      const float s = wa + th * da;
+      if (th > 1e-4f && th < t && s >= 0 && s <= f.len) t = th, r.obj = o, r.axial = s;
+    }
+  }
+  float nx, ny, nz;
+  if (r.obj < 0) {
+    const float qx = opx + t * dpx, qy = opy + t * dpy, qz = opz + t * dpz;
+    nx = qx * iax, ny = qy * iay, nz = qz * iaz;
+    cubeCoords(qx, qy, qz, wall.n, wall_detail, r);
+  } else if (objs[r.obj].kind == 2) {
+    const FrameObject& f = objs[r.obj];
+    nx = f.ax, ny = f.ay, nz = f.az;
+    r.face = -2;
+  } else if (objs[r.obj].kind == 0) {
+    const FrameObject& f = objs[r.obj];
+    nx = f.ocx + t * dx, ny = f.ocy + t * dy, nz = f.ocz + t * dz;
+    cubeCoords(nx, ny, nz, f.tex->n, obj_detail[r.obj], r);
+  } else {
+    const FrameObject& f = objs[r.obj];
+    nx = f.cx + t * dx - r.axial * f.ax, ny = f.cy + t * dy - r.axial * f.ay,
+    nz = f.cz + t * dz - r.axial * f.az;
+    r.face = -1;
+  }
+  // The ray is a unit vector from the light (at the lens): cos θ = |n·d| / |n|.
+  r.c = std::fabs(nx * dx + ny * dy + nz * dz) / std::sqrt(nx * nx + ny * ny + nz * nz);
+  r.inv_t2 = 1.0f / (t * t);
+  return r;
+}
+
+float StereoRenderer::EyeFrame::shade(const uint8_t* face_texels, int n, float fx, float fy,
+                                      float du, float dv, float c) const {
+  const float c2 = c * c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
+  // The detail tile is finer than a texel of the cube map: nearest sampling suffices.
+  const int ix = static_cast<int>(du + kDetailBias) & dmask,
+            iy = static_cast<int>(dv + kDetailBias) & dmask;
+  const float fine = detail[iy * dn + ix] * (1.0f / 255.0f);
+  const float albedo = texel(face_texels, n, fx, fy) * (0.78f + 0.44f * fine);
+  return albedo * c + spec * c32 * (0.4f + fine);
+}
+
+const uint8_t* StereoRenderer::EyeFrame::faceOf(int obj, int face, int* n) const {
+  const CubeTexture& tex = obj < 0 ? wall : *objs[obj].tex;
+  *n = tex.n;
+  return tex.texels.data() + static_cast<size_t>(face) * tex.n * tex.n;
+}
+
+float StereoRenderer::EyeFrame::shadeInstrument(const RaySample& r) const {
+  const float band = std::fmod(r.axial * 150.0f, 1.0f) < 0.12f ? 0.55f : 0.0f;
+  const float c2 = r.c * r.c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
+  return (0.22f + band) * r.c + 2.5f * spec * c32;
+}
+
+// A printed board: matte, a faint sheen. Its footprint: a pixel's angle at distance t,
+// stretched by the incidence (r.fy = |cos|).
+float StereoRenderer::EyeFrame::shadeBoard(const RaySample& r) const {
+  const float t = 1.0f / std::sqrt(r.inv_t2);
+  const float w = t * eye.pixel_angle / std::max(r.fy, 0.05f);
+  const float c2 = r.c * r.c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
+  return boardAlbedo(objs[r.obj], r.axial, r.fx, w) * r.c + 0.05f * spec * c32;
+}
+
+float StereoRenderer::EyeFrame::radiance(const RaySample& r) const {
+  if (r.face == -2) return shadeBoard(r);
+  if (r.face < 0) return shadeInstrument(r);
+  int n;
+  const uint8_t* ft = faceOf(r.obj, r.face, &n);
+  return shade(ft, n, r.fx, r.fy, r.du, r.dv, r.c);
+}
+
+void StereoRenderer::EyeFrame::shadeBlock(const RaySample& a, const RaySample& b,
+                                          const RaySample& c, const RaySample& d, int x0, int x1,
+                                          int x_end, int y0, int y1, int y_end, bool add,
+                                          float* accum) const {
+  constexpr int kStep = 8;
+  int tn = 0;
+  const uint8_t* ft = a.face >= 0 ? faceOf(a.obj, a.face, &tn) : nullptr;
+  const float inv_w = 1.0f / static_cast<float>(x1 - x0),
+              inv_h = 1.0f / static_cast<float>(y1 - y0);
+  for (int y = y0; y < y_end; ++y) {
+    const float wy = (y - y0) * inv_h;
+    // Left and right edges of this row, then step along it.
+    auto lerp = [wy](float p, float q) { return p + wy * (q - p); };
+    float fx = lerp(a.fx, c.fx), fy = lerp(a.fy, c.fy), du = lerp(a.du, c.du),
+          dv = lerp(a.dv, c.dv), cs = lerp(a.c, c.c), it = lerp(a.inv_t2, c.inv_t2);
+    const float sfx = (lerp(b.fx, d.fx) - fx) * inv_w, sfy = (lerp(b.fy, d.fy) - fy) * inv_w,
+                sdu = (lerp(b.du, d.du) - du) * inv_w, sdv = (lerp(b.dv, d.dv) - dv) * inv_w,
+                scs = (lerp(b.c, d.c) - cs) * inv_w, sit = (lerp(b.inv_t2, d.inv_t2) - it) * inv_w;
+    const size_t row = static_cast<size_t>(y) * eye.width;
+    if (a.face < 0) {  // one instrument: interpolate its axial coordinate too
+      RaySample r = a;
+      r.axial = lerp(a.axial, c.axial);
+      const float sax = (lerp(b.axial, d.axial) - r.axial) * inv_w;
+      for (int x = x0; x < x_end; ++x) {
+        r.c = cs, r.inv_t2 = it;
+        const float v = eye.gain[row + x] * shadeInstrument(r) * it;
+        accum[row + x] = add ? accum[row + x] + v : v;
+        cs += scs, it += sit, r.axial += sax;
       }
+      continue;
     }
-    float nx, ny, nz;
-    if (r.obj < 0) {
-      const float qx = opx + t * dpx, qy = opy + t * dpy, qz = opz + t * dpz;
-      nx = qx * iax, ny = qy * iay, nz = qz * iaz;
-      cubeCoords(qx, qy, qz, wall.n, wall_detail, r);
-    } else if (objs[r.obj].kind == 2) {
-      const FrameObject& f = objs[r.obj];
-      nx = f.ax, ny = f.ay, nz = f.az;
-      r.face = -2;
-    } else if (objs[r.obj].kind == 0) {
-      const FrameObject& f = objs[r.obj];
-      nx = f.ocx + t * dx, ny = f.ocy + t * dy, nz = f.ocz + t * dz;
-      cubeCoords(nx, ny, nz, f.tex->n, obj_detail[r.obj], r);
-    } else {
-      const FrameObject& f = objs[r.obj];
-      nx = f.cx + t * dx - r.axial * f.ax, ny = f.cy + t * dy - r.axial * f.ay,
-      nz = f.cz + t * dz - r.axial * f.az;
-      r.face = -1;
+    if (x_end - x0 == kStep && !add) {
+      shadeSpan8(ft, tn, detail, dn, spec, fx, fy, du, dv, cs, it, sfx, sfy, sdu, sdv, scs, sit,
+                 &eye.gain[row + x0], &accum[row + x0]);
+      continue;
     }
-    // The ray is a unit vector from the light (at the lens): cos θ = |n·d| / |n|.
-    r.c = std::fabs(nx * dx + ny * dy + nz * dz) / std::sqrt(nx * nx + ny * ny + nz * nz);
-    r.inv_t2 = 1.0f / (t * t);
-    return r;
-  };
+    for (int x = x0; x < x_end; ++x) {
+      const float v = eye.gain[row + x] * shade(ft, tn, fx, fy, du, dv, cs) * it;
+      accum[row + x] = add ? accum[row + x] + v : v;
+      fx += sfx, fy += sfy, du += sdu, dv += sdv, cs += scs, it += sit;
+    }
+  }
+}
 
-  const float spec = static_cast<float>(opt_.specular);
-  const uint8_t* detail = scene_.detail().data();
-  const int dmask = dn - 1;
-  // Detail coordinates are biased positive so truncation floors them.
-  constexpr float kBias = 1 << 20;
-  auto shade = [&](const uint8_t* face_texels, int n, float fx, float fy, float du, float dv,
-                   float c) {
-    const float c2 = c * c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
-    // The detail tile is finer than a texel of the cube map: nearest sampling suffices.
-    const int ix = static_cast<int>(du + kBias) & dmask, iy = static_cast<int>(dv + kBias) & dmask;
-    const float fine = detail[iy * dn + ix] * (1.0f / 255.0f);
-    const float albedo = texel(face_texels, n, fx, fy) * (0.78f + 0.44f * fine);
-    return albedo * c + spec * c32 * (0.4f + fine);
-  };
-  auto faceOf = [&](int obj, int face, int* n) {
-    const CubeTexture& tex = obj < 0 ? wall : *objs[obj].tex;
-    *n = tex.n;
-    return tex.texels.data() + static_cast<size_t>(face) * tex.n * tex.n;
-  };
-  auto shadeInstrument = [&](const RaySample& r) {
-    const float band = std::fmod(r.axial * 150.0f, 1.0f) < 0.12f ? 0.55f : 0.0f;
-    const float c2 = r.c * r.c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
-    return (0.22f + band) * r.c + 2.5f * spec * c32;
-  };
-  // A printed board: matte, a faint sheen. Its footprint: a pixel's angle at distance t,
-  // stretched by the incidence (r.fy = |cos|).
-  auto shadeBoard = [&](const RaySample& r) {
-    const float t = 1.0f / std::sqrt(r.inv_t2);
-    const float w = t * eye.pixel_angle / std::max(r.fy, 0.05f);
-    const float c2 = r.c * r.c, c4 = c2 * c2, c8 = c4 * c4, c16 = c8 * c8, c32 = c16 * c16;
-    return boardAlbedo(objs[r.obj], r.axial, r.fx, w) * r.c + 0.05f * spec * c32;
-  };
-  auto exact = [&](int x, int y) {
-    const size_t i = static_cast<size_t>(y) * eye.width + x;
-    const RaySample r = trace(i, x, y);
-    float rad;
-    if (r.face == -2) {
-      rad = shadeBoard(r);
-    } else if (r.face < 0) {
-      rad = shadeInstrument(r);
-    } else {
-      int n;
-      const uint8_t* ft = faceOf(r.obj, r.face, &n);
-      rad = shade(ft, n, r.fx, r.fy, r.du, r.dv, r.c);
-    }
-    const float v = eye.gain[i] * rad * r.inv_t2;
-    accum[i] = add ? accum[i] + v : v;
-  };
-
-  // Trace a grid every kStep pixels; shade blocks whose corners see one face of one surface by
-  // interpolating the ray samples (the per-pixel cost is then two texture reads), the rest
-  // pixel by pixel.
+// Trace a grid every kStep pixels; shade blocks whose corners see one face of one surface by
+// interpolating the ray samples (EyeFrame::shadeBlock), the rest pixel by pixel.
+TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneState& state,
+                                                    const SE3d& T_w_c, bool add,
+                                                    float* accum) const {
+  const EyeFrame ef(*this, eye, state, T_w_c);
   constexpr int kStep = 8;
   std::vector<int> gx, gy;
   for (int x = 0; x < eye.width - 1; x += kStep) gx.push_back(x);
@@ -544,7 +635,7 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
   std::vector<RaySample> grid(gw * gy.size());
   for (size_t j = 0; j < gy.size(); ++j)
     for (size_t k = 0; k < gw; ++k)
-      grid[j * gw + k] = trace(static_cast<size_t>(gy[j]) * eye.width + gx[k], gx[k], gy[j]);
+      grid[j * gw + k] = ef.trace(static_cast<size_t>(gy[j]) * eye.width + gx[k], gx[k], gy[j]);
 
   for (size_t j = 0; j + 1 < gy.size(); ++j) {
     const int y0 = gy[j], y1 = gy[j + 1];
@@ -559,47 +650,16 @@ TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneS
       // A board's squares are finer than a block: traced pixel by pixel.
       const bool uniform = a.obj == b.obj && a.obj == c.obj && a.obj == d.obj && a.face == b.face &&
                            a.face == c.face && a.face == d.face && a.face != -2;
-      if (!uniform) {
-        for (int y = y0; y < y_end; ++y)
-          for (int x = x0; x < x_end; ++x) exact(x, y);
+      if (uniform) {
+        ef.shadeBlock(a, b, c, d, x0, x1, x_end, y0, y1, y_end, add, accum);
         continue;
       }
-      int tn = 0;
-      const uint8_t* ft = a.face >= 0 ? faceOf(a.obj, a.face, &tn) : nullptr;
-      const float inv_w = 1.0f / static_cast<float>(x1 - x0),
-                  inv_h = 1.0f / static_cast<float>(y1 - y0);
       for (int y = y0; y < y_end; ++y) {
-        const float wy = (y - y0) * inv_h;
-        // Left and right edges of this row, then step along it.
-        auto lerp = [wy](float p, float q) { return p + wy * (q - p); };
-        float fx = lerp(a.fx, c.fx), fy = lerp(a.fy, c.fy), du = lerp(a.du, c.du),
-              dv = lerp(a.dv, c.dv), cs = lerp(a.c, c.c), it = lerp(a.inv_t2, c.inv_t2);
-        const float sfx = (lerp(b.fx, d.fx) - fx) * inv_w, sfy = (lerp(b.fy, d.fy) - fy) * inv_w,
-                    sdu = (lerp(b.du, d.du) - du) * inv_w, sdv = (lerp(b.dv, d.dv) - dv) * inv_w,
-                    scs = (lerp(b.c, d.c) - cs) * inv_w,
-                    sit = (lerp(b.inv_t2, d.inv_t2) - it) * inv_w;
-        const size_t row = static_cast<size_t>(y) * eye.width;
-        if (a.face < 0) {  // one instrument: interpolate its axial coordinate too
-          RaySample r = a;
-          r.axial = lerp(a.axial, c.axial);
-          const float sax = (lerp(b.axial, d.axial) - r.axial) * inv_w;
-          for (int x = x0; x < x_end; ++x) {
-            r.c = cs, r.inv_t2 = it;
-            const float v = eye.gain[row + x] * shadeInstrument(r) * it;
-            accum[row + x] = add ? accum[row + x] + v : v;
-            cs += scs, it += sit, r.axial += sax;
-          }
-          continue;
-        }
-        if (x_end - x0 == kStep && !add) {
-          shadeSpan8(ft, tn, detail, dn, spec, fx, fy, du, dv, cs, it, sfx, sfy, sdu, sdv, scs, sit,
-                     &eye.gain[row + x0], &accum[row + x0]);
-          continue;
-        }
         for (int x = x0; x < x_end; ++x) {
-          const float v = eye.gain[row + x] * shade(ft, tn, fx, fy, du, dv, cs) * it;
-          accum[row + x] = add ? accum[row + x] + v : v;
-          fx += sfx, fy += sfy, du += sdu, dv += sdv, cs += scs, it += sit;
+          const size_t i = static_cast<size_t>(y) * eye.width + x;
+          const RaySample r = ef.trace(i, x, y);
+          const float v = eye.gain[i] * ef.radiance(r) * r.inv_t2;
+          accum[i] = add ? accum[i] + v : v;
         }
       }
     }

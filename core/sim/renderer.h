@@ -61,6 +61,7 @@ class StereoRenderer {
   void renderOneEye(int e, const SceneState& state, const std::vector<SE3d>& T_w_c0,
                     float exposure, uint64_t noise_seed, ImageU8& out);
   struct RightEye;
+  struct EyeFrame;  ///< one eye's view of one frame: objects, culling, the ray cast, shading
 
   const AbdomenScene& scene_;
   RenderOptions opt_;
