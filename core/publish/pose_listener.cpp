@@ -123,82 +123,96 @@ PoseListener::PoseListener(const PoseListenerOptions& options) : options_(option
   stats_.latency_ms.reserve(options_.reserve_samples);
   using Source = PoseListenerOptions::Source;
   if (options_.source == Source::kShm) {
-    std::string& name = options_.address;
-    if (name.empty()) name = TROCAR_POSE_SHM_DEFAULT_NAME;
-    if (name[0] != '/') name = "/" + name;
-    if (!trocar_pose_shm_name_valid(name.c_str()))
-      throw InputError("shared memory name '" + name +
-                       "': expected /NAME (POSIX shm, e.g. /trocar-poses) or an absolute path "
-                       "(e.g. " TROCAR_POSE_SHM_DEFAULT_NAME ")");
-    stats_.publish_latency_ms.reserve(options_.reserve_samples);
-    owner_uid_ = resolveOwner(options_.owner);
-    last_progress_ns_ = nowNs();
-    openShm(false);
+    startShm();
     return;
   }
-
   const bool udp = options_.source == Source::kUdp;
   const std::string what = udp ? "UDP address" : "OpenIGTLink server";
   std::string host;
   uint16_t port = 0;
   splitHostPort(what, options_.address, !udp, &host, &port);
   if (!udp && port == 0) throw InputError(what + " '" + options_.address + "': port 0");
+  in_addr addr{};
+  addr.s_addr = htonl(INADDR_ANY);
+  if (!host.empty()) addr = resolve(what, options_.address, host, udp ? SOCK_DGRAM : SOCK_STREAM);
+  rx_.resize(kRxBytes);
+  scratch_.device.reserve(kIgtlDeviceNameSize);
+  fd_ = socket(AF_INET, (udp ? SOCK_DGRAM : SOCK_STREAM) | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+  if (fd_ < 0) throw std::runtime_error(what + ": socket: " + errnoText(errno));
+  if (udp)
+    bindUdp(what, addr.s_addr, port);
+  else
+    connectTcp(what, addr.s_addr, port);
+  setState(State::kReceiving, "");
+}
+
+void PoseListener::startShm() {
+  std::string& name = options_.address;
+  if (name.empty()) name = TROCAR_POSE_SHM_DEFAULT_NAME;
+  if (name[0] != '/') name = "/" + name;
+  if (!trocar_pose_shm_name_valid(name.c_str()))
+    throw InputError("shared memory name '" + name +
+                     "': expected /NAME (POSIX shm, e.g. /trocar-poses) or an absolute path "
+                     "(e.g. " TROCAR_POSE_SHM_DEFAULT_NAME ")");
+  stats_.publish_latency_ms.reserve(options_.reserve_samples);
+  owner_uid_ = resolveOwner(options_.owner);
+  last_progress_ns_ = nowNs();
+  openShm(false);
+}
+
+void PoseListener::failSocket(const std::string& what, const std::string& msg, int err) {
+  ::close(fd_);
+  fd_ = -1;
+  throw InputError(what + " '" + options_.address + "': " + msg + ": " + errnoText(err));
+}
+
+// A multicast group is joined on any interface, its port bound on any address.
+void PoseListener::bindUdp(const std::string& what, uint32_t addr_be, uint16_t port) {
   sockaddr_in addr{};
   addr.sin_family = AF_INET;
   addr.sin_port = htons(port);
-  addr.sin_addr.s_addr = htonl(INADDR_ANY);
-  if (!host.empty())
-    addr.sin_addr = resolve(what, options_.address, host, udp ? SOCK_DGRAM : SOCK_STREAM);
-  rx_.resize(kRxBytes);
-  scratch_.device.reserve(kIgtlDeviceNameSize);
-
-  fd_ = socket(AF_INET, (udp ? SOCK_DGRAM : SOCK_STREAM) | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-  if (fd_ < 0) throw std::runtime_error(what + ": socket: " + errnoText(errno));
-  auto fail = [&](const std::string& msg, int err) {
-    ::close(fd_);
-    fd_ = -1;
-    throw InputError(what + " '" + options_.address + "': " + msg + ": " + errnoText(err));
-  };
-  if (udp) {
-    const bool multicast = IN_MULTICAST(ntohl(addr.sin_addr.s_addr));
-    const int one = 1, rcvbuf = 1 << 20;  // a burst of poses must not overflow the default
-    setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &rcvbuf, sizeof(rcvbuf));
-    if (multicast) setsockopt(fd_, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
-    sockaddr_in bind_addr = addr;
-    if (multicast) bind_addr.sin_addr.s_addr = htonl(INADDR_ANY);  // receive the group's
-    if (bind(fd_, reinterpret_cast<const sockaddr*>(&bind_addr), sizeof(bind_addr)) != 0)
-      fail("cannot bind " + toText(bind_addr.sin_addr, port), errno);
-    if (multicast) {
-      ip_mreq m{};
-      m.imr_multiaddr = addr.sin_addr;
-      m.imr_interface.s_addr = htonl(INADDR_ANY);
-      if (setsockopt(fd_, IPPROTO_IP, IP_ADD_MEMBERSHIP, &m, sizeof(m)) != 0)
-        fail("cannot join multicast group", errno);
-    }
-    socklen_t len = sizeof(bind_addr);
-    getsockname(fd_, reinterpret_cast<sockaddr*>(&bind_addr), &len);
-    port_ = ntohs(bind_addr.sin_port);
-    setState(State::kReceiving, "");
-    return;
+  addr.sin_addr.s_addr = addr_be;
+  const bool multicast = IN_MULTICAST(ntohl(addr.sin_addr.s_addr));
+  const int one = 1, rcvbuf = 1 << 20;  // a burst of poses must not overflow the default
+  setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &rcvbuf, sizeof(rcvbuf));
+  if (multicast) setsockopt(fd_, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
+  sockaddr_in bind_addr = addr;
+  if (multicast) bind_addr.sin_addr.s_addr = htonl(INADDR_ANY);  // receive the group's
+  if (bind(fd_, reinterpret_cast<const sockaddr*>(&bind_addr), sizeof(bind_addr)) != 0)
+    failSocket(what, "cannot bind " + toText(bind_addr.sin_addr, port), errno);
+  if (multicast) {
+    ip_mreq m{};
+    m.imr_multiaddr = addr.sin_addr;
+    m.imr_interface.s_addr = htonl(INADDR_ANY);
+    if (setsockopt(fd_, IPPROTO_IP, IP_ADD_MEMBERSHIP, &m, sizeof(m)) != 0)
+      failSocket(what, "cannot join multicast group", errno);
   }
+  socklen_t len = sizeof(bind_addr);
+  getsockname(fd_, reinterpret_cast<sockaddr*>(&bind_addr), &len);
+  port_ = ntohs(bind_addr.sin_port);
+}
 
-  // TCP: non-blocking connect bounded by connect_timeout_ms, so a black-holed host fails too.
+// Non-blocking connect bounded by connect_timeout_ms, so a black-holed host fails too.
+void PoseListener::connectTcp(const std::string& what, uint32_t addr_be, uint16_t port) {
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(port);
+  addr.sin_addr.s_addr = addr_be;
   const std::string target = toText(addr.sin_addr, port);
   if (connect(fd_, reinterpret_cast<const sockaddr*>(&addr), sizeof(addr)) != 0) {
-    if (errno != EINPROGRESS) fail("connect to " + target, errno);
+    if (errno != EINPROGRESS) failSocket(what, "connect to " + target, errno);
     pollfd p{fd_, POLLOUT, 0};
     const int n = ::poll(&p, 1, options_.connect_timeout_ms);
-    if (n == 0) fail("connect to " + target, ETIMEDOUT);
+    if (n == 0) failSocket(what, "connect to " + target, ETIMEDOUT);
     int err = 0;
     socklen_t len = sizeof(err);
     if (n < 0)
       err = errno;
     else
       getsockopt(fd_, SOL_SOCKET, SO_ERROR, &err, &len);
-    if (err != 0) fail("connect to " + target, err);
+    if (err != 0) failSocket(what, "connect to " + target, err);
   }
   port_ = port;
-  setState(State::kReceiving, "");
 }
 
 PoseListener::~PoseListener() {

@@ -126,6 +126,12 @@ class PoseListener {
   void deliver(ReceivedPose& p, const Callback& cb);
   void countStampGap(int64_t t_ns);
   void setState(State s, std::string message);
+  // The constructor's three ways of opening a source (addresses in network byte order).
+  void startShm();
+  void bindUdp(const std::string& what, uint32_t addr_be, uint16_t port);
+  void connectTcp(const std::string& what, uint32_t addr_be, uint16_t port);
+  /// Closes the socket and throws InputError naming the address.
+  [[noreturn]] void failSocket(const std::string& what, const std::string& msg, int err);
 
   PoseListenerOptions options_;
   State state_ = State::kWaiting;
