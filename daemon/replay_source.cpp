@@ -57,13 +57,16 @@ void ReplaySource::stop() {
   if (thread_.joinable()) thread_.join();
 }
 
+namespace {
+void beat(const SourceSinks& s) {
+  if (s.heartbeat_ns) s.heartbeat_ns->store(monotonicNs(), std::memory_order_relaxed);
+}
+}  // namespace
+
 void ReplaySource::run(SourceSinks s) {
   StereoFrame decoded;
   SequenceEvent e;
   uint64_t seq = 0;
-  const auto beat = [&] {
-    if (s.heartbeat_ns) s.heartbeat_ns->store(monotonicNs(), std::memory_order_relaxed);
-  };
   while (!stop_) {
     if (!reader_->next(&e)) {
       if (!config_.loop) break;
@@ -76,66 +79,78 @@ void ReplaySource::run(SourceSinks s) {
     }
     const int64_t t = e.t_ns + shift_.load(std::memory_order_relaxed);
     if (config_.realtime) {
-      while (!stop_ && !sleepUntil(t, 100'000'000)) beat();
+      while (!stop_ && !sleepUntil(t, 100'000'000)) beat(s);
     }
-    beat();
-    if (e.kind == SequenceEvent::Kind::kFrame) {
-      reader_->loadFrame(e, &decoded);
-      FramePool::Index i;
-      bool got = s.pool->acquire(i);
-      while (!got && !config_.realtime && !stop_) {
-        sleepUntil(monotonicNs() + 1'000'000);
-        beat();
-        got = s.pool->acquire(i);
-      }
-      if (stop_) break;
-      if (!got) {  // real time: the odometry holds every slot, as a grabber would, drop this one
-        counters_.frames_no_slot.fetch_add(1, std::memory_order_relaxed);
-        continue;
-      }
-      StereoFrame& f = s.pool->frame(i);
-      if (decoded.left.width != f.left.width || decoded.left.height != f.left.height)
-        throw InputError(e.left_path + ": image size differs from the calibration");
-      for (int y = 0; y < f.left.height; ++y) {
-        std::copy_n(decoded.left.row(y), f.left.width, f.left.row(y));
-        std::copy_n(decoded.right.row(y), f.right.width, f.right.row(y));
-      }
-      f.t_ns = t;
-      f.sequence = static_cast<int64_t>(seq++);
-      if (!config_.realtime) {  // never drop: wait for room in the ring
-        while (!stop_ && s.frames->size() >= s.frames->capacity()) {
-          sleepUntil(monotonicNs() + 1'000'000);
-          beat();
-        }
-      }
-      FramePool::Index evicted;
-      if (s.frames->push_evicting(i, evicted)) s.pool->recycle(evicted);
-      counters_.frames.fetch_add(1, std::memory_order_relaxed);
+    beat(s);
+    if (e.kind != SequenceEvent::Kind::kFrame) {
+      deliverSample(e, t, s);
     } else {
-      SensorMsg m;
-      switch (e.kind) {
-        case SequenceEvent::Kind::kImu:
-          m.kind = SensorMsg::Kind::kImu, m.imu = e.imu, m.imu.t_ns = t;
-          break;
-        case SequenceEvent::Kind::kMag:
-          m.kind = SensorMsg::Kind::kMag, m.mag = e.mag, m.mag.t_ns = t;
-          break;
-        default:
-          m.kind = SensorMsg::Kind::kIr, m.ir = e.ir, m.ir.t_ns = t;
-          break;
-      }
-      bool pushed = s.sensors->try_push(m);
-      while (!pushed && !config_.realtime && !stop_) {
-        sleepUntil(monotonicNs() + 1'000'000);
-        pushed = s.sensors->try_push(m);
-      }
-      (pushed ? counters_.sensors : counters_.sensors_dropped)
-          .fetch_add(1, std::memory_order_relaxed);
+      const Delivery d = deliverFrame(e, t, s, &decoded, &seq);
+      if (d == Delivery::kStopped) break;
+      if (d == Delivery::kDropped) continue;
     }
     s.doorbell->ring();
   }
   finished_ = true;
   s.doorbell->ring();
+}
+
+ReplaySource::Delivery ReplaySource::deliverFrame(const SequenceEvent& e, int64_t t,
+                                                  const SourceSinks& s, StereoFrame* decoded,
+                                                  uint64_t* seq) {
+  reader_->loadFrame(e, decoded);
+  FramePool::Index i;
+  bool got = s.pool->acquire(i);
+  while (!got && !config_.realtime && !stop_) {
+    sleepUntil(monotonicNs() + 1'000'000);
+    beat(s);
+    got = s.pool->acquire(i);
+  }
+  if (stop_) return Delivery::kStopped;
+  if (!got) {  // real time: the odometry holds every slot, as a grabber would, drop this one
+    counters_.frames_no_slot.fetch_add(1, std::memory_order_relaxed);
+    return Delivery::kDropped;
+  }
+  StereoFrame& f = s.pool->frame(i);
+  if (decoded->left.width != f.left.width || decoded->left.height != f.left.height)
+    throw InputError(e.left_path + ": image size differs from the calibration");
+  for (int y = 0; y < f.left.height; ++y) {
+    std::copy_n(decoded->left.row(y), f.left.width, f.left.row(y));
+    std::copy_n(decoded->right.row(y), f.right.width, f.right.row(y));
+  }
+  f.t_ns = t;
+  f.sequence = static_cast<int64_t>((*seq)++);
+  if (!config_.realtime) {  // never drop: wait for room in the ring
+    while (!stop_ && s.frames->size() >= s.frames->capacity()) {
+      sleepUntil(monotonicNs() + 1'000'000);
+      beat(s);
+    }
+  }
+  FramePool::Index evicted;
+  if (s.frames->push_evicting(i, evicted)) s.pool->recycle(evicted);
+  counters_.frames.fetch_add(1, std::memory_order_relaxed);
+  return Delivery::kDelivered;
+}
+
+void ReplaySource::deliverSample(const SequenceEvent& e, int64_t t, const SourceSinks& s) {
+  SensorMsg m;
+  switch (e.kind) {
+    case SequenceEvent::Kind::kImu:
+      m.kind = SensorMsg::Kind::kImu, m.imu = e.imu, m.imu.t_ns = t;
+      break;
+    case SequenceEvent::Kind::kMag:
+      m.kind = SensorMsg::Kind::kMag, m.mag = e.mag, m.mag.t_ns = t;
+      break;
+    default:
+      m.kind = SensorMsg::Kind::kIr, m.ir = e.ir, m.ir.t_ns = t;
+      break;
+  }
+  bool pushed = s.sensors->try_push(m);
+  while (!pushed && !config_.realtime && !stop_) {
+    sleepUntil(monotonicNs() + 1'000'000);
+    pushed = s.sensors->try_push(m);
+  }
+  (pushed ? counters_.sensors : counters_.sensors_dropped).fetch_add(1, std::memory_order_relaxed);
 }
 
 }  // namespace trocar

@@ -36,6 +36,12 @@ class ReplaySource : public Source {
 
  private:
   void run(SourceSinks sinks);
+  /// The frame of e, stamped t, into a pool slot and the frame ring (as fast as possible: waits
+  /// for room; real time: drops it when the pool is full).
+  enum class Delivery { kDelivered, kDropped, kStopped };
+  Delivery deliverFrame(const SequenceEvent& e, int64_t t, const SourceSinks& s,
+                        StereoFrame* decoded, uint64_t* seq);
+  void deliverSample(const SequenceEvent& e, int64_t t, const SourceSinks& s);
 
   ReplaySourceConfig config_;
   std::unique_ptr<EurocReader> reader_;
