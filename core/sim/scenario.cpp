@@ -257,16 +257,18 @@ class Writer {
   YAML::Emitter& e_;
 };
 
-/// Range checks, each naming the key and where it was set.
-void validate(const Scenario& s, const std::map<std::string, std::string>& where) {
-  auto check = [&](bool ok, const std::string& key, const std::string& msg) {
+/// One range check: throws InputError naming the key and where it was set.
+struct Check {
+  const std::map<std::string, std::string>& where;
+  void operator()(bool ok, const std::string& key, const std::string& msg) const {
     if (ok) return;
     auto it = where.find(key);
     const std::string loc = it == where.end() ? "default" : it->second;
     throw InputError(loc + ": " + key + ": " + msg);
-  };
-  check(s.duration_s > 0 && s.duration_s <= 3600, "duration_s", "must be in (0, 3600] s");
-  check(s.start_time_ns >= 0, "start_time_ns", "must be >= 0");
+  }
+};
+
+void validateCamera(const Scenario& s, const Check& check) {
   const auto& c = s.camera;
   check(c.width >= 64 && c.width <= 7680 && c.width % 2 == 0, "camera.width",
         "must be even and in [64, 7680]");
@@ -280,6 +282,9 @@ void validate(const Scenario& s, const std::map<std::string, std::string>& where
         "must be in (0, 1/rate_hz]");
   check(s.scope.type == "zero" || s.scope.type == "oblique30" || s.scope.type == "paper-x",
         "scope.type", "must be zero, oblique30 or paper-x");
+}
+
+void validateMotion(const Scenario& s, const Check& check) {
   auto checkDof = [&](const DofMotion& d, const std::string& key) {
     check(d.amplitude.size() == d.freq_hz.size(), key + ".freq_hz",
           "needs one frequency per amplitude");
@@ -295,6 +300,9 @@ void validate(const Scenario& s, const std::map<std::string, std::string>& where
   check(s.motion.insertion_m.mean > 0.02 && s.motion.insertion_m.mean < 0.2,
         "motion.insertion_m.mean", "must be in (2, 20) cm");
   check(std::abs(s.motion.tilt_deg) <= 60, "motion.tilt_deg", "must be within ±60 deg");
+}
+
+void validateSensors(const Scenario& s, const Check& check) {
   check(s.imu.rate_hz >= 10 && s.imu.rate_hz <= 2000, "imu.rate_hz", "must be in [10, 2000] Hz");
   check(s.imu.mag_rate_hz > 0 && s.imu.mag_rate_hz <= s.imu.rate_hz, "imu.mag_rate_hz",
         "must be in (0, imu.rate_hz]");
@@ -309,6 +317,9 @@ void validate(const Scenario& s, const std::map<std::string, std::string>& where
   }
   check(s.ir.rate_hz > 0 && s.ir.rate_hz <= 1000, "ir.rate_hz", "must be in (0, 1000] Hz");
   check(s.ir.noise_m >= 0 && s.ir.noise_rad >= 0, "ir.noise_m", "noise must be >= 0");
+}
+
+void validateScene(const Scenario& s, const Check& check) {
   for (double a : s.scene.cavity_axes_m) {
     check(a >= 0.05 && a <= 0.5, "scene.cavity_axes_m", "semi-axes must be in [5, 50] cm");
   }
@@ -325,6 +336,9 @@ void validate(const Scenario& s, const std::map<std::string, std::string>& where
   check(bo.square_m >= 0.0005 && bo.square_m <= 0.1, "scene.board.square_m",
         "must be in [0.5, 100] mm");
   check(bo.margin_m >= 0 && bo.margin_m <= 0.1, "scene.board.margin_m", "must be in [0, 100] mm");
+}
+
+void validateDisturbances(const Scenario& s, const Check& check) {
   const auto& d = s.disturbances;
   check(d.instruments >= 0 && d.instruments <= 4, "disturbances.instruments", "must be in [0, 4]");
   for (const auto& o : d.occlusions) {
@@ -341,6 +355,9 @@ void validate(const Scenario& s, const std::map<std::string, std::string>& where
         "must be in (0, 2] Hz");
   check(d.breathing_phase_rad >= 0 && d.breathing_phase_rad <= 2 * M_PI,
         "disturbances.breathing_phase_rad", "must be in [0, 2 pi]");
+}
+
+void validateRender(const Scenario& s, const Check& check) {
   const auto& r = s.render;
   check(r.noise_sigma >= 0 && r.noise_sigma <= 50, "render.noise_sigma", "must be in [0, 50]");
   check(r.vignetting >= 0 && r.vignetting <= 1, "render.vignetting", "must be in [0, 1]");
@@ -348,6 +365,19 @@ void validate(const Scenario& s, const std::map<std::string, std::string>& where
   check(r.brightness > 0 && r.brightness <= 4, "render.brightness", "must be in (0, 4]");
   check(r.motion_blur_samples >= 1 && r.motion_blur_samples <= 16, "render.motion_blur_samples",
         "must be in [1, 16]");
+}
+
+/// Range checks, each naming the key and where it was set, in the file's order of sections.
+void validate(const Scenario& s, const std::map<std::string, std::string>& where) {
+  const Check check{where};
+  check(s.duration_s > 0 && s.duration_s <= 3600, "duration_s", "must be in (0, 3600] s");
+  check(s.start_time_ns >= 0, "start_time_ns", "must be >= 0");
+  validateCamera(s, check);
+  validateMotion(s, check);
+  validateSensors(s, check);
+  validateScene(s, check);
+  validateDisturbances(s, check);
+  validateRender(s, check);
 }
 
 // A scenario file's text; anything but a regular file is refused before reading (a FIFO would
