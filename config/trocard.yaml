@@ -127,6 +127,7 @@ odometry:
   correction_frames: 10            # a correction reaches the published pose over this many frames (0..600)
   correction_resolution_deg: 0     # a window's rotation correction shrunk by what a window resolves: max(0, 1 - res^2/size^2) (0..10; 0: in full)
   bias_resolution_dps: 0           # the same for its gyro biases, deg/s (0..10; 0: in full)
+  correction_resolution_mm: 0      # the same for the camera centre's move, mm (0..100; 0: in full)
 
 publish:
   device_name: CameraToTrocar      # OpenIGTLink device name of T_w_c (at most 20 bytes)

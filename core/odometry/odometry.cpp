@@ -835,13 +835,17 @@ void Odometry::shrinkBiases(const MapCorrection& c) {
 }
 
 SE3d Odometry::shrinkWorldMap(const SE3d& D, bool* shrunk) const {
-  const double k = shrinkFactor(D.so3().log().norm(), opt_.correction_resolution_deg * kDeg);
-  *shrunk = k < 1.0;
-  if (!*shrunk) return D;
-  // The camera's centre goes where the window put it; the rotation about it part of the way.
   const Eigen::Vector3d centre = T_c_w_prev_.inverse().translation();
+  const Eigen::Vector3d move = D * centre - centre;
+  const double k = shrinkFactor(D.so3().log().norm(), opt_.correction_resolution_deg * kDeg);
+  const double k_move = shrinkFactor(1e3 * move.norm(), opt_.correction_resolution_mm);
+  *shrunk = k < 1.0 || k_move < 1.0;
+  if (!*shrunk) return D;
+  // The camera's centre goes part of the way to where the window put it, the rotation about it
+  // part of the way too, each by its own resolution.
   const SO3d R = SO3d::exp(k * D.so3().log());
-  return SE3d(R, D * centre - R * centre);
+  const Eigen::Vector3d to = k_move < 1.0 ? Eigen::Vector3d(centre + k_move * move) : D * centre;
+  return SE3d(R, to - R * centre);
 }
 
 bool Odometry::applyCorrection(const MapCorrection& c, CorrectionApplied* out) {

@@ -119,6 +119,9 @@ struct OdometryOptions {
   /// not at all (the odometry's gyro, exact up to that bias, is better there). 0: in full.
   double correction_resolution_deg = 0;
   double bias_resolution_dps = 0;
+  /// The same for the camera centre's move (mm): a window's depth is its least certain part
+  /// (a narrow view's rotation-translation ambiguity along the shaft).
+  double correction_resolution_mm = 0;
   /// The paper's windowed optimisation (§IV-C) after the keyframes, fed back: "full" is V4 with
   /// it. The odometry does not run it; whoever wires the stages does (trocar replay, trocard).
   bool optimise = false;
@@ -295,7 +298,7 @@ class Odometry {
   /// The biases a correction leaves in use (bias_resolution_dps) into bias_next_.
   void shrinkBiases(const MapCorrection& c);
   /// The world map D a correction's T_total asks for, its rotation shrunk about the camera's
-  /// centre by correction_resolution_deg.
+  /// centre by correction_resolution_deg and the centre's move by correction_resolution_mm.
   SE3d shrinkWorldMap(const SE3d& D, bool* shrunk) const;
   std::vector<Eigen::Vector3d> bias_next_;  ///< reserved per board
   /// The inspection (inspect()): the landmarks dropped in this frame are added as they go, the

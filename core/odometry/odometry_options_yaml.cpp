@@ -41,7 +41,7 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"insertion_rate_tau_s", &o->insertion_rate_tau_s, 0, 10},
       {"insertion_coast_s", &o->insertion_coast_s, 0, 60},
       {"lk.fb_max_px", &o->lk.fb_max_px, 0.01, 20},
-      {"lk.epsilon", &o->lk.epsilon, 1e-4, 1},         // px: a convergence threshold
+      {"lk.epsilon", &o->lk.epsilon, 1e-4, 1},  // px: a convergence threshold
       {"lk.coarse_epsilon", &o->lk.coarse_epsilon, 1e-4, 1},
       {"stereo.epipolar_max", &o->stereo.epipolar_max, 1e-5, 0.1},
       {"stereo.ratio", &o->stereo.ratio, 0.1, 1},
@@ -63,6 +63,7 @@ std::vector<Entry<D>> numberFields(O* o) {
       {"optimization.bias_prior_sigma", &o->optimization.window.bias_prior_sigma, 1e-6, 1e4},
       {"correction_resolution_deg", &o->correction_resolution_deg, 0, 10},
       {"bias_resolution_dps", &o->bias_resolution_dps, 0, 10},
+      {"correction_resolution_mm", &o->correction_resolution_mm, 0, 100},
       {"optimization.adaptive_rate", &o->optimization.solver.adaptive_rate, 0.01, 1},
   };
 }

@@ -181,6 +181,7 @@ odometry:
   correction_frames: 20
   correction_resolution_deg: 0.05
   bias_resolution_dps: 0.03
+  correction_resolution_mm: 0.3
 publish:
   device_name: Scope
   shm:

@@ -303,6 +303,38 @@ TEST(Feedback, ARotationWithinTheWindowsResolutionIsNotApplied) {
   EXPECT_LT(centreDistanceMm(small.est[i].T_w_c, D_small * base.est[i].T_w_c), 0.02);
 }
 
+// correction_resolution_mm: a window's move of the camera's centre within it is not applied
+// (the pose stays where the odometry had it); one far beyond it applies all but res^2 / size^2.
+TEST(Feedback, ACentreMoveWithinTheResolutionIsNotApplied) {
+  constexpr int64_t kAt = 90;
+  auto correctBy = [&](const SE3d& D, CorrectionApplied* out) {
+    return [&, D, out](int64_t k, Odometry& odo, FeedbackRun&) {
+      if (k != kAt) return;
+      MapCorrection c;
+      c.window = 1;
+      c.T_total = D;
+      ASSERT_TRUE(odo.applyCorrection(c, out));
+    };
+  };
+  auto withResolution = [](OdometryOptions* o) { o->correction_resolution_mm = 0.5; };
+  const FeedbackRun base = run(kShort, Variant::kV3, nullptr, withResolution);
+  const SE3d D_small(SO3d(), Eigen::Vector3d(0.2, -0.1, 0.15) * 1e-3);  // 0.27 mm
+  const SE3d D_large(SO3d(), Eigen::Vector3d(1.2, -1.6, 0.0) * 1e-3);   // 2 mm
+  CorrectionApplied a_small, a_large;
+  const FeedbackRun small = run(kShort, Variant::kV3, correctBy(D_small, &a_small), withResolution);
+  const FeedbackRun large = run(kShort, Variant::kV3, correctBy(D_large, &a_large), withResolution);
+  ASSERT_EQ(base.est.size(), small.est.size());
+  ASSERT_EQ(base.est.size(), large.est.size());
+  std::printf("within the resolution: %.4f mm applied; beyond: %.4f mm of 2\n",
+              a_small.translation_mm, a_large.translation_mm);
+  EXPECT_EQ(a_small.translation_mm, 0.0);
+  EXPECT_EQ(a_small.rotation_deg, 0.0);
+  EXPECT_NEAR(a_large.translation_mm, 2.0 * (1 - std::pow(0.5 / 2.0, 2)), 1e-6);
+  const size_t i = base.est.size() - 1;
+  EXPECT_LT(centreDistanceMm(small.est[i].T_w_c, base.est[i].T_w_c), 0.01);
+  EXPECT_GT(centreDistanceMm(large.est[i].T_w_c, base.est[i].T_w_c), 1.0);
+}
+
 // bias_resolution_dps: a window's bias that differs from the one in use by less is not
 // applied (the calibration is kept); one far from it is.
 TEST(Feedback, ABiasChangeWithinTheResolutionKeepsTheCalibration) {
