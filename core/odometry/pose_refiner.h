@@ -7,6 +7,7 @@
 //        + ‖Log(R_c_w R_pred⁻¹) / σ_rot‖²          (gyro prior; only with a prediction)
 // ρ_H is Huber on the normalised reprojection error. dp_c/dδ = [-[p_c]×, I].
 #include <Eigen/Core>
+#include <cstdint>
 #include <vector>
 
 #include "core/geometry/se3.h"
@@ -42,6 +43,17 @@ class PoseRefiner {
                 std::vector<uint8_t>* inlier, double sigma_rot_rad = 0) const;
 
  private:
+  using Mat6 = Eigen::Matrix<double, 6, 6>;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  // One Gauss-Newton iteration's normal equations H δ = -g, term by term (the three of E).
+  void addReprojection(const std::vector<Observation>& obs, const SE3d& T, Mat6* H, Vec6* g) const;
+  void addPivot(const TrocarConstraint& cs, const SE3d& T_c_t, Mat6* H, Vec6* g) const;
+  static void addRotationPrior(const SO3d& R, const SO3d& R_pred, double sigma_rot, Mat6* H,
+                               Vec6* g);
+  /// RMS reprojection error (px) at T, and which observations are within the Huber threshold.
+  double finalErrors(const std::vector<Observation>& obs, const SE3d& T,
+                     std::vector<uint8_t>* inlier) const;
+
   StereoRig rig_;
   SE3d T_c1_c0_;
   PoseRefinerOptions opt_;
