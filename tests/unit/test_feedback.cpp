@@ -264,21 +264,25 @@ TEST(Feedback, ReplayFullIsDeterministicAndSolvesItsWindows) {
   std::filesystem::remove_all(dir);
 }
 
+namespace {
+// A hook for run(): the correction T_total = D applied at frame 90, what it did into *out.
+std::function<void(int64_t, Odometry&, FeedbackRun&)> correctBy(const SE3d& D,
+                                                                CorrectionApplied* out) {
+  return [D, out](int64_t k, Odometry& odo, FeedbackRun&) {
+    if (k != 90) return;
+    MapCorrection c;
+    c.window = 1;
+    c.T_total = D;
+    ASSERT_TRUE(odo.applyCorrection(c, out));
+  };
+}
+}  // namespace
+
 // What a window resolves (correction_resolution_deg): a rotation correction within it is not
 // applied, the camera's centre still goes where the window put it; one far beyond it applies
 // all but res^2 / size^2 of itself.
 TEST(Feedback, ARotationWithinTheWindowsResolutionIsNotApplied) {
   const Eigen::Vector3d p_t = trocarOf(kShort);
-  constexpr int64_t kAt = 90;
-  auto correctBy = [&](const SE3d& D, CorrectionApplied* out) {
-    return [&, D, out](int64_t k, Odometry& odo, FeedbackRun&) {
-      if (k != kAt) return;
-      MapCorrection c;
-      c.window = 1;
-      c.T_total = D;
-      ASSERT_TRUE(odo.applyCorrection(c, out));
-    };
-  };
   auto withResolution = [](OdometryOptions* o) { o->correction_resolution_deg = 0.05; };
   const FeedbackRun base = run(kShort, Variant::kV3, nullptr, withResolution);
   const Eigen::Vector3d small_axis = Eigen::Vector3d(0.02, -0.03, 0.01) * kDeg;  // 0.037°
@@ -306,16 +310,6 @@ TEST(Feedback, ARotationWithinTheWindowsResolutionIsNotApplied) {
 // correction_resolution_mm: a window's move of the camera's centre within it is not applied
 // (the pose stays where the odometry had it); one far beyond it applies all but res^2 / size^2.
 TEST(Feedback, ACentreMoveWithinTheResolutionIsNotApplied) {
-  constexpr int64_t kAt = 90;
-  auto correctBy = [&](const SE3d& D, CorrectionApplied* out) {
-    return [&, D, out](int64_t k, Odometry& odo, FeedbackRun&) {
-      if (k != kAt) return;
-      MapCorrection c;
-      c.window = 1;
-      c.T_total = D;
-      ASSERT_TRUE(odo.applyCorrection(c, out));
-    };
-  };
   auto withResolution = [](OdometryOptions* o) { o->correction_resolution_mm = 0.5; };
   const FeedbackRun base = run(kShort, Variant::kV3, nullptr, withResolution);
   const SE3d D_small(SO3d(), Eigen::Vector3d(0.2, -0.1, 0.15) * 1e-3);  // 0.27 mm
