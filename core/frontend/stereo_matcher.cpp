@@ -71,7 +71,10 @@ struct StereoMatcher::State {
 };
 
 StereoMatcher::StereoMatcher(const StereoRig& rig, const StereoMatcherOptions& o)
-    : rig_(rig), opt_(o), s_(std::make_unique<State>()) {
+    : rig_(rig),
+      E_(rig.essential() / rig.T_c0_c1.translation().norm()),
+      opt_(o),
+      s_(std::make_unique<State>()) {
   // Single scale: both views see the scene at the same scale. Orientation is not computed for
   // provided keypoints; their angle 0 gives the unsteered (more distinctive) BRIEF pattern.
   for (cv::Ptr<cv::ORB>* orb : {&s_->orb, &s_->orb1})
@@ -220,7 +223,7 @@ void StereoMatcher::searchAlongEpipolars() {
   for (size_t k = 0; k < s.order1.size(); ++k) s.y1[k] = v1.xn[s.order1[k]].y();
 
   const SE3d T_c1_c0 = rig_.T_c0_c1.inverse();
-  const Eigen::Matrix3d E = rig_.essential() / rig_.T_c0_c1.translation().norm();
+  const Eigen::Matrix3d& E = E_;
   const double f0 = std::min(rig_.cam0.fx, rig_.cam0.fy), f1 = std::min(rig_.cam1.fx, rig_.cam1.fy);
   const double search_epi = opt_.epipolar_max + kCornerSlackPx / std::min(f0, f1);
 
@@ -306,7 +309,7 @@ bool StereoMatcher::refineConsistentPairs(const ImageU8& left, const ImageU8& ri
 // within the depth range and with enough parallax.
 void StereoMatcher::triangulateRefined(std::vector<StereoPoint>* out) const {
   const State& s = *s_;
-  const Eigen::Matrix3d E = rig_.essential() / rig_.T_c0_c1.translation().norm();
+  const Eigen::Matrix3d& E = E_;
   const double min_parallax = opt_.min_parallax_deg * std::numbers::pi / 180.0;
   out->reserve(s.lk0.size());
   for (size_t k = 0; k < s.lk0.size(); ++k) {

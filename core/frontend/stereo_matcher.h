@@ -79,6 +79,7 @@ class StereoMatcher {
   void triangulateRefined(std::vector<StereoPoint>* out) const;                      // 4
 
   StereoRig rig_;
+  Eigen::Matrix3d E_;  ///< the rig's essential matrix over its baseline (normalized coordinates)
   StereoMatcherOptions opt_;
   std::unique_ptr<State> s_;
 };

@@ -324,6 +324,11 @@ inline void shadeSpan8(const uint8_t* ft, int n, const uint8_t* detail, int dn, 
 
 #define TROCAR_RENDER_INLINE [[gnu::always_inline]] inline
 
+namespace {
+// Rays are traced on a grid this many pixels apart; the blocks between are interpolated.
+constexpr int kBlockStep = 8;
+}  // namespace
+
 // One eye's view of one frame: the camera, the cavity ellipsoid in its unit-sphere space
 // (p' = (p - c) / axes), the frame's objects with their bounding cones, and which of them each
 // tile's rays may meet. trace() and the shading run per pixel, inlined into renderEye's clones.
@@ -579,7 +584,6 @@ void StereoRenderer::EyeFrame::shadeBlock(const RaySample& a, const RaySample& b
                                           const RaySample& c, const RaySample& d, int x0, int x1,
                                           int x_end, int y0, int y1, int y_end, bool add,
                                           float* accum) const {
-  constexpr int kStep = 8;
   int tn = 0;
   const uint8_t* ft = a.face >= 0 ? faceOf(a.obj, a.face, &tn) : nullptr;
   const float inv_w = 1.0f / static_cast<float>(x1 - x0),
@@ -606,7 +610,7 @@ void StereoRenderer::EyeFrame::shadeBlock(const RaySample& a, const RaySample& b
       }
       continue;
     }
-    if (x_end - x0 == kStep && !add) {
+    if (x_end - x0 == kBlockStep && !add) {
       shadeSpan8(ft, tn, detail, dn, spec, fx, fy, du, dv, cs, it, sfx, sfy, sdu, sdv, scs, sit,
                  &eye.gain[row + x0], &accum[row + x0]);
       continue;
@@ -619,17 +623,16 @@ void StereoRenderer::EyeFrame::shadeBlock(const RaySample& a, const RaySample& b
   }
 }
 
-// Trace a grid every kStep pixels; shade blocks whose corners see one face of one surface by
+// Trace a grid every kBlockStep pixels; shade blocks whose corners see one face of one surface by
 // interpolating the ray samples (EyeFrame::shadeBlock), the rest pixel by pixel.
 TROCAR_RENDER_CLONES void StereoRenderer::renderEye(const Eye& eye, const SceneState& state,
                                                     const SE3d& T_w_c, bool add,
                                                     float* accum) const {
   const EyeFrame ef(*this, eye, state, T_w_c);
-  constexpr int kStep = 8;
   std::vector<int> gx, gy;
-  for (int x = 0; x < eye.width - 1; x += kStep) gx.push_back(x);
+  for (int x = 0; x < eye.width - 1; x += kBlockStep) gx.push_back(x);
   gx.push_back(eye.width - 1);
-  for (int y = 0; y < eye.height - 1; y += kStep) gy.push_back(y);
+  for (int y = 0; y < eye.height - 1; y += kBlockStep) gy.push_back(y);
   gy.push_back(eye.height - 1);
   const size_t gw = gx.size();
   std::vector<RaySample> grid(gw * gy.size());
