@@ -445,7 +445,8 @@ TEST_F(MetaMotionOverBle, TwoBoardsDeliverEverySampleWithRegularStamps) {
 // A board whose queue overflows in the stalls (8 notifications: 40 ms of two packed sensors)
 // loses samples: the count says how many (the board's own count of what it overwrote is the
 // truth), and the stamps stay on the board's clock except for the stall's own backlog, stamped
-// before the loss shows (it is known at the backlog's end).
+// before the loss shows. How short those runs are is StampDejitter's deterministic test; here,
+// on a shared machine that may read the confirming packets late, the bound is the loss window.
 TEST_F(MetaMotionOverBle, SamplesLostOnTheBoardAreCounted) {
   addBoard(0, 0.5, 8);
   startAll();
@@ -463,20 +464,36 @@ TEST_F(MetaMotionOverBle, SamplesLostOnTheBoardAreCounted) {
   std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2),
                    sorted.end());
   const int64_t median = sorted[sorted.size() / 2];
-  size_t off = 0;
-  for (int64_t x : d) off += std::llabs(x - median) > 3'000'000;
+  // Runs of stamps off the board's clock: each one a stall's backlog, over at the latest when
+  // the loss window (500 ms) sees the gap, however late a busy host reads the confirming packets.
+  size_t off = 0, runs = 0;
+  double longest_s = 0;
+  const auto is_off = [&](size_t i) { return std::llabs(d[i] - median) > 3'000'000; };
+  for (size_t i = 0; i < d.size();) {
+    size_t j = i;
+    while (j < d.size() && is_off(j)) ++j;
+    if (j > i) {
+      ++runs;
+      off += j - i;
+      const int64_t first = trueTime(got[i], feeds_[0]->epoch());
+      longest_s = std::max(longest_s, (trueTime(got[j - 1], feeds_[0]->epoch()) - first) * 1e-9);
+    }
+    i = std::max(j, i + 1);
+  }
+  const uint64_t stalls = emulators_[0]->counters().stalls;
   std::printf(
-      "queue of 8, a stall every 2 s: %zu gyro samples, %zu missing; the board lost %llu "
-      "samples (gyro, accelerometer, field), %llu counted lost; %.2f %% of stamps more than 3 "
-      "ms off\n",
-      t.imu, t.missing, static_cast<unsigned long long>(truth),
-      static_cast<unsigned long long>(c.lost.load()),
-      100.0 * static_cast<double>(off) / static_cast<double>(got.size()));
+      "queue of 8, %llu stalls: %zu gyro samples, %zu missing; the board lost %llu samples "
+      "(gyro, accelerometer, field), %llu counted lost; %.2f %% of stamps more than 3 ms off, "
+      "in %zu runs, the longest %.3f s\n",
+      static_cast<unsigned long long>(stalls), t.imu, t.missing,
+      static_cast<unsigned long long>(truth), static_cast<unsigned long long>(c.lost.load()),
+      100.0 * static_cast<double>(off) / static_cast<double>(got.size()), runs, longest_s);
   ASSERT_GT(t.missing, 0u);
   // A loss is rounded to whole notifications: one packet either way per stall at most.
-  const double stalls = static_cast<double>(emulators_[0]->counters().stalls);
-  EXPECT_NEAR(static_cast<double>(c.lost.load()), static_cast<double>(truth), 3 * stalls);
-  EXPECT_LT(static_cast<double>(off), 0.10 * static_cast<double>(got.size()));
+  EXPECT_NEAR(static_cast<double>(c.lost.load()), static_cast<double>(truth),
+              3 * static_cast<double>(stalls));
+  EXPECT_LE(runs, stalls);
+  EXPECT_LT(longest_s, 0.6);
 }
 
 TEST_F(MetaMotionOverBle, AForcedDisconnectStreamsAgainWithinThreeSecondsAndIsReported) {

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <deque>
 #include <random>
 #include <vector>
@@ -32,6 +33,7 @@ struct LinkModel {
   double stall_per_s = 0.0;
   double loss_per_s = 0.0;  ///< bursts of lost notifications (board queue overflow)
   int loss_packets = 2;
+  size_t queue_capacity = 1000;  ///< notifications the board holds; full: the oldest is lost
   uint64_t seed = 7;
 };
 
@@ -53,6 +55,10 @@ std::vector<Delivery> simulate(const LinkModel& m, double seconds, int* lost_sam
       pending.push_back(t0 + static_cast<int64_t>(std::llround(static_cast<double>(k) * period)));
       ++k;
       if (static_cast<int>(pending.size()) == m.per_packet) {
+        if (queue.size() >= m.queue_capacity) {
+          *lost_samples += static_cast<int>(queue.front().size());
+          queue.pop_front();
+        }
         queue.push_back(pending);
         pending.clear();
       }
@@ -162,6 +168,42 @@ TEST(StampDejitter, CountsEveryLostSampleAndRelocks) {
   EXPECT_EQ(r.lost, static_cast<uint64_t>(lost));
   EXPECT_TRUE(r.monotonic);
   EXPECT_LE(r.p99_ms, 1.0);
+}
+
+// A queue of 3 notifications (45 ms) overflows in every stall. The loss is counted at the end of
+// the stall's backlog, once three packets at normal spacing confirm it: only the backlog and those
+// three packets are stamped early by the gap, never the loss window's 100 samples.
+TEST(StampDejitter, AStallThatOverflowsTheQueueIsCountedAfterItsBacklog) {
+  LinkModel m;
+  m.stall_per_s = 0.5;
+  m.queue_capacity = 3;
+  int lost = 0;
+  const auto d = simulate(m, 60.0, &lost);
+  StampDejitter dj(DejitterOptions{200.0});
+  std::vector<int64_t> err;
+  for (const Delivery& p : d) {
+    int64_t s[3];
+    dj.process(p.arrival, p.n, s);
+    for (int j = 0; j < p.n; ++j) err.push_back(s[j] - p.truth[static_cast<size_t>(j)]);
+  }
+  ASSERT_GT(lost, 0);
+  EXPECT_EQ(dj.counters().lost, static_cast<uint64_t>(lost));
+  std::vector<int64_t> sorted = err;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2),
+                   sorted.end());
+  const int64_t median = sorted[sorted.size() / 2];
+  size_t longest = 0, runs = 0;
+  for (size_t i = 0; i < err.size();) {
+    size_t j = i;
+    while (j < err.size() && std::llabs(err[j] - median) > 3'000'000) ++j;
+    if (j > i) ++runs;
+    longest = std::max(longest, j - i);
+    i = std::max(j, i + 1);
+  }
+  std::printf("%d samples lost in %llu gaps; %zu runs of early stamps, the longest %zu samples\n",
+              lost, static_cast<unsigned long long>(dj.counters().gaps), runs, longest);
+  EXPECT_GT(runs, 0u);
+  EXPECT_LE(longest, static_cast<size_t>((3 + 3) * m.per_packet));
 }
 
 TEST(StampDejitter, AReconnectResetsAndAPauseCountsAsLost) {
