@@ -345,20 +345,72 @@ bool EurocReader::next(SequenceEvent* e) {
   return true;
 }
 
+namespace {
+
+// The file's bytes, in a buffer each decoding thread keeps (offline: it may grow once).
+const std::vector<uint8_t>& readFile(const std::string& path) {
+  thread_local std::vector<uint8_t> bytes;
+  bytes.clear();
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) return bytes;
+  uint8_t chunk[1 << 16];
+  for (size_t n; (n = std::fread(chunk, 1, sizeof chunk, f)) > 0;)
+    bytes.insert(bytes.end(), chunk, chunk + n);
+  std::fclose(f);
+  return bytes;
+}
+
+}  // namespace
+
+// Hands OpenCV's decoder the frame's own pixels when it asks for an image of their size, so
+// it decodes into them. (A cv::Mat header over the pixels would be decoded into too, but
+// OpenCV 4.6's imdecode leaves such a header as it was when the bytes are no image at all,
+// and a failure would read as the frame's old pixels.) Other sizes get OpenCV's own buffer.
+class IntoPixels : public cv::MatAllocator {
+ public:
+  explicit IntoPixels(ImageU8* image) : image_(image) {}
+  cv::UMatData* allocate(int dims, const int* sizes, int type, void* data, size_t* step,
+                         cv::AccessFlag flags, cv::UMatUsageFlags usage) const override {
+    const bool ours = data == nullptr && dims == 2 && type == CV_8UC1 &&
+                      sizes[0] == image_->height && sizes[1] == image_->width;
+    if (!ours) return std_->allocate(dims, sizes, type, data, step, flags, usage);
+    step[0] = static_cast<size_t>(image_->stride);
+    step[1] = 1;
+    auto* u = new cv::UMatData(this);
+    u->data = u->origdata = image_->data;
+    u->size = static_cast<size_t>(image_->stride) * static_cast<size_t>(image_->height);
+    u->flags |= cv::UMatData::USER_ALLOCATED;  // the frame owns it
+    return u;
+  }
+  bool allocate(cv::UMatData*, cv::AccessFlag, cv::UMatUsageFlags) const override { return false; }
+  void deallocate(cv::UMatData* u) const override { delete u; }
+
+ private:
+  ImageU8* image_;
+  const cv::MatAllocator* std_ = cv::Mat::getStdAllocator();
+};
+
+// No second image and no copy, and a buffer the frame already has of the right size is used
+// again.
 void EurocReader::loadFrame(const SequenceEvent& e, StereoFrame* f) const {
   const std::string* paths[2] = {&e.left_path, &e.right_path};
   ImageU8* out[2] = {&f->left, &f->right};
   for (int c = 0; c < 2; ++c) {
-    const cv::Mat m = cv::imread(*paths[c], cv::IMREAD_GRAYSCALE);
-    if (m.empty()) throw InputError(*paths[c] + ": missing or unreadable image");
     const PinholeRadtan& cam = c == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
+    out[c]->allocate(cam.width, cam.height);
+    const IntoPixels into(out[c]);
+    cv::Mat m;
+    m.allocator = const_cast<IntoPixels*>(&into);
+    const std::vector<uint8_t>& bytes = readFile(*paths[c]);
+    if (!bytes.empty()) cv::imdecode(bytes, cv::IMREAD_GRAYSCALE, &m);
+    if (m.empty()) throw InputError(*paths[c] + ": missing or unreadable image");
     if (m.cols != cam.width || m.rows != cam.height) {
       throw InputError(*paths[c] + ": image is " + std::to_string(m.cols) + "x" +
                        std::to_string(m.rows) + ", calibration says " + std::to_string(cam.width) +
                        "x" + std::to_string(cam.height));
     }
-    out[c]->allocate(m.cols, m.rows);
-    for (int y = 0; y < m.rows; ++y) std::copy_n(m.ptr<uint8_t>(y), m.cols, out[c]->row(y));
+    if (m.data != out[c]->data)  // decoded elsewhere (an orientation applied): copied in
+      for (int y = 0; y < m.rows; ++y) std::copy_n(m.ptr<uint8_t>(y), m.cols, out[c]->row(y));
   }
   f->t_ns = e.t_ns;
 }

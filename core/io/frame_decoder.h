@@ -2,7 +2,9 @@
 // Decodes a sequence's stereo frames ahead of their use, on worker threads, and hands them out
 // in the order they were asked for. `trocar replay` spent three quarters of its time in PNG
 // decoding on the thread that also tracks; with the decode beside it the tracker waits only
-// when the workers fall behind. Offline only: it allocates and blocks.
+// when the workers fall behind. The pixel buffers come back to the decoder when the last frame
+// using them is dropped, and are decoded into again: a fresh 2 MB buffer per eye cost a
+// page fault per 4 KB (13 % of a 1080p replay's CPU). Offline only: it allocates and blocks.
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -34,6 +36,8 @@ class FrameDecoder {
   void take(StereoFrame* frame);
   /// Requested and not yet taken.
   size_t pending() const;
+  /// Pixel buffers allocated so far (the others were buffers of dropped frames, used again).
+  size_t buffersAllocated() const;
 
  private:
   struct Job {
@@ -42,9 +46,12 @@ class FrameDecoder {
     std::exception_ptr error;
     bool started = false, done = false;
   };
+  class BufferPool;
   void work();
+  void prepare(StereoFrame* frame);  ///< pooled buffers of the calibration's sizes
 
   const EurocReader& reader_;
+  std::shared_ptr<BufferPool> pool_;  ///< shared with every buffer handed out
   mutable std::mutex mutex_;
   std::condition_variable work_cv_, done_cv_;
   std::deque<std::unique_ptr<Job>> jobs_;  ///< in request order; the front is taken next

@@ -382,6 +382,39 @@ TEST(FrameDecoder, HandsFramesOutInOrderAsTheReaderLoadsThem) {
   fs::remove_all(d);
 }
 
+// Three frames ahead: the buffers of the frames taken and dropped are decoded into again (a
+// fresh buffer per eye cost a page fault per 4 KB), and a frame kept after the decoder is gone
+// keeps its pixels.
+TEST(FrameDecoder, DecodesIntoTheBuffersOfDroppedFramesAndOutlivesThem) {
+  const std::string d = tempPath("decodepool");
+  simulateTiny(d);
+  EurocReader reader(d);
+  const std::vector<SequenceEvent> frames = frameEvents(&reader);
+  ASSERT_GE(frames.size(), 10u);
+  const size_t ahead = 3;
+  size_t allocated = 0;
+  StereoFrame kept;
+  {
+    FrameDecoder decoder(reader, 2);
+    for (size_t i = 0; i < ahead; ++i) decoder.request(frames[i]);
+    for (size_t i = 0; i < frames.size(); ++i) {
+      if (i + ahead < frames.size()) decoder.request(frames[i + ahead]);
+      StereoFrame got, want;
+      decoder.take(&got);
+      reader.loadFrame(frames[i], &want);
+      EXPECT_TRUE(samePixels(got.left, want.left) && samePixels(got.right, want.right)) << i;
+      if (i + 1 == frames.size()) kept = std::move(got);
+    }
+    allocated = decoder.buffersAllocated();
+  }
+  // Live at once: the frames ahead, the one taken, one per worker: 2 x 6 at most.
+  EXPECT_LE(allocated, 2 * (ahead + 3)) << "for " << 2 * frames.size() << " eyes";
+  StereoFrame want;
+  reader.loadFrame(frames.back(), &want);
+  EXPECT_TRUE(samePixels(kept.left, want.left) && samePixels(kept.right, want.right));
+  fs::remove_all(d);
+}
+
 // A broken image half way is that frame's error, naming the file; the frames before it come
 // out whole, and the decoder stops with frames still queued behind it (no hang, no crash).
 TEST(FrameDecoder, ABrokenImageIsItsFramesErrorAndTheDecoderStopsCleanly) {
