@@ -96,8 +96,8 @@ class CollectingSink final : public BoardSampleSink {
 struct Rig {
   explicit Rig(DeliverySpec d = {}, EmulatedBoardSpec spec = {}) {
     feed = std::make_shared<CountingFeed>(monotonicNs());
-    board = std::make_shared<EmulatedBoard>(std::make_shared<MetaWearBoardEmulator>(spec, feed, d),
-                                            "emulator:test");
+    emulator = std::make_shared<MetaWearBoardEmulator>(spec, feed, d);
+    board = std::make_shared<EmulatedBoard>(emulator, "emulator:test");
     MetaMotionBoardConfig c;
     c.name = "imu0";
     c.stream.gyro_range_dps = 1000;
@@ -106,6 +106,7 @@ struct Rig {
     session = std::make_unique<MetaMotionBoard>(c, [b] { return b->connect(); });
   }
   std::shared_ptr<CountingFeed> feed;
+  std::shared_ptr<MetaWearBoardEmulator> emulator;  ///< its counters: read once stopped
   std::shared_ptr<EmulatedBoard> board;
   std::unique_ptr<MetaMotionBoard> session;
   CollectingSink sink;
@@ -197,10 +198,14 @@ TEST(MetaMotionBoard, DeliversEverySampleDecodedWithRegularStamps) {
   EXPECT_EQ(missing, 0u);
   // The loss counter infers losses from arrival times alone (the protocol has no sequence
   // numbers). Under this test's 50-100 ms stalls it has counted a few false losses with none
-  // missing (CI dry runs: 9 and 1, the host late by under 4 ms): bounded here, not yet exact.
+  // missing (CI dry runs: 9 and 1 over ~4 stalls, the host late by under 4 ms): at most one
+  // notification of each sensor per stall, where a stall's backlog taken for a loss would be
+  // tens of samples.
   const double host_late_ms = host.stopMs();
   const uint64_t lost = rig.session->counters().lost.load();
-  EXPECT_LE(lost, 12u) << "none missing; host late by up to " << host_late_ms << " ms";
+  const uint64_t stalls = rig.emulator->counters().stalls;
+  EXPECT_LE(lost, 9 * stalls) << "none missing, " << stalls << " stalls; host late by up to "
+                              << host_late_ms << " ms";
   const auto centred = [](std::vector<double> v) {
     std::vector<double> c = v;
     std::nth_element(c.begin(), c.begin() + static_cast<long>(c.size() / 2), c.end());

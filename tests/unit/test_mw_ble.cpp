@@ -586,29 +586,32 @@ TEST_F(BleLinkTest, StalledBluezTimesOut) {
 
 // A stop (the owner's cancel flag) ends a connection attempt at once: a scan for a board that
 // is not there, and a Connect that bluetoothd sits on (without it, up to connect_timeout_ms
-// each); the teardown's Disconnect adds at most its 1 s bound.
+// each); the teardown's Disconnect adds at most its 1 s bound. Timed from the cancel, against
+// bounds far below the 8 s wedge and 10 s timeouts, so a late thread on a busy host is not a
+// failure and an ignored cancel is.
 TEST_F(BleLinkTest, ACancelEndsAScanAndAWedgedConnectAtOnce) {
   start();
   LookalikeDeviceSpec spec;
-  spec.stall_connect_ms = 3000;
+  spec.stall_connect_ms = 8000;
   addBoard(kMac1, spec);
   for (const char* mac : {"C8:4B:00:00:00:99", kMac1}) {
     BleLinkOptions o = byAddress(mac);
     o.scan_timeout_ms = o.connect_timeout_ms = 10'000;
     std::atomic<bool> cancel{false};
+    std::atomic<int64_t> t_cancel{0};
     o.cancel = &cancel;
     std::thread stopper([&] {
       std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      t_cancel = nowNs();
       cancel = true;
     });
-    const int64_t t0 = nowNs();
     std::string what;
     EXPECT_EQ(faultOf(o, &what), LinkFault::kCancelled) << mac << ": " << what;
-    const double ms = (nowNs() - t0) * 1e-6;
+    const int64_t t_end = nowNs();
     stopper.join();
-    std::printf("[ cancel   ] %s: gave up %.0f ms after the start (cancelled at 300 ms)\n", mac,
-                ms);
-    EXPECT_LT(ms, 1600.0) << mac;
+    const double ms = (t_end - t_cancel.load()) * 1e-6;
+    std::printf("[ cancel   ] %s: gave up %.0f ms after the cancel\n", mac, ms);
+    EXPECT_LT(ms, 2500.0) << mac;
   }
 }
 

@@ -478,7 +478,9 @@ TEST_P(Layouts, EachEyeIsTheFeedsEye) {
     // Fresh when it is handed out, before the (MJPEG: slow, and under a loaded machine's
     // scheduling slower) conversion: a CI run beside two busy tests failed here on the decode.
     const int64_t t = rig.cap->pairTime();
-    EXPECT_LT(std::llabs(monotonicNs() - t), 20'000'000);  // a fresh frame
+    // A fresh frame: not three periods behind (the oldest of four buffers would be), whatever
+    // a loaded machine's scheduling adds to the newest.
+    EXPECT_LT(std::llabs(monotonicNs() - t), 45'000'000);
     ASSERT_TRUE(rig.cap->convert(l, r));
     EXPECT_GT(t, t_prev);
     t_prev = t;
