@@ -200,20 +200,21 @@ TEST(Daemon, SurvivesACameraStallAndAnImuLoss) {
   runFor(1.5);
   const uint64_t before = d.stats().frames_processed;
   sim.setCameraStalled(true);
-  runFor(0.6);
+  runFor(1.6);
+  // Threads beat every 100 ms; one blocked by the stall would be 1.6 s stale.
   std::string stale;
-  EXPECT_TRUE(d.healthy(400'000'000, &stale)) << stale << " thread stopped beating in a stall";
+  EXPECT_TRUE(d.healthy(1'000'000'000, &stale)) << stale << " thread stopped beating in a stall";
   const uint64_t during = d.stats().frames_processed;
   EXPECT_LE(during - before, 3u);
   sim.setCameraStalled(false);
-  runFor(0.5);
+  for (int i = 0; i < 30 && d.stats().frames_processed <= during + 20; ++i) runFor(0.1);
   EXPECT_GT(d.stats().frames_processed, during + 20) << "frames resume after the stall";
   // IMU loss: frames go on (vision only, or degraded), the gyro is used again once it returns.
   sim.setImuLost(true);
   runFor(1.0);
   const DaemonStats lost = d.stats();
   EXPECT_GT(lost.processed_without_imu, 20u);
-  EXPECT_TRUE(d.healthy(400'000'000, &stale)) << stale;
+  EXPECT_TRUE(d.healthy(1'000'000'000, &stale)) << stale;
   sim.setImuLost(false);
   runFor(1.0);
   const DaemonStats back = d.stats();

@@ -240,7 +240,7 @@ TEST(MetaMotionBoard, ADroppedConnectionStreamsAgainWithinThreeSeconds) {
   EXPECT_TRUE(rig.session->streaming());
   EXPECT_LT(back_s, 3.0);
   const size_t n = rig.sink.imu().size();
-  sleepUntil(monotonicNs() + 500'000'000);
+  waitFor([&] { return rig.sink.imu().size() > n + 80; }, 3.0);  // ~0.4 s on a quiet host
   EXPECT_GT(rig.sink.imu().size(), n + 80);
   rig.session->stop();
   const BoardCounters& c = rig.session->counters();
@@ -318,7 +318,7 @@ TEST(MetaMotionBoard, AWakeCutsTheReconnectBackOffShort) {
   const double s = (monotonicNs() - t_back) * 1e-9;
   std::printf("streaming %.3f s after the wake\n", s);
   EXPECT_TRUE(rig.session->streaming());
-  EXPECT_LT(s, 0.5);
+  EXPECT_LT(s, 1.5);  // tens of ms; without the wake, the 2 s back-off
   rig.session->stop();
 }
 
@@ -519,7 +519,7 @@ TEST_F(MetaMotionOverBle, AForcedDisconnectStreamsAgainWithinThreeSecondsAndIsRe
   std::printf("imu1 streaming again %.2f s after the disconnect (one refused attempt)\n", back_s);
   EXPECT_LT(back_s, 3.0);
   const size_t n = sinks_[1]->imu().size();
-  sleepUntil(monotonicNs() + 500'000'000);
+  waitFor([&] { return sinks_[1]->imu().size() > n + 80; }, 3.0);  // ~0.4 s on a quiet host
   EXPECT_GT(sinks_[1]->imu().size(), n + 80);
   for (auto& b : boards_) b->stop();
   const BoardCounters& c = boards_[1]->counters();

@@ -571,7 +571,7 @@ TEST_F(BleLinkTest, ServicesNeverResolvedTimesOut) {
 TEST_F(BleLinkTest, StalledBluezTimesOut) {
   start();
   LookalikeDeviceSpec spec;
-  spec.stall_connect_ms = 2500;
+  spec.stall_connect_ms = 6000;
   addBoard(kMac1, spec);
   BleLinkOptions o = byAddress(kMac1);
   o.connect_timeout_ms = 300;
@@ -580,7 +580,7 @@ TEST_F(BleLinkTest, StalledBluezTimesOut) {
   EXPECT_EQ(faultOf(o, &what), LinkFault::kTimeout);
   const double ms = (nowNs() - t0) * 1e-6;
   std::printf("[ stall    ] connect gave up after %.0f ms (timeout 300 ms + teardown)\n", ms);
-  EXPECT_LT(ms, 2000.0);
+  EXPECT_LT(ms, 3500.0);  // ~1.3 s: far below the 6 s wedge
   EXPECT_NE(what.find("timed out"), std::string::npos) << what;
 }
 

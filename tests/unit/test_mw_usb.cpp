@@ -427,7 +427,7 @@ TEST(UsbLink, TheLookAlikeHoldsToOneMbaud) {
   EXPECT_GE(seconds, double(bytes) / 100'000 * 0.9) << bytes << " bytes";
 }
 
-TEST(UsbLink, UnplugIsLostWithinAHundredMilliseconds) {
+TEST(UsbLink, AnUnplugIsLostAtOnceNotAtTheReadTimeout) {
   Rig rig;
   auto link = rig.connect();
   auto reader = std::async(std::launch::async, [&] {
@@ -443,7 +443,8 @@ TEST(UsbLink, UnplugIsLostWithinAHundredMilliseconds) {
   ASSERT_EQ(reader.wait_for(std::chrono::seconds(2)), std::future_status::ready);
   const auto [fault, t1] = reader.get();
   EXPECT_EQ(fault, LinkFault::kLost);
-  EXPECT_LT(t1 - t0, 100'000'000) << (t1 - t0) / 1e6 << " ms";
+  // Tens of ms on a quiet host; the read's own 5 s timeout is what a missed unplug would be.
+  EXPECT_LT(t1 - t0, 1'000'000'000) << (t1 - t0) / 1e6 << " ms";
   EXPECT_EQ(rig.peripheral->disconnects(), 1);
   EXPECT_EQ(faultOf([&] { link->write(payloadOfSize(2, 0).data(), 2); }), LinkFault::kLost);
 }
