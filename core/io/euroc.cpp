@@ -360,8 +360,6 @@ const std::vector<uint8_t>& readFile(const std::string& path) {
   return bytes;
 }
 
-}  // namespace
-
 // Hands OpenCV's decoder the frame's own pixels when it asks for an image of their size, so
 // it decodes into them. (A cv::Mat header over the pixels would be decoded into too, but
 // OpenCV 4.6's imdecode leaves such a header as it was when the bytes are no image at all,
@@ -390,6 +388,8 @@ class IntoPixels : public cv::MatAllocator {
   const cv::MatAllocator* std_ = cv::Mat::getStdAllocator();
 };
 
+}  // namespace
+
 // No second image and no copy, and a buffer the frame already has of the right size is used
 // again.
 void EurocReader::loadFrame(const SequenceEvent& e, StereoFrame* f) const {
@@ -398,9 +398,9 @@ void EurocReader::loadFrame(const SequenceEvent& e, StereoFrame* f) const {
   for (int c = 0; c < 2; ++c) {
     const PinholeRadtan& cam = c == 0 ? calib_.rig.cam0 : calib_.rig.cam1;
     out[c]->allocate(cam.width, cam.height);
-    const IntoPixels into(out[c]);
+    IntoPixels into(out[c]);
     cv::Mat m;
-    m.allocator = const_cast<IntoPixels*>(&into);
+    m.allocator = &into;
     const std::vector<uint8_t>& bytes = readFile(*paths[c]);
     if (!bytes.empty()) cv::imdecode(bytes, cv::IMREAD_GRAYSCALE, &m);
     if (m.empty()) throw InputError(*paths[c] + ": missing or unreadable image");

@@ -124,6 +124,90 @@ const Recording& recording() {
   return r;
 }
 
+// What one pass over the recording measured, per frame (ms) once tracking has started.
+struct StepTimes {
+  std::vector<double> all, track, apply, key, inliers, merge, plain;
+  std::vector<double> solve_ms;  // the windows'
+  uint64_t windows = 0;
+
+  void add(const OdometryEstimate& est, bool merged, double apply_ms, double track_ms,
+           double keyframe_ms) {
+    const double step_ms = apply_ms + track_ms;
+    all.push_back(step_ms);
+    track.push_back(track_ms);
+    apply.push_back(apply_ms);
+    inliers.push_back(est.tracked);
+    if (est.keyframe) key.push_back(step_ms + keyframe_ms);
+    // The frame that merged a keyframe's points (its record is complete after it), and the
+    // frames that neither decided nor merged a keyframe: where the tail comes from.
+    if (merged) merge.push_back(step_ms);
+    if (!merged && !est.keyframe) plain.push_back(step_ms);
+  }
+  void report(benchmark::State& state) const {
+    state.counters["step_median_ms"] = pct(all, 0.5);
+    state.counters["step_p99_ms"] = pct(all, 0.99);
+    state.counters["step_max_ms"] = pct(all, 1.0);
+    state.counters["track_p99_ms"] = pct(track, 0.99);
+    state.counters["apply_max_ms"] = pct(apply, 1.0);
+    state.counters["keyframe_median_ms"] = pct(key, 0.5);
+    state.counters["keyframe_p99_ms"] = pct(key, 0.99);
+    state.counters["keyframes"] = static_cast<double>(key.size());
+    state.counters["merge_p99_ms"] = pct(merge, 0.99);
+    state.counters["plain_p99_ms"] = pct(plain, 0.99);
+    state.counters["plain_p95_ms"] = pct(plain, 0.95);
+    state.counters["inliers_median"] = pct(inliers, 0.5);
+    state.counters["windows_solved"] = static_cast<double>(windows);
+    state.counters["window_median_ms"] = pct(solve_ms, 0.5);
+  }
+};
+
+double msBetween(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+// The recording once through a fresh odometry, as trocard's odometry thread steps it (with
+// windows solved on a background thread when optimise).
+void stepThrough(const Recording& rec, bool optimise, int trigger, Helper* helper, StepTimes* t) {
+  OdometryOptions oo;
+  oo.optimise = optimise;
+  Odometry odo(calibrationOf(rec.sim), oo);
+  odo.expectIr(true);
+  if (helper) odo.useHelper(helper);
+  for (const SimEvent& s : rec.sensors) {
+    if (s.kind == SimEvent::Kind::kImu) odo.addImu(s.imu);
+    if (s.kind == SimEvent::Kind::kIr) odo.addIr(s.ir);
+    if (s.kind == SimEvent::Kind::kMag) odo.addMag(s.mag);
+  }
+  auto background =
+      optimise ? std::make_unique<BackgroundWindows>(calibrationOf(rec.sim), rec.sensors, trigger)
+               : nullptr;
+  KeyframeRecord scratch;  // optimise:0 takes the records too, and drops them
+  for (const StereoFrame& f : rec.frames) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (background) background->apply(odo);
+    const auto ta = std::chrono::steady_clock::now();
+    const OdometryEstimate est = odo.track(f);
+    const auto t1 = std::chrono::steady_clock::now();
+    if (est.keyframe) odo.runKeyframeJob(helper);  // as process()
+    const auto t2 = std::chrono::steady_clock::now();
+    const bool merged = odo.keyframeRecordReady() && !est.keyframe;
+    if (odo.keyframeRecordReady()) {
+      if (background)
+        background->handOff(odo);
+      else
+        odo.takeKeyframeRecord(&scratch);
+    }
+    if (est.status == TrackingStatus::kInitialising) continue;
+    t->add(est, merged, msBetween(t0, ta), msBetween(ta, t1), msBetween(t1, t2));
+  }
+  if (background) {
+    background->finish();
+    t->windows += background->windowsSolved();
+    const std::vector<double>& ms = background->stats().solve_ms;
+    t->solve_ms.insert(t->solve_ms.end(), ms.begin(), ms.end());
+  }
+}
+
 void BM_OdometryStep1080p(benchmark::State& state) {
   const bool optimise = state.range(0) != 0;
   const int trigger = static_cast<int>(state.range(1));
@@ -133,74 +217,9 @@ void BM_OdometryStep1080p(benchmark::State& state) {
   std::thread helper_thread;
   if (use_helper) helper_thread = std::thread([&] { helper.serve(); });
   const Recording& rec = recording();
-  const Simulator& sim = rec.sim;
-  const std::vector<StereoFrame>& frames = rec.frames;
-  const std::vector<SimEvent>& imu = rec.sensors;
-  std::vector<double> all, track, apply, key, inliers, merge, plain;
-  std::vector<double> solve_ms;  // the windows'
-  KeyframeRecord scratch;        // optimise:0 takes the records too, and drops them
-  uint64_t windows = 0;
-  for (auto _ : state) {
-    OdometryOptions oo;
-    oo.optimise = optimise;
-    Odometry odo(calibrationOf(sim), oo);
-    odo.expectIr(true);
-    if (use_helper) odo.useHelper(&helper);
-    for (const SimEvent& s : imu) {
-      if (s.kind == SimEvent::Kind::kImu) odo.addImu(s.imu);
-      if (s.kind == SimEvent::Kind::kIr) odo.addIr(s.ir);
-      if (s.kind == SimEvent::Kind::kMag) odo.addMag(s.mag);
-    }
-    auto background =
-        optimise ? std::make_unique<BackgroundWindows>(calibrationOf(sim), imu, trigger) : nullptr;
-    for (const StereoFrame& f : frames) {
-      const auto t0 = std::chrono::steady_clock::now();
-      if (background) background->apply(odo);
-      const auto ta = std::chrono::steady_clock::now();
-      const OdometryEstimate est = odo.track(f);
-      const auto t1 = std::chrono::steady_clock::now();
-      if (est.keyframe) odo.runKeyframeJob(use_helper ? &helper : nullptr);  // as process()
-      const auto t2 = std::chrono::steady_clock::now();
-      const bool merged = odo.keyframeRecordReady() && !est.keyframe;
-      if (odo.keyframeRecordReady()) {
-        if (background)
-          background->handOff(odo);
-        else
-          odo.takeKeyframeRecord(&scratch);
-      }
-      if (est.status == TrackingStatus::kInitialising) continue;
-      all.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
-      track.push_back(std::chrono::duration<double, std::milli>(t1 - ta).count());
-      apply.push_back(std::chrono::duration<double, std::milli>(ta - t0).count());
-      inliers.push_back(est.tracked);
-      if (est.keyframe) key.push_back(std::chrono::duration<double, std::milli>(t2 - t0).count());
-      // The frame that merged a keyframe's points (its record is complete after it), and the
-      // frames that neither decided nor merged a keyframe: where the tail comes from.
-      const double step_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
-      if (merged) merge.push_back(step_ms);
-      if (!merged && !est.keyframe) plain.push_back(step_ms);
-    }
-    if (background) {
-      background->finish();
-      windows += background->windowsSolved();
-      const std::vector<double>& ms = background->stats().solve_ms;
-      solve_ms.insert(solve_ms.end(), ms.begin(), ms.end());
-    }
-  }
-  state.counters["step_median_ms"] = pct(all, 0.5);
-  state.counters["step_p99_ms"] = pct(all, 0.99);
-  state.counters["step_max_ms"] = pct(all, 1.0);
-  state.counters["track_p99_ms"] = pct(track, 0.99);
-  state.counters["apply_max_ms"] = pct(apply, 1.0);
-  state.counters["keyframe_median_ms"] = pct(key, 0.5);
-  state.counters["keyframe_p99_ms"] = pct(key, 0.99);
-  state.counters["keyframes"] = static_cast<double>(key.size());
-  state.counters["merge_p99_ms"] = pct(merge, 0.99);
-  state.counters["plain_p99_ms"] = pct(plain, 0.99);
-  state.counters["plain_p95_ms"] = pct(plain, 0.95);
-  state.counters["inliers_median"] = pct(inliers, 0.5);
-  state.counters["windows_solved"] = static_cast<double>(windows);
-  state.counters["window_median_ms"] = pct(solve_ms, 0.5);
+  StepTimes t;
+  for (auto _ : state) stepThrough(rec, optimise, trigger, use_helper ? &helper : nullptr, &t);
+  t.report(state);
   if (use_helper) {
     helper.stop();
     helper_thread.join();

@@ -114,8 +114,11 @@ TEST(PoseListenerShm, EverySequenceNumberAt60HzWithLatency) {
   ASSERT_EQ(listener.state(), PoseListener::State::kReceiving);
 
   constexpr int kN = 90;  // 1.5 s at 60 Hz
-  std::thread th = publisher(kN, 60, [&](int k, int64_t now) {
+  std::thread th = publisher(kN, 60, [&](int k, int64_t) {
     const PoseStatus st = k < 10 ? PoseStatus::kInitialising : PoseStatus::kTracking;
+    // Aged from when the thread woke (gaps are counted by sequence number here, not by stamp):
+    // the writer's own publish latency is then kAge whatever the wake-up's delay.
+    const int64_t now = PoseListener::nowNs();
     writer.publish(now - kAge, poseK(k), st, 0.01 * k, Eigen::Vector3d(0, 0, 0.1 * k), k > 50);
   });
   const std::vector<ReceivedPose> got = receive(listener, kN);
