@@ -103,7 +103,8 @@ odometry:
   # weighted it is worse than V4 (1080p sweep: 1.82 mm / 0.56 deg against 0.14 mm / 0.04 deg).
   # docs/optimization.md ("Where it stands") has the configuration that beats V4 and holds a
   # gyro calibration 0.47 deg/s off (normalise_counts false, var_gyro 1e-6, var_pivot 0.001,
-  # hold_oldest, correction_resolution_deg 0.1, bias_resolution_dps 0.03), and where it fails.
+  # hold_oldest, correction_resolution_deg 0.1, bias_resolution_dps 0.03,
+  # correction_resolution_mm 0.2), and where it fails.
   optimization.enabled: false
   optimization.window: 10          # keyframes optimised together (2..50)
   optimization.trigger: 10         # a window every this many keyframes (1..window)
